@@ -1,0 +1,94 @@
+"""The one interface between the control loop and a plant (DESIGN: "the shape").
+
+The simulation, the real LWR 4+ (FRI) with the WTS-0614 (serial), and the replay backend all
+implement it. The controller sees only what a real robot gives: joint state, tactile frames
+and timestamps; it never reads simulator internals.
+
+One control period:  state = read_state(); frame = poll_tactile(); ...; command_torque(tau); step()
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class RobotState:
+    """Measured joint state (filled in place by the backend every tick)."""
+
+    t: float = 0.0  # s, backend clock
+    q: np.ndarray = field(default_factory=lambda: np.zeros(7))  # rad
+    qd: np.ndarray = field(default_factory=lambda: np.zeros(7))  # rad/s
+    tau: np.ndarray = field(default_factory=lambda: np.zeros(7))  # last applied torque, Nm
+
+
+@dataclass
+class TactileFrame:
+    """One tactile image in newtons per cell, shape (rows, cols) of the sensor layout."""
+
+    t: float
+    seq: int
+    pressure: np.ndarray
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """A primitive the 3D view can draw: kind is "box", "capsule", "cylinder", "sphere" or "plane"."""
+
+    name: str
+    kind: str
+    size: tuple[float, ...]  # box: half extents; capsule/cylinder: (radius, half length); sphere: (radius,)
+    pos: tuple[float, float, float]
+    quat_wxyz: tuple[float, float, float, float]
+    rgba: tuple[float, float, float, float]
+    body: str = "world"  # moving objects are redrawn from body poses
+
+
+class BackendError(RuntimeError):
+    """A backend failed (lost link, device error); the loop holds and reports it."""
+
+
+class Backend(ABC):
+    """A plant under torque control at ``dt`` with a tactile sensor at ``tactile_rate_hz``."""
+
+    name: str = "backend"
+    is_simulation: bool = False
+    dt: float = 0.001
+    tactile_rate_hz: float = 100.0
+
+    @abstractmethod
+    def reset(self, seed: int | None = None) -> None:
+        """Bring the plant to its start state (simulation) or re-synchronise (hardware)."""
+
+    @abstractmethod
+    def read_state(self) -> RobotState:
+        """The newest joint state; the same object is refilled every tick."""
+
+    @abstractmethod
+    def poll_tactile(self) -> TactileFrame | None:
+        """The newest tactile frame if one arrived since the last call, else None."""
+
+    @abstractmethod
+    def command_torque(self, tau: np.ndarray) -> None:
+        """Joint torques to apply during the next period (Nm, already saturated by the caller)."""
+
+    @abstractmethod
+    def step(self) -> None:
+        """Advance one control period: a physics step in simulation, the next cycle on hardware."""
+
+    def scene_objects(self) -> list[SceneObject]:
+        """Static and moving objects for the 3D view (empty if unknown, e.g. on hardware)."""
+        return []
+
+    def body_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Poses (position, quaternion wxyz) of moving scene bodies, for the 3D view."""
+        return {}
+
+    def truth(self) -> dict[str, float]:
+        """Ground truth a simulation can give for metrics (contact force...); empty on hardware."""
+        return {}
+
+    def close(self) -> None:
+        """Release devices; safe to call twice."""

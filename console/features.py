@@ -1,0 +1,166 @@
+"""Tactile features from one pressure image (SPEC section 3, edge-CF seed eq. 3).
+
+From the image I (rows x cols, newtons per cell, cell centres (x_ij, y_ij) in mm in {s}):
+
+- f      = sum_ij I_ij                                    total normal force, N
+- CoP    = sum_ij I_ij (x_ij, y_ij) / f                   centre of pressure, mm
+- CoC    = mean of (x_ij, y_ij) over cells with I_ij > t   centre of contact (binarized), mm
+- ZMP    = CoC - CoP                                      zero-moment-point feature (DZMP), mm
+- alpha  = 0.5 atan2(2 mu11, mu20 - mu02)                 edge angle w.r.t. {s}x, rad, in (-pi/2, pi/2]
+- formation: "none" (f below threshold), "point" or "edge" from the ratio of the
+  eigenvalues of the second-moment matrix.
+
+Decisions the seeds leave open, made here:
+
+- Second moments are pressure-weighted (the image is read as a grey-level image, as in the
+  edge-CF seed's "geometric moments"), and each cell counts as a uniform square, so its own
+  second moment pitch^2/12 is added to both principal variances. A single lit cell therefore
+  has ratio 1 ("point") instead of 0/0, and a one-row line has a finite ratio.
+- The binarization threshold is ``max(cell_threshold_n, rel_threshold * max cell)``: absolute
+  so that sensor noise does not enter the CoC, relative so that a hard press does not turn the
+  whole pad into "contact".
+- With no contact, CoP, CoC and ZMP are reported as the pad centre (0, 0) and alpha as 0, with
+  ``formation == "none"``; consumers must check ``formation`` (the servo law does).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from console.layout import WTS0614, SensorLayout
+
+FORMATIONS = ("none", "point", "edge")
+FEATURE_NAMES = ("CoP_x", "CoP_y", "f", "CoC_x", "CoC_y", "alpha_z")  # s, eq. 3
+
+
+@dataclass(frozen=True)
+class FeatureParams:
+    """Thresholds of the feature extractor."""
+
+    contact_force_n: float = 0.2  # below this total force: no contact
+    cell_threshold_n: float = 0.05  # absolute binarization threshold per cell
+    rel_threshold: float = 0.05  # relative binarization threshold (fraction of the max cell)
+    edge_ratio: float = 4.0  # lambda_max / lambda_min above this: edge contact formation
+    min_edge_cells: int = 3  # an edge needs at least this many cells in contact
+
+
+@dataclass(frozen=True)
+class TactileFeatures:
+    """Features of one tactile frame; lengths in mm in {s}, force in N, angle in rad."""
+
+    cop: np.ndarray  # (2,) centre of pressure
+    coc: np.ndarray  # (2,) centre of contact (binarized image)
+    zmp: np.ndarray  # (2,) CoC - CoP
+    force: float  # total normal force
+    alpha: float  # principal-axis angle w.r.t. {s}x, (-pi/2, pi/2]
+    formation: str  # "none", "point" or "edge"
+    n_cells: int = 0  # cells above the binarization threshold
+    elongation: float = 1.0  # lambda_max / lambda_min of the second-moment matrix
+
+    @property
+    def in_contact(self) -> bool:
+        return self.formation != "none"
+
+    def vector(self) -> np.ndarray:
+        """s = [CoP_x, CoP_y, f, CoC_x, CoC_y, alpha_z] (eq. 3)."""
+        return np.array(
+            [self.cop[0], self.cop[1], self.force, self.coc[0], self.coc[1], self.alpha]
+        )
+
+
+def validate_frame(pressure: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Return ``pressure`` as a float array of ``shape`` or raise ``ValueError`` saying why."""
+    p = np.asarray(pressure)
+    if p.shape != shape:
+        raise ValueError(f"tactile frame has shape {p.shape}, expected {shape}")
+    if p.dtype.kind not in "fiu":
+        raise ValueError(f"tactile frame has dtype {p.dtype}, expected numbers")
+    if p.dtype.kind == "f":
+        if np.isnan(p).any():
+            raise ValueError(f"tactile frame contains NaN ({int(np.isnan(p).sum())} cells)")
+        if np.isinf(p).any():
+            raise ValueError(f"tactile frame contains inf ({int(np.isinf(p).sum())} cells)")
+    if (p < 0).any():
+        raise ValueError(
+            f"tactile frame contains negative forces ({int((p < 0).sum())} cells, min {p.min():.3g} N)"
+        )
+    return p
+
+
+class FeatureExtractor:
+    """Feature extraction with the layout's geometry precomputed (runs at the sensor rate).
+
+    All first and second moments come from one matrix product ``W @ p`` with the rows of ``W``
+    = (1, x, y, x^2, y^2, x y) over the cells, so a frame costs a handful of numpy calls.
+    """
+
+    def __init__(self, layout: SensorLayout = WTS0614, params: FeatureParams = FeatureParams()):
+        self.layout = layout
+        self.params = params
+        x = np.ascontiguousarray(layout.x_mm, dtype=float).ravel()
+        y = np.ascontiguousarray(layout.y_mm, dtype=float).ravel()
+        self._w = np.ascontiguousarray(np.stack([np.ones_like(x), x, y, x * x, y * y, x * y]))
+        self._w3 = np.ascontiguousarray(self._w[:3])
+        self._cell_var = layout.pitch_mm**2 / 12.0
+        self._shape = layout.shape
+
+    def extract(self, pressure: np.ndarray) -> TactileFeatures:
+        """Features of one frame; raises ``ValueError`` for NaN, inf, negative or mis-shaped frames."""
+        p = np.asarray(pressure)
+        if p.shape != self._shape or p.dtype.kind not in "fiu":
+            validate_frame(p, self._shape)
+        p = p.reshape(-1)
+        lo, hi = float(p.min()), float(p.max())
+        if not (lo >= 0.0 and hi < math.inf):  # NaN fails both comparisons
+            validate_frame(p.reshape(self._shape), self._shape)
+        prm = self.params
+        m = self._w @ p  # (sum, sum x, sum y, sum x^2, sum y^2, sum xy), pressure-weighted
+        f = float(m[0])
+        if f < prm.contact_force_n:
+            return TactileFeatures(np.zeros(2), np.zeros(2), np.zeros(2), f, 0.0, "none", 0, 1.0)
+
+        cx, cy = float(m[1]) / f, float(m[2]) / f
+        # Central second moments (normalised by f), each cell counted as a uniform square.
+        mu20 = float(m[3]) / f - cx * cx + self._cell_var
+        mu02 = float(m[4]) / f - cy * cy + self._cell_var
+        mu11 = float(m[5]) / f - cx * cy
+        alpha = 0.5 * math.atan2(2.0 * mu11, mu20 - mu02)
+        if alpha <= -math.pi / 2:  # keep the half-open interval (-pi/2, pi/2]
+            alpha += math.pi
+        half_tr = 0.5 * (mu20 + mu02)
+        disc = math.sqrt(0.25 * (mu20 - mu02) ** 2 + mu11 * mu11)
+        ratio = (half_tr + disc) / max(half_tr - disc, 1e-12)
+
+        thr = max(prm.cell_threshold_n, prm.rel_threshold * hi)
+        c = self._w3 @ (p > thr)  # (count, sum x, sum y) of the binarized image
+        n = int(c[0])
+        if n == 0:  # force spread below threshold everywhere: use the CoP
+            ccx, ccy = cx, cy
+        else:
+            ccx, ccy = float(c[1]) / n, float(c[2]) / n
+        formation = "edge" if (ratio > prm.edge_ratio and n >= prm.min_edge_cells) else "point"
+        return TactileFeatures(
+            np.array((cx, cy)), np.array((ccx, ccy)), np.array((ccx - cx, ccy - cy)),
+            f, alpha, formation, n, ratio,
+        )
+
+
+_DEFAULT = FeatureExtractor()
+_BY_LAYOUT: dict[SensorLayout, FeatureExtractor] = {}
+
+
+def extract(pressure: np.ndarray, layout: SensorLayout | None = None) -> TactileFeatures:
+    """Tactile features of a pressure image (SPEC 3).
+
+    ``pressure``: array (rows, cols) in newtons per cell, default the WTS-0614's (6, 14), row i
+    along {s}y, column j along {s}x. Raises ``ValueError`` naming the problem for NaN, inf,
+    negative values or a wrong shape; a frame with no contact returns formation "none".
+    """
+    if layout is None or layout == WTS0614:
+        return _DEFAULT.extract(pressure)
+    ex = _BY_LAYOUT.get(layout)
+    if ex is None:
+        ex = _BY_LAYOUT[layout] = FeatureExtractor(layout)
+    return ex.extract(pressure)

@@ -1,0 +1,143 @@
+"""Inverse tactile Jacobian and projection matrix (SPEC section 4; edge-CF eq. 4-6, ZMP seed).
+
+    s_hat = J_inv(a1, a2) s,   s = [CoP_x, CoP_y, f, CoC_x, CoC_y, alpha_z]
+                               s_hat = [CoP_x, CoP_y, f, ZMP_x, ZMP_y, alpha_z]
+
+Both seeds print a garbled J_inv; the project reads the ZMP seed's text (SPEC 4):
+row 4 is ZMP_x = CoC_x - CoP_x when a1 = 1 and plain CoP_x when a1 = 0, row 5 likewise with
+a2 for the y-components. So with a1 = 0 the entry P[ZMP_x, w_y] drives w_y from the CoP_x
+error, exactly like P[CoP_x, w_y]: the ZMP seed's switch (a1: 0 -> 1) and the edge-CF seed's
+switch (move the w_y entry from the CoP_x to the ZMP_x column) give the same motion.
+
+P is 6 x 6 binary, rows = twist components (x, y, z, w_x, w_y, w_z) in {s}, columns = s_hat.
+Only the entries the seeds use may be set, and at most one per row (edge-CF, after eq. 5):
+two active entries in one row would add two tasks' errors on one axis.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterable, Mapping
+
+import numpy as np
+
+SHAT_NAMES = ("CoP_x", "CoP_y", "f", "ZMP_x", "ZMP_y", "alpha_z")
+TWIST_NAMES = ("x", "y", "z", "w_x", "w_y", "w_z")
+UNITS = {"CoP_x": "mm", "CoP_y": "mm", "f": "N", "ZMP_x": "mm", "ZMP_y": "mm", "alpha_z": "rad"}
+
+# (feature, twist) entries of P that the seeds use (SPEC 4). The edge-CF seed prints
+# P[CoP_x, w_x]/P[CoP_y, w_x] in its damaged eq. 5; its text and the ZMP seed use the pairs below.
+ALLOWED_ENTRIES: tuple[tuple[str, str], ...] = (
+    ("CoP_x", "x"), ("ZMP_x", "x"),
+    ("CoP_y", "y"), ("ZMP_y", "y"),
+    ("f", "z"),
+    ("CoP_y", "w_x"), ("ZMP_y", "w_x"),
+    ("CoP_x", "w_y"), ("ZMP_x", "w_y"),
+    ("alpha_z", "w_z"),
+)
+
+
+def feature_index(name: str) -> int:
+    try:
+        return SHAT_NAMES.index(name)
+    except ValueError:
+        raise ValueError(f"unknown feature {name!r}; valid: {', '.join(SHAT_NAMES)}") from None
+
+
+def twist_index(name: str) -> int:
+    try:
+        return TWIST_NAMES.index(name)
+    except ValueError:
+        raise ValueError(f"unknown twist axis {name!r}; valid: {', '.join(TWIST_NAMES)}") from None
+
+
+def j_inv(a1: int = 1, a2: int = 1) -> np.ndarray:
+    """The 6 x 6 inverse tactile Jacobian for switches a1, a2 in {0, 1} (SPEC 4)."""
+    for name, a in (("a1", a1), ("a2", a2)):
+        if a not in (0, 1):
+            raise ValueError(f"switch {name} must be 0 or 1, got {a!r}")
+    J = np.eye(6)
+    # row 3: a1 (CoC_x - CoP_x) + (1 - a1) CoP_x
+    J[3, :] = 0.0
+    J[3, 0] = 1.0 - 2.0 * a1
+    J[3, 3] = float(a1)
+    # row 4: a2 (CoC_y - CoP_y) + (1 - a2) CoP_y
+    J[4, :] = 0.0
+    J[4, 1] = 1.0 - 2.0 * a2
+    J[4, 4] = float(a2)
+    return J
+
+
+def transform_features(s: np.ndarray, a1: int = 1, a2: int = 1, out: np.ndarray | None = None) -> np.ndarray:
+    """s_hat = J_inv(a1, a2) s without building the matrix (100 Hz path)."""
+    out = np.empty(6) if out is None else out
+    out[:] = s
+    out[3] = s[3] - s[0] if a1 else s[0]
+    out[4] = s[4] - s[1] if a2 else s[1]
+    return out
+
+
+@dataclass
+class Projection:
+    """The binary projection matrix P (rows twist, columns s_hat) with the one-per-row rule."""
+
+    matrix: np.ndarray = field(default_factory=lambda: np.zeros((6, 6)))
+
+    def __post_init__(self) -> None:
+        m = np.asarray(self.matrix, dtype=float)
+        if m.shape != (6, 6):
+            raise ValueError(f"P must be 6 x 6, got shape {m.shape}")
+        if not np.isin(m, (0.0, 1.0)).all():
+            raise ValueError("P must be binary (0 or 1 entries)")
+        self.matrix = np.zeros((6, 6))
+        for r, c in zip(*np.nonzero(m)):
+            self.set(SHAT_NAMES[c], TWIST_NAMES[r], True)
+
+    @classmethod
+    def from_entries(cls, entries: Iterable[tuple[str, str]] | Mapping[str, str]) -> "Projection":
+        """Build P from (feature, twist) pairs, e.g. ``[("CoP_y", "y"), ("f", "z")]``."""
+        items = entries.items() if isinstance(entries, Mapping) else entries
+        p = cls()
+        for feat, axis in items:
+            p.set(feat, axis, True)
+        return p
+
+    def conflict(self, feature: str, axis: str) -> str | None:
+        """Name of the feature already active in ``axis``'s row (other than ``feature``), if any."""
+        r = twist_index(axis)
+        for c in np.nonzero(self.matrix[r])[0]:
+            if SHAT_NAMES[c] != feature:
+                return SHAT_NAMES[c]
+        return None
+
+    def set(self, feature: str, axis: str, on: bool = True) -> None:
+        """Set or clear P[feature, axis]; raises ``ValueError`` for a disallowed or conflicting entry."""
+        c, r = feature_index(feature), twist_index(axis)
+        if not on:
+            self.matrix[r, c] = 0.0
+            return
+        if (feature, axis) not in ALLOWED_ENTRIES:
+            allowed = ", ".join(f"P[{f},{a}]" for f, a in ALLOWED_ENTRIES)
+            raise ValueError(f"P[{feature},{axis}] is not an entry the method uses; allowed: {allowed}")
+        other = self.conflict(feature, axis)
+        if other is not None:
+            raise ValueError(
+                f"P row {axis}: P[{other},{axis}] is already active, so P[{feature},{axis}] would "
+                f"drive axis {axis} from two features ({other} and {feature}); clear P[{other},{axis}] first"
+            )
+        self.matrix[r, c] = 1.0
+
+    def entries(self) -> list[tuple[str, str]]:
+        return [(SHAT_NAMES[c], TWIST_NAMES[r]) for r, c in zip(*np.nonzero(self.matrix))]
+
+    def active_features(self) -> list[str]:
+        return [SHAT_NAMES[c] for c in sorted({c for _, c in zip(*np.nonzero(self.matrix))})]
+
+    def active_rows(self) -> np.ndarray:
+        """Boolean (6,) mask of twist rows driven by a feature."""
+        return self.matrix.any(axis=1)
+
+    def copy(self) -> "Projection":
+        p = Projection()
+        p.matrix = self.matrix.copy()
+        return p
+

@@ -1,0 +1,379 @@
+#!/usr/bin/env python3
+"""Generate the KUKA LWR 4+ (+ Weiss WTS-0614 pad) URDF and MJCF from one parameter table.
+
+Run from anywhere:  python static/build_models.py
+
+Writes (next to this file):
+  lwr4plus.urdf            controller model (Pinocchio) and 3D view (viser ViserUrdf)
+  lwr4plus.xml             MuJoCo plant: arm + pad + motor actuators (included by scenes)
+  scenes/rod_on_table.xml  floor, table, fixed rod, includes ../lwr4plus.xml
+
+and prints a home configuration found by numerical IK (copy it into
+backends/lwr_model.py::Q_HOME when the geometry changes; tests/test_models.py checks it).
+
+Frame layout (both files):
+  body/link ``lwr_link_i`` has its origin on joint i's axis, z along that axis; joint i+1 sits at
+  Tz(d_i) Rx(alpha_i) in link i (standard DH of SPEC section 1 rewritten as a chain of fixed
+  transforms followed by a rotation about z, which is what URDF and MJCF express).
+  ``flange`` = link 7 * Tz(0.078).  ``wts_pad`` coincides with the flange frame; the housing
+  sits on z in [0, HOUSING_H], the cells protrude CELL_PROTRUDE above it, and the sensing
+  frame {s} (URDF link / MJCF site ``sensor``) is at z = HOUSING_H + CELL_PROTRUDE with the
+  flange orientation: z out of the pad along joint 7's axis, x along the 14-cell side.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+PI = math.pi
+
+# --------------------------------------------------------------------------------------
+# The one parameter table
+# --------------------------------------------------------------------------------------
+DH_D = [0.3105, 0.0, 0.40, 0.0, 0.39, 0.0, 0.0]
+DH_ALPHA = [PI / 2, -PI / 2, -PI / 2, PI / 2, PI / 2, -PI / 2, 0.0]
+FLANGE_D = 0.078
+
+DEG = PI / 180.0
+Q_LIMIT = [170 * DEG, 120 * DEG, 170 * DEG, 120 * DEG, 170 * DEG, 120 * DEG, 170 * DEG]
+QD_LIMIT = [110 * DEG, 110 * DEG, 128 * DEG, 128 * DEG, 204 * DEG, 184 * DEG, 184 * DEG]
+TAU_LIMIT = [176.0, 176.0, 100.0, 100.0, 100.0, 38.0, 38.0]
+JOINT_DAMPING = 0.1    # N m s / rad, MJCF only (plant)
+JOINT_ARMATURE = 0.01  # kg m^2, MJCF only (plant)
+
+# Link inertial data in the link frame: mass, com, (cylinder axis, radius, length) -> inertia
+LINKS = [
+    # mass, com, axis, r, h
+    (2.30, (0.0, 0.0, 0.20), "z", 0.060, 0.20),
+    (2.30, (0.0, 0.06, 0.0), "y", 0.060, 0.20),
+    (2.30, (0.0, 0.0, 0.20), "z", 0.060, 0.20),
+    (2.30, (0.0, -0.06, 0.0), "y", 0.060, 0.20),
+    (1.60, (0.0, 0.0, 0.19), "z", 0.055, 0.20),
+    (1.49, (0.0, 0.01, 0.0), "y", 0.055, 0.12),
+    (0.109, (0.0, 0.0, 0.065), "z", 0.040, 0.03),
+]
+BASE_MASS = 3.0  # fixed, irrelevant for dynamics
+
+# WTS-0614 pad
+N_ROWS, N_COLS = 6, 14
+CELL_PITCH = 0.0034
+CELL_FACE = 0.0033
+CELL_PROTRUDE = 0.001      # cells stand 1 mm above the housing
+CELL_BOX_H = 0.003         # collision box depth (outer face at {s}z = 0, bottom hidden in housing)
+HOUSING = (0.051, 0.024, 0.008)
+PAD_MASS = 0.20
+SENSOR_Z = HOUSING[2] + CELL_PROTRUDE  # {s} origin above the flange
+# The pad is mounted on the flange rotated by PAD_YAW about the flange z axis (an adapter
+# plate); with +90 deg the home pose (pad long side along world y) is the planar arm
+# configuration with joint 7 at 0, which leaves joint 7 its full +-170 deg for alpha_z.
+PAD_YAW = PI / 2
+
+# Soft contact of the rubber cover (taxel geoms); see backends/sim_sensor.py docstring.
+TAXEL_SOLREF = (-4000.0, -60.0)
+TAXEL_SOLIMP = (0.95, 0.99, 0.002, 0.5, 2.0)
+TAXEL_FRICTION = (0.8, 0.005, 0.0001)
+
+ORANGE = (1.0, 0.40, 0.0, 1.0)
+GREY = (0.55, 0.55, 0.55, 1.0)
+DARK = (0.20, 0.20, 0.22, 1.0)
+
+# Scene
+TABLE_TOP_Z = 0.10
+TABLE_CENTER_XY = (0.60, 0.0)
+TABLE_HALF_XY = (0.30, 0.40)
+ROD_RADIUS = 0.005
+ROD_LENGTH = 0.30  # overall, caps included
+ROD_CENTER = (0.55, 0.0, TABLE_TOP_Z + ROD_RADIUS)
+
+# Home pose target: {s} at HOME_POS, z_s = -z_w, x_s = +y_w
+HOME_POS = (0.55, 0.0, 0.130)
+HOME_ROT = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+def cylinder_inertia(m, axis, r, h):
+    i_ax = 0.5 * m * r * r
+    i_tr = m * (3 * r * r + h * h) / 12.0
+    d = {"x": (i_ax, i_tr, i_tr), "y": (i_tr, i_ax, i_tr), "z": (i_tr, i_tr, i_ax)}[axis]
+    return d
+
+
+def box_inertia(m, sx, sy, sz):
+    return (m * (sy * sy + sz * sz) / 12.0, m * (sx * sx + sz * sz) / 12.0,
+            m * (sx * sx + sy * sy) / 12.0)
+
+
+def f(x):
+    """Format a float compactly but exactly enough (17 significant digits when needed)."""
+    s = repr(float(x))
+    if s in ("-0.0",):
+        s = "0.0"
+    return s
+
+
+def fv(v):
+    return " ".join(f(x) for x in v)
+
+
+def cell_center(i, j):
+    return ((j - (N_COLS - 1) / 2.0) * CELL_PITCH, (i - (N_ROWS - 1) / 2.0) * CELL_PITCH)
+
+
+PAD_COM = (0.0, 0.0, SENSOR_Z / 2.0)
+PAD_INERTIA = box_inertia(PAD_MASS, HOUSING[0], HOUSING[1], SENSOR_Z)
+
+
+def visual_segments(i):
+    """Visual cylinders of link i (1-based) in the link frame: list of (axis, center, r, length)."""
+    d = DH_D[i - 1]
+    nxt = {"z": (0, 0, 1), "y": (0, 1, 0)}
+    segs = [("z", (0.0, 0.0, 0.0), 0.065 if i < 5 else 0.055, 0.13 if i < 7 else 0.03)]
+    if i in (1, 3, 5):
+        segs.append(("z", (0.0, 0.0, d / 2.0), 0.055, d - 0.12))
+    elif i in (2, 4, 6):
+        sgn = 1.0 if i in (2, 6) else -1.0
+        segs.append(("y", (0.0, sgn * 0.07, 0.0), 0.06, 0.14 if i < 6 else 0.10))
+    else:
+        segs.append(("z", (0.0, 0.0, FLANGE_D - 0.01), 0.04, 0.02))
+    del nxt
+    return segs
+
+
+# --------------------------------------------------------------------------------------
+# URDF
+# --------------------------------------------------------------------------------------
+AXIS_RPY = {"z": (0.0, 0.0, 0.0), "y": (PI / 2, 0.0, 0.0), "x": (0.0, PI / 2, 0.0)}
+
+
+def urdf_text():
+    L = ['<?xml version="1.0"?>',
+         '<!-- Generated by static/build_models.py: do not edit by hand. -->',
+         '<robot name="lwr4plus">',
+         f'  <material name="kuka_orange"><color rgba="{fv(ORANGE)}"/></material>',
+         f'  <material name="pad_grey"><color rgba="{fv(GREY)}"/></material>',
+         f'  <material name="dark"><color rgba="{fv(DARK)}"/></material>']
+
+    def inertial(m, com, I):
+        return [f'    <inertial><origin xyz="{fv(com)}" rpy="0 0 0"/><mass value="{f(m)}"/>',
+                f'      <inertia ixx="{f(I[0])}" ixy="0" ixz="0" iyy="{f(I[1])}" iyz="0" izz="{f(I[2])}"/></inertial>']
+
+    def cyl_visual(axis, c, r, h, mat):
+        return [f'    <visual><origin xyz="{fv(c)}" rpy="{fv(AXIS_RPY[axis])}"/>',
+                f'      <geometry><cylinder radius="{f(r)}" length="{f(h)}"/></geometry><material name="{mat}"/></visual>']
+
+    # base
+    L.append('  <link name="lwr_base">')
+    L += inertial(BASE_MASS, (0, 0, 0.05), cylinder_inertia(BASE_MASS, "z", 0.07, 0.1))
+    L += cyl_visual("z", (0, 0, 0.05), 0.07, 0.10, "dark")
+    L.append('  </link>')
+    parent = "lwr_base"
+    origin = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    for i in range(1, 8):
+        m, com, ax, r, h = LINKS[i - 1]
+        L.append(f'  <link name="lwr_link_{i}">')
+        L += inertial(m, com, cylinder_inertia(m, ax, r, h))
+        for (sax, c, sr, sh) in visual_segments(i):
+            L += cyl_visual(sax, c, sr, sh, "kuka_orange")
+        L.append('  </link>')
+        L.append(f'  <joint name="lwr_joint_{i}" type="revolute">')
+        L.append(f'    <parent link="{parent}"/><child link="lwr_link_{i}"/>')
+        L.append(f'    <origin xyz="{fv(origin[0])}" rpy="{fv(origin[1])}"/><axis xyz="0 0 1"/>')
+        L.append(f'    <limit lower="{f(-Q_LIMIT[i-1])}" upper="{f(Q_LIMIT[i-1])}" '
+                 f'effort="{f(TAU_LIMIT[i-1])}" velocity="{f(QD_LIMIT[i-1])}"/>')
+        L.append(f'    <dynamics damping="{f(JOINT_DAMPING)}"/>')
+        L.append('  </joint>')
+        parent = f"lwr_link_{i}"
+        origin = ((0.0, 0.0, DH_D[i - 1]), (DH_ALPHA[i - 1], 0.0, 0.0))
+    # flange (d7 = alpha7 = 0, so flange = link7 * Tz(FLANGE_D))
+    L.append('  <link name="flange"/>')
+    L.append('  <joint name="flange_joint" type="fixed"><parent link="lwr_link_7"/><child link="flange"/>')
+    L.append(f'    <origin xyz="0 0 {f(FLANGE_D + DH_D[6])}" rpy="0 0 0"/></joint>')
+    # pad
+    L.append('  <link name="wts_pad">')
+    L += inertial(PAD_MASS, PAD_COM, PAD_INERTIA)
+    L.append(f'    <visual><origin xyz="0 0 {f(HOUSING[2]/2)}" rpy="0 0 0"/>'
+             f'<geometry><box size="{fv(HOUSING)}"/></geometry><material name="dark"/></visual>')
+    L.append(f'    <visual><origin xyz="0 0 {f(HOUSING[2] + CELL_PROTRUDE/2)}" rpy="0 0 0"/>'
+             f'<geometry><box size="{f(N_COLS*CELL_PITCH)} {f(N_ROWS*CELL_PITCH)} {f(CELL_PROTRUDE)}"/>'
+             f'</geometry><material name="pad_grey"/></visual>')
+    L.append('  </link>')
+    L.append('  <joint name="wts_pad_joint" type="fixed"><parent link="flange"/><child link="wts_pad"/>')
+    L.append(f'    <origin xyz="0 0 0" rpy="0 0 {f(PAD_YAW)}"/></joint>')
+    L.append('  <link name="sensor"/>')
+    L.append('  <joint name="sensor_joint" type="fixed"><parent link="wts_pad"/><child link="sensor"/>')
+    L.append(f'    <origin xyz="0 0 {f(SENSOR_Z)}" rpy="0 0 0"/></joint>')
+    L.append('</robot>')
+    return "\n".join(L) + "\n"
+
+
+# --------------------------------------------------------------------------------------
+# MJCF
+# --------------------------------------------------------------------------------------
+AXIS_QUAT = {"z": (1.0, 0.0, 0.0, 0.0),
+             "y": (math.cos(PI / 4), math.sin(PI / 4), 0.0, 0.0),   # Rx(pi/2) maps z -> -y
+             "x": (math.cos(PI / 4), 0.0, math.sin(PI / 4), 0.0)}
+
+
+def mjcf_text():
+    L = ['<!-- Generated by static/build_models.py: do not edit by hand. -->',
+         '<!-- KUKA LWR 4+ with a Weiss WTS-0614 pad (plant). Include from a scene. -->',
+         '<mujoco model="lwr4plus">',
+         '  <compiler angle="radian" autolimits="true"/>',
+         '  <default>',
+         '    <default class="lwr_visual">',
+         '      <geom contype="0" conaffinity="0" group="1" material="kuka_orange"/>',
+         '    </default>',
+         f'    <default class="lwr_joint"><joint damping="{f(JOINT_DAMPING)}" armature="{f(JOINT_ARMATURE)}" limited="true"/></default>',
+         '    <default class="taxel">',
+         f'      <geom type="box" size="{f(CELL_FACE/2)} {f(CELL_FACE/2)} {f(CELL_BOX_H/2)}" material="pad_grey" group="2"',
+         f'            contype="1" conaffinity="1" condim="3" priority="1" friction="{fv(TAXEL_FRICTION)}"',
+         f'            solref="{fv(TAXEL_SOLREF)}" solimp="{fv(TAXEL_SOLIMP)}"/>',
+         '    </default>',
+         '  </default>',
+         '  <asset>',
+         f'    <material name="kuka_orange" rgba="{fv(ORANGE)}"/>',
+         f'    <material name="pad_grey" rgba="{fv(GREY)}"/>',
+         f'    <material name="lwr_dark" rgba="{fv(DARK)}"/>',
+         '  </asset>',
+         '  <worldbody>']
+    ind = "    "
+
+    def inertial(m, com, I):
+        return f'<inertial pos="{fv(com)}" mass="{f(m)}" diaginertia="{fv(I)}"/>'
+
+    L.append(f'{ind}<body name="lwr_base" pos="0 0 0">')
+    ind += "  "
+    L.append(f'{ind}{inertial(BASE_MASS, (0, 0, 0.05), cylinder_inertia(BASE_MASS, "z", 0.07, 0.1))}')
+    L.append(f'{ind}<geom class="lwr_visual" type="cylinder" size="0.07 0.05" pos="0 0 0.05" material="lwr_dark"/>')
+    pos, quat = (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)
+    for i in range(1, 8):
+        m, com, ax, r, h = LINKS[i - 1]
+        L.append(f'{ind}<body name="lwr_link_{i}" pos="{fv(pos)}" quat="{fv(quat)}">')
+        ind += "  "
+        L.append(f'{ind}{inertial(m, com, cylinder_inertia(m, ax, r, h))}')
+        L.append(f'{ind}<joint name="lwr_joint_{i}" class="lwr_joint" type="hinge" axis="0 0 1" '
+                 f'range="{f(-Q_LIMIT[i-1])} {f(Q_LIMIT[i-1])}"/>')
+        for (sax, c, sr, sh) in visual_segments(i):
+            L.append(f'{ind}<geom class="lwr_visual" type="cylinder" size="{f(sr)} {f(sh/2)}" '
+                     f'pos="{fv(c)}" quat="{fv(AXIS_QUAT[sax])}"/>')
+        a = DH_ALPHA[i - 1]
+        pos, quat = (0.0, 0.0, DH_D[i - 1]), (math.cos(a / 2), math.sin(a / 2), 0.0, 0.0)
+    # flange and pad inside link 7
+    L.append(f'{ind}<body name="flange" pos="0 0 {f(FLANGE_D + DH_D[6])}">')
+    ind += "  "
+    L.append(f'{ind}<body name="wts_pad" pos="0 0 0" quat="{f(math.cos(PAD_YAW/2))} 0 0 {f(math.sin(PAD_YAW/2))}">')
+    ind += "  "
+    L.append(f'{ind}{inertial(PAD_MASS, PAD_COM, PAD_INERTIA)}')
+    L.append(f'{ind}<geom name="wts_housing" type="box" size="{fv([x/2 for x in HOUSING])}" '
+             f'pos="0 0 {f(HOUSING[2]/2)}" contype="0" conaffinity="0" group="1" material="lwr_dark"/>')
+    L.append(f'{ind}<site name="sensor" pos="0 0 {f(SENSOR_Z)}" size="0.002" rgba="0 0.6 1 1"/>')
+    zc = SENSOR_Z - CELL_BOX_H / 2
+    for i in range(N_ROWS):
+        for j in range(N_COLS):
+            x, y = cell_center(i, j)
+            L.append(f'{ind}<geom name="taxel_{i}_{j}" class="taxel" pos="{f(x)} {f(y)} {f(zc)}"/>')
+    for _ in range(10):
+        if ind == "    ":
+            break
+        ind = ind[:-2]
+        L.append(f'{ind}</body>')
+    L.append('  </worldbody>')
+    L.append('  <actuator>')
+    for i in range(1, 8):
+        t = TAU_LIMIT[i - 1]
+        L.append(f'    <motor name="tau_{i}" joint="lwr_joint_{i}" gear="1" ctrlrange="{f(-t)} {f(t)}"/>')
+    L.append('  </actuator>')
+    L.append('</mujoco>')
+    return "\n".join(L) + "\n"
+
+
+def scene_rod_text():
+    tx, ty = TABLE_CENTER_XY
+    hx, hy = TABLE_HALF_XY
+    half_cyl = ROD_LENGTH / 2 - ROD_RADIUS
+    cx, cy, cz = ROD_CENTER
+    return f"""<!-- Generated by static/build_models.py: do not edit by hand. -->
+<!-- Fixed rigid rod (capsule r={ROD_RADIUS} m, overall length {ROD_LENGTH} m along world y) on a table. -->
+<mujoco model="rod_on_table">
+  <include file="../lwr4plus.xml"/>
+  <option timestep="0.001" integrator="implicitfast" cone="pyramidal"/>
+  <visual><global offwidth="640" offheight="480"/></visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.3 0.32 0.35" rgb2="0.25 0.27 0.3" width="256" height="256"/>
+    <material name="floor_mat" texture="grid" texrepeat="8 8"/>
+    <material name="table_mat" rgba="0.6 0.5 0.38 1"/>
+    <material name="rod_mat" rgba="0.75 0.75 0.8 1"/>
+  </asset>
+  <worldbody>
+    <light name="key" pos="0.5 -0.5 2.0" dir="0 0.2 -1" directional="true"/>
+    <geom name="floor" type="plane" size="2 2 0.05" material="floor_mat"/>
+    <body name="table" pos="{f(tx)} {f(ty)} {f(TABLE_TOP_Z/2)}">
+      <geom name="table_top" type="box" size="{f(hx)} {f(hy)} {f(TABLE_TOP_Z/2)}" material="table_mat"/>
+      <geom name="rod" type="capsule" size="{f(ROD_RADIUS)}" fromto="{f(cx-tx)} {f(cy-ty-half_cyl)} {f(cz-TABLE_TOP_Z/2)} {f(cx-tx)} {f(cy-ty+half_cyl)} {f(cz-TABLE_TOP_Z/2)}" material="rod_mat"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+# --------------------------------------------------------------------------------------
+# Home configuration by IK (Pinocchio on the generated URDF)
+# --------------------------------------------------------------------------------------
+def solve_home(urdf_path):
+    """Newton IK for the home pose in the planar family q1 = q3 = 0 (6 x 6 exact solve).
+
+    Seeds are elbow-up; returns the solution with the largest joint-limit margin, or None."""
+    import pinocchio as pin
+    model = pin.buildModelFromUrdf(urdf_path)
+    data = model.createData()
+    fid = model.getFrameId("sensor")
+    target = pin.SE3(HOME_ROT, np.array(HOME_POS))
+    lim = np.array(Q_LIMIT)
+    idx = [0, 1, 3, 4, 5, 6]          # joint 3 held at 0
+    best, best_margin = None, -1.0
+    for q0 in ([0.0, -0.6, 0.0, 1.4, 0.0, -1.1, 0.0], [0.0, -0.9, 0.0, 1.6, 0.0, -0.6, 0.3]):
+        q = np.array(q0)
+        for _ in range(100):
+            pin.framesForwardKinematics(model, data, q)
+            err = pin.log6(data.oMf[fid].actInv(target)).vector  # LOCAL
+            if np.linalg.norm(err) < 1e-14:
+                break
+            J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)[:, idx]
+            q[idx] += np.linalg.solve(J, err)
+        q = (q + PI) % (2 * PI) - PI
+        pin.framesForwardKinematics(model, data, q)
+        err = np.linalg.norm(pin.log6(data.oMf[fid].actInv(target)).vector)
+        margin = np.min(lim - np.abs(q)) / DEG
+        elbow_up = data.oMi[4].translation[2] > data.oMi[6].translation[2]
+        if err < 1e-10 and margin >= 20.0 and elbow_up and margin > best_margin:
+            best, best_margin = q.copy(), margin
+    return best
+
+
+def main():
+    os.makedirs(os.path.join(HERE, "scenes"), exist_ok=True)
+    urdf_path = os.path.join(HERE, "lwr4plus.urdf")
+    with open(urdf_path, "w") as fh:
+        fh.write(urdf_text())
+    with open(os.path.join(HERE, "lwr4plus.xml"), "w") as fh:
+        fh.write(mjcf_text())
+    with open(os.path.join(HERE, "scenes", "rod_on_table.xml"), "w") as fh:
+        fh.write(scene_rod_text())
+    print("wrote", urdf_path, "lwr4plus.xml", "scenes/rod_on_table.xml")
+    try:
+        q = solve_home(urdf_path)
+    except ImportError:
+        print("pinocchio not available: skipped IK", file=sys.stderr)
+        return
+    if q is None:
+        print("IK: no home configuration satisfying the constraints", file=sys.stderr)
+        sys.exit(1)
+    print("Q_HOME = np.array([" + ", ".join(f"{x:.12f}" for x in q) + "])")
+    print("Q_HOME (deg) =", np.round(np.degrees(q), 3))
+
+
+if __name__ == "__main__":
+    main()
