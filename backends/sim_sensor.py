@@ -1,0 +1,229 @@
+"""Simulated Weiss WTS-0614 tactile array (6 x 14 cells) on the MuJoCo plant.
+
+Physics: each cell is its own box geom ``taxel_{i}_{j}`` on the ``wts_pad`` body with a
+soft contact (the rubber cover).  The true force of a cell is the sum, over the MuJoCo
+contacts that involve that cell's geom, of the contact force (``mujoco.mj_contactForce``,
+turned into world coordinates) projected on the pad's inward normal (-{s}z): what a
+piezoresistive cell measures.  It is clipped at 0 (a cell cannot pull).  For the contacts
+of a flat face this equals MuJoCo's contact normal force.
+
+Sensor effects applied by ``sample`` (in this order), all per cell, in newtons:
+  1. spread (``SensorParams.spread`` = s): the elastic cover passes a fraction s of each
+     cell's load to its 4-neighbours in equal parts (border cells share only among the
+     neighbours they have), so the sum is preserved.  Default 0.
+  2. sensitivity map: cells of the outer ring (rows 0 and 5, columns 0 and 13) have gain
+     ``border_sensitivity``; all others 1.
+  3. smooth saturation: identity up to knee = ``saturation_knee`` * S (S = saturation_n),
+     then knee + (S - knee) * tanh((x - knee) / (S - knee)), which tends to S (C1 at the knee).
+  4. drift: a per-cell random walk, an additive offset whose increment over dt is
+     N(0, (drift_n_per_s**2) * dt); so ``drift_n_per_s`` is in N / sqrt(s).  Default 0.
+  5. white noise N(0, noise_std_n**2) per cell and frame.
+  6. clip to [0, S]: the reading is never negative and never above full scale; NaN/inf
+     (from a diverged simulation) read as 0 / S.
+
+Random numbers come from one ``numpy.random.Generator`` seeded with ``SensorParams.seed``
+(or the seed given to ``reset``): the same seed and the same calls give the same frames.
+
+Timing: ``sample`` computes a new frame each time it is called; the caller schedules it at
+``rate_hz`` (``period_s``).  ``t`` is the simulation time, used only for drift.
+
+Row/column convention: array index [i, j], row i = 0..5 along {s}y, column j = 0..13 along
+{s}x, cell centre (x, y) = ((j - 6.5) * 3.4 mm, (i - 2.5) * 3.4 mm) in {s}
+(``backends.lwr_model.CELL_CENTERS_M``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import mujoco
+import numpy as np
+
+from backends.lwr_model import N_COLS, N_ROWS, PAD_BODY, SENSOR_FRAME, taxel_geom_name
+
+N_CELLS = N_ROWS * N_COLS
+
+
+@dataclass
+class SensorParams:
+    rate_hz: float = 100.0
+    saturation_n: float = 2.9          # a cell saturates smoothly near this value
+    noise_std_n: float = 0.01          # white noise per cell, N
+    drift_n_per_s: float = 0.0         # random-walk drift per cell, N / sqrt(s)
+    border_sensitivity: float = 0.85   # gain of the outer ring of cells (1.0 = uniform)
+    spread: float = 0.0                # fraction of a cell's load passed to its 4-neighbours
+    seed: int | None = None
+    saturation_knee: float = 0.8       # saturation starts bending at this fraction of saturation_n
+
+
+def _spread_matrix(s: float) -> np.ndarray:
+    """(84, 84) sum-preserving spread matrix M: out_flat = M @ in_flat."""
+    M = np.eye(N_CELLS) * (1.0 - s)
+    for i in range(N_ROWS):
+        for j in range(N_COLS):
+            nb = [(i + di, j + dj) for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1))
+                  if 0 <= i + di < N_ROWS and 0 <= j + dj < N_COLS]
+            src = i * N_COLS + j
+            for (a, b) in nb:
+                M[a * N_COLS + b, src] += s / len(nb)
+    return M
+
+
+class SimTactileSensor:
+    """Simulated WTS-0614 reading the contacts of the ``taxel_i_j`` geoms of a MuJoCo model."""
+
+    def __init__(self, model: mujoco.MjModel, params: SensorParams | None = None):
+        self.model = model
+        self.params = SensorParams() if params is None else replace(params)
+        # geom id -> flat cell index (-1: not a taxel); geom id -> belongs to the pad
+        self._geom2cell = np.full(model.ngeom, -1, dtype=np.int64)
+        for i in range(N_ROWS):
+            for j in range(N_COLS):
+                gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, taxel_geom_name(i, j))
+                if gid < 0:
+                    raise ValueError(f"model has no geom {taxel_geom_name(i, j)}")
+                self._geom2cell[gid] = i * N_COLS + j
+        pad_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PAD_BODY)
+        if pad_id < 0:
+            raise ValueError(f"model has no body {PAD_BODY}")
+        self._geom_is_pad = np.asarray(model.geom_bodyid) == pad_id
+        self._site_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, SENSOR_FRAME)
+        if self._site_id < 0:
+            raise ValueError(f"model has no site {SENSOR_FRAME}")
+        # buffers
+        self._f6 = np.zeros(6)
+        self._true = np.zeros((N_ROWS, N_COLS))
+        self._work = np.zeros(N_CELLS)
+        self._work2 = np.zeros(N_CELLS)
+        self._rand = np.zeros(N_CELLS)
+        self._drift = np.zeros(N_CELLS)
+        self._configure()
+        self.reset()
+
+    # ------------------------------------------------------------------ configuration
+    def _configure(self) -> None:
+        p = self.params
+        sens = np.ones((N_ROWS, N_COLS))
+        sens[0, :] = sens[-1, :] = sens[:, 0] = sens[:, -1] = p.border_sensitivity
+        self._sens = sens.reshape(-1).copy()
+        self._M = _spread_matrix(p.spread) if p.spread > 0.0 else None
+        self._sat = float(p.saturation_n)
+        self._knee = float(p.saturation_knee) * self._sat
+        self._span = max(self._sat - self._knee, 1e-12)
+
+    def set_params(self, params: SensorParams) -> None:
+        """Change the sensor effects (keeps the random generator and the drift state)."""
+        self.params = replace(params)
+        self._configure()
+
+    @property
+    def sensitivity(self) -> np.ndarray:
+        """(6, 14) per-cell gain map."""
+        return self._sens.reshape(N_ROWS, N_COLS).copy()
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.params.rate_hz
+
+    def reset(self, seed=None) -> None:
+        """Restart the random generator (seed, else params.seed) and zero the drift."""
+        self._rng = np.random.default_rng(self.params.seed if seed is None else seed)
+        self._drift.fill(0.0)
+        self._t_last = None
+
+    # ------------------------------------------------------------------ physics
+    def cell_forces(self, data: mujoco.MjData, out: np.ndarray | None = None) -> np.ndarray:
+        """True per-cell normal force (6,14) N from the contacts on the taxel geoms, before sensor effects."""
+        if out is None:
+            out = np.zeros((N_ROWS, N_COLS))
+        else:
+            out.fill(0.0)
+        ncon = data.ncon
+        if ncon == 0:
+            return out
+        flat = out.reshape(-1)
+        con = data.contact
+        geom = con.geom
+        cells = self._geom2cell[geom]              # (ncon, 2)
+        hit = np.flatnonzero((cells[:, 0] >= 0) | (cells[:, 1] >= 0))
+        if hit.size == 0:
+            return out
+        frames = con.frame                          # (ncon, 9): rows normal, t1, t2
+        zs = data.site_xmat[self._site_id, 2::3]    # {s}z in world (third column)
+        f6 = self._f6
+        m = self.model
+        for k in hit:
+            mujoco.mj_contactForce(m, data, int(k), f6)
+            fr = frames[k]
+            # world force exerted by geom1 on geom2 = f0*n + f1*t1 + f2*t2
+            fz = (f6[0] * (fr[0] * zs[0] + fr[1] * zs[1] + fr[2] * zs[2])
+                  + f6[1] * (fr[3] * zs[0] + fr[4] * zs[1] + fr[5] * zs[2])
+                  + f6[2] * (fr[6] * zs[0] + fr[7] * zs[1] + fr[8] * zs[2]))
+            c1, c2 = cells[k]
+            if c1 >= 0:      # taxel is geom1: force on it is -F; pressure = (-F).(-zs)
+                flat[c1] += fz
+            if c2 >= 0:      # taxel is geom2: force on it is +F; pressure = F.(-zs)
+                flat[c2] -= fz
+        np.maximum(flat, 0.0, out=flat)
+        return out
+
+    def contact_normal_force(self, data: mujoco.MjData) -> float:
+        """Total normal force over all contacts involving the pad (for calibration tests)."""
+        ncon = data.ncon
+        if ncon == 0:
+            return 0.0
+        geom = data.contact.geom
+        pad = self._geom_is_pad[geom]
+        total = 0.0
+        for k in np.flatnonzero(pad[:, 0] | pad[:, 1]):
+            mujoco.mj_contactForce(self.model, data, int(k), self._f6)
+            total += self._f6[0]
+        return float(total)
+
+    # ------------------------------------------------------------------ sensor effects
+    def apply_effects(self, true_forces: np.ndarray, t: float, out: np.ndarray | None = None) -> np.ndarray:
+        """Sensor model on a (6,14) array of true cell forces -> one frame (see module doc)."""
+        p = self.params
+        x = self._work
+        src = np.asarray(true_forces, dtype=np.float64).reshape(-1)
+        if self._M is not None:
+            np.matmul(self._M, src, out=x)
+        else:
+            x[:] = src
+        x *= self._sens
+        # smooth saturation above the knee
+        over = x > self._knee
+        if over.any():
+            y = self._work2
+            np.subtract(x, self._knee, out=y)
+            y /= self._span
+            np.tanh(y, out=y)
+            y *= self._span
+            y += self._knee
+            np.copyto(x, y, where=over)
+        # drift (random walk, N/sqrt(s))
+        if p.drift_n_per_s > 0.0:
+            dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
+            if dt > 0.0:
+                self._rng.standard_normal(out=self._rand)
+                self._rand *= p.drift_n_per_s * math.sqrt(dt)
+                self._drift += self._rand
+            x += self._drift
+        self._t_last = t
+        if p.noise_std_n > 0.0:
+            self._rng.standard_normal(out=self._rand)
+            self._rand *= p.noise_std_n
+            x += self._rand
+        np.nan_to_num(x, copy=False, nan=0.0, posinf=self._sat, neginf=0.0)
+        np.clip(x, 0.0, self._sat, out=x)
+        if out is None:
+            return x.reshape(N_ROWS, N_COLS).copy()
+        out.reshape(-1)[:] = x
+        return out
+
+    def sample(self, data: mujoco.MjData, t: float, out: np.ndarray | None = None) -> np.ndarray:
+        """One sensor frame (6,14) float64 N with sensitivity map, saturation, noise, drift applied; never negative.
+
+        Returns a new array unless ``out`` (a (6,14) float64 array) is given."""
+        self.cell_forces(data, self._true)
+        return self.apply_effects(self._true, t, out)
