@@ -73,8 +73,8 @@ SENSOR_Z = HOUSING[2] + CELL_PROTRUDE  # {s} origin above the flange
 PAD_YAW = PI / 2
 
 # Soft contact of the rubber cover (taxel geoms); see backends/sim_sensor.py docstring.
-TAXEL_SOLREF = (-4000.0, -60.0)
-TAXEL_SOLIMP = (0.95, 0.99, 0.002, 0.5, 2.0)
+TAXEL_SOLREF = (-20.0, -9.0)     # -stiffness -damping (MuJoCo acceleration units)
+TAXEL_SOLIMP = (0.5, 0.5, 0.001, 0.5, 2.0)  # constant impedance 0.5
 TAXEL_FRICTION = (0.8, 0.005, 0.0001)
 
 ORANGE = (1.0, 0.40, 0.0, 1.0)
@@ -107,11 +107,9 @@ def box_inertia(m, sx, sy, sz):
 
 
 def f(x):
-    """Format a float compactly but exactly enough (17 significant digits when needed)."""
-    s = repr(float(x))
-    if s in ("-0.0",):
-        s = "0.0"
-    return s
+    """Format a float with 15 significant digits (same text in URDF and MJCF)."""
+    s = "%.15g" % float(x)
+    return "0" if s == "-0" else s
 
 
 def fv(v):

@@ -10,142 +10,142 @@
     <default class="taxel">
       <geom type="box" size="0.00165 0.00165 0.0015" material="pad_grey" group="2"
             contype="1" conaffinity="1" condim="3" priority="1" friction="0.8 0.005 0.0001"
-            solref="-4000.0 -60.0" solimp="0.95 0.99 0.002 0.5 2.0"/>
+            solref="-20 -9" solimp="0.5 0.5 0.001 0.5 2"/>
     </default>
   </default>
   <asset>
-    <material name="kuka_orange" rgba="1.0 0.4 0.0 1.0"/>
-    <material name="pad_grey" rgba="0.55 0.55 0.55 1.0"/>
-    <material name="lwr_dark" rgba="0.2 0.2 0.22 1.0"/>
+    <material name="kuka_orange" rgba="1 0.4 0 1"/>
+    <material name="pad_grey" rgba="0.55 0.55 0.55 1"/>
+    <material name="lwr_dark" rgba="0.2 0.2 0.22 1"/>
   </asset>
   <worldbody>
     <body name="lwr_base" pos="0 0 0">
-      <inertial pos="0.0 0.0 0.05" mass="3.0" diaginertia="0.0061750000000000025 0.0061750000000000025 0.0073500000000000015"/>
+      <inertial pos="0 0 0.05" mass="3" diaginertia="0.006175 0.006175 0.00735"/>
       <geom class="lwr_visual" type="cylinder" size="0.07 0.05" pos="0 0 0.05" material="lwr_dark"/>
-      <body name="lwr_link_1" pos="0.0 0.0 0.0" quat="1.0 0.0 0.0 0.0">
-        <inertial pos="0.0 0.0 0.2" mass="2.3" diaginertia="0.009736666666666666 0.009736666666666666 0.00414"/>
-        <joint name="lwr_joint_1" class="lwr_joint" type="hinge" axis="0 0 1" range="-2.9670597283903604 2.9670597283903604"/>
-        <geom class="lwr_visual" type="cylinder" size="0.065 0.065" pos="0.0 0.0 0.0" quat="1.0 0.0 0.0 0.0"/>
-        <geom class="lwr_visual" type="cylinder" size="0.055 0.09525" pos="0.0 0.0 0.15525" quat="1.0 0.0 0.0 0.0"/>
-        <body name="lwr_link_2" pos="0.0 0.0 0.3105" quat="0.7071067811865476 0.7071067811865475 0.0 0.0">
-          <inertial pos="0.0 0.06 0.0" mass="2.3" diaginertia="0.009736666666666666 0.00414 0.009736666666666666"/>
-          <joint name="lwr_joint_2" class="lwr_joint" type="hinge" axis="0 0 1" range="-2.0943951023931953 2.0943951023931953"/>
-          <geom class="lwr_visual" type="cylinder" size="0.065 0.065" pos="0.0 0.0 0.0" quat="1.0 0.0 0.0 0.0"/>
-          <geom class="lwr_visual" type="cylinder" size="0.06 0.07" pos="0.0 0.07 0.0" quat="0.7071067811865476 0.7071067811865475 0.0 0.0"/>
-          <body name="lwr_link_3" pos="0.0 0.0 0.0" quat="0.7071067811865476 -0.7071067811865475 0.0 0.0">
-            <inertial pos="0.0 0.0 0.2" mass="2.3" diaginertia="0.009736666666666666 0.009736666666666666 0.00414"/>
-            <joint name="lwr_joint_3" class="lwr_joint" type="hinge" axis="0 0 1" range="-2.9670597283903604 2.9670597283903604"/>
-            <geom class="lwr_visual" type="cylinder" size="0.065 0.065" pos="0.0 0.0 0.0" quat="1.0 0.0 0.0 0.0"/>
-            <geom class="lwr_visual" type="cylinder" size="0.055 0.14" pos="0.0 0.0 0.2" quat="1.0 0.0 0.0 0.0"/>
-            <body name="lwr_link_4" pos="0.0 0.0 0.4" quat="0.7071067811865476 -0.7071067811865475 0.0 0.0">
-              <inertial pos="0.0 -0.06 0.0" mass="2.3" diaginertia="0.009736666666666666 0.00414 0.009736666666666666"/>
-              <joint name="lwr_joint_4" class="lwr_joint" type="hinge" axis="0 0 1" range="-2.0943951023931953 2.0943951023931953"/>
-              <geom class="lwr_visual" type="cylinder" size="0.065 0.065" pos="0.0 0.0 0.0" quat="1.0 0.0 0.0 0.0"/>
-              <geom class="lwr_visual" type="cylinder" size="0.06 0.07" pos="0.0 -0.07 0.0" quat="0.7071067811865476 0.7071067811865475 0.0 0.0"/>
-              <body name="lwr_link_5" pos="0.0 0.0 0.0" quat="0.7071067811865476 0.7071067811865475 0.0 0.0">
-                <inertial pos="0.0 0.0 0.19" mass="1.6" diaginertia="0.006543333333333335 0.006543333333333335 0.0024200000000000003"/>
-                <joint name="lwr_joint_5" class="lwr_joint" type="hinge" axis="0 0 1" range="-2.9670597283903604 2.9670597283903604"/>
-                <geom class="lwr_visual" type="cylinder" size="0.055 0.065" pos="0.0 0.0 0.0" quat="1.0 0.0 0.0 0.0"/>
-                <geom class="lwr_visual" type="cylinder" size="0.055 0.135" pos="0.0 0.0 0.195" quat="1.0 0.0 0.0 0.0"/>
-                <body name="lwr_link_6" pos="0.0 0.0 0.39" quat="0.7071067811865476 0.7071067811865475 0.0 0.0">
-                  <inertial pos="0.0 0.01 0.0" mass="1.49" diaginertia="0.0029148125000000003 0.002253625 0.0029148125000000003"/>
-                  <joint name="lwr_joint_6" class="lwr_joint" type="hinge" axis="0 0 1" range="-2.0943951023931953 2.0943951023931953"/>
-                  <geom class="lwr_visual" type="cylinder" size="0.055 0.065" pos="0.0 0.0 0.0" quat="1.0 0.0 0.0 0.0"/>
-                  <geom class="lwr_visual" type="cylinder" size="0.06 0.05" pos="0.0 0.07 0.0" quat="0.7071067811865476 0.7071067811865475 0.0 0.0"/>
-                  <body name="lwr_link_7" pos="0.0 0.0 0.0" quat="0.7071067811865476 -0.7071067811865475 0.0 0.0">
-                    <inertial pos="0.0 0.0 0.065" mass="0.109" diaginertia="5.1775e-05 5.1775e-05 8.72e-05"/>
-                    <joint name="lwr_joint_7" class="lwr_joint" type="hinge" axis="0 0 1" range="-2.9670597283903604 2.9670597283903604"/>
-                    <geom class="lwr_visual" type="cylinder" size="0.055 0.015" pos="0.0 0.0 0.0" quat="1.0 0.0 0.0 0.0"/>
-                    <geom class="lwr_visual" type="cylinder" size="0.04 0.01" pos="0.0 0.0 0.068" quat="1.0 0.0 0.0 0.0"/>
+      <body name="lwr_link_1" pos="0 0 0" quat="1 0 0 0">
+        <inertial pos="0 0 0.2" mass="2.3" diaginertia="0.00973666666666667 0.00973666666666667 0.00414"/>
+        <joint name="lwr_joint_1" class="lwr_joint" type="hinge" axis="0 0 1" range="-2.96705972839036 2.96705972839036"/>
+        <geom class="lwr_visual" type="cylinder" size="0.065 0.065" pos="0 0 0" quat="1 0 0 0"/>
+        <geom class="lwr_visual" type="cylinder" size="0.055 0.09525" pos="0 0 0.15525" quat="1 0 0 0"/>
+        <body name="lwr_link_2" pos="0 0 0.3105" quat="0.707106781186548 0.707106781186547 0 0">
+          <inertial pos="0 0.06 0" mass="2.3" diaginertia="0.00973666666666667 0.00414 0.00973666666666667"/>
+          <joint name="lwr_joint_2" class="lwr_joint" type="hinge" axis="0 0 1" range="-2.0943951023932 2.0943951023932"/>
+          <geom class="lwr_visual" type="cylinder" size="0.065 0.065" pos="0 0 0" quat="1 0 0 0"/>
+          <geom class="lwr_visual" type="cylinder" size="0.06 0.07" pos="0 0.07 0" quat="0.707106781186548 0.707106781186547 0 0"/>
+          <body name="lwr_link_3" pos="0 0 0" quat="0.707106781186548 -0.707106781186547 0 0">
+            <inertial pos="0 0 0.2" mass="2.3" diaginertia="0.00973666666666667 0.00973666666666667 0.00414"/>
+            <joint name="lwr_joint_3" class="lwr_joint" type="hinge" axis="0 0 1" range="-2.96705972839036 2.96705972839036"/>
+            <geom class="lwr_visual" type="cylinder" size="0.065 0.065" pos="0 0 0" quat="1 0 0 0"/>
+            <geom class="lwr_visual" type="cylinder" size="0.055 0.14" pos="0 0 0.2" quat="1 0 0 0"/>
+            <body name="lwr_link_4" pos="0 0 0.4" quat="0.707106781186548 -0.707106781186547 0 0">
+              <inertial pos="0 -0.06 0" mass="2.3" diaginertia="0.00973666666666667 0.00414 0.00973666666666667"/>
+              <joint name="lwr_joint_4" class="lwr_joint" type="hinge" axis="0 0 1" range="-2.0943951023932 2.0943951023932"/>
+              <geom class="lwr_visual" type="cylinder" size="0.065 0.065" pos="0 0 0" quat="1 0 0 0"/>
+              <geom class="lwr_visual" type="cylinder" size="0.06 0.07" pos="0 -0.07 0" quat="0.707106781186548 0.707106781186547 0 0"/>
+              <body name="lwr_link_5" pos="0 0 0" quat="0.707106781186548 0.707106781186547 0 0">
+                <inertial pos="0 0 0.19" mass="1.6" diaginertia="0.00654333333333334 0.00654333333333334 0.00242"/>
+                <joint name="lwr_joint_5" class="lwr_joint" type="hinge" axis="0 0 1" range="-2.96705972839036 2.96705972839036"/>
+                <geom class="lwr_visual" type="cylinder" size="0.055 0.065" pos="0 0 0" quat="1 0 0 0"/>
+                <geom class="lwr_visual" type="cylinder" size="0.055 0.135" pos="0 0 0.195" quat="1 0 0 0"/>
+                <body name="lwr_link_6" pos="0 0 0.39" quat="0.707106781186548 0.707106781186547 0 0">
+                  <inertial pos="0 0.01 0" mass="1.49" diaginertia="0.0029148125 0.002253625 0.0029148125"/>
+                  <joint name="lwr_joint_6" class="lwr_joint" type="hinge" axis="0 0 1" range="-2.0943951023932 2.0943951023932"/>
+                  <geom class="lwr_visual" type="cylinder" size="0.055 0.065" pos="0 0 0" quat="1 0 0 0"/>
+                  <geom class="lwr_visual" type="cylinder" size="0.06 0.05" pos="0 0.07 0" quat="0.707106781186548 0.707106781186547 0 0"/>
+                  <body name="lwr_link_7" pos="0 0 0" quat="0.707106781186548 -0.707106781186547 0 0">
+                    <inertial pos="0 0 0.065" mass="0.109" diaginertia="5.1775e-05 5.1775e-05 8.72e-05"/>
+                    <joint name="lwr_joint_7" class="lwr_joint" type="hinge" axis="0 0 1" range="-2.96705972839036 2.96705972839036"/>
+                    <geom class="lwr_visual" type="cylinder" size="0.055 0.015" pos="0 0 0" quat="1 0 0 0"/>
+                    <geom class="lwr_visual" type="cylinder" size="0.04 0.01" pos="0 0 0.068" quat="1 0 0 0"/>
                     <body name="flange" pos="0 0 0.078">
-                      <body name="wts_pad" pos="0 0 0" quat="0.7071067811865476 0 0 0.7071067811865475">
-                        <inertial pos="0.0 0.0 0.0045000000000000005" mass="0.2" diaginertia="1.0950000000000002e-05 4.4699999999999996e-05 5.294999999999999e-05"/>
+                      <body name="wts_pad" pos="0 0 0" quat="0.707106781186548 0 0 0.707106781186547">
+                        <inertial pos="0 0 0.0045" mass="0.2" diaginertia="1.095e-05 4.47e-05 5.295e-05"/>
                         <geom name="wts_housing" type="box" size="0.0255 0.012 0.004" pos="0 0 0.004" contype="0" conaffinity="0" group="1" material="lwr_dark"/>
-                        <site name="sensor" pos="0 0 0.009000000000000001" size="0.002" rgba="0 0.6 1 1"/>
-                        <geom name="taxel_0_0" class="taxel" pos="-0.022099999999999998 -0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_0_1" class="taxel" pos="-0.018699999999999998 -0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_0_2" class="taxel" pos="-0.0153 -0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_0_3" class="taxel" pos="-0.011899999999999999 -0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_0_4" class="taxel" pos="-0.008499999999999999 -0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_0_5" class="taxel" pos="-0.0050999999999999995 -0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_0_6" class="taxel" pos="-0.0017 -0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_0_7" class="taxel" pos="0.0017 -0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_0_8" class="taxel" pos="0.0050999999999999995 -0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_0_9" class="taxel" pos="0.008499999999999999 -0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_0_10" class="taxel" pos="0.011899999999999999 -0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_0_11" class="taxel" pos="0.0153 -0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_0_12" class="taxel" pos="0.018699999999999998 -0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_0_13" class="taxel" pos="0.022099999999999998 -0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_1_0" class="taxel" pos="-0.022099999999999998 -0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_1_1" class="taxel" pos="-0.018699999999999998 -0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_1_2" class="taxel" pos="-0.0153 -0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_1_3" class="taxel" pos="-0.011899999999999999 -0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_1_4" class="taxel" pos="-0.008499999999999999 -0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_1_5" class="taxel" pos="-0.0050999999999999995 -0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_1_6" class="taxel" pos="-0.0017 -0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_1_7" class="taxel" pos="0.0017 -0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_1_8" class="taxel" pos="0.0050999999999999995 -0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_1_9" class="taxel" pos="0.008499999999999999 -0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_1_10" class="taxel" pos="0.011899999999999999 -0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_1_11" class="taxel" pos="0.0153 -0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_1_12" class="taxel" pos="0.018699999999999998 -0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_1_13" class="taxel" pos="0.022099999999999998 -0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_2_0" class="taxel" pos="-0.022099999999999998 -0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_2_1" class="taxel" pos="-0.018699999999999998 -0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_2_2" class="taxel" pos="-0.0153 -0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_2_3" class="taxel" pos="-0.011899999999999999 -0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_2_4" class="taxel" pos="-0.008499999999999999 -0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_2_5" class="taxel" pos="-0.0050999999999999995 -0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_2_6" class="taxel" pos="-0.0017 -0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_2_7" class="taxel" pos="0.0017 -0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_2_8" class="taxel" pos="0.0050999999999999995 -0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_2_9" class="taxel" pos="0.008499999999999999 -0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_2_10" class="taxel" pos="0.011899999999999999 -0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_2_11" class="taxel" pos="0.0153 -0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_2_12" class="taxel" pos="0.018699999999999998 -0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_2_13" class="taxel" pos="0.022099999999999998 -0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_3_0" class="taxel" pos="-0.022099999999999998 0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_3_1" class="taxel" pos="-0.018699999999999998 0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_3_2" class="taxel" pos="-0.0153 0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_3_3" class="taxel" pos="-0.011899999999999999 0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_3_4" class="taxel" pos="-0.008499999999999999 0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_3_5" class="taxel" pos="-0.0050999999999999995 0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_3_6" class="taxel" pos="-0.0017 0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_3_7" class="taxel" pos="0.0017 0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_3_8" class="taxel" pos="0.0050999999999999995 0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_3_9" class="taxel" pos="0.008499999999999999 0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_3_10" class="taxel" pos="0.011899999999999999 0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_3_11" class="taxel" pos="0.0153 0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_3_12" class="taxel" pos="0.018699999999999998 0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_3_13" class="taxel" pos="0.022099999999999998 0.0017 0.0075000000000000015"/>
-                        <geom name="taxel_4_0" class="taxel" pos="-0.022099999999999998 0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_4_1" class="taxel" pos="-0.018699999999999998 0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_4_2" class="taxel" pos="-0.0153 0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_4_3" class="taxel" pos="-0.011899999999999999 0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_4_4" class="taxel" pos="-0.008499999999999999 0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_4_5" class="taxel" pos="-0.0050999999999999995 0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_4_6" class="taxel" pos="-0.0017 0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_4_7" class="taxel" pos="0.0017 0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_4_8" class="taxel" pos="0.0050999999999999995 0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_4_9" class="taxel" pos="0.008499999999999999 0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_4_10" class="taxel" pos="0.011899999999999999 0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_4_11" class="taxel" pos="0.0153 0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_4_12" class="taxel" pos="0.018699999999999998 0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_4_13" class="taxel" pos="0.022099999999999998 0.0050999999999999995 0.0075000000000000015"/>
-                        <geom name="taxel_5_0" class="taxel" pos="-0.022099999999999998 0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_5_1" class="taxel" pos="-0.018699999999999998 0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_5_2" class="taxel" pos="-0.0153 0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_5_3" class="taxel" pos="-0.011899999999999999 0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_5_4" class="taxel" pos="-0.008499999999999999 0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_5_5" class="taxel" pos="-0.0050999999999999995 0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_5_6" class="taxel" pos="-0.0017 0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_5_7" class="taxel" pos="0.0017 0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_5_8" class="taxel" pos="0.0050999999999999995 0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_5_9" class="taxel" pos="0.008499999999999999 0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_5_10" class="taxel" pos="0.011899999999999999 0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_5_11" class="taxel" pos="0.0153 0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_5_12" class="taxel" pos="0.018699999999999998 0.008499999999999999 0.0075000000000000015"/>
-                        <geom name="taxel_5_13" class="taxel" pos="0.022099999999999998 0.008499999999999999 0.0075000000000000015"/>
+                        <site name="sensor" pos="0 0 0.009" size="0.002" rgba="0 0.6 1 1"/>
+                        <geom name="taxel_0_0" class="taxel" pos="-0.0221 -0.0085 0.0075"/>
+                        <geom name="taxel_0_1" class="taxel" pos="-0.0187 -0.0085 0.0075"/>
+                        <geom name="taxel_0_2" class="taxel" pos="-0.0153 -0.0085 0.0075"/>
+                        <geom name="taxel_0_3" class="taxel" pos="-0.0119 -0.0085 0.0075"/>
+                        <geom name="taxel_0_4" class="taxel" pos="-0.0085 -0.0085 0.0075"/>
+                        <geom name="taxel_0_5" class="taxel" pos="-0.0051 -0.0085 0.0075"/>
+                        <geom name="taxel_0_6" class="taxel" pos="-0.0017 -0.0085 0.0075"/>
+                        <geom name="taxel_0_7" class="taxel" pos="0.0017 -0.0085 0.0075"/>
+                        <geom name="taxel_0_8" class="taxel" pos="0.0051 -0.0085 0.0075"/>
+                        <geom name="taxel_0_9" class="taxel" pos="0.0085 -0.0085 0.0075"/>
+                        <geom name="taxel_0_10" class="taxel" pos="0.0119 -0.0085 0.0075"/>
+                        <geom name="taxel_0_11" class="taxel" pos="0.0153 -0.0085 0.0075"/>
+                        <geom name="taxel_0_12" class="taxel" pos="0.0187 -0.0085 0.0075"/>
+                        <geom name="taxel_0_13" class="taxel" pos="0.0221 -0.0085 0.0075"/>
+                        <geom name="taxel_1_0" class="taxel" pos="-0.0221 -0.0051 0.0075"/>
+                        <geom name="taxel_1_1" class="taxel" pos="-0.0187 -0.0051 0.0075"/>
+                        <geom name="taxel_1_2" class="taxel" pos="-0.0153 -0.0051 0.0075"/>
+                        <geom name="taxel_1_3" class="taxel" pos="-0.0119 -0.0051 0.0075"/>
+                        <geom name="taxel_1_4" class="taxel" pos="-0.0085 -0.0051 0.0075"/>
+                        <geom name="taxel_1_5" class="taxel" pos="-0.0051 -0.0051 0.0075"/>
+                        <geom name="taxel_1_6" class="taxel" pos="-0.0017 -0.0051 0.0075"/>
+                        <geom name="taxel_1_7" class="taxel" pos="0.0017 -0.0051 0.0075"/>
+                        <geom name="taxel_1_8" class="taxel" pos="0.0051 -0.0051 0.0075"/>
+                        <geom name="taxel_1_9" class="taxel" pos="0.0085 -0.0051 0.0075"/>
+                        <geom name="taxel_1_10" class="taxel" pos="0.0119 -0.0051 0.0075"/>
+                        <geom name="taxel_1_11" class="taxel" pos="0.0153 -0.0051 0.0075"/>
+                        <geom name="taxel_1_12" class="taxel" pos="0.0187 -0.0051 0.0075"/>
+                        <geom name="taxel_1_13" class="taxel" pos="0.0221 -0.0051 0.0075"/>
+                        <geom name="taxel_2_0" class="taxel" pos="-0.0221 -0.0017 0.0075"/>
+                        <geom name="taxel_2_1" class="taxel" pos="-0.0187 -0.0017 0.0075"/>
+                        <geom name="taxel_2_2" class="taxel" pos="-0.0153 -0.0017 0.0075"/>
+                        <geom name="taxel_2_3" class="taxel" pos="-0.0119 -0.0017 0.0075"/>
+                        <geom name="taxel_2_4" class="taxel" pos="-0.0085 -0.0017 0.0075"/>
+                        <geom name="taxel_2_5" class="taxel" pos="-0.0051 -0.0017 0.0075"/>
+                        <geom name="taxel_2_6" class="taxel" pos="-0.0017 -0.0017 0.0075"/>
+                        <geom name="taxel_2_7" class="taxel" pos="0.0017 -0.0017 0.0075"/>
+                        <geom name="taxel_2_8" class="taxel" pos="0.0051 -0.0017 0.0075"/>
+                        <geom name="taxel_2_9" class="taxel" pos="0.0085 -0.0017 0.0075"/>
+                        <geom name="taxel_2_10" class="taxel" pos="0.0119 -0.0017 0.0075"/>
+                        <geom name="taxel_2_11" class="taxel" pos="0.0153 -0.0017 0.0075"/>
+                        <geom name="taxel_2_12" class="taxel" pos="0.0187 -0.0017 0.0075"/>
+                        <geom name="taxel_2_13" class="taxel" pos="0.0221 -0.0017 0.0075"/>
+                        <geom name="taxel_3_0" class="taxel" pos="-0.0221 0.0017 0.0075"/>
+                        <geom name="taxel_3_1" class="taxel" pos="-0.0187 0.0017 0.0075"/>
+                        <geom name="taxel_3_2" class="taxel" pos="-0.0153 0.0017 0.0075"/>
+                        <geom name="taxel_3_3" class="taxel" pos="-0.0119 0.0017 0.0075"/>
+                        <geom name="taxel_3_4" class="taxel" pos="-0.0085 0.0017 0.0075"/>
+                        <geom name="taxel_3_5" class="taxel" pos="-0.0051 0.0017 0.0075"/>
+                        <geom name="taxel_3_6" class="taxel" pos="-0.0017 0.0017 0.0075"/>
+                        <geom name="taxel_3_7" class="taxel" pos="0.0017 0.0017 0.0075"/>
+                        <geom name="taxel_3_8" class="taxel" pos="0.0051 0.0017 0.0075"/>
+                        <geom name="taxel_3_9" class="taxel" pos="0.0085 0.0017 0.0075"/>
+                        <geom name="taxel_3_10" class="taxel" pos="0.0119 0.0017 0.0075"/>
+                        <geom name="taxel_3_11" class="taxel" pos="0.0153 0.0017 0.0075"/>
+                        <geom name="taxel_3_12" class="taxel" pos="0.0187 0.0017 0.0075"/>
+                        <geom name="taxel_3_13" class="taxel" pos="0.0221 0.0017 0.0075"/>
+                        <geom name="taxel_4_0" class="taxel" pos="-0.0221 0.0051 0.0075"/>
+                        <geom name="taxel_4_1" class="taxel" pos="-0.0187 0.0051 0.0075"/>
+                        <geom name="taxel_4_2" class="taxel" pos="-0.0153 0.0051 0.0075"/>
+                        <geom name="taxel_4_3" class="taxel" pos="-0.0119 0.0051 0.0075"/>
+                        <geom name="taxel_4_4" class="taxel" pos="-0.0085 0.0051 0.0075"/>
+                        <geom name="taxel_4_5" class="taxel" pos="-0.0051 0.0051 0.0075"/>
+                        <geom name="taxel_4_6" class="taxel" pos="-0.0017 0.0051 0.0075"/>
+                        <geom name="taxel_4_7" class="taxel" pos="0.0017 0.0051 0.0075"/>
+                        <geom name="taxel_4_8" class="taxel" pos="0.0051 0.0051 0.0075"/>
+                        <geom name="taxel_4_9" class="taxel" pos="0.0085 0.0051 0.0075"/>
+                        <geom name="taxel_4_10" class="taxel" pos="0.0119 0.0051 0.0075"/>
+                        <geom name="taxel_4_11" class="taxel" pos="0.0153 0.0051 0.0075"/>
+                        <geom name="taxel_4_12" class="taxel" pos="0.0187 0.0051 0.0075"/>
+                        <geom name="taxel_4_13" class="taxel" pos="0.0221 0.0051 0.0075"/>
+                        <geom name="taxel_5_0" class="taxel" pos="-0.0221 0.0085 0.0075"/>
+                        <geom name="taxel_5_1" class="taxel" pos="-0.0187 0.0085 0.0075"/>
+                        <geom name="taxel_5_2" class="taxel" pos="-0.0153 0.0085 0.0075"/>
+                        <geom name="taxel_5_3" class="taxel" pos="-0.0119 0.0085 0.0075"/>
+                        <geom name="taxel_5_4" class="taxel" pos="-0.0085 0.0085 0.0075"/>
+                        <geom name="taxel_5_5" class="taxel" pos="-0.0051 0.0085 0.0075"/>
+                        <geom name="taxel_5_6" class="taxel" pos="-0.0017 0.0085 0.0075"/>
+                        <geom name="taxel_5_7" class="taxel" pos="0.0017 0.0085 0.0075"/>
+                        <geom name="taxel_5_8" class="taxel" pos="0.0051 0.0085 0.0075"/>
+                        <geom name="taxel_5_9" class="taxel" pos="0.0085 0.0085 0.0075"/>
+                        <geom name="taxel_5_10" class="taxel" pos="0.0119 0.0085 0.0075"/>
+                        <geom name="taxel_5_11" class="taxel" pos="0.0153 0.0085 0.0075"/>
+                        <geom name="taxel_5_12" class="taxel" pos="0.0187 0.0085 0.0075"/>
+                        <geom name="taxel_5_13" class="taxel" pos="0.0221 0.0085 0.0075"/>
                       </body>
                     </body>
                   </body>
@@ -158,12 +158,12 @@
     </body>
   </worldbody>
   <actuator>
-    <motor name="tau_1" joint="lwr_joint_1" gear="1" ctrlrange="-176.0 176.0"/>
-    <motor name="tau_2" joint="lwr_joint_2" gear="1" ctrlrange="-176.0 176.0"/>
-    <motor name="tau_3" joint="lwr_joint_3" gear="1" ctrlrange="-100.0 100.0"/>
-    <motor name="tau_4" joint="lwr_joint_4" gear="1" ctrlrange="-100.0 100.0"/>
-    <motor name="tau_5" joint="lwr_joint_5" gear="1" ctrlrange="-100.0 100.0"/>
-    <motor name="tau_6" joint="lwr_joint_6" gear="1" ctrlrange="-38.0 38.0"/>
-    <motor name="tau_7" joint="lwr_joint_7" gear="1" ctrlrange="-38.0 38.0"/>
+    <motor name="tau_1" joint="lwr_joint_1" gear="1" ctrlrange="-176 176"/>
+    <motor name="tau_2" joint="lwr_joint_2" gear="1" ctrlrange="-176 176"/>
+    <motor name="tau_3" joint="lwr_joint_3" gear="1" ctrlrange="-100 100"/>
+    <motor name="tau_4" joint="lwr_joint_4" gear="1" ctrlrange="-100 100"/>
+    <motor name="tau_5" joint="lwr_joint_5" gear="1" ctrlrange="-100 100"/>
+    <motor name="tau_6" joint="lwr_joint_6" gear="1" ctrlrange="-38 38"/>
+    <motor name="tau_7" joint="lwr_joint_7" gear="1" ctrlrange="-38 38"/>
   </actuator>
 </mujoco>

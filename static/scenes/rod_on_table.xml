@@ -13,9 +13,9 @@
   <worldbody>
     <light name="key" pos="0.5 -0.5 2.0" dir="0 0.2 -1" directional="true"/>
     <geom name="floor" type="plane" size="2 2 0.05" material="floor_mat"/>
-    <body name="table" pos="0.6 0.0 0.05">
+    <body name="table" pos="0.6 0 0.05">
       <geom name="table_top" type="box" size="0.3 0.4 0.05" material="table_mat"/>
-      <geom name="rod" type="capsule" size="0.005" fromto="-0.04999999999999993 -0.145 0.05500000000000001 -0.04999999999999993 0.145 0.05500000000000001" material="rod_mat"/>
+      <geom name="rod" type="capsule" size="0.005" fromto="-0.0499999999999999 -0.145 0.055 -0.0499999999999999 0.145 0.055" material="rod_mat"/>
     </body>
   </worldbody>
 </mujoco>
