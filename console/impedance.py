@@ -13,7 +13,7 @@
 - The sum is saturated at the joint torque limits.
 
 Damping and the null vector change slowly with q; they are refreshed every
-``slow_every`` ticks (100 Hz by default) to keep the 1 kHz tick cheap.
+``slow_every`` ticks (50 Hz by default) to keep the 1 kHz tick cheap.
 The rubber cover's compliance (d = C f) adds in series with K and needs no term here: with
 x_des = x the commanded wrench is zero whatever the cover's deflection (edge-CF, after eq. 3).
 """
@@ -34,7 +34,7 @@ class ImpedanceParams:
     d_null: float = 2.0  # Nms/rad
     limit_margin: float = 0.15  # rad from a joint limit where the limit spring starts
     k_limit: float = 200.0  # Nm/rad
-    slow_every: int = 10  # ticks between refreshes of damping and null vector
+    slow_every: int = 20  # ticks between refreshes of damping and null vector (50 Hz)
 
     LIMITS = {"k_trans": (50.0, 5000.0), "k_rot": (2.0, 300.0), "zeta": (0.1, 2.0)}
 
@@ -70,6 +70,11 @@ class CartesianImpedance:
         self.params.validate()
         nv = model.nv
         self.tau_max = np.asarray(tau_max, float)
+        self._neg_tau_max = -self.tau_max
+        self._null_ref = 0.0
+        self._near_limits = True
+        self._minor_cols = np.array([[c for c in range(nv) if c != i] for i in range(nv)])
+        self._cofactor_sign = np.array([(-1.0) ** i for i in range(nv)])
         self.q_min = np.asarray(q_min, float)
         self.q_max = np.asarray(q_max, float)
         self.q_posture = np.asarray(q_posture, float).copy()
@@ -93,52 +98,69 @@ class CartesianImpedance:
         self._tick = 0  # refresh damping on the next tick
 
     def kinematics(self, q: np.ndarray, qd: np.ndarray) -> Kinematics:
-        """Forward kinematics, Jacobian and twist of {s} (one pass)."""
+        """Forward kinematics, Jacobian and twist of {s} (one pass; call once per tick)."""
         m, d, k = self.model, self.data, self.kin
         pin.computeJointJacobians(m, d, q)
-        pin.updateFramePlacement(m, d, self.fid)
+        oMf = pin.updateFramePlacement(m, d, self.fid)
         k.J[:] = pin.getFrameJacobian(m, d, self.fid, pin.LOCAL_WORLD_ALIGNED)
-        oMf = d.oMf[self.fid]
         k.p[:] = oMf.translation
         k.R[:] = oMf.rotation
         np.dot(k.J, qd, out=k.xdot)
         return k
 
     def _refresh_slow(self, q: np.ndarray) -> None:
-        """Damping from the Cartesian inertia and the null-space direction (100 Hz)."""
-        M = pin.crba(self.model, self.data, q)
-        M = np.triu(M) + np.triu(M, 1).T
+        """Damping and the null-space direction (every ``slow_every`` ticks).
+
+        D_i = 2 zeta sqrt(K_i m_i) with m_i = 1 / (J M^-1 J^T)_ii, the apparent mass of {s}
+        along axis i; n = the normalised generalised cross product of J's rows,
+        n_c = (-1)^c det(J without column c), which spans null(J) for a full-rank 6 x 7 J.
+        """
         J = self.kin.J
-        Minv_JT = np.linalg.solve(M, J.T)
-        Lam = np.linalg.inv(J @ Minv_JT + 1e-6 * np.eye(6))
-        self.D[:] = 2.0 * self.params.zeta * np.sqrt(self.K * np.clip(np.diag(Lam), 1e-3, None))
-        _, _, vt = np.linalg.svd(J)
-        n = vt[-1]
+        Minv = pin.computeMinverse(self.model, self.data, q)  # full symmetric matrix
+        apparent = 1.0 / np.maximum(np.einsum("ij,jk,ik->i", J, Minv, J), 1e-9)
+        self.D[:] = 2.0 * self.params.zeta * np.sqrt(self.K * apparent)
+        n = self._cofactor_sign * np.linalg.det(J[:, self._minor_cols].transpose(1, 0, 2))
+        norm = float(np.linalg.norm(n))
+        n = n / norm if norm > 1e-12 else np.zeros_like(n)  # singular J: no posture term
         if n @ self.null < 0:  # keep a continuous sign
             n = -n
         self.null[:] = n
+        prm = self.params
+        self._null_ref = prm.k_null * float(n @ self.q_posture)
+        # Joints cannot travel 0.05 rad within one refresh period: evaluate the limit springs
+        # at 1 kHz only while some joint is that close to its margin.
+        self._q_lo = self.q_min + prm.limit_margin
+        self._q_hi = self.q_max - prm.limit_margin
+        self._near_limits = bool(((q < self._q_lo + 0.05) | (q > self._q_hi - 0.05)).any())
 
-    def compute(self, q: np.ndarray, qd: np.ndarray, p_des: np.ndarray, R_des: np.ndarray) -> np.ndarray:
-        """Joint torques for the setpoint (p_des, R_des) of {s}; returns the internal buffer."""
-        prm, k = self.params, self.kinematics(q, qd)
+    def torque(self, q: np.ndarray, qd: np.ndarray, p_des: np.ndarray, R_des: np.ndarray) -> np.ndarray:
+        """Eq. (1) for the setpoint (p_des, R_des) of {s}, using the kinematics of this tick.
+
+        ``kinematics(q, qd)`` must have been called for the same (q, qd). Returns the internal
+        torque buffer (saturated at the joint torque limits).
+        """
+        prm, k = self.params, self.kin
         if self._tick % prm.slow_every == 0:
             self._refresh_slow(q)
         self._tick += 1
-        e = self._err
+        e, w, tau = self._err, self.wrench, self.tau
         np.subtract(p_des, k.p, out=e[:3])
         e[3:] = pin.log3(R_des @ k.R.T)
-        w = self.wrench
         np.multiply(self.K, e, out=w)
         w -= self.D * k.xdot
-        tau = self.tau
-        np.dot(k.J.T, w, out=tau)
+        np.dot(w, k.J, out=tau)  # J^T w
         tau += pin.computeGeneralizedGravity(self.model, self.data, q)
-        # Posture in the null space of J.
+        # Posture spring in the null space of J: k_n n.(q_post - q) - d_n n.qd along n.
         n = self.null
-        tau += n * float(n @ (prm.k_null * (self.q_posture - q) - prm.d_null * qd))
-        # Joint-limit springs inside the margin.
-        lo = self.q_min + prm.limit_margin - q
-        hi = q - (self.q_max - prm.limit_margin)
-        tau += prm.k_limit * (np.maximum(lo, 0.0) - np.maximum(hi, 0.0))
-        np.clip(tau, -self.tau_max, self.tau_max, out=tau)
+        s_null = self._null_ref - prm.k_null * float(n @ q) - prm.d_null * float(n @ qd)
+        tau += s_null * n
+        if self._near_limits:  # springs away from the joint limits, inside the margin
+            tau += prm.k_limit * (np.maximum(np.minimum(q, self._q_hi), self._q_lo) - q)
+        np.minimum(tau, self.tau_max, out=tau)
+        np.maximum(tau, self._neg_tau_max, out=tau)
         return tau
+
+    def compute(self, q: np.ndarray, qd: np.ndarray, p_des: np.ndarray, R_des: np.ndarray) -> np.ndarray:
+        """Kinematics and torque in one call (tests, tools)."""
+        self.kinematics(q, qd)
+        return self.torque(q, qd, p_des, R_des)

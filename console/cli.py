@@ -1,0 +1,160 @@
+"""Command line: ``tactile-console`` (and ``python -m console``).
+
+    tactile-console                      start the browser console on the simulation
+    tactile-console serve [...]          the same, with options
+    tactile-console run --task edge-servo --duration 20 --metrics out.json [--realtime] [--seed N]
+    tactile-console bench                per-stage costs and the headless real-time factor
+    tactile-console tasks                list the task presets
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from console.presets import load_preset, preset_names
+
+BACKENDS = ("sim",)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that exits with status 2 and a one-line message (no traceback)."""
+
+    def error(self, message: str) -> None:  # noqa: D401
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive number")
+    return v
+
+
+def _port(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
+    if not 0 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"port {v} is outside 0-65535")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    tasks = preset_names()
+    p = _Parser(prog="tactile-console", description="Tactile servoing lab console (KUKA LWR 4+ with a Weiss WTS-0614).")
+    sub = p.add_subparsers(dest="cmd", parser_class=_Parser)
+
+    r = sub.add_parser("run", help="run a task headless and print a summary")
+    r.add_argument("--task", default="edge-servo", choices=tasks, help="task preset (%(choices)s)")
+    r.add_argument("--duration", type=_positive_float, default=20.0, help="simulated seconds (default 20)")
+    r.add_argument("--metrics", type=Path, help="write the metrics JSON here")
+    r.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
+    r.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise (default 0)")
+    r.add_argument("--backend", default="sim", choices=BACKENDS, help="plant (%(choices)s)")
+
+    s = sub.add_parser("serve", help="start the browser console")
+    s.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
+    s.add_argument("--port", type=_port, default=8080, help="port (default 8080)")
+    s.add_argument("--task", default="edge-servo", choices=tasks, help="task preset (%(choices)s)")
+    s.add_argument("--backend", default="sim", choices=BACKENDS, help="plant (%(choices)s)")
+    s.add_argument("--seed", type=int, default=0)
+
+    b = sub.add_parser("bench", help="print per-stage costs and the headless real-time factor")
+    b.add_argument("--duration", type=_positive_float, default=10.0)
+
+    sub.add_parser("tasks", help="list the task presets")
+    return p
+
+
+def _summary(m: dict) -> str:
+    lines = [f"task {m['task']}  backend {m['backend']}  seed {m['seed']}",
+             f"simulated {m['sim_time_s']:.2f} s in {m['wall_time_s']:.2f} s wall  ({m['realtime_factor']:.1f}x real time)"]
+    for name, v in m["final"].items():
+        lines.append(f"  {name:8s} final {v['value']:+9.4f}   setpoint {v['setpoint']:+9.4f}")
+    st = m["settle_time_s"]
+    lines.append(f"settled: {'yes, after %.2f s of servoing' % st if st is not None else 'no'}")
+    lines.append(f"max force {m['max_force_n']:.2f} N   contact lost: {'yes' if m['contact_lost'] else 'no'}   "
+                 f"safety: {m['safety']['state']} {m['safety']['reason']}")
+    t = m["timing"]
+    if t.get("ticks"):
+        lines.append(f"tick compute mean {t['compute_mean_us']:.0f} us, p99 {t['compute_p99_us']:.0f} us"
+                     + (f"; lateness p99 {t['late_p99_ms']:.3f} ms, overruns {t['overruns']}" if m["realtime"] else ""))
+    return "\n".join(lines)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from console.runner import run_task
+
+    result = run_task(args.task, args.duration, seed=args.seed, realtime=args.realtime)
+    m = result.metrics()
+    print(_summary(m))
+    if args.metrics:
+        try:
+            args.metrics.parent.mkdir(parents=True, exist_ok=True)
+            args.metrics.write_text(json.dumps(m, indent=2, allow_nan=False, default=_json_default))
+        except OSError as e:
+            print(f"tactile-console: cannot write metrics to {args.metrics}: {e}", file=sys.stderr)
+            return 1
+        print(f"metrics written to {args.metrics}")
+    return 0
+
+
+def _json_default(o):
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"cannot serialise {type(o).__name__}")
+
+
+def cmd_tasks(_: argparse.Namespace) -> int:
+    for name in preset_names():
+        pre = load_preset(name)
+        print(f"{name:16s} {pre.title}  (scene {pre.scene})")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from console.bench import main as bench_main
+
+    return bench_main(args.duration)
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    try:
+        from console.app import serve
+    except ImportError as e:  # the console is not installed in this checkout
+        print(f"tactile-console: the browser console is not available: {e}", file=sys.stderr)
+        return 1
+    return serve(host=args.host, port=args.port, task=args.task, backend=args.backend, seed=args.seed)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv:
+        argv = ["serve"]
+    args = parser.parse_args(argv)
+    if args.cmd is None:
+        parser.print_help()
+        return 2
+    handlers = {"run": cmd_run, "serve": cmd_serve, "bench": cmd_bench, "tasks": cmd_tasks}
+    try:
+        return handlers[args.cmd](args)
+    except ValueError as e:  # bad input that got past argparse: a message, no traceback
+        print(f"tactile-console: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

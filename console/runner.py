@@ -1,0 +1,102 @@
+"""Headless runs of a task preset on a backend, and the metrics they produce.
+
+``run_task`` builds the backend and the loop, runs for a duration (as fast as possible or
+paced to the wall clock), and returns a ``RunResult`` whose ``metrics()`` is the JSON the
+CLI writes (``tactile-console run --metrics out.json``).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from backends.sim import SimBackend
+from backends.sim_sensor import SensorParams
+from console.jacobian import SHAT_NAMES
+from console.loop import PHASES, ControlLoop
+from console.presets import TaskPreset, load_preset
+
+FINAL_WINDOW_S = 0.5  # "final" values are means over the last half second
+
+
+@dataclass
+class RunResult:
+    preset: TaskPreset
+    loop: ControlLoop
+    seed: int | None
+    sim_time_s: float
+    wall_time_s: float
+    realtime: bool
+
+    def settle_time_s(self) -> float | None:
+        """Time from the start of servoing until every active feature stays in its band."""
+        return settle_time(self.loop, self.preset.bands)
+
+    def final(self) -> dict[str, dict[str, float]]:
+        h = self.loop.history
+        if h.n == 0:
+            return {}
+        t_end = h.t[h.n - 1]
+        sel = slice(int(np.searchsorted(h.t[:h.n], t_end - FINAL_WINDOW_S)), h.n)
+        out = {}
+        for i in np.nonzero(h.active[h.n - 1])[0]:
+            name = SHAT_NAMES[i]
+            out[name] = {"value": float(np.mean(h.s_hat[sel, i])), "setpoint": float(h.s_des[h.n - 1, i])}
+        return out
+
+    def metrics(self) -> dict:
+        loop = self.loop
+        settle = self.settle_time_s()
+        return {
+            "task": self.preset.name,
+            "backend": loop.backend.name,
+            "seed": self.seed,
+            "sim_time_s": self.sim_time_s,
+            "wall_time_s": self.wall_time_s,
+            "realtime_factor": self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf,
+            "realtime": self.realtime,
+            "final": self.final(),
+            "settled": settle is not None,
+            "settle_time_s": settle,
+            "max_force_n": loop.max_force,
+            "max_contact_force_true_n": loop.max_true_force if loop.backend.is_simulation else None,
+            "contact_lost": loop.contact_lost,
+            "phase": loop.phase,
+            "safety": {"state": loop.safety.state, "reason": loop.safety.reason, "trips": loop.safety.trips},
+            "tactile_frames": loop.frames,
+            "timing": loop.timing.summary(),
+        }
+
+
+def settle_time(loop: ControlLoop, bands: dict[str, float]) -> float | None:
+    """First time after servoing began from which all active features stay within their
+    bands (|s_hat - s_des| <= band) until the end of the run; None if never."""
+    h, t0 = loop.history, loop.servo_start_t
+    if t0 is None or h.n == 0:
+        return None
+    n = h.n
+    servo = h.phase[:n] == PHASES.index("servo")
+    err = np.abs(h.s_hat[:n] - h.s_des[:n])
+    band = np.array([bands.get(name, np.inf) for name in SHAT_NAMES])
+    ok = servo & np.all(~h.active[:n] | (err <= band), axis=1)
+    if not ok[-1]:
+        return None
+    bad = np.nonzero(~ok)[0]
+    first_ok = 0 if bad.size == 0 else int(bad[-1]) + 1
+    return float(max(h.t[first_ok] - t0, 0.0))
+
+
+def run_task(task: str | TaskPreset, duration_s: float, *, seed: int | None = 0,
+             realtime: bool = False, sensor: SensorParams | None = None) -> RunResult:
+    preset = load_preset(task) if isinstance(task, str) else task
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f"duration must be a positive number of seconds, got {duration_s!r}")
+    sp = sensor or SensorParams(seed=seed)
+    backend = SimBackend(preset.scene, sp, seed=seed)
+    loop = ControlLoop(backend, preset, history_s=duration_s + 1.0)
+    t0 = time.perf_counter()
+    loop.run(duration_s, realtime=realtime)
+    wall = time.perf_counter() - t0
+    return RunResult(preset, loop, seed, float(backend.read_state().t), wall, realtime)

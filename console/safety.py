@@ -1,0 +1,95 @@
+"""Safety supervision of everything that moves the arm.
+
+Checked every 1 kHz tick (cheap comparisons) and on every tactile frame:
+
+- force: measured tactile force above ``max_force_n``            -> emergency stop
+- workspace: {s} origin outside the box ``workspace_min/max``     -> emergency stop
+- joints: a joint closer than ``joint_margin_rad`` to its limit   -> emergency stop
+- tactile watchdog: no new frame for ``tactile_timeout_s`` while servoing -> hold
+- bad frames: ``max_bad_frames`` consecutive invalid frames (NaN, inf, negative) -> hold
+- the operator's EMERGENCY STOP                                  -> emergency stop
+
+"hold" and "estop" both freeze the pose setpoint at the *measured* pose of the moment (the
+impedance law then commands no wrench) with the tactile command zeroed. A hold clears itself
+when the cause goes away (frames flow again); an emergency stop stays until the operator
+re-arms explicitly (``rearm``), and re-arming is refused while its cause persists.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+OK, HOLD, ESTOP = "ok", "hold", "estop"
+
+
+@dataclass
+class SafetyLimits:
+    max_force_n: float = 20.0
+    workspace_min: np.ndarray = field(default_factory=lambda: np.array([0.2, -0.5, 0.095]))
+    workspace_max: np.ndarray = field(default_factory=lambda: np.array([0.9, 0.5, 0.8]))
+    joint_margin_rad: float = 0.05
+    tactile_timeout_s: float = 0.05
+    max_bad_frames: int = 5
+
+
+@dataclass
+class SafetyMonitor:
+    limits: SafetyLimits = field(default_factory=SafetyLimits)
+    q_min: np.ndarray = field(default_factory=lambda: np.full(7, -np.inf))
+    q_max: np.ndarray = field(default_factory=lambda: np.full(7, np.inf))
+    state: str = OK
+    reason: str = ""
+    bad_frames: int = 0
+    trips: int = 0
+
+    def trip(self, reason: str) -> None:
+        """Emergency stop (latched until ``rearm``)."""
+        if self.state != ESTOP:
+            self.trips += 1
+        self.state, self.reason = ESTOP, reason
+
+    def hold(self, reason: str) -> None:
+        if self.state == OK:
+            self.state, self.reason = HOLD, reason
+
+    def release_hold(self) -> None:
+        if self.state == HOLD:
+            self.state, self.reason = OK, ""
+
+    def rearm(self, q: np.ndarray, p: np.ndarray, force: float) -> tuple[bool, str]:
+        """Operator re-arm: allowed only if no limit is violated now."""
+        why = self.violation(q, p, force)
+        if why:
+            return False, f"cannot re-arm: {why}"
+        self.state, self.reason, self.bad_frames = OK, "", 0
+        return True, "re-armed"
+
+    def violation(self, q: np.ndarray, p: np.ndarray, force: float) -> str:
+        """The first limit violated by this state, or '' (runs every tick)."""
+        lim = self.limits
+        if force > lim.max_force_n:
+            return f"force {force:.1f} N above the limit {lim.max_force_n:.1f} N"
+        if (p < lim.workspace_min).any() or (p > lim.workspace_max).any():
+            return f"sensor at {np.round(p, 3).tolist()} m left the workspace"
+        m = lim.joint_margin_rad
+        bad = np.nonzero((q < self.q_min + m) | (q > self.q_max - m))[0]
+        if bad.size:
+            return f"joint {int(bad[0]) + 1} at {np.degrees(q[bad[0]]):.1f} deg is at its limit"
+        return ""
+
+    def check(self, q: np.ndarray, p: np.ndarray, force: float) -> str:
+        why = self.violation(q, p, force)
+        if why:
+            self.trip(why)
+        return self.state
+
+    def frame_ok(self) -> None:
+        self.bad_frames = 0
+        if self.state == HOLD:
+            self.release_hold()
+
+    def frame_bad(self, why: str) -> None:
+        self.bad_frames += 1
+        if self.bad_frames >= self.limits.max_bad_frames:
+            self.hold(f"{self.bad_frames} bad tactile frames in a row ({why})")
