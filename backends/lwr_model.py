@@ -20,8 +20,13 @@ Plant-only parameters (the MJCF has them, the URDF/Pinocchio model does not):
   joint damping 0.1 N m s/rad and armature (rotor inertia) 0.01 kg m^2 on every joint;
   timestep 0.001 s, implicitfast integrator, pyramidal friction cones.
   Arm link geoms do not collide (visual only); the pad housing does not collide; only the
-  84 ``taxel_i_j`` box geoms (3.3 x 3.3 mm face) collide, with a soft contact
-  (solref/solimp in static/build_models.py, TAXEL_SOLREF/TAXEL_SOLIMP).
+  84 ``taxel_i_j`` box geoms (3.3 x 3.3 mm face, 3 mm deep of which 1 mm stands above the
+  housing; outer face at {s}z = 0) collide, with priority 1 so their contact parameters win:
+  solref = "-20 -9" (direct stiffness/damping), solimp = "0.5 0.5 0.001 0.5 2", friction 0.8,
+  condim 3.  Measured at Q_HOME pressing the rod: 0.56 mm at 5 N and 0.87 mm at 10 N with the
+  rod along the long side (28 cells), 0.88 mm at 4.7 N and 1.5 mm at 9.7 N across it (12-18
+  cells).  MuJoCo soft contacts are mass-normalised: the sink depends a little on the arm's
+  configuration and on how many cells share the load.
 Masses: links 1-4 2.30 kg, 5: 1.60, 6: 1.49, 7: 0.109, pad 0.20 kg (in both models).
 
 Q_HOME: numerical IK (static/build_models.py) -> {s} at world (0.55, 0, 0.130), 2 cm above

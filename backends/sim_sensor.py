@@ -2,9 +2,12 @@
 
 Physics: each cell is its own box geom ``taxel_{i}_{j}`` on the ``wts_pad`` body with a
 soft contact (the rubber cover).  The true force of a cell is the sum, over the MuJoCo
-contacts that involve that cell's geom, of the contact force (``mujoco.mj_contactForce``,
-turned into world coordinates) projected on the pad's inward normal (-{s}z): what a
-piezoresistive cell measures.  It is clipped at 0 (a cell cannot pull).  For the contacts
+contacts that involve that cell's geom, of the contact force (normal + friction, turned into
+world coordinates) projected on the pad's inward normal (-{s}z): what a piezoresistive cell
+measures.  The contact forces are decoded from data.efc_force exactly as
+``mujoco.mj_contactForce`` does, but vectorized over data.contact[:ncon] (a Python loop of
+mj_contactForce calls costs ~9 us per contact; ``cell_forces_reference`` keeps that loop and
+the tests check both agree).  It is clipped at 0 (a cell cannot pull).  For the contacts
 of a flat face this equals MuJoCo's contact normal force.
 
 Sensor effects applied by ``sample`` (in this order), all per cell, in newtons:
@@ -76,7 +79,7 @@ class SimTactileSensor:
         self.model = model
         self.params = SensorParams() if params is None else replace(params)
         # geom id -> flat cell index (-1: not a taxel); geom id -> belongs to the pad
-        self._geom2cell = np.full(model.ngeom, -1, dtype=np.int64)
+        self._geom2cell = np.full(model.ngeom, N_CELLS, dtype=np.int64)   # N_CELLS: not a taxel
         for i in range(N_ROWS):
             for j in range(N_COLS):
                 gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, taxel_geom_name(i, j))
@@ -92,6 +95,9 @@ class SimTactileSensor:
             raise ValueError(f"model has no site {SENSOR_FRAME}")
         # buffers
         self._f6 = np.zeros(6)
+        self._ar4 = np.arange(4)[None, :]
+        self._pyr3 = np.array([[1.0, 1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 0.0, 1.0], [1.0, 0.0, -1.0]])
+        self._pyramidal = model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
         self._true = np.zeros((N_ROWS, N_COLS))
         self._work = np.zeros(N_CELLS)
         self._work2 = np.zeros(N_CELLS)
@@ -136,36 +142,81 @@ class SimTactileSensor:
         """True per-cell normal force (6,14) N from the contacts on the taxel geoms, before sensor effects."""
         if out is None:
             out = np.zeros((N_ROWS, N_COLS))
-        else:
+        if data.ncon == 0:
             out.fill(0.0)
-        ncon = data.ncon
-        if ncon == 0:
             return out
-        flat = out.reshape(-1)
         con = data.contact
         geom = con.geom
-        cells = self._geom2cell[geom]              # (ncon, 2)
-        hit = np.flatnonzero((cells[:, 0] >= 0) | (cells[:, 1] >= 0))
-        if hit.size == 0:
-            return out
-        frames = con.frame                          # (ncon, 9): rows normal, t1, t2
-        zs = data.site_xmat[self._site_id, 2::3]    # {s}z in world (third column)
-        f6 = self._f6
-        m = self.model
-        for k in hit:
-            mujoco.mj_contactForce(m, data, int(k), f6)
-            fr = frames[k]
-            # world force exerted by geom1 on geom2 = f0*n + f1*t1 + f2*t2
-            fz = (f6[0] * (fr[0] * zs[0] + fr[1] * zs[1] + fr[2] * zs[2])
-                  + f6[1] * (fr[3] * zs[0] + fr[4] * zs[1] + fr[5] * zs[2])
-                  + f6[2] * (fr[6] * zs[0] + fr[7] * zs[1] + fr[8] * zs[2]))
-            c1, c2 = cells[k]
-            if c1 >= 0:      # taxel is geom1: force on it is -F; pressure = (-F).(-zs)
-                flat[c1] += fz
-            if c2 >= 0:      # taxel is geom2: force on it is +F; pressure = F.(-zs)
-                flat[c2] -= fz
-        np.maximum(flat, 0.0, out=flat)
+        c1 = self._geom2cell[geom[:, 0]]        # N_CELLS (a spare bin) for non-taxel geoms
+        c2 = self._geom2cell[geom[:, 1]]
+        cell = np.minimum(c1, c2)                # taxels never touch each other (same body)
+        fz = self._contact_force_along(data, con, self._zs(data))  # F(geom1 on geom2) . zs
+        # taxel as geom1: pressure = (-F).(-zs) = +fz ; taxel as geom2: pressure = F.(-zs) = -fz
+        fz[c1 == N_CELLS] *= -1.0
+        flat = np.bincount(cell, weights=fz, minlength=N_CELLS + 1)[:N_CELLS]
+        np.maximum(flat, 0.0, out=out.reshape(-1))
         return out
+
+    def _zs(self, data):
+        return data.site_xmat[self._site_id, 2::3]             # {s}z in world (third column)
+
+    def _contact_force_along(self, data, con, axis) -> np.ndarray:
+        """For every contact: world force exerted by geom1 on geom2, dotted with ``axis``.
+
+        Decodes data.efc_force the way mj_contactForce does (pyramidal or elliptic cones),
+        vectorized; inactive contacts (efc_address < 0) give 0."""
+        adr = con.efc_address
+        dim = con.dim
+        proj = (con.frame.reshape(-1, 3) @ axis).reshape(-1, 3)   # (ncon, 3): n, t1, t2 . axis
+        efc = data.efc_force
+        if self._pyramidal and adr.min() >= 0 and dim.min() == 3 and dim.max() == 3:
+            # fast path, condim 3 pyramid: fn = sum of 4 edges, t_i = (p_2i - p_2i+1) mu_i
+            F = efc[adr[:, None] + self._ar4] @ self._pyr3      # (ncon, 3)
+            F[:, 1:] *= con.friction[:, :2]
+            F *= proj
+            return F.sum(axis=1)
+        active = adr >= 0
+        a = np.where(active, adr, 0)
+        last = max(efc.shape[0] - 1, 0)
+        if efc.shape[0] == 0:
+            return np.zeros(adr.shape[0])
+        if self._pyramidal:
+            n_edges = np.where(dim > 1, 2 * (dim - 1), 1)
+            emax = int(n_edges.max())
+            idx = a[:, None] + np.arange(emax)[None, :]
+            mask = np.arange(emax)[None, :] < n_edges[:, None]
+            pyr = np.where(mask, efc[np.minimum(idx, last)], 0.0)
+            fn = pyr.sum(axis=1)
+            if emax >= 4:
+                fr = con.friction
+                t1 = np.where(dim > 1, (pyr[:, 0] - pyr[:, 1]) * fr[:, 0], 0.0)
+                t2 = np.where(dim > 1, (pyr[:, 2] - pyr[:, 3]) * fr[:, 1], 0.0)
+            else:
+                t1 = t2 = 0.0
+        else:  # elliptic: efc rows are the contact-frame force components
+            fn = efc[a]
+            has_t = dim > 1
+            t1 = np.where(has_t, efc[np.minimum(a + 1, last)], 0.0)
+            t2 = np.where(has_t, efc[np.minimum(a + 2, last)], 0.0)
+        f = fn * proj[:, 0] + t1 * proj[:, 1] + t2 * proj[:, 2]
+        return np.where(active, f, 0.0)
+
+    def cell_forces_reference(self, data: mujoco.MjData) -> np.ndarray:
+        """Same as cell_forces, with a Python loop over mujoco.mj_contactForce (slow; for tests)."""
+        out = np.zeros(N_CELLS)
+        zs = self._zs(data)
+        for k in range(data.ncon):
+            c = data.contact[k]
+            a, b = self._geom2cell[c.geom[0]], self._geom2cell[c.geom[1]]
+            if a == N_CELLS and b == N_CELLS:
+                continue
+            mujoco.mj_contactForce(self.model, data, k, self._f6)
+            F = c.frame.reshape(3, 3).T @ self._f6[:3]
+            if a < N_CELLS:
+                out[a] += F @ zs
+            if b < N_CELLS:
+                out[b] -= F @ zs
+        return np.maximum(out, 0.0).reshape(N_ROWS, N_COLS)
 
     def contact_normal_force(self, data: mujoco.MjData) -> float:
         """Total normal force over all contacts involving the pad (for calibration tests)."""
@@ -214,8 +265,8 @@ class SimTactileSensor:
             self._rng.standard_normal(out=self._rand)
             self._rand *= p.noise_std_n
             x += self._rand
-        np.nan_to_num(x, copy=False, nan=0.0, posinf=self._sat, neginf=0.0)
-        np.clip(x, 0.0, self._sat, out=x)
+        np.fmax(x, 0.0, out=x)            # fmax drops NaN -> 0 (and -inf -> 0)
+        np.minimum(x, self._sat, out=x)   # +inf -> full scale
         if out is None:
             return x.reshape(N_ROWS, N_COLS).copy()
         out.reshape(-1)[:] = x

@@ -191,3 +191,20 @@ def test_spread_preserves_sum(model, pressed_across):
     corner[0, 0] = 1.0
     y = sen.apply_effects(corner, 0.0)
     assert y.sum() == pytest.approx(1.0) and y[0, 1] == pytest.approx(0.15) and y[1, 0] == pytest.approx(0.15)
+
+
+@pytest.mark.parametrize("which", ["pressed_along", "pressed_across"])
+def test_vectorized_decoding_matches_mj_contactForce(model, which, request):
+    d = request.getfixturevalue(which)
+    sen = SimTactileSensor(model, SensorParams(**CLEAN))
+    np.testing.assert_allclose(sen.cell_forces(d), sen.cell_forces_reference(d), atol=1e-9)
+
+
+def test_elliptic_cone_decoding(model):
+    m = mujoco.MjModel.from_xml_path(L.SCENE_PATHS["rod_on_table"])
+    m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    d = press(m, 5.5, T=0.8)
+    sen = SimTactileSensor(m, SensorParams(**CLEAN))
+    f = sen.cell_forces(d)
+    assert f.sum() > 2.0
+    np.testing.assert_allclose(f, sen.cell_forces_reference(d), atol=1e-9)
