@@ -43,6 +43,10 @@ class SafetyMonitor:
     bad_frames: int = 0
     trips: int = 0
 
+    def __post_init__(self) -> None:
+        self._q_mid = 0.5 * (self.q_min + self.q_max)
+        self._q_half = 0.5 * (self.q_max - self.q_min)
+
     def trip(self, reason: str) -> None:
         """Emergency stop (latched until ``rearm``)."""
         if self.state != ESTOP:
@@ -66,13 +70,19 @@ class SafetyMonitor:
         return True, "re-armed"
 
     def violation(self, q: np.ndarray, p: np.ndarray, force: float) -> str:
-        """The first limit violated by this state, or '' (runs every tick)."""
+        """The first limit violated by this state, or '' (runs every tick: cheap path first)."""
         lim = self.limits
+        m = lim.joint_margin_rad
+        if (force <= lim.max_force_n
+                and lim.workspace_min[0] <= p[0] <= lim.workspace_max[0]
+                and lim.workspace_min[1] <= p[1] <= lim.workspace_max[1]
+                and lim.workspace_min[2] <= p[2] <= lim.workspace_max[2]
+                and float(np.max(np.abs(q - self._q_mid) - self._q_half)) < -m):
+            return ""
         if force > lim.max_force_n:
             return f"force {force:.1f} N above the limit {lim.max_force_n:.1f} N"
         if (p < lim.workspace_min).any() or (p > lim.workspace_max).any():
             return f"sensor at {np.round(p, 3).tolist()} m left the workspace"
-        m = lim.joint_margin_rad
         bad = np.nonzero((q < self.q_min + m) | (q > self.q_max - m))[0]
         if bad.size:
             return f"joint {int(bad[0]) + 1} at {np.degrees(q[bad[0]]):.1f} deg is at its limit"

@@ -1,0 +1,141 @@
+"""MuJoCo plant: the LWR 4+ with the WTS-0614 pad in a scene, under torque control.
+
+The controller only sees what the real robot would give it (``Backend``): joint state every
+1 ms and a tactile frame at the sensor rate. Physics runs in lockstep with the controller:
+one ``step`` is one ``mj_step`` of ``dt`` = 1 ms, so a simulated result never depends on
+wall-clock timing.
+"""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from backends import lwr_model
+from backends.base import Backend, RobotState, SceneObject, TactileFrame
+from backends.sim_sensor import SensorParams, SimTactileSensor
+
+_KINDS = {
+    mujoco.mjtGeom.mjGEOM_BOX: "box",
+    mujoco.mjtGeom.mjGEOM_CAPSULE: "capsule",
+    mujoco.mjtGeom.mjGEOM_CYLINDER: "cylinder",
+    mujoco.mjtGeom.mjGEOM_SPHERE: "sphere",
+    mujoco.mjtGeom.mjGEOM_PLANE: "plane",
+}
+
+
+def scene_names() -> list[str]:
+    return sorted(lwr_model.SCENE_PATHS)
+
+
+class SimBackend(Backend):
+    name = "sim"
+    is_simulation = True
+
+    def __init__(self, scene: str = "rod_on_table", sensor: SensorParams | None = None,
+                 q0: np.ndarray | None = None, seed: int | None = None):
+        if scene not in lwr_model.SCENE_PATHS:
+            raise ValueError(f"unknown scene {scene!r}; valid scenes: {', '.join(scene_names())}")
+        self.scene = scene
+        self.model = mujoco.MjModel.from_xml_path(lwr_model.SCENE_PATHS[scene])
+        self.data = mujoco.MjData(self.model)
+        self.dt = float(self.model.opt.timestep)
+        self.sensor_params = sensor or SensorParams()
+        self.sensor = SimTactileSensor(self.model, self.sensor_params)
+        self.tactile_rate_hz = float(self.sensor_params.rate_hz)
+        self.q0 = np.array(lwr_model.Q_HOME if q0 is None else q0, dtype=float)
+        m = self.model
+        self._qadr = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]
+                               for n in lwr_model.JOINT_NAMES])
+        self._dadr = np.array([m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]
+                               for n in lwr_model.JOINT_NAMES])
+        self._act = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n)
+                              for n in lwr_model.ACTUATOR_NAMES])
+        # The arm's joints are contiguous in qpos/qvel: slices copy faster than index arrays.
+        self._qsl = _as_slice(self._qadr)
+        self._dsl = _as_slice(self._dadr)
+        self._state = RobotState()
+        self._frame_period = 1.0 / self.tactile_rate_hz
+        self._steps_per_frame = max(1, int(round(self._frame_period / self.dt)))
+        self._steps = 0
+        self._seq = 0
+        self._pending: TactileFrame | None = None
+        self.reset(seed)
+
+    # -- Backend -------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self._qadr] = self.q0
+        mujoco.mj_forward(self.model, self.data)
+        self.sensor.reset(seed)
+        self._steps = 0
+        self._seq = 0
+        self._pending = None
+        self._state.tau[:] = 0.0
+        self._sample()
+
+    def read_state(self) -> RobotState:
+        s, d = self._state, self.data
+        s.t = float(d.time)
+        s.q[:] = d.qpos[self._qsl]
+        s.qd[:] = d.qvel[self._dsl]
+        return s
+
+    def poll_tactile(self) -> TactileFrame | None:
+        f, self._pending = self._pending, None
+        return f
+
+    def command_torque(self, tau: np.ndarray) -> None:
+        self.data.ctrl[self._act] = tau
+        self._state.tau[:] = tau
+
+    def step(self) -> None:
+        mujoco.mj_step(self.model, self.data)
+        self._steps += 1
+        if self._steps % self._steps_per_frame == 0:
+            self._sample()
+
+    def _sample(self) -> None:
+        p = self.sensor.sample(self.data, float(self.data.time))
+        self._seq += 1
+        self._pending = TactileFrame(float(self.data.time), self._seq, p)
+
+    # -- views -----------------------------------------------------------------------------
+    def truth(self) -> dict[str, float]:
+        return {"contact_force_n": float(self.sensor.contact_normal_force(self.data))}
+
+    def scene_objects(self) -> list[SceneObject]:
+        """Geoms of the scene that are not part of the robot (table, rod, ...)."""
+        m = self.model
+        robot_bodies = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)
+                        for n in ("lwr_base", *[f"lwr_link_{i}" for i in range(1, 8)], "flange", "wts_pad")}
+        robot_bodies.discard(-1)
+        out = []
+        for g in range(m.ngeom):
+            b = int(m.geom_bodyid[g])
+            kind = _KINDS.get(int(m.geom_type[g]))
+            if kind is None or b in robot_bodies or m.geom_rgba[g][3] == 0:
+                continue
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+            size = tuple(float(v) for v in m.geom_size[g])
+            if kind in ("capsule", "cylinder"):
+                size = size[:2]
+            elif kind == "sphere":
+                size = size[:1]
+            body = "world" if b == 0 else (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}")
+            out.append(SceneObject(name, kind, size,
+                                   tuple(float(v) for v in self.data.geom_xpos[g]),
+                                   tuple(float(v) for v in _mat_to_quat(self.data.geom_xmat[g])),
+                                   tuple(float(v) for v in m.geom_rgba[g]), body))
+        return out
+
+
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    if np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
+
+
+def _mat_to_quat(xmat: np.ndarray) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.asarray(xmat, dtype=float).reshape(9))
+    return q
