@@ -69,17 +69,13 @@ _HDR = 64  # bytes of header in every block (counters, cache-line aligned)
 def _attach_or_create(name: str | None, size: int, create: bool) -> shared_memory.SharedMemory:
     if create:
         return shared_memory.SharedMemory(name=name, create=True, size=size)
-    # track=False (3.13+) keeps the child's resource tracker from unlinking the owner's block
+    # Children started with 'spawn' share the creator's resource tracker, so attaching
+    # registers the same name again (a set) and only the owner's unlink removes the block.
+    # On 3.13+ track=False says so explicitly.
     try:
         return shared_memory.SharedMemory(name=name, track=False)  # type: ignore[call-arg]
     except TypeError:
-        shm = shared_memory.SharedMemory(name=name)
-        try:  # Python < 3.13: unregister so only the creator unlinks
-            from multiprocessing import resource_tracker
-            resource_tracker.unregister(shm._name, "shared_memory")  # type: ignore[attr-defined]
-        except Exception:
-            pass
-        return shm
+        return shared_memory.SharedMemory(name=name)
 
 
 class _Block:

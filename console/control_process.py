@@ -1,0 +1,314 @@
+"""The control process: backend + ControlLoop paced to the wall clock, talking only through shm.
+
+Started by the console with the 'spawn' start method (never fork after viser's threads
+exist). Every 1 ms it runs one ``ControlLoop.tick`` (sleep-then-spin pacing, as
+``ControlLoop.run(realtime=True)``), records its lateness and compute time in the timing ring;
+every ``PUBLISH_EVERY`` ticks it publishes the state record under the seqlock (the tactile
+image when a new frame was processed); at 100 Hz it drains the command ring (never waits),
+applies each command and posts a reply (accepted / refused with the loop's message), and runs
+the watchdogs:
+
+- parent gone (``os.getppid()`` changed): hold the pose, exit cleanly.
+- console heartbeat older than ``HEARTBEAT_TIMEOUT_S``: EMERGENCY STOP (hold the pose with
+  the tactile command zeroed) until an operator re-arms; the arm never moves on its own.
+
+Simulation pause freezes the plant and the controller together (no ticks: simulated time
+stops, the arm stays where it is); ``step`` then advances one tactile period (10 ticks).
+On hardware, pause would be ``ControlLoop.set_paused`` (hold the pose); only "sim" exists now.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+import traceback
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from console import commands
+from console.shm import (CONTACT_CODES, FORMATION_CODES, PHASE_CODES, SAFETY_CODES, STATE_DTYPE,
+                         Channels, put_text)
+
+PUBLISH_EVERY = 4  # ticks between state records (250 Hz)
+COMMAND_EVERY = 10  # ticks between command drains (100 Hz)
+STATS_EVERY = 1000  # ticks between rate / lateness statistics (1 Hz)
+HEARTBEAT_TIMEOUT_S = 2.0
+
+
+def scene_description(backend) -> list[dict[str, Any]]:
+    return [dict(name=o.name, kind=o.kind, size=list(o.size), pos=list(o.pos), quat_wxyz=list(o.quat_wxyz),
+                 rgba=list(o.rgba), body=o.body) for o in backend.scene_objects()]
+
+
+def _make_backend(name: str, scene: str, seed: int | None):
+    if name != "sim":
+        raise ValueError(f"unknown backend {name!r}; valid: sim")
+    from backends.sim import SimBackend
+
+    return SimBackend(scene=scene, seed=seed)
+
+
+class ControlProcess:
+    def __init__(self, names: dict[str, str], task: str, backend: str, seed: int | None,
+                 parent_pid: int, conn=None):
+        from console.loop import ControlLoop
+        from console.presets import load_preset
+
+        self._ControlLoop = ControlLoop
+        self.ch = Channels(names)
+        self.conn = conn
+        self.parent_pid = parent_pid
+        self.backend_name = backend
+        self.seed = seed
+        self.preset = load_preset(task)
+        self.backend = _make_backend(backend, self.preset.scene, seed)
+        self.loop = ControlLoop(self.backend, self.preset)
+        self.rec = np.zeros((), STATE_DTYPE)
+        self.sim_paused = False
+        self.step_budget = 0
+        self.ticks = 0
+        self.param_version = 0
+        self.last_cmd_id = 0
+        self.scene_version = 1
+        self.message = "console started"
+        self.overruns = 0
+        self.stop = False
+        self._last_frames = -1
+        self._stats_wall = time.perf_counter()
+        self._stats_ticks = 0
+        self._stats_frames = 0
+        self._send_scene()
+
+    # -- helpers -------------------------------------------------------------------------
+    def _send_scene(self) -> None:
+        if self.conn is not None:
+            try:
+                self.conn.send({"scene": scene_description(self.backend), "version": self.scene_version,
+                                "task": self.preset.name})
+            except (OSError, EOFError):
+                pass
+
+    def _rebuild(self, preset) -> None:
+        """Restart ``preset`` from the plant's start state, keeping the operator's tuning."""
+        old = self.loop
+        gains = replace(old.servo.gains, kp=old.servo.gains.kp.copy(), ki=old.servo.gains.ki.copy())
+        imp = replace(old.impedance.params)
+        estop = old.safety.state == "estop"
+        reason = old.safety.reason
+        if preset.scene != self.backend.scene:
+            self.backend.close()
+            self.backend = _make_backend(self.backend_name, preset.scene, self.seed)
+            self.scene_version += 1
+            self._send_scene()
+        else:
+            self.backend.reset(self.seed)
+        self.preset = preset
+        self.loop = self._ControlLoop(self.backend, preset, gains=gains, impedance=imp)
+        if estop:  # a reset never clears an emergency stop: re-arm explicitly
+            self.loop.emergency_stop(reason)
+        self._last_frames = -1
+
+    def handle(self, cmd: dict[str, Any]) -> tuple[bool, str]:
+        op = cmd.get("op")
+        try:
+            if op == "pause":
+                self.sim_paused = bool(cmd.get("paused", True))
+                self.step_budget = 0
+                msg = "simulation paused" if self.sim_paused else "simulation running"
+            elif op == "step":
+                if not self.sim_paused:
+                    raise ValueError("single step works only while paused")
+                per = int(getattr(self.backend, "_steps_per_frame", 10))
+                self.step_budget += int(cmd.get("ticks") or per)
+                msg = "single step (one tactile period)"
+            elif op == "reset":
+                self._rebuild(self.preset)
+                msg = f"task {self.preset.name} reset"
+            elif op == "load_task":
+                from console.presets import load_preset
+
+                self._rebuild(load_preset(str(cmd.get("task"))))
+                msg = f"task {self.preset.name} loaded"
+            elif op == "quit":
+                self.stop = True
+                msg = "control process stopping"
+            elif op == "ping":
+                msg = "pong"
+            else:
+                msg = commands.apply(self.loop, cmd)
+            ok = True
+        except ValueError as e:
+            ok, msg = False, str(e)
+        except Exception as e:  # a bug must not kill the loop: refuse and report
+            ok, msg = False, f"internal error: {type(e).__name__}: {e}"
+            traceback.print_exc()
+        if ok:
+            self.param_version += 1
+        self.message = ("" if ok else "refused: ") + msg
+        self.last_cmd_id = int(cmd.get("id", 0) or 0)
+        reply = {"id": cmd.get("id"), "ok": ok, "msg": msg[:900], "op": op, "client": cmd.get("client")}
+        if not self.ch.replies.put(reply):
+            pass  # the console is not reading: drop the reply (state carries the message)
+        return ok, msg
+
+    def _watchdog(self) -> None:
+        if os.getppid() != self.parent_pid:
+            self.loop.emergency_stop("console process gone")
+            self.stop = True
+            return
+        if self.ch.state.heartbeat_age() > HEARTBEAT_TIMEOUT_S and self.loop.safety.state != "estop":
+            self.loop.emergency_stop("console heartbeat lost")
+            self.message = "EMERGENCY STOP: console heartbeat lost"
+            self.param_version += 1
+
+    def _stats(self) -> None:
+        r = self.rec
+        now = time.perf_counter()
+        dt = now - self._stats_wall
+        if dt > 0:
+            r["rate_1k"] = (self.ticks - self._stats_ticks) / dt
+            r["rate_100"] = (self.loop.frames - self._stats_frames) / dt if self.loop.frames >= self._stats_frames else 0.0
+        self._stats_wall, self._stats_ticks, self._stats_frames = now, self.ticks, self.loop.frames
+        late, _, _ = self.ch.state.timing(STATS_EVERY)
+        if late.size:
+            r["late_p99_ms"] = float(np.percentile(late, 99)) * 1e3
+            r["late_max_ms"] = float(late.max()) * 1e3
+
+    def publish(self) -> None:
+        L, r = self.loop, self.rec
+        st = self.backend.read_state()
+        kin = L.impedance.kin
+        r["t"] = st.t
+        r["wall"] = time.monotonic()
+        r["seq"] += 1
+        r["ticks"] = self.ticks
+        r["frames"] = L.frames
+        r["q"] = st.q
+        r["p_s"] = kin.p
+        r["R_s"] = kin.R
+        r["p_des"] = L.x_des.p
+        r["R_des"] = L.x_des.R
+        if L.frames != self._last_frames and L.last_frame is not None:
+            self._last_frames = L.frames
+            r["pressure"] = L.last_frame
+            f = L.features
+            if f is not None:
+                r["cop"], r["coc"], r["alpha"], r["force"] = f.cop, f.coc, f.alpha, f.force
+                r["contact"] = f.in_contact
+                r["contact_kind"] = CONTACT_CODES.index(f.formation) if f.formation in CONTACT_CODES else 0
+            if self.backend.is_simulation:
+                r["true_force"] = self.backend.truth().get("contact_force_n", 0.0)
+        r["s_hat"] = L.s_hat
+        r["s_des"] = L.s_des
+        r["P"] = L.P.matrix
+        r["a1"], r["a2"] = L.a1, L.a2
+        r["formation_mode"] = FORMATION_CODES.index(L.formation_mode)
+        safety = L.safety.state
+        r["safety"] = SAFETY_CODES.index(safety)
+        r["phase"] = PHASE_CODES.index("hold" if safety != "ok" else ("paused" if L.paused else L.phase))
+        r["sim_paused"] = self.sim_paused
+        r["overruns"] = self.overruns
+        g = L.servo.gains
+        r["kp"], r["ki"] = g.kp, g.ki
+        r["max_step_mm"], r["max_step_rad"] = g.max_step_mm, g.max_step_rad
+        ip = L.impedance.params
+        r["k_trans"], r["k_rot"], r["zeta"] = ip.k_trans, ip.k_rot, ip.zeta
+        r["param_version"] = self.param_version
+        r["last_cmd_id"] = self.last_cmd_id
+        r["scene_version"] = self.scene_version
+        put_text(r, "task", self.preset.name)
+        put_text(r, "phase_name", L.phase_name)
+        put_text(r, "backend", self.backend.name)
+        put_text(r, "reason", L.safety.reason)
+        put_text(r, "message", self.message)
+        self.ch.state.write(r)
+
+    # -- the paced loop --------------------------------------------------------------------
+    def run(self) -> int:
+        clock = time.perf_counter
+        state = self.ch.state
+        period = self.loop.dt
+        feats = self.ch.features
+        n = 0
+        frames_seen = 0
+        t_next = clock()
+        self.publish()
+        while not self.stop:
+            wait = t_next - clock()
+            if wait > 0.0002:
+                time.sleep(wait - 0.0002)
+            while clock() < t_next:
+                pass
+            start = clock()
+            late = start - t_next
+            L = self.loop
+            if not self.sim_paused or self.step_budget > 0:
+                L.tick()
+                self.ticks += 1
+                if self.sim_paused:
+                    self.step_budget -= 1
+                if L.frames != frames_seen:
+                    frames_seen = L.frames
+                    feats.append(self.backend.read_state().t, L.s_hat, L.s_des)
+            n += 1
+            k = n % COMMAND_EVERY
+            if k == 0:
+                for cmd in self.ch.commands.drain(16):
+                    self.handle(cmd)
+                    if self.loop is not L:
+                        frames_seen = 0
+            elif k == 5:
+                self._watchdog()
+            if n % PUBLISH_EVERY == 1:
+                self.publish()
+            if n % STATS_EVERY == 0:
+                self._stats()
+            end = clock()
+            if late > period:
+                self.overruns += 1
+            state.add_timing(max(late, 0.0), end - start)
+            t_next += period
+            if end > t_next + 0.05:  # far behind (suspended, task rebuilt): resynchronise
+                t_next = end
+        self.publish()
+        return 0
+
+    def close(self) -> None:
+        try:
+            self.backend.close()
+        finally:
+            self.ch.close()
+
+
+def main(names: dict[str, str], task: str, backend: str, seed: int | None, parent_pid: int, conn=None) -> None:
+    """Entry point of the spawned process."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the console stops us (quit / parent gone)
+    try:
+        os.nice(-5)  # best effort: a higher priority than the console (needs privileges)
+    except (OSError, AttributeError):
+        pass
+    try:
+        proc = ControlProcess(names, task, backend, seed, parent_pid, conn)
+    except Exception as e:
+        if conn is not None:
+            try:
+                conn.send({"error": f"{type(e).__name__}: {e}"})
+            except (OSError, EOFError):
+                pass
+        raise
+    if conn is not None:
+        try:
+            conn.send({"ready": True})
+        except (OSError, EOFError):
+            pass
+    try:
+        proc.run()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        proc.close()
+    sys.exit(0)
