@@ -20,13 +20,13 @@ Plant-only parameters (the MJCF has them, the URDF/Pinocchio model does not):
   joint damping 0.1 N m s/rad and armature (rotor inertia) 0.01 kg m^2 on every joint;
   timestep 0.001 s, implicitfast integrator, pyramidal friction cones.
   Arm link geoms do not collide (visual only); the pad housing does not collide; only the
-  84 ``taxel_i_j`` box geoms (3.3 x 3.3 mm face, 3 mm deep of which 1 mm stands above the
-  housing; outer face at {s}z = 0) collide, with priority 1 so their contact parameters win:
-  solref = "-20 -9" (direct stiffness/damping), solimp = "0.5 0.5 0.001 0.5 2", friction 0.8,
-  condim 3.  Measured at Q_HOME pressing the rod: 0.56 mm at 5 N and 0.87 mm at 10 N with the
-  rod along the long side (28 cells), 0.88 mm at 4.7 N and 1.5 mm at 9.7 N across it (12-18
-  cells).  MuJoCo soft contacts are mass-normalised: the sink depends a little on the arm's
-  configuration and on how many cells share the load.
+  rubber cover ``wts_cover`` collides: one box over the active area (47.6 x 20.4 mm, 1 mm
+  thick, outer face at {s}z = 0) with priority 1 so its contact parameters win:
+  solref = "-250 -30" (direct stiffness/damping), solimp = "0.5 0.5 0.001 0.5 2",
+  friction 0.8, condim 3. Measured pressing the rod along the pad at Q_HOME: 0.25 mm at
+  1.8 N, 0.63 mm at 4.4 N, 1.27 mm at 8.7 N; a line contact costs MuJoCo 2 contacts and a
+  1 ms step about 14 us. backends/sim_sensor.py derives the cell forces from the cover's
+  contact force and the indentation field.
 Masses: links 1-4 2.30 kg, 5: 1.60, 6: 1.49, 7: 0.109, pad 0.20 kg (in both models).
 
 Q_HOME: numerical IK (static/build_models.py) -> {s} at world (0.55, 0, 0.130), 2 cm above
@@ -75,8 +75,7 @@ CELL_Y_M = (np.arange(N_ROWS) - (N_ROWS - 1) / 2.0) * CELL_PITCH_M   # row centr
 CELL_CENTERS_M = np.stack(np.broadcast_arrays(CELL_X_M[None, :], CELL_Y_M[:, None]), axis=-1)
 
 
-def taxel_geom_name(i: int, j: int) -> str:
-    return f"taxel_{i}_{j}"
+COVER_GEOM = "wts_cover"  # the rubber cover: the pad's only colliding geom
 
 
 # Scene facts (rod_on_table)

@@ -1,14 +1,21 @@
 """Simulated Weiss WTS-0614 tactile array (6 x 14 cells) on the MuJoCo plant.
 
-Physics: each cell is its own box geom ``taxel_{i}_{j}`` on the ``wts_pad`` body with a
-soft contact (the rubber cover).  The true force of a cell is the sum, over the MuJoCo
-contacts that involve that cell's geom, of the contact force (normal + friction, turned into
-world coordinates) projected on the pad's inward normal (-{s}z): what a piezoresistive cell
-measures.  The contact forces are decoded from data.efc_force exactly as
-``mujoco.mj_contactForce`` does, but vectorized over data.contact[:ncon] (a Python loop of
-mj_contactForce calls costs ~9 us per contact; ``cell_forces_reference`` keeps that loop and
-the tests check both agree).  It is clipped at 0 (a cell cannot pull).  For the contacts
-of a flat face this equals MuJoCo's contact normal force.
+Physics: the rubber cover is one soft-contact box geom ``wts_cover`` over the pad's face
+(MuJoCo needs two contacts for a line contact instead of two per cell, which keeps a 1 ms
+step cheap). The cover is read as a Winkler foundation: the local pressure is proportional
+to the local indentation. Every frame:
+
+  1. F = the force the objects press onto the cover along -{s}z: the contact forces
+     (normal + friction) of the cover's contacts, decoded from data.efc_force exactly as
+     ``mujoco.mj_contactForce`` does but vectorized (``cell_forces_reference`` keeps the
+     mj_contactForce loop; the tests check both agree).
+  2. The indentation field: on a grid of 3 x 3 samples per cell (the cover is exactly the
+     active area, 47.6 x 20.4 mm), the depth of each sample point inside the touching geoms,
+     from their signed distance functions (sphere, capsule, cylinder, box, ellipsoid, plane;
+     union = min over geoms).
+  3. cell force = F * (sum of depth over the cell's samples) / (sum of depth over all
+     samples): F is split like the indentation and the cells sum to F. A touching geom of
+     another type (mesh...) gives no field: its force goes to the cell under the contact.
 
 Sensor effects applied by ``sample`` (in this order), all per cell, in newtons:
   1. spread (``SensorParams.spread`` = s): the elastic cover passes a fraction s of each
@@ -42,7 +49,7 @@ from dataclasses import dataclass, replace
 import mujoco
 import numpy as np
 
-from backends.lwr_model import N_COLS, N_ROWS, PAD_BODY, SENSOR_FRAME, taxel_geom_name
+from backends.lwr_model import CELL_PITCH_M, COVER_GEOM, N_COLS, N_ROWS, PAD_BODY, SENSOR_FRAME
 
 N_CELLS = N_ROWS * N_COLS
 
@@ -72,20 +79,62 @@ def _spread_matrix(s: float) -> np.ndarray:
     return M
 
 
+
+def _sample_grid(sub: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Sample points of the cover in {s} (z = 0), ``sub`` x ``sub`` per cell, and the flat
+    cell index of each."""
+    h = CELL_PITCH_M / sub
+    kx, ky = np.arange(sub * N_COLS), np.arange(sub * N_ROWS)
+    X, Y = np.meshgrid((kx + 0.5) * h - N_COLS * CELL_PITCH_M / 2, (ky + 0.5) * h - N_ROWS * CELL_PITCH_M / 2)
+    KX, KY = np.meshgrid(kx, ky)
+    cell = (KY // sub) * N_COLS + KX // sub
+    pts = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], axis=1)
+    return np.ascontiguousarray(pts), cell.ravel().astype(np.int64)
+
+
+def _geom_sdf(kind: int, size: np.ndarray, pos: np.ndarray, R: np.ndarray,
+              pts: np.ndarray, out: np.ndarray) -> bool:
+    """Signed distance of world points ``pts`` to a primitive geom (negative inside) into
+    ``out``; False for types without a formula here."""
+    G = mujoco.mjtGeom
+    loc = (pts - pos) @ R  # points in the geom frame
+    if kind == G.mjGEOM_SPHERE:
+        out[:] = np.linalg.norm(loc, axis=1) - size[0]
+    elif kind == G.mjGEOM_CAPSULE:
+        z = np.clip(loc[:, 2], -size[1], size[1])
+        loc[:, 2] -= z
+        out[:] = np.linalg.norm(loc, axis=1) - size[0]
+    elif kind == G.mjGEOM_CYLINDER:
+        dr = np.hypot(loc[:, 0], loc[:, 1]) - size[0]
+        dz = np.abs(loc[:, 2]) - size[1]
+        out[:] = np.minimum(np.maximum(dr, dz), 0.0) + np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0))
+    elif kind == G.mjGEOM_BOX:
+        q = np.abs(loc) - size[:3]
+        out[:] = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+    elif kind == G.mjGEOM_ELLIPSOID:  # first-order estimate, exact on the surface
+        k0 = np.linalg.norm(loc / size[:3], axis=1)
+        k1 = np.linalg.norm(loc / (size[:3] ** 2), axis=1)
+        out[:] = k0 * (k0 - 1.0) / np.maximum(k1, 1e-12)
+    elif kind == G.mjGEOM_PLANE:
+        out[:] = loc[:, 2]
+    else:
+        return False
+    return True
+
+
 class SimTactileSensor:
-    """Simulated WTS-0614 reading the contacts of the ``taxel_i_j`` geoms of a MuJoCo model."""
+    """Simulated WTS-0614 reading the contacts of the ``wts_cover`` geom of a MuJoCo model."""
 
     def __init__(self, model: mujoco.MjModel, params: SensorParams | None = None):
         self.model = model
         self.params = SensorParams() if params is None else replace(params)
-        # geom id -> flat cell index (-1: not a taxel); geom id -> belongs to the pad
-        self._geom2cell = np.full(model.ngeom, N_CELLS, dtype=np.int64)   # N_CELLS: not a taxel
-        for i in range(N_ROWS):
-            for j in range(N_COLS):
-                gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, taxel_geom_name(i, j))
-                if gid < 0:
-                    raise ValueError(f"model has no geom {taxel_geom_name(i, j)}")
-                self._geom2cell[gid] = i * N_COLS + j
+        self._cover = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, COVER_GEOM)
+        if self._cover < 0:
+            raise ValueError(f"model has no geom {COVER_GEOM}")
+        self._pts_s, self._pt_cell = _sample_grid()
+        self._pts_w = np.zeros_like(self._pts_s)
+        self._sdf = np.zeros(len(self._pts_s))
+        self._sdf_g = np.zeros(len(self._pts_s))
         pad_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PAD_BODY)
         if pad_id < 0:
             raise ValueError(f"model has no body {PAD_BODY}")
@@ -139,23 +188,54 @@ class SimTactileSensor:
 
     # ------------------------------------------------------------------ physics
     def cell_forces(self, data: mujoco.MjData, out: np.ndarray | None = None) -> np.ndarray:
-        """True per-cell normal force (6,14) N from the contacts on the taxel geoms, before sensor effects."""
-        if out is None:
-            out = np.zeros((N_ROWS, N_COLS))
+        """True per-cell normal force (6,14) N from the cover's contacts, before sensor effects."""
+        out = np.zeros((N_ROWS, N_COLS)) if out is None else out
         if data.ncon == 0:
             out.fill(0.0)
             return out
         con = data.contact
         geom = con.geom
-        c1 = self._geom2cell[geom[:, 0]]        # N_CELLS (a spare bin) for non-taxel geoms
-        c2 = self._geom2cell[geom[:, 1]]
-        cell = np.minimum(c1, c2)                # taxels never touch each other (same body)
+        on1, on2 = geom[:, 0] == self._cover, geom[:, 1] == self._cover
+        mine = on1 | on2
+        if not mine.any():
+            out.fill(0.0)
+            return out
         fz = self._contact_force_along(data, con, self._zs(data))  # F(geom1 on geom2) . zs
-        # taxel as geom1: pressure = (-F).(-zs) = +fz ; taxel as geom2: pressure = F.(-zs) = -fz
-        fz[c1 == N_CELLS] *= -1.0
-        flat = np.bincount(cell, weights=fz, minlength=N_CELLS + 1)[:N_CELLS]
-        np.maximum(flat, 0.0, out=out.reshape(-1))
+        # cover as geom1: the object pushes with -F, pressure (-F).(-zs) = +fz; as geom2: -fz
+        force = float(fz[on1].sum() - fz[on2].sum())
+        others = np.where(on1, geom[:, 1], geom[:, 0])[mine]
+        self._distribute(data, max(force, 0.0), np.unique(others), con.pos[mine], out)
         return out
+
+    def _distribute(self, data, force: float, geoms: np.ndarray, contact_pos: np.ndarray,
+                    out: np.ndarray) -> None:
+        """Split ``force`` over the cells like the indentation of ``geoms`` into the cover."""
+        flat = out.reshape(-1)
+        flat.fill(0.0)
+        if force <= 0.0:
+            return
+        sid = self._site_id
+        p_s = data.site_xpos[sid]
+        R_s = data.site_xmat[sid].reshape(3, 3)
+        np.matmul(self._pts_s, R_s.T, out=self._pts_w)
+        self._pts_w += p_s
+        sdf = self._sdf
+        sdf.fill(np.inf)
+        m = self.model
+        for g in geoms:
+            if _geom_sdf(int(m.geom_type[g]), m.geom_size[g], data.geom_xpos[g],
+                         data.geom_xmat[g].reshape(3, 3), self._pts_w, self._sdf_g):
+                np.minimum(sdf, self._sdf_g, out=sdf)
+        depth = np.maximum(-sdf, 0.0)
+        w = np.bincount(self._pt_cell, weights=depth, minlength=N_CELLS + 1)
+        total = float(w.sum())
+        if total > 0.0:
+            flat[:] = w[:N_CELLS] * (force / total)
+        else:  # no field (unsupported geom type): the force goes under the contact point
+            c = R_s.T @ (contact_pos.mean(axis=0) - p_s)
+            j = int(np.clip(np.floor(c[0] / CELL_PITCH_M + N_COLS / 2), 0, N_COLS - 1))
+            i = int(np.clip(np.floor(c[1] / CELL_PITCH_M + N_ROWS / 2), 0, N_ROWS - 1))
+            flat[i * N_COLS + j] = force
 
     def _zs(self, data):
         return data.site_xmat[self._site_id, 2::3]             # {s}z in world (third column)
@@ -203,20 +283,21 @@ class SimTactileSensor:
 
     def cell_forces_reference(self, data: mujoco.MjData) -> np.ndarray:
         """Same as cell_forces, with a Python loop over mujoco.mj_contactForce (slow; for tests)."""
-        out = np.zeros(N_CELLS)
+        out = np.zeros((N_ROWS, N_COLS))
         zs = self._zs(data)
+        force, others, pos = 0.0, [], []
         for k in range(data.ncon):
             c = data.contact[k]
-            a, b = self._geom2cell[c.geom[0]], self._geom2cell[c.geom[1]]
-            if a == N_CELLS and b == N_CELLS:
+            if self._cover not in (c.geom[0], c.geom[1]):
                 continue
             mujoco.mj_contactForce(self.model, data, k, self._f6)
-            F = c.frame.reshape(3, 3).T @ self._f6[:3]
-            if a < N_CELLS:
-                out[a] += F @ zs
-            if b < N_CELLS:
-                out[b] -= F @ zs
-        return np.maximum(out, 0.0).reshape(N_ROWS, N_COLS)
+            F = c.frame.reshape(3, 3).T @ self._f6[:3]  # force of geom1 on geom2, world
+            force += F @ zs if c.geom[0] == self._cover else -(F @ zs)
+            others.append(c.geom[1] if c.geom[0] == self._cover else c.geom[0])
+            pos.append(c.pos.copy())
+        if others:
+            self._distribute(data, max(force, 0.0), np.unique(others), np.array(pos), out)
+        return out
 
     def contact_normal_force(self, data: mujoco.MjData) -> float:
         """Total normal force over all contacts involving the pad (for calibration tests)."""

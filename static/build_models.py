@@ -61,9 +61,7 @@ BASE_MASS = 3.0  # fixed, irrelevant for dynamics
 # WTS-0614 pad
 N_ROWS, N_COLS = 6, 14
 CELL_PITCH = 0.0034
-CELL_FACE = 0.0033
 CELL_PROTRUDE = 0.001      # cells stand 1 mm above the housing
-CELL_BOX_H = 0.003         # collision box depth (outer face at {s}z = 0, bottom hidden in housing)
 HOUSING = (0.051, 0.024, 0.008)
 PAD_MASS = 0.20
 SENSOR_Z = HOUSING[2] + CELL_PROTRUDE  # {s} origin above the flange
@@ -72,10 +70,13 @@ SENSOR_Z = HOUSING[2] + CELL_PROTRUDE  # {s} origin above the flange
 # configuration with joint 7 at 0, which leaves joint 7 its full +-170 deg for alpha_z.
 PAD_YAW = PI / 2
 
-# Soft contact of the rubber cover (taxel geoms); see backends/sim_sensor.py docstring.
-TAXEL_SOLREF = (-20.0, -9.0)     # -stiffness -damping (MuJoCo acceleration units)
-TAXEL_SOLIMP = (0.5, 0.5, 0.001, 0.5, 2.0)  # constant impedance 0.5
-TAXEL_FRICTION = (0.8, 0.005, 0.0001)
+# Soft contact of the rubber cover: one collision box over the pad's face (the cover), so a
+# line contact costs MuJoCo 2 contacts instead of 2 per cell; backends/sim_sensor.py turns the
+# contact force into cell forces from the indentation field (see its docstring).
+COVER = (N_COLS * CELL_PITCH, N_ROWS * CELL_PITCH, CELL_PROTRUDE)  # rubber over the active area, outer face at {s}z = 0
+COVER_SOLREF = (-250.0, -30.0)          # -stiffness -damping (MuJoCo acceleration units)
+COVER_SOLIMP = (0.5, 0.5, 0.001, 0.5, 2.0)  # constant impedance 0.5
+COVER_FRICTION = (0.8, 0.005, 0.0001)
 
 ORANGE = (1.0, 0.40, 0.0, 1.0)
 GREY = (0.55, 0.55, 0.55, 1.0)
@@ -225,10 +226,10 @@ def mjcf_text():
          '      <geom contype="0" conaffinity="0" group="1" material="kuka_orange"/>',
          '    </default>',
          f'    <default class="lwr_joint"><joint damping="{f(JOINT_DAMPING)}" armature="{f(JOINT_ARMATURE)}" limited="true"/></default>',
-         '    <default class="taxel">',
-         f'      <geom type="box" size="{f(CELL_FACE/2)} {f(CELL_FACE/2)} {f(CELL_BOX_H/2)}" material="pad_grey" group="2"',
-         f'            contype="1" conaffinity="1" condim="3" priority="1" friction="{fv(TAXEL_FRICTION)}"',
-         f'            solref="{fv(TAXEL_SOLREF)}" solimp="{fv(TAXEL_SOLIMP)}"/>',
+         '    <default class="cover">',
+         f'      <geom type="box" size="{fv([x/2 for x in COVER])}" material="pad_grey" group="2"',
+         f'            contype="1" conaffinity="1" condim="3" priority="1" friction="{fv(COVER_FRICTION)}"',
+         f'            solref="{fv(COVER_SOLREF)}" solimp="{fv(COVER_SOLIMP)}"/>',
          '    </default>',
          '  </default>',
          '  <asset>',
@@ -268,11 +269,7 @@ def mjcf_text():
     L.append(f'{ind}<geom name="wts_housing" type="box" size="{fv([x/2 for x in HOUSING])}" '
              f'pos="0 0 {f(HOUSING[2]/2)}" contype="0" conaffinity="0" group="1" material="lwr_dark"/>')
     L.append(f'{ind}<site name="sensor" pos="0 0 {f(SENSOR_Z)}" size="0.002" rgba="0 0.6 1 1"/>')
-    zc = SENSOR_Z - CELL_BOX_H / 2
-    for i in range(N_ROWS):
-        for j in range(N_COLS):
-            x, y = cell_center(i, j)
-            L.append(f'{ind}<geom name="taxel_{i}_{j}" class="taxel" pos="{f(x)} {f(y)} {f(zc)}"/>')
+    L.append(f'{ind}<geom name="wts_cover" class="cover" pos="0 0 {f(SENSOR_Z - COVER[2] / 2)}"/>')
     for _ in range(10):
         if ind == "    ":
             break

@@ -7,10 +7,10 @@
       <geom contype="0" conaffinity="0" group="1" material="kuka_orange"/>
     </default>
     <default class="lwr_joint"><joint damping="0.1" armature="0.01" limited="true"/></default>
-    <default class="taxel">
-      <geom type="box" size="0.00165 0.00165 0.0015" material="pad_grey" group="2"
+    <default class="cover">
+      <geom type="box" size="0.0238 0.0102 0.0005" material="pad_grey" group="2"
             contype="1" conaffinity="1" condim="3" priority="1" friction="0.8 0.005 0.0001"
-            solref="-20 -9" solimp="0.5 0.5 0.001 0.5 2"/>
+            solref="-250 -30" solimp="0.5 0.5 0.001 0.5 2"/>
     </default>
   </default>
   <asset>
@@ -62,90 +62,7 @@
                         <inertial pos="0 0 0.0045" mass="0.2" diaginertia="1.095e-05 4.47e-05 5.295e-05"/>
                         <geom name="wts_housing" type="box" size="0.0255 0.012 0.004" pos="0 0 0.004" contype="0" conaffinity="0" group="1" material="lwr_dark"/>
                         <site name="sensor" pos="0 0 0.009" size="0.002" rgba="0 0.6 1 1"/>
-                        <geom name="taxel_0_0" class="taxel" pos="-0.0221 -0.0085 0.0075"/>
-                        <geom name="taxel_0_1" class="taxel" pos="-0.0187 -0.0085 0.0075"/>
-                        <geom name="taxel_0_2" class="taxel" pos="-0.0153 -0.0085 0.0075"/>
-                        <geom name="taxel_0_3" class="taxel" pos="-0.0119 -0.0085 0.0075"/>
-                        <geom name="taxel_0_4" class="taxel" pos="-0.0085 -0.0085 0.0075"/>
-                        <geom name="taxel_0_5" class="taxel" pos="-0.0051 -0.0085 0.0075"/>
-                        <geom name="taxel_0_6" class="taxel" pos="-0.0017 -0.0085 0.0075"/>
-                        <geom name="taxel_0_7" class="taxel" pos="0.0017 -0.0085 0.0075"/>
-                        <geom name="taxel_0_8" class="taxel" pos="0.0051 -0.0085 0.0075"/>
-                        <geom name="taxel_0_9" class="taxel" pos="0.0085 -0.0085 0.0075"/>
-                        <geom name="taxel_0_10" class="taxel" pos="0.0119 -0.0085 0.0075"/>
-                        <geom name="taxel_0_11" class="taxel" pos="0.0153 -0.0085 0.0075"/>
-                        <geom name="taxel_0_12" class="taxel" pos="0.0187 -0.0085 0.0075"/>
-                        <geom name="taxel_0_13" class="taxel" pos="0.0221 -0.0085 0.0075"/>
-                        <geom name="taxel_1_0" class="taxel" pos="-0.0221 -0.0051 0.0075"/>
-                        <geom name="taxel_1_1" class="taxel" pos="-0.0187 -0.0051 0.0075"/>
-                        <geom name="taxel_1_2" class="taxel" pos="-0.0153 -0.0051 0.0075"/>
-                        <geom name="taxel_1_3" class="taxel" pos="-0.0119 -0.0051 0.0075"/>
-                        <geom name="taxel_1_4" class="taxel" pos="-0.0085 -0.0051 0.0075"/>
-                        <geom name="taxel_1_5" class="taxel" pos="-0.0051 -0.0051 0.0075"/>
-                        <geom name="taxel_1_6" class="taxel" pos="-0.0017 -0.0051 0.0075"/>
-                        <geom name="taxel_1_7" class="taxel" pos="0.0017 -0.0051 0.0075"/>
-                        <geom name="taxel_1_8" class="taxel" pos="0.0051 -0.0051 0.0075"/>
-                        <geom name="taxel_1_9" class="taxel" pos="0.0085 -0.0051 0.0075"/>
-                        <geom name="taxel_1_10" class="taxel" pos="0.0119 -0.0051 0.0075"/>
-                        <geom name="taxel_1_11" class="taxel" pos="0.0153 -0.0051 0.0075"/>
-                        <geom name="taxel_1_12" class="taxel" pos="0.0187 -0.0051 0.0075"/>
-                        <geom name="taxel_1_13" class="taxel" pos="0.0221 -0.0051 0.0075"/>
-                        <geom name="taxel_2_0" class="taxel" pos="-0.0221 -0.0017 0.0075"/>
-                        <geom name="taxel_2_1" class="taxel" pos="-0.0187 -0.0017 0.0075"/>
-                        <geom name="taxel_2_2" class="taxel" pos="-0.0153 -0.0017 0.0075"/>
-                        <geom name="taxel_2_3" class="taxel" pos="-0.0119 -0.0017 0.0075"/>
-                        <geom name="taxel_2_4" class="taxel" pos="-0.0085 -0.0017 0.0075"/>
-                        <geom name="taxel_2_5" class="taxel" pos="-0.0051 -0.0017 0.0075"/>
-                        <geom name="taxel_2_6" class="taxel" pos="-0.0017 -0.0017 0.0075"/>
-                        <geom name="taxel_2_7" class="taxel" pos="0.0017 -0.0017 0.0075"/>
-                        <geom name="taxel_2_8" class="taxel" pos="0.0051 -0.0017 0.0075"/>
-                        <geom name="taxel_2_9" class="taxel" pos="0.0085 -0.0017 0.0075"/>
-                        <geom name="taxel_2_10" class="taxel" pos="0.0119 -0.0017 0.0075"/>
-                        <geom name="taxel_2_11" class="taxel" pos="0.0153 -0.0017 0.0075"/>
-                        <geom name="taxel_2_12" class="taxel" pos="0.0187 -0.0017 0.0075"/>
-                        <geom name="taxel_2_13" class="taxel" pos="0.0221 -0.0017 0.0075"/>
-                        <geom name="taxel_3_0" class="taxel" pos="-0.0221 0.0017 0.0075"/>
-                        <geom name="taxel_3_1" class="taxel" pos="-0.0187 0.0017 0.0075"/>
-                        <geom name="taxel_3_2" class="taxel" pos="-0.0153 0.0017 0.0075"/>
-                        <geom name="taxel_3_3" class="taxel" pos="-0.0119 0.0017 0.0075"/>
-                        <geom name="taxel_3_4" class="taxel" pos="-0.0085 0.0017 0.0075"/>
-                        <geom name="taxel_3_5" class="taxel" pos="-0.0051 0.0017 0.0075"/>
-                        <geom name="taxel_3_6" class="taxel" pos="-0.0017 0.0017 0.0075"/>
-                        <geom name="taxel_3_7" class="taxel" pos="0.0017 0.0017 0.0075"/>
-                        <geom name="taxel_3_8" class="taxel" pos="0.0051 0.0017 0.0075"/>
-                        <geom name="taxel_3_9" class="taxel" pos="0.0085 0.0017 0.0075"/>
-                        <geom name="taxel_3_10" class="taxel" pos="0.0119 0.0017 0.0075"/>
-                        <geom name="taxel_3_11" class="taxel" pos="0.0153 0.0017 0.0075"/>
-                        <geom name="taxel_3_12" class="taxel" pos="0.0187 0.0017 0.0075"/>
-                        <geom name="taxel_3_13" class="taxel" pos="0.0221 0.0017 0.0075"/>
-                        <geom name="taxel_4_0" class="taxel" pos="-0.0221 0.0051 0.0075"/>
-                        <geom name="taxel_4_1" class="taxel" pos="-0.0187 0.0051 0.0075"/>
-                        <geom name="taxel_4_2" class="taxel" pos="-0.0153 0.0051 0.0075"/>
-                        <geom name="taxel_4_3" class="taxel" pos="-0.0119 0.0051 0.0075"/>
-                        <geom name="taxel_4_4" class="taxel" pos="-0.0085 0.0051 0.0075"/>
-                        <geom name="taxel_4_5" class="taxel" pos="-0.0051 0.0051 0.0075"/>
-                        <geom name="taxel_4_6" class="taxel" pos="-0.0017 0.0051 0.0075"/>
-                        <geom name="taxel_4_7" class="taxel" pos="0.0017 0.0051 0.0075"/>
-                        <geom name="taxel_4_8" class="taxel" pos="0.0051 0.0051 0.0075"/>
-                        <geom name="taxel_4_9" class="taxel" pos="0.0085 0.0051 0.0075"/>
-                        <geom name="taxel_4_10" class="taxel" pos="0.0119 0.0051 0.0075"/>
-                        <geom name="taxel_4_11" class="taxel" pos="0.0153 0.0051 0.0075"/>
-                        <geom name="taxel_4_12" class="taxel" pos="0.0187 0.0051 0.0075"/>
-                        <geom name="taxel_4_13" class="taxel" pos="0.0221 0.0051 0.0075"/>
-                        <geom name="taxel_5_0" class="taxel" pos="-0.0221 0.0085 0.0075"/>
-                        <geom name="taxel_5_1" class="taxel" pos="-0.0187 0.0085 0.0075"/>
-                        <geom name="taxel_5_2" class="taxel" pos="-0.0153 0.0085 0.0075"/>
-                        <geom name="taxel_5_3" class="taxel" pos="-0.0119 0.0085 0.0075"/>
-                        <geom name="taxel_5_4" class="taxel" pos="-0.0085 0.0085 0.0075"/>
-                        <geom name="taxel_5_5" class="taxel" pos="-0.0051 0.0085 0.0075"/>
-                        <geom name="taxel_5_6" class="taxel" pos="-0.0017 0.0085 0.0075"/>
-                        <geom name="taxel_5_7" class="taxel" pos="0.0017 0.0085 0.0075"/>
-                        <geom name="taxel_5_8" class="taxel" pos="0.0051 0.0085 0.0075"/>
-                        <geom name="taxel_5_9" class="taxel" pos="0.0085 0.0085 0.0075"/>
-                        <geom name="taxel_5_10" class="taxel" pos="0.0119 0.0085 0.0075"/>
-                        <geom name="taxel_5_11" class="taxel" pos="0.0153 0.0085 0.0075"/>
-                        <geom name="taxel_5_12" class="taxel" pos="0.0187 0.0085 0.0075"/>
-                        <geom name="taxel_5_13" class="taxel" pos="0.0221 0.0085 0.0075"/>
+                        <geom name="wts_cover" class="cover" pos="0 0 0.0085"/>
                       </body>
                     </body>
                   </body>

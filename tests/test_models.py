@@ -125,34 +125,30 @@ def test_home_pose(pin_model, mj_model):
     assert d.ncon == 0
 
 
-def test_taxels(mj_model):
+def test_cover_and_cells(mj_model):
     m, d = mj_model
     d.qpos[:] = random_configs(1, seed=3)[0]
     mujoco.mj_forward(m, d)
     sid = m.site(L.SENSOR_FRAME).id
     ps, Rs = d.site_xpos[sid], d.site_xmat[sid].reshape(3, 3)
-    pad = m.body(L.PAD_BODY).id
-    names = set()
+    g = m.geom(L.COVER_GEOM)
+    assert m.geom_bodyid[g.id] == m.body(L.PAD_BODY).id
+    assert m.geom_type[g.id] == mujoco.mjtGeom.mjGEOM_BOX
+    c = Rs.T @ (d.geom_xpos[g.id] - ps)
+    half = m.geom_size[g.id]
+    np.testing.assert_allclose(c[:2], 0.0, atol=1e-9)               # centred on {s}
+    assert c[2] + half[2] == pytest.approx(0.0, abs=1e-9)           # outer face at {s}z = 0
+    np.testing.assert_allclose(half[:2], [7 * 0.0034, 3 * 0.0034], atol=1e-9)  # the active area
+    np.testing.assert_allclose(Rs.T @ d.geom_xmat[g.id].reshape(3, 3), np.eye(3), atol=1e-9)
+    assert m.geom_contype[g.id] and m.geom_conaffinity[g.id]
+    assert m.geom_solref[g.id][0] < 0                               # soft, direct stiffness
     for i in range(L.N_ROWS):
         for j in range(L.N_COLS):
-            g = m.geom(L.taxel_geom_name(i, j))
-            names.add(g.id)
-            assert m.geom_bodyid[g.id] == pad
-            assert m.geom_type[g.id] == mujoco.mjtGeom.mjGEOM_BOX
-            c = Rs.T @ (d.geom_xpos[g.id] - ps)
-            half = m.geom_size[g.id]
-            np.testing.assert_allclose(c[:2], L.CELL_CENTERS_M[i, j], atol=1e-9)
-            np.testing.assert_allclose(c[:2], [(j - 6.5) * 0.0034, (i - 2.5) * 0.0034], atol=1e-9)
-            assert c[2] + half[2] == pytest.approx(0.0, abs=1e-9)       # outer face at {s}z = 0
-            np.testing.assert_allclose(half[:2], [0.00165, 0.00165], atol=1e-9)
-            np.testing.assert_allclose(Rs.T @ d.geom_xmat[g.id].reshape(3, 3), np.eye(3), atol=1e-9)
-            assert m.geom_contype[g.id] and m.geom_conaffinity[g.id]
-            assert m.geom_solref[g.id][0] < 0                            # soft, direct stiffness
-    assert len(names) == 84
-    # only the taxels can collide among the robot's geoms
+            np.testing.assert_allclose(L.CELL_CENTERS_M[i, j], [(j - 6.5) * 0.0034, (i - 2.5) * 0.0034], atol=1e-12)
+    # only the cover can collide among the robot's geoms
     robot_bodies = {m.body(n).id for n in ("lwr_base", *[f"lwr_link_{i}" for i in range(1, 8)], "flange", "wts_pad")}
     for gid in range(m.ngeom):
-        if m.geom_bodyid[gid] in robot_bodies and gid not in names:
+        if m.geom_bodyid[gid] in robot_bodies and gid != g.id:
             assert m.geom_contype[gid] == 0 and m.geom_conaffinity[gid] == 0, m.geom(gid).name
 
 

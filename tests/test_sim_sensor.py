@@ -73,10 +73,10 @@ def test_sum_matches_contact_force(model, which, request):
     # soft rubber: the pad sinks a little into the rod, not through it
     pen = -np.min(d.contact.dist[: d.ncon])
     assert 0.2e-3 < pen < 2.5e-3
-    # only taxel geoms touch anything
-    taxels = {model.geom(L.taxel_geom_name(i, j)).id for i in range(6) for j in range(14)}
+    # only the cover touches anything
+    cover = model.geom(L.COVER_GEOM).id
     for g1, g2 in d.contact.geom[: d.ncon]:
-        assert g1 in taxels or g2 in taxels
+        assert cover in (g1, g2)
 
 
 def test_centred_edge_lights_centre_rows(model, pressed_along):
