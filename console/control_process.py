@@ -182,6 +182,7 @@ class ControlProcess:
         kin = L.impedance.kin
         r["t"] = st.t
         r["wall"] = time.monotonic()
+        r["epoch"] = time.time()
         r["seq"] += 1
         r["ticks"] = self.ticks
         r["frames"] = L.frames

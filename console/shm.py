@@ -37,6 +37,7 @@ MSG_LEN = 120
 STATE_DTYPE = np.dtype([
     ("t", "f8"),  # simulated / backend time, s
     ("wall", "f8"),  # time.monotonic() when written
+    ("epoch", "f8"),  # time.time() when written (the browser benchmark compares it with Date.now())
     ("seq", "u8"),  # publish counter
     ("ticks", "u8"),  # 1 kHz ticks run
     ("frames", "u8"),  # tactile frames processed
@@ -127,7 +128,7 @@ class StateBlock(_Block):
         if s & 1:  # a writer died mid-write: make it even before starting again
             s += 1
         self._seq[0] = s + 1
-        self._raw[:] = record.view(np.uint8).reshape(-1)
+        self._raw[:] = record.reshape(1).view(np.uint8)
         self._seq[0] = s + 2
 
     def add_timing(self, late_s: float, compute_s: float) -> None:
@@ -147,7 +148,7 @@ class StateBlock(_Block):
     def read(self, out: np.ndarray | None = None, retries: int = 10000) -> np.ndarray | None:
         """A consistent copy of the record, or None if nothing was written yet."""
         out = np.zeros((), STATE_DTYPE) if out is None else out
-        dst = out.view(np.uint8).reshape(-1)
+        dst = out.reshape(1).view(np.uint8)
         for _ in range(retries):
             s1 = int(self._seq[0])
             if s1 == 0:

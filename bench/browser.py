@@ -1,0 +1,69 @@
+"""Shared helpers of the browser test, the benchmark and the screenshot: start the console as a
+subprocess on a free port, and launch Debian's headless Chromium through Playwright."""
+from __future__ import annotations
+
+import os
+import re
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+CHROMIUM = os.environ.get("TACTILE_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--no-first-run", "--disable-sync",
+                 "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class ConsoleProcess:
+    """``python -m console serve --port N`` as a subprocess; ``url`` once it printed it."""
+
+    def __init__(self, port: int | None = None, task: str = "edge-servo", timeout_s: float = 120.0):
+        self.port = port or free_port()
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.log_path = Path(os.environ.get("TMPDIR", "/tmp")) / f"tactile-console-{self.port}.log"
+        self.log = open(self.log_path, "w+")
+        self.proc = subprocess.Popen([sys.executable, "-m", "console", "serve", "--port", str(self.port),
+                                      "--task", task], cwd=ROOT, env=env, stdout=self.log,
+                                     stderr=subprocess.STDOUT, text=True)
+        self.url = self._wait_url(timeout_s)
+
+    def _wait_url(self, timeout_s: float) -> str:
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"console exited with {self.proc.returncode}:\n{self.output()}")
+            m = re.search(r"open (http://\S+)", self.output())
+            if m:
+                return m.group(1)
+            time.sleep(0.2)
+        raise TimeoutError(f"console printed no URL in {timeout_s} s:\n{self.output()}")
+
+    def output(self) -> str:
+        return self.log_path.read_text()
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self) -> int | None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(15)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        self.log.close()
+        return self.proc.returncode
+
+
+def launch(playwright, **kw):
+    return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True, **kw)

@@ -1,0 +1,396 @@
+"""The browser console: a viser server over the control process (DESIGN: "the shape").
+
+    serve(host, port, task, backend, seed) -> exit code
+
+- starts the control process ('spawn') with its shared-memory channels (``console.shm``) and
+  waits for the scene description it sends over a pipe;
+- starts the viser server, builds the panels for every browser that connects, and keeps one
+  control lock: the first browser (or whoever presses "Take control") operates, the others
+  are view-only and told so; EMERGENCY STOP works from every browser;
+- a publisher thread (``PUBLISH_HZ``) reads the state record, renders the heatmap once per
+  tactile frame, updates the 3D scene (shared by all browsers) and each browser's panels;
+- a reply thread delivers accepted / refused messages to the browser that sent the command;
+- a heartbeat thread stamps the shared heartbeat the control process watches.
+
+Nothing here can stall the control loop: commands go into a shared-memory ring that the
+control process drains at 100 Hz without waiting; the console only reads the state.
+"""
+from __future__ import annotations
+
+import ipaddress
+import multiprocessing as mp
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+import traceback
+from typing import Any
+
+import numpy as np
+
+from console import control_process
+from console.shm import CONTACT_CODES, Channels, text
+
+PUBLISH_HZ = 50.0
+PLOT_EVERY = 2  # publisher cycles per plot update (25 Hz)
+SCENE_EVERY = 1  # publisher cycles per 3D update
+HEARTBEAT_HZ = 10.0
+
+
+def _is_loopback(host: str) -> bool:
+    if host in ("localhost",):
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _port_free(host: str, port: int) -> bool:
+    fam = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(fam, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError:
+            return False
+    return True
+
+
+def pick_port(host: str, port: int, tries: int = 20) -> int:
+    """``port`` if free, else the next free one (printed); raises OSError if none."""
+    if port == 0:
+        return 0
+    for p in range(port, min(port + tries, 65536)):
+        if _port_free(host, p):
+            if p != port:
+                print(f"tactile-console: port {port} is busy; using the next free port {p}", flush=True)
+            return p
+    raise OSError(f"ports {port}-{port + tries - 1} on {host} are all busy; choose another with --port")
+
+
+class ClientUI:
+    """One browser: its panels and what it may do."""
+
+    def __init__(self, console: "Console", client):
+        from panels import gains, heatmap, plots, projection, setpoints, status, task, view3d
+
+        self.console = console
+        self.client = client
+        self.client_id = client.client_id
+        self.gui = client.gui
+        gui = self.gui
+        self.lockbar = status.LockBar(self)
+        self.estop = status.EstopBar(self)
+        self.heatmap = heatmap.HeatmapPanel(self, console.heatmap)
+        self.setpoints = setpoints.SetpointsPanel(self)
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Plots"):
+            self.plots = plots.PlotsPanel(self, console.plot_data)
+        with tabs.add_tab("Projection"):
+            self.projection = projection.ProjectionPanel(self)
+        with tabs.add_tab("Gains"):
+            self.gains = gains.GainsPanel(self)
+        with tabs.add_tab("Task"):
+            self.task = task.TaskPanel(self)
+        with tabs.add_tab("Status"):
+            self.status = status.StatusPanel(self)
+        with tabs.add_tab("View"):
+            self.camera = view3d.CameraPanel(self)
+        self.panels = [self.lockbar, self.estop, self.heatmap, self.setpoints, self.plots, self.projection,
+                       self.gains, self.task, self.status, self.camera]
+        self._errors: set[str] = set()
+
+    # -- PanelContext ----------------------------------------------------------------------
+    def send(self, cmd: dict[str, Any], *, safety: bool = False) -> bool:
+        return self.console.submit(self, cmd, safety=safety)
+
+    def has_control(self) -> bool:
+        return self.console.lock_owner == self.client_id
+
+    def lock_owner_label(self) -> str:
+        o = self.console.lock_owner
+        return "none" if o is None else f"#{o}"
+
+    def take_control(self) -> None:
+        self.console.take_control(self)
+
+    def notify(self, title: str, body: str, color: str = "red") -> None:
+        try:
+            self.client.add_notification(title, body, auto_close_seconds=6.0, color=color)
+        except Exception:
+            pass
+
+    def show_reply(self, reply: dict) -> None:
+        self.projection.show_reply(reply)
+        self.gains.show_reply(reply)
+        if not reply.get("ok"):
+            self.notify("Refused", str(reply.get("msg")))
+
+    def update(self, rec, now: float, plots: bool) -> None:
+        for p in self.panels:
+            if p is self.plots and not plots:
+                continue
+            try:
+                p.update(rec, now)
+            except Exception as e:  # a panel bug must not stop the publisher
+                key = f"{type(p).__name__}: {e}"
+                if key not in self._errors:
+                    self._errors.add(key)
+                    traceback.print_exc()
+
+
+class Console:
+    def __init__(self, server, ch: Channels, proc, conn, scene: list[dict]):
+        from panels.heatmap import HeatmapRenderer
+        from panels.plots import PlotData
+        from panels.view3d import Scene3D
+
+        self.server = server
+        self.ch = ch
+        self.proc = proc
+        self.conn = conn
+        self.lock = threading.RLock()
+        self.send_lock = threading.Lock()
+        self.clients: dict[int, ClientUI] = {}
+        self.lock_owner: int | None = None
+        self.next_id = 1
+        self.pending: dict[int, int] = {}  # command id -> client id
+        self.stop = threading.Event()
+        self.heatmap = HeatmapRenderer()
+        self.plot_data = PlotData(ch.features)
+        self.scene3d = Scene3D(server, scene)
+        self.rec = None
+        self.cycles = 0
+        self.publish_s = 0.0
+        server.on_client_connect(self._on_connect)
+        server.on_client_disconnect(self._on_disconnect)
+        self.threads = [threading.Thread(target=f, name=n, daemon=True) for f, n in
+                        ((self._publisher, "publisher"), (self._replies, "replies"), (self._pipe, "pipe"))]
+        for t in self.threads:
+            t.start()
+
+    # -- clients and the control lock ------------------------------------------------------
+    def _on_connect(self, client) -> None:
+        ui = ClientUI(self, client)
+        with self.lock:
+            self.clients[client.client_id] = ui
+            if self.lock_owner is None:
+                self.lock_owner = client.client_id
+        if self.rec is not None:
+            ui.update(self.rec, time.monotonic(), True)
+
+    def _on_disconnect(self, client) -> None:
+        with self.lock:
+            self.clients.pop(client.client_id, None)
+            if self.lock_owner == client.client_id:
+                self.lock_owner = None  # nobody operates until someone takes control
+
+    def take_control(self, ui: ClientUI) -> None:
+        with self.lock:
+            prev = self.lock_owner
+            self.lock_owner = ui.client_id
+            others = [c for cid, c in self.clients.items() if cid == prev and cid != ui.client_id]
+        for c in others:
+            c.notify("Control taken", f"browser #{ui.client_id} took the control lock; you are view-only now",
+                     color="yellow")
+
+    def submit(self, ui: ClientUI, cmd: dict[str, Any], *, safety: bool = False) -> bool:
+        if not safety and not ui.has_control():
+            ui.notify("View only", "This browser is view-only: another browser holds the control lock. "
+                      "Press 'Take control' to operate.", color="yellow")
+            return False
+        with self.send_lock:
+            cid = self.next_id
+            self.next_id += 1
+            self.pending[cid] = ui.client_id
+            msg = dict(cmd, id=cid, client=ui.client_id)
+            try:
+                ok = self.ch.commands.put(msg)
+            except ValueError as e:
+                ok = False
+                ui.notify("Refused", str(e))
+        if not ok:
+            ui.notify("Busy", "the command queue is full; try again")
+        return ok
+
+    # -- threads -------------------------------------------------------------------------
+    def _pipe(self) -> None:
+        while not self.stop.is_set():
+            try:
+                if self.conn.poll(0.2):
+                    msg = self.conn.recv()
+                    if "scene" in msg:
+                        self.scene3d.set_scene(msg["scene"])
+            except (EOFError, OSError):
+                return
+
+    def _replies(self) -> None:
+        while not self.stop.is_set():
+            got = self.ch.replies.drain(64)
+            for r in got:
+                with self.lock:
+                    cid = self.pending.pop(int(r.get("id") or 0), None)
+                    ui = self.clients.get(cid) if cid is not None else None
+                if ui is not None:
+                    try:
+                        ui.show_reply(r)
+                    except Exception:
+                        traceback.print_exc()
+            self.stop.wait(0.005)
+
+    def _publisher(self) -> None:
+        period = 1.0 / PUBLISH_HZ
+        next_t = time.monotonic()
+        last_frames = -1
+        while not self.stop.is_set():
+            t0 = time.monotonic()
+            try:
+                rec = self.ch.state.read()
+            except TimeoutError:
+                rec = None
+            if rec is not None:
+                self.rec = rec
+                if int(rec["frames"]) != last_frames:
+                    last_frames = int(rec["frames"])
+                    kind = CONTACT_CODES[int(rec["contact_kind"])]
+                    self.heatmap.render(rec["pressure"], rec["cop"], rec["coc"], float(rec["alpha"]),
+                                        bool(rec["contact"]), kind, last_frames, float(rec["force"]))
+                plots = self.cycles % PLOT_EVERY == 0
+                with self.lock:
+                    clients = list(self.clients.values())
+                if plots:
+                    wanted = {w for w in (c.plots.wanted() for c in clients) if w is not None}
+                    try:
+                        self.plot_data.refresh(wanted)
+                    except Exception:
+                        traceback.print_exc()
+                try:
+                    if self.cycles % SCENE_EVERY == 0 and clients:
+                        self.scene3d.update(rec)
+                except Exception:
+                    traceback.print_exc()
+                now = time.monotonic()
+                for c in clients:
+                    c.update(rec, now, plots)
+                self.cycles += 1
+            self.publish_s += time.monotonic() - t0
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay < -0.5:
+                next_t = time.monotonic()
+            self.stop.wait(max(delay, 0.001))
+
+    def close(self) -> None:
+        self.stop.set()
+        for t in self.threads:
+            t.join(1.0)
+
+
+def serve(host: str = "127.0.0.1", port: int = 8080, task: str = "edge-servo", backend: str = "sim",
+          seed: int | None = 0) -> int:
+    """Run the console until Ctrl-C / SIGTERM; returns the exit code."""
+    from console.presets import load_preset
+
+    try:
+        load_preset(task)
+    except ValueError as e:
+        print(f"tactile-console: error: {e}", file=sys.stderr)
+        return 2
+    if backend != "sim":
+        print(f"tactile-console: error: unknown backend {backend!r}; valid: sim", file=sys.stderr)
+        return 2
+    if not _is_loopback(host):
+        print(f"tactile-console: WARNING: binding {host}: anyone who can reach this address and port "
+              "can move the arm.", file=sys.stderr, flush=True)
+    try:
+        port = pick_port(host, port)
+    except OSError as e:
+        print(f"tactile-console: error: {e}", file=sys.stderr)
+        return 1
+
+    ch = Channels()
+    ctx = mp.get_context("spawn")
+    parent_conn, child_conn = ctx.Pipe()
+    proc = ctx.Process(target=control_process.main, name="tactile-control",
+                       args=(ch.names, task, backend, seed, os.getpid(), child_conn), daemon=True)
+    beating = threading.Event()
+
+    def _heartbeat() -> None:  # from before the child starts until the console closes
+        while not beating.is_set():
+            ch.state.beat()
+            beating.wait(1.0 / HEARTBEAT_HZ)
+
+    hb = threading.Thread(target=_heartbeat, name="heartbeat", daemon=True)
+    hb.start()
+    proc.start()
+    scene: list[dict] = []
+    deadline = time.monotonic() + 120.0
+    ready = False
+    try:
+        while time.monotonic() < deadline and proc.is_alive():
+            if parent_conn.poll(0.2):
+                msg = parent_conn.recv()
+                if "error" in msg:
+                    print(f"tactile-console: error: control process failed: {msg['error']}", file=sys.stderr)
+                    break
+                if "scene" in msg:
+                    scene = msg["scene"]
+                if msg.get("ready"):
+                    ready = True
+                    break
+            ch.state.beat()
+    except (EOFError, OSError):
+        pass
+    if not ready:
+        beating.set()
+        proc.terminate()
+        proc.join(2)
+        ch.close()
+        print("tactile-console: error: the control process did not start", file=sys.stderr)
+        return 1
+
+    import viser
+
+    stop = threading.Event()
+
+    def _term(signum, frame):  # noqa: ARG001
+        stop.set()
+
+    prev = signal.signal(signal.SIGTERM, _term)
+    server = None
+    console = None
+    try:
+        server = viser.ViserServer(host=host, port=port, label="Tactile servoing console", verbose=False)
+        server.gui.configure_theme(control_width="large", show_share_button=False, show_logo=False)
+        console = Console(server, ch, proc, parent_conn, scene)
+        shown = "localhost" if host in ("127.0.0.1", "localhost") else host
+        print(f"tactile-console: task {task} on backend {backend}; open http://{shown}:{server.get_port()}",
+              flush=True)
+        while not stop.is_set():
+            if not proc.is_alive():
+                print("tactile-console: error: the control process stopped", file=sys.stderr)
+                return 1
+            stop.wait(0.2)
+        return 0
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        signal.signal(signal.SIGTERM, prev)
+        try:
+            ch.commands.put({"id": 0, "op": "quit"})
+        except Exception:
+            pass
+        proc.join(3.0)
+        beating.set()
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(2.0)
+        if console is not None:
+            console.close()
+        if server is not None:
+            server.stop()
+        ch.close()
+        print("tactile-console: stopped", flush=True)

@@ -1,0 +1,103 @@
+"""What every panel shares: the per-browser context and widgets bound to the live state.
+
+A panel is built once per browser (``client.gui``), reads the state record the console's
+publisher passes to ``update(rec, now)``, and sends operator commands through
+``ctx.send(cmd)`` (the console checks the control lock). It never touches a backend.
+
+``Bound`` ties one input widget to one value of the live state:
+- an operator edit (an event with a client) marks the widget as being edited; the value is
+  sent once the widget has been quiet for ``settle_s`` (a slider released, a number
+  confirmed), so a drag sends one command, not fifty;
+- while being edited, and for ``hold_s`` after the command left, the widget is never
+  overwritten from the state (it does not jump under the operator's hand);
+- otherwise ``sync(value)`` shows the live value (other browsers' changes, refusals that
+  revert an edit, presets).
+Programmatic updates (``handle.value = ...`` runs ``on_update`` with ``client=None``) are ignored.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Any, Callable, Protocol
+
+
+class PanelContext(Protocol):
+    client: Any
+    gui: Any
+    client_id: int
+
+    def send(self, cmd: dict[str, Any], *, safety: bool = False) -> bool: ...
+
+    def has_control(self) -> bool: ...
+
+    def notify(self, title: str, body: str, color: str = "red") -> None: ...
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, float) or isinstance(b, float):
+        try:
+            fa, fb = float(a), float(b)
+        except (TypeError, ValueError):
+            return a == b
+        if math.isnan(fa) and math.isnan(fb):
+            return True
+        return abs(fa - fb) <= 1e-9 * max(1.0, abs(fa), abs(fb))
+    return a == b
+
+
+class Bound:
+    def __init__(self, handle: Any, apply: Callable[[Any], None], *, settle_s: float = 0.35,
+                 hold_s: float = 0.8):
+        self.handle = handle
+        self.apply = apply
+        self.settle_s = settle_s
+        self.hold_s = hold_s
+        self.last_edit = 0.0
+        self._timer: threading.Timer | None = None
+        self._lock = threading.Lock()
+        self._shown = handle.value
+        handle.on_update(self._on_update)
+
+    def _on_update(self, event: Any) -> None:
+        if getattr(event, "client", None) is None:
+            return  # our own sync
+        with self._lock:
+            self.last_edit = time.monotonic()
+            if self._timer is not None:
+                self._timer.cancel()
+            if self.settle_s <= 0:
+                self._timer = None
+                fire = True
+            else:
+                self._timer = threading.Timer(self.settle_s, self._fire)
+                self._timer.daemon = True
+                self._timer.start()
+                fire = False
+        if fire:
+            self._fire()
+
+    def _fire(self) -> None:
+        with self._lock:
+            self._timer = None
+            self.last_edit = time.monotonic()
+        value = self.handle.value
+        self._shown = value
+        self.apply(value)
+
+    @property
+    def editing(self) -> bool:
+        return self._timer is not None or time.monotonic() - self.last_edit < self.hold_s
+
+    def sync(self, value: Any) -> None:
+        if self.editing:
+            return
+        if not _same(value, self._shown) or not _same(value, self.handle.value):
+            self._shown = value
+            self.handle.value = value
+
+
+def fmt(v: float, digits: int = 2) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{v:.{digits}f}"

@@ -1,0 +1,105 @@
+"""Status: control lock, EMERGENCY STOP (button + hotkey), re-arm, loop rates and safety.
+
+The EMERGENCY STOP is always at the top of the panel and works from every browser, also the
+view-only ones (stopping is never locked); re-arming needs the control lock. The hotkey is
+Escape (viser's command palette hotkeys; not while typing in a text field).
+"""
+from __future__ import annotations
+
+from console.jacobian import SHAT_NAMES, UNITS
+from console.shm import CONTACT_CODES, PHASE_CODES, SAFETY_CODES, text
+
+HOTKEY = "escape"
+
+
+class LockBar:
+    """Who holds the control lock, and the 'take control' button; shown first."""
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        gui = ctx.gui
+        self.banner = gui.add_markdown("")
+        self.take = gui.add_button("Take control", icon=None)
+        self.take.on_click(lambda e: ctx.take_control())
+        self._state = None
+
+    def update(self, rec, now: float) -> None:
+        has = self.ctx.has_control()
+        owner = self.ctx.lock_owner_label()
+        st = (has, owner)
+        if st == self._state:
+            return
+        self._state = st
+        if has:
+            self.banner.content = "**You hold the control lock.**"
+            self.take.visible = False
+        else:
+            self.banner.content = (f"**View only**: browser {owner} holds the control lock. "
+                                   "Press *Take control* to operate.")
+            self.take.visible = True
+
+
+class EstopBar:
+    def __init__(self, ctx):
+        self.ctx = ctx
+        gui = ctx.gui
+        self.estop = gui.add_button("EMERGENCY STOP", color="red", hint=f"hotkey: {HOTKEY}")
+        self.estop.on_click(lambda e: ctx.send({"op": "estop"}, safety=True))
+        try:
+            cmd = gui.add_command("EMERGENCY STOP", description="hold the pose, tactile command zeroed",
+                                  hotkey=HOTKEY)
+            cmd.on_trigger(lambda e: ctx.send({"op": "estop", "reason": "operator EMERGENCY STOP (hotkey)"},
+                                              safety=True))
+        except Exception:  # older viser without the command palette
+            pass
+        self.rearm = gui.add_button("Re-arm", color="yellow", visible=False)
+        self.rearm.on_click(lambda e: ctx.send({"op": "rearm"}))
+        self.live = gui.add_markdown("")
+        self._safety = None
+        self._text = ""
+
+    def update(self, rec, now: float) -> None:
+        safety = SAFETY_CODES[int(rec["safety"])]
+        if safety != self._safety:
+            self._safety = safety
+            self.rearm.visible = safety == "estop"
+        s, d = rec["s_hat"], rec["s_des"]
+        contact = CONTACT_CODES[int(rec["contact_kind"])] if rec["contact"] else "none"
+        head = {"ok": "safety: ok", "hold": "safety: **HOLD**", "estop": "safety: **EMERGENCY STOP**"}[safety]
+        reason = text(rec["reason"])
+        t = (f"{head}{' (' + reason + ')' if reason else ''}  \n"
+             f"f = {rec['force']:.2f} N (f_des {d[2]:.2f} N)  \n"
+             f"CoP_x = {s[0]:.2f} mm, CoP_y = {s[1]:.2f} mm, alpha_z = {s[5]:.3f} rad  \n"
+             f"contact: {contact}, phase: {PHASE_CODES[int(rec['phase'])]}  \n"
+             f"sensor z = {rec['p_s'][2] * 1e3:.2f} mm")
+        if t != self._text:
+            self._text = t
+            self.live.content = t
+
+
+class StatusPanel:
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self.md = ctx.gui.add_markdown("")
+        self._text = ""
+
+    def update(self, rec, now: float) -> None:
+        age_ms = (now - float(rec["wall"])) * 1e3
+        t = (f"| | |\n|---|---|\n"
+             f"| 1 kHz loop | {rec['rate_1k']:.0f} Hz |\n"
+             f"| 100 Hz tactile/servo | {rec['rate_100']:.0f} Hz |\n"
+             f"| lateness p99 (1 s) | {rec['late_p99_ms']:.3f} ms |\n"
+             f"| lateness max (1 s) | {rec['late_max_ms']:.2f} ms |\n"
+             f"| overruns (> 1 ms late) | {int(rec['overruns'])} |\n"
+             f"| ticks | {int(rec['ticks'])} |\n"
+             f"| record age | {age_ms:.0f} ms |\n"
+             f"| backend | {text(rec['backend'])} |\n"
+             f"| contact | {CONTACT_CODES[int(rec['contact_kind'])] if rec['contact'] else 'none'} |\n"
+             f"| safety | {SAFETY_CODES[int(rec['safety'])]} {text(rec['reason'])} |\n"
+             f"| last message | {text(rec['message'])} |\n"
+             f"| true contact force (sim) | {rec['true_force']:.2f} N |\n"
+             + "".join(f"| {n} | {rec['s_hat'][i]:.3f} {UNITS[n]} (des {rec['s_des'][i]:.3f}) |\n"
+                       for i, n in enumerate(SHAT_NAMES)))
+        if t != self._text:
+            self._text = t
+            self.md.content = t

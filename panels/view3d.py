@@ -1,0 +1,148 @@
+"""3D view: the arm from the URDF at the live joint state, frames {g}, {s} and the contact
+frame {o}, the scene objects, the contact force arrow, a fading trail of the contact point,
+and camera presets.
+
+The scene is shared by every browser (``server.scene``; all see the same live state); the
+camera presets are per browser. {o} sits at the CoP on the pad's face, its x axis along the
+edge (rotated by alpha_z about {s}z). The force arrow starts at the contact point and points
+along -{s}z (the force the object exerts on the pad), 1 cm per newton.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from backends import lwr_model
+
+TRAIL_LEN = 150
+ARROW_M_PER_N = 0.01
+
+
+def _quat_wxyz(R: np.ndarray) -> np.ndarray:
+    import viser.transforms as vtf
+
+    return vtf.SO3.from_matrix(np.asarray(R, dtype=float)).wxyz
+
+
+def _rz(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class Scene3D:
+    def __init__(self, server, scene: list[dict]):
+        from viser.extras import ViserUrdf
+
+        self.server = server
+        sc = server.scene
+        sc.set_up_direction("+z")
+        sc.add_grid("/grid", width=1.6, height=1.6, cell_size=0.1, position=(0.4, 0.0, 0.0))
+        self.urdf = ViserUrdf(server, __import__("pathlib").Path(lwr_model.URDF_PATH), root_node_name="/arm")
+        sc.add_frame("/g", axes_length=0.15, axes_radius=0.004)
+        sc.add_label("/g/label", "{g}", position=(0.0, 0.0, 0.17))
+        self.s = sc.add_frame("/s", axes_length=0.06, axes_radius=0.002)
+        sc.add_label("/s/label", "{s}", position=(0.0, 0.0, -0.03))
+        self.o = sc.add_frame("/o", axes_length=0.035, axes_radius=0.0015, visible=False)
+        self.objects = []
+        self.set_scene(scene)
+        self.arrow = None
+        self.trail = deque(maxlen=TRAIL_LEN)
+        self.trail_handle = None
+        self._last_frames = -1
+        self.updates = 0
+
+    def set_scene(self, scene: list[dict]) -> None:
+        sc = self.server.scene
+        for h in self.objects:
+            h.remove()
+        self.objects = []
+        for i, o in enumerate(scene):
+            name = f"/objects/{o['name']}"
+            rgba = o["rgba"]
+            color = tuple(int(255 * c) for c in rgba[:3])
+            kw = dict(wxyz=tuple(o["quat_wxyz"]), position=tuple(o["pos"]))
+            kind, size = o["kind"], o["size"]
+            if kind == "box":
+                h = sc.add_box(name, color=color, dimensions=tuple(2 * v for v in size[:3]), **kw)
+            elif kind in ("cylinder", "capsule"):
+                h = sc.add_cylinder(name, radius=size[0], height=2 * size[1], color=color, **kw)
+            elif kind == "sphere":
+                h = sc.add_icosphere(name, radius=size[0], color=color, **kw)
+            elif kind == "plane":
+                h = sc.add_box(name, color=color, dimensions=(2 * (size[0] or 1.0), 2 * (size[1] or 1.0), 0.001), **kw)
+            else:
+                continue
+            self.objects.append(h)
+
+    def update(self, rec) -> None:
+        sc = self.server.scene
+        q = np.asarray(rec["q"], dtype=float)
+        p, R = np.asarray(rec["p_s"], float), np.asarray(rec["R_s"], float)
+        with self.server.atomic():
+            self.urdf.update_cfg(q)
+            self.s.position = p
+            self.s.wxyz = _quat_wxyz(R)
+            if rec["contact"]:
+                cop = np.asarray(rec["cop"], float) * 1e-3
+                po = p + R @ np.array([cop[0], cop[1], 0.0])
+                Ro = R @ _rz(float(rec["alpha"]))
+                self.o.position = po
+                self.o.wxyz = _quat_wxyz(Ro)
+                self.o.visible = True
+                tip = po - R[:, 2] * ARROW_M_PER_N * float(rec["force"])
+                pts = np.stack([po, tip])[None].astype(np.float32)
+                if self.arrow is None:
+                    self.arrow = sc.add_arrows("/force", pts, (230, 40, 40), shaft_radius=0.002,
+                                               head_radius=0.005, head_length=0.01)
+                else:
+                    self.arrow.points = pts
+                    self.arrow.visible = True
+                if int(rec["frames"]) != self._last_frames:
+                    self._last_frames = int(rec["frames"])
+                    self.trail.append(po.copy())
+            else:
+                self.o.visible = False
+                if self.arrow is not None:
+                    self.arrow.visible = False
+            if len(self.trail) >= 2 and self.updates % 3 == 0:
+                pts = np.array(self.trail, dtype=np.float32)
+                seg = np.stack([pts[:-1], pts[1:]], axis=1)
+                fade = np.linspace(0.15, 1.0, len(seg))[:, None]
+                col = (np.array([255, 255, 255]) * (1 - fade) + np.array([20, 120, 255]) * fade).astype(np.uint8)
+                cols = np.repeat(col[:, None, :], 2, axis=1)
+                if self.trail_handle is None:
+                    self.trail_handle = sc.add_line_segments("/trail", seg, cols, thickness=0.002)
+                else:
+                    self.trail_handle.points = seg
+                    self.trail_handle.colors = cols
+        self.updates += 1
+
+
+CAMERAS = {
+    "Overview": ((1.4, -1.1, 0.9), (0.45, 0.0, 0.3)),
+    "Contact close-up": ((0.70, -0.22, 0.24), (0.55, 0.0, 0.11)),
+    "Side": ((0.55, -1.3, 0.35), (0.45, 0.0, 0.3)),
+    "Top": ((0.55, 0.001, 1.3), (0.55, 0.0, 0.1)),
+}
+
+
+class CameraPanel:
+    """Camera presets for one browser."""
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        gui = ctx.gui
+        self.buttons = gui.add_button_group("Camera", tuple(CAMERAS))
+        self.buttons.on_click(lambda e: self.apply(e.target.value))
+        self.apply("Overview")
+
+    def apply(self, name: str) -> None:
+        pos, look = CAMERAS[name]
+        cam = self.ctx.client.camera
+        cam.up_direction = (0.0, 0.0, 1.0)
+        cam.position = pos
+        cam.look_at = look
+
+    def update(self, rec, now: float) -> None:
+        pass
