@@ -145,11 +145,24 @@ class StateBlock(_Block):
         return (time.monotonic() if now is None else now) - hb
 
     # -- readers (console) ---------------------------------------------------------------
-    def read(self, out: np.ndarray | None = None, retries: int = 10000) -> np.ndarray | None:
-        """A consistent copy of the record, or None if nothing was written yet."""
+    def read(self, out: np.ndarray | None = None, timeout_s: float = 0.2) -> np.ndarray | None:
+        """A consistent copy of the record, or None if nothing was written yet.
+
+        Retries while the writer is mid-write; raises TimeoutError if no consistent copy could
+        be taken within ``timeout_s`` (a writer descheduled mid-write on a loaded machine)."""
         out = np.zeros((), STATE_DTYPE) if out is None else out
         dst = out.reshape(1).view(np.uint8)
-        for _ in range(retries):
+        t_end = None
+        k = 0
+        while True:
+            k += 1
+            if k % 64 == 0:
+                now = time.monotonic()
+                if t_end is None:
+                    t_end = now + timeout_s
+                elif now > t_end:
+                    break
+                time.sleep(0)  # let a writer on this core finish
             s1 = int(self._seq[0])
             if s1 == 0:
                 return None

@@ -23,6 +23,7 @@ from console.features import FeatureParams
 
 CELL_PX = 24
 SCALE_MAX_N = 2.9
+GAMMA = 0.5  # colour = (f / 2.9 N) ** GAMMA: light loads (0.1-0.5 N per cell) stay visible
 BAR_W = 64
 PITCH_MM = CELL_PITCH_M * 1e3
 
@@ -50,15 +51,19 @@ class HeatmapRenderer:
 
     def _make_bar(self) -> np.ndarray:
         bar = np.full((self.h + 22, BAR_W, 3), 255, np.uint8)
-        ramp = np.linspace(255, 0, self.h).astype(np.uint8)
+        ramp = (np.linspace(1, 0, self.h) ** GAMMA * 255).astype(np.uint8)
         bar[:self.h, 6:20] = self.lut[ramp][:, None, :]
-        for v in (0.0, 1.0, 2.0, SCALE_MAX_N):
-            y = int(round((1 - v / SCALE_MAX_N) * (self.h - 1)))
+        for v in (0.0, 0.1, 0.5, 1.0, 2.0, SCALE_MAX_N):
+            y = int(round(self._bar_y(v)))
             cv2.line(bar, (20, y), (24, y), (0, 0, 0), 1)
             cv2.putText(bar, f"{v:.1f}", (26, min(max(y + 4, 9), self.h - 2)), cv2.FONT_HERSHEY_SIMPLEX, 0.33,
                         (0, 0, 0), 1, cv2.LINE_AA)
         cv2.putText(bar, "N/cell", (4, self.h + 15), cv2.FONT_HERSHEY_SIMPLEX, 0.36, (0, 0, 0), 1, cv2.LINE_AA)
         return bar
+
+    def _bar_y(self, v: float) -> float:
+        """Row of the colour bar whose colour is that of ``v`` newtons."""
+        return (1.0 - (v / SCALE_MAX_N) ** GAMMA) * (self.h - 1)
 
     def to_px(self, x_mm: float, y_mm: float) -> tuple[int, int]:
         """{s} coordinates (mm) -> pixel (u right = +x, v down = -y)."""
@@ -70,7 +75,7 @@ class HeatmapRenderer:
                frame: int, force: float = 0.0) -> bytes:
         p = np.asarray(pressure, dtype=float)
         flip = p[::-1]  # row 0 (y most negative) at the bottom
-        idx = np.clip(flip / SCALE_MAX_N * 255.0, 0, 255).astype(np.uint8)
+        idx = (np.clip(flip / SCALE_MAX_N, 0.0, 1.0) ** GAMMA * 255.0).astype(np.uint8)
         cells = self.lut[idx]  # (6, 14, 3)
         heat = np.repeat(np.repeat(cells, CELL_PX, axis=0), CELL_PX, axis=1)
         img = self.img

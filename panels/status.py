@@ -71,7 +71,7 @@ class EstopBar:
              f"f = {rec['force']:.2f} N (f_des {d[2]:.2f} N)  \n"
              f"CoP_x = {s[0]:.2f} mm, CoP_y = {s[1]:.2f} mm, alpha_z = {s[5]:.3f} rad  \n"
              f"contact: {contact}, phase: {PHASE_CODES[int(rec['phase'])]}  \n"
-             f"sensor z = {rec['p_s'][2] * 1e3:.2f} mm")
+             f"sensor at ({rec['p_s'][0] * 1e3:.2f}, {rec['p_s'][1] * 1e3:.2f}, {rec['p_s'][2] * 1e3:.2f}) mm")
         if t != self._text:
             self._text = t
             self.live.content = t
@@ -92,6 +92,7 @@ class StatusPanel:
              f"| lateness max (1 s) | {rec['late_max_ms']:.2f} ms |\n"
              f"| overruns (> 1 ms late) | {int(rec['overruns'])} |\n"
              f"| ticks | {int(rec['ticks'])} |\n"
+             f"| published (epoch s) | {rec['epoch']:.3f} |\n"
              f"| record age | {age_ms:.0f} ms |\n"
              f"| backend | {text(rec['backend'])} |\n"
              f"| contact | {CONTACT_CODES[int(rec['contact_kind'])] if rec['contact'] else 'none'} |\n"
