@@ -23,7 +23,7 @@ Plant-only parameters (the MJCF has them, the URDF/Pinocchio model does not):
   rubber cover ``wts_cover`` collides: one box over the active area (47.6 x 20.4 mm, 1 mm
   thick, outer face at {s}z = 0) with priority 1 so its contact parameters win:
   solref = "-250 -30" (direct stiffness/damping), solimp = "0.5 0.5 0.001 0.5 2",
-  friction 0.8, condim 3. Measured pressing the rod along the pad at Q_HOME: 0.25 mm at
+  friction 0.3 (the plastic film over the rubber), condim 3. Measured pressing the rod along the pad at Q_HOME: 0.25 mm at
   1.8 N, 0.63 mm at 4.4 N, 1.27 mm at 8.7 N; a line contact costs MuJoCo 2 contacts and a
   1 ms step about 14 us. backends/sim_sensor.py derives the cell forces from the cover's
   contact force and the indentation field.
@@ -75,7 +75,8 @@ CELL_Y_M = (np.arange(N_ROWS) - (N_ROWS - 1) / 2.0) * CELL_PITCH_M   # row centr
 CELL_CENTERS_M = np.stack(np.broadcast_arrays(CELL_X_M[None, :], CELL_Y_M[:, None]), axis=-1)
 
 
-COVER_GEOM = "wts_cover"  # the rubber cover: the pad's only colliding geom
+COVER_TILES = (7, 1)  # the rubber cover: a grid of box tiles along {s}x, {s}y (the pad's only colliding geoms)
+COVER_GEOMS = tuple(f"wts_cover_{a}_{b}" for a in range(COVER_TILES[0]) for b in range(COVER_TILES[1]))
 
 
 # Scene facts (rod_on_table)

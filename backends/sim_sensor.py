@@ -6,10 +6,8 @@ step cheap). The cover is read as a Winkler foundation: the local pressure is pr
 to the local indentation. Every frame:
 
   1. F = the force the objects press onto the cover along -{s}z: the contact forces
-     (normal + friction) of the cover's contacts, decoded from data.efc_force exactly as
-     ``mujoco.mj_contactForce`` does but vectorized (``cell_forces_reference`` keeps the
-     mj_contactForce loop; the tests check both agree).
-  2. The indentation field: on a grid of 3 x 3 samples per cell (the cover is exactly the
+     (normal + friction, from ``mujoco.mj_contactForce``) of the cover's contacts.
+  2. The indentation field: on a grid of 2 x 2 samples per cell (the cover is exactly the
      active area, 47.6 x 20.4 mm), the depth of each sample point inside the touching geoms,
      from their signed distance functions (sphere, capsule, cylinder, box, ellipsoid, plane;
      union = min over geoms).
@@ -28,7 +26,9 @@ Sensor effects applied by ``sample`` (in this order), all per cell, in newtons:
   4. drift: a per-cell random walk, an additive offset whose increment over dt is
      N(0, (drift_n_per_s**2) * dt); so ``drift_n_per_s`` is in N / sqrt(s).  Default 0.
   5. white noise N(0, noise_std_n**2) per cell and frame.
-  6. clip to [0, S]: the reading is never negative and never above full scale; NaN/inf
+  6. threshold: readings below ``threshold_n`` read 0, like the WTS's own threshold
+     (command 0x34); without it, clipped noise alone would sum to ~0.3 N over 84 cells.
+  7. clip to [0, S]: the reading is never negative and never above full scale; NaN/inf
      (from a diverged simulation) read as 0 / S.
 
 Random numbers come from one ``numpy.random.Generator`` seeded with ``SensorParams.seed``
@@ -49,7 +49,7 @@ from dataclasses import dataclass, replace
 import mujoco
 import numpy as np
 
-from backends.lwr_model import CELL_PITCH_M, COVER_GEOM, N_COLS, N_ROWS, PAD_BODY, SENSOR_FRAME
+from backends.lwr_model import CELL_PITCH_M, COVER_GEOMS, N_COLS, N_ROWS, PAD_BODY, SENSOR_FRAME
 
 N_CELLS = N_ROWS * N_COLS
 
@@ -64,6 +64,7 @@ class SensorParams:
     spread: float = 0.0                # fraction of a cell's load passed to its 4-neighbours
     seed: int | None = None
     saturation_knee: float = 0.8       # saturation starts bending at this fraction of saturation_n
+    threshold_n: float = 0.02          # readings below this are reported as 0 (the WTS threshold, cmd 0x34)
 
 
 def _spread_matrix(s: float) -> np.ndarray:
@@ -80,7 +81,7 @@ def _spread_matrix(s: float) -> np.ndarray:
 
 
 
-def _sample_grid(sub: int = 3) -> tuple[np.ndarray, np.ndarray]:
+def _sample_grid(sub: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """Sample points of the cover in {s} (z = 0), ``sub`` x ``sub`` per cell, and the flat
     cell index of each."""
     h = CELL_PITCH_M / sub
@@ -92,30 +93,36 @@ def _sample_grid(sub: int = 3) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(pts), cell.ravel().astype(np.int64)
 
 
-def _geom_sdf(kind: int, size: np.ndarray, pos: np.ndarray, R: np.ndarray,
-              pts: np.ndarray, out: np.ndarray) -> bool:
-    """Signed distance of world points ``pts`` to a primitive geom (negative inside) into
-    ``out``; False for types without a formula here."""
-    G = mujoco.mjtGeom
-    loc = (pts - pos) @ R  # points in the geom frame
-    if kind == G.mjGEOM_SPHERE:
-        out[:] = np.linalg.norm(loc, axis=1) - size[0]
-    elif kind == G.mjGEOM_CAPSULE:
-        z = np.clip(loc[:, 2], -size[1], size[1])
-        loc[:, 2] -= z
-        out[:] = np.linalg.norm(loc, axis=1) - size[0]
-    elif kind == G.mjGEOM_CYLINDER:
+_SPHERE, _CAPSULE, _CYLINDER, _BOX, _ELLIPSOID, _PLANE = (int(t) for t in (
+    mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER,
+    mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_ELLIPSOID, mujoco.mjtGeom.mjGEOM_PLANE))
+
+
+def _geom_sdf(kind: int, size: np.ndarray, loc: np.ndarray, out: np.ndarray) -> bool:
+    """Signed distance (negative inside) of points ``loc``, given in the geom's own frame, to
+    a primitive geom, into ``out``; False for types without a formula here. ``loc`` is
+    scratch space and may be modified."""
+    if kind == _CAPSULE:
+        z = loc[:, 2]
+        z -= np.minimum(np.maximum(z, -size[1]), size[1])  # offset from the segment
+        np.sqrt(np.einsum("ij,ij->i", loc, loc), out=out)
+        out -= size[0]
+    elif kind == _SPHERE:
+        np.sqrt(np.einsum("ij,ij->i", loc, loc), out=out)
+        out -= size[0]
+    elif kind == _CYLINDER:
         dr = np.hypot(loc[:, 0], loc[:, 1]) - size[0]
         dz = np.abs(loc[:, 2]) - size[1]
         out[:] = np.minimum(np.maximum(dr, dz), 0.0) + np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0))
-    elif kind == G.mjGEOM_BOX:
+    elif kind == _BOX:
         q = np.abs(loc) - size[:3]
-        out[:] = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
-    elif kind == G.mjGEOM_ELLIPSOID:  # first-order estimate, exact on the surface
+        qp = np.maximum(q, 0.0)
+        out[:] = np.sqrt(np.einsum("ij,ij->i", qp, qp)) + np.minimum(q.max(axis=1), 0.0)
+    elif kind == _ELLIPSOID:  # first-order estimate, exact on the surface
         k0 = np.linalg.norm(loc / size[:3], axis=1)
         k1 = np.linalg.norm(loc / (size[:3] ** 2), axis=1)
         out[:] = k0 * (k0 - 1.0) / np.maximum(k1, 1e-12)
-    elif kind == G.mjGEOM_PLANE:
+    elif kind == _PLANE:
         out[:] = loc[:, 2]
     else:
         return False
@@ -128,9 +135,9 @@ class SimTactileSensor:
     def __init__(self, model: mujoco.MjModel, params: SensorParams | None = None):
         self.model = model
         self.params = SensorParams() if params is None else replace(params)
-        self._cover = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, COVER_GEOM)
-        if self._cover < 0:
-            raise ValueError(f"model has no geom {COVER_GEOM}")
+        self._cover = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in COVER_GEOMS}
+        if -1 in self._cover:
+            raise ValueError(f"model lacks the cover geoms {COVER_GEOMS[0]}...{COVER_GEOMS[-1]}")
         self._pts_s, self._pt_cell = _sample_grid()
         self._pts_w = np.zeros_like(self._pts_s)
         self._sdf = np.zeros(len(self._pts_s))
@@ -144,9 +151,6 @@ class SimTactileSensor:
             raise ValueError(f"model has no site {SENSOR_FRAME}")
         # buffers
         self._f6 = np.zeros(6)
-        self._ar4 = np.arange(4)[None, :]
-        self._pyr3 = np.array([[1.0, 1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 0.0, 1.0], [1.0, 0.0, -1.0]])
-        self._pyramidal = model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
         self._true = np.zeros((N_ROWS, N_COLS))
         self._work = np.zeros(N_CELLS)
         self._work2 = np.zeros(N_CELLS)
@@ -190,24 +194,36 @@ class SimTactileSensor:
     def cell_forces(self, data: mujoco.MjData, out: np.ndarray | None = None) -> np.ndarray:
         """True per-cell normal force (6,14) N from the cover's contacts, before sensor effects."""
         out = np.zeros((N_ROWS, N_COLS)) if out is None else out
-        if data.ncon == 0:
+        ncon = data.ncon
+        if ncon == 0:
             out.fill(0.0)
             return out
-        con = data.contact
-        geom = con.geom
-        on1, on2 = geom[:, 0] == self._cover, geom[:, 1] == self._cover
-        mine = on1 | on2
-        if not mine.any():
+        # A pad touches a few objects at a few points: a plain loop over the contacts with
+        # mj_contactForce (which handles both cone types) beats any vectorized decoding.
+        geom = data.contact.geom.tolist()
+        cover, f6 = self._cover, self._f6
+        zs = self._zs(data)
+        force, others, pos = 0.0, [], []
+        for k in range(ncon):
+            g1, g2 = geom[k]
+            on1 = g1 in cover
+            if not on1 and g2 not in cover:
+                continue
+            mujoco.mj_contactForce(self.model, data, k, f6)
+            along = float(f6[:3] @ (data.contact.frame[k].reshape(3, 3) @ zs))  # F(g1 on g2).zs
+            # cover as geom1: the object pushes with -F, pressure (-F).(-zs) = +along; else -along
+            force += along if on1 else -along
+            other = g2 if on1 else g1
+            if other not in others:
+                others.append(other)
+            pos.append(data.contact.pos[k])
+        if not others:
             out.fill(0.0)
             return out
-        fz = self._contact_force_along(data, con, self._zs(data))  # F(geom1 on geom2) . zs
-        # cover as geom1: the object pushes with -F, pressure (-F).(-zs) = +fz; as geom2: -fz
-        force = float(fz[on1].sum() - fz[on2].sum())
-        others = np.where(on1, geom[:, 1], geom[:, 0])[mine]
-        self._distribute(data, max(force, 0.0), np.unique(others), con.pos[mine], out)
+        self._distribute(data, max(force, 0.0), others, pos, out)
         return out
 
-    def _distribute(self, data, force: float, geoms: np.ndarray, contact_pos: np.ndarray,
+    def _distribute(self, data, force: float, geoms: list[int], contact_pos: list[np.ndarray],
                     out: np.ndarray) -> None:
         """Split ``force`` over the cells like the indentation of ``geoms`` into the cover."""
         flat = out.reshape(-1)
@@ -217,87 +233,35 @@ class SimTactileSensor:
         sid = self._site_id
         p_s = data.site_xpos[sid]
         R_s = data.site_xmat[sid].reshape(3, 3)
-        np.matmul(self._pts_s, R_s.T, out=self._pts_w)
-        self._pts_w += p_s
         sdf = self._sdf
-        sdf.fill(np.inf)
         m = self.model
+        first = True
         for g in geoms:
-            if _geom_sdf(int(m.geom_type[g]), m.geom_size[g], data.geom_xpos[g],
-                         data.geom_xmat[g].reshape(3, 3), self._pts_w, self._sdf_g):
-                np.minimum(sdf, self._sdf_g, out=sdf)
+            R_g = data.geom_xmat[g].reshape(3, 3)
+            # sample points in the geom's frame: loc = R_g^T (p_s + R_s x - p_g)
+            np.matmul(self._pts_s, R_s.T @ R_g, out=self._pts_w)
+            self._pts_w += (p_s - data.geom_xpos[g]) @ R_g
+            if _geom_sdf(int(m.geom_type[g]), m.geom_size[g], self._pts_w, self._sdf_g):
+                if first:
+                    sdf[:] = self._sdf_g
+                    first = False
+                else:
+                    np.minimum(sdf, self._sdf_g, out=sdf)
+        if first:
+            sdf.fill(np.inf)
         depth = np.maximum(-sdf, 0.0)
         w = np.bincount(self._pt_cell, weights=depth, minlength=N_CELLS + 1)
         total = float(w.sum())
         if total > 0.0:
             flat[:] = w[:N_CELLS] * (force / total)
         else:  # no field (unsupported geom type): the force goes under the contact point
-            c = R_s.T @ (contact_pos.mean(axis=0) - p_s)
+            c = R_s.T @ (np.mean(contact_pos, axis=0) - p_s)
             j = int(np.clip(np.floor(c[0] / CELL_PITCH_M + N_COLS / 2), 0, N_COLS - 1))
             i = int(np.clip(np.floor(c[1] / CELL_PITCH_M + N_ROWS / 2), 0, N_ROWS - 1))
             flat[i * N_COLS + j] = force
 
     def _zs(self, data):
         return data.site_xmat[self._site_id, 2::3]             # {s}z in world (third column)
-
-    def _contact_force_along(self, data, con, axis) -> np.ndarray:
-        """For every contact: world force exerted by geom1 on geom2, dotted with ``axis``.
-
-        Decodes data.efc_force the way mj_contactForce does (pyramidal or elliptic cones),
-        vectorized; inactive contacts (efc_address < 0) give 0."""
-        adr = con.efc_address
-        dim = con.dim
-        proj = (con.frame.reshape(-1, 3) @ axis).reshape(-1, 3)   # (ncon, 3): n, t1, t2 . axis
-        efc = data.efc_force
-        if self._pyramidal and adr.min() >= 0 and dim.min() == 3 and dim.max() == 3:
-            # fast path, condim 3 pyramid: fn = sum of 4 edges, t_i = (p_2i - p_2i+1) mu_i
-            F = efc[adr[:, None] + self._ar4] @ self._pyr3      # (ncon, 3)
-            F[:, 1:] *= con.friction[:, :2]
-            F *= proj
-            return F.sum(axis=1)
-        active = adr >= 0
-        a = np.where(active, adr, 0)
-        last = max(efc.shape[0] - 1, 0)
-        if efc.shape[0] == 0:
-            return np.zeros(adr.shape[0])
-        if self._pyramidal:
-            n_edges = np.where(dim > 1, 2 * (dim - 1), 1)
-            emax = int(n_edges.max())
-            idx = a[:, None] + np.arange(emax)[None, :]
-            mask = np.arange(emax)[None, :] < n_edges[:, None]
-            pyr = np.where(mask, efc[np.minimum(idx, last)], 0.0)
-            fn = pyr.sum(axis=1)
-            if emax >= 4:
-                fr = con.friction
-                t1 = np.where(dim > 1, (pyr[:, 0] - pyr[:, 1]) * fr[:, 0], 0.0)
-                t2 = np.where(dim > 1, (pyr[:, 2] - pyr[:, 3]) * fr[:, 1], 0.0)
-            else:
-                t1 = t2 = 0.0
-        else:  # elliptic: efc rows are the contact-frame force components
-            fn = efc[a]
-            has_t = dim > 1
-            t1 = np.where(has_t, efc[np.minimum(a + 1, last)], 0.0)
-            t2 = np.where(has_t, efc[np.minimum(a + 2, last)], 0.0)
-        f = fn * proj[:, 0] + t1 * proj[:, 1] + t2 * proj[:, 2]
-        return np.where(active, f, 0.0)
-
-    def cell_forces_reference(self, data: mujoco.MjData) -> np.ndarray:
-        """Same as cell_forces, with a Python loop over mujoco.mj_contactForce (slow; for tests)."""
-        out = np.zeros((N_ROWS, N_COLS))
-        zs = self._zs(data)
-        force, others, pos = 0.0, [], []
-        for k in range(data.ncon):
-            c = data.contact[k]
-            if self._cover not in (c.geom[0], c.geom[1]):
-                continue
-            mujoco.mj_contactForce(self.model, data, k, self._f6)
-            F = c.frame.reshape(3, 3).T @ self._f6[:3]  # force of geom1 on geom2, world
-            force += F @ zs if c.geom[0] == self._cover else -(F @ zs)
-            others.append(c.geom[1] if c.geom[0] == self._cover else c.geom[0])
-            pos.append(c.pos.copy())
-        if others:
-            self._distribute(data, max(force, 0.0), np.unique(others), np.array(pos), out)
-        return out
 
     def contact_normal_force(self, data: mujoco.MjData) -> float:
         """Total normal force over all contacts involving the pad (for calibration tests)."""
@@ -346,6 +310,8 @@ class SimTactileSensor:
             self._rng.standard_normal(out=self._rand)
             self._rand *= p.noise_std_n
             x += self._rand
+        if p.threshold_n > 0.0:           # the device's threshold: small readings read 0
+            x[x < p.threshold_n] = 0.0
         np.fmax(x, 0.0, out=x)            # fmax drops NaN -> 0 (and -inf -> 0)
         np.minimum(x, self._sat, out=x)   # +inf -> full scale
         if out is None:

@@ -289,6 +289,29 @@ class Console:
             t.join(1.0)
 
 
+def _dump_timing(ch: Channels) -> None:
+    """TACTILE_TIMING_OUT=path: write the newest TACTILE_TIMING_TICKS (default 60000) ticks'
+    lateness / compute statistics as JSON at exit (used by bench/console_bench.py)."""
+    path = os.environ.get("TACTILE_TIMING_OUT")
+    if not path:
+        return
+    import json
+
+    n = int(os.environ.get("TACTILE_TIMING_TICKS", "60000"))
+    late, comp, total = ch.state.timing(n)
+    out = {"ticks_total": total, "ticks": int(late.size)}
+    if late.size:
+        out.update(late_p99_ms=float(np.percentile(late, 99) * 1e3), late_p999_ms=float(np.percentile(late, 99.9) * 1e3),
+                   late_max_ms=float(late.max() * 1e3), over_1ms_share=float((late > 1e-3).mean()),
+                   over_1ms=int((late > 1e-3).sum()), compute_mean_us=float(comp.mean() * 1e6),
+                   compute_p99_us=float(np.percentile(comp, 99) * 1e6))
+    try:
+        with open(path, "w") as f:
+            json.dump(out, f, indent=2)
+    except OSError as e:
+        print(f"tactile-console: cannot write timing to {path}: {e}", file=sys.stderr)
+
+
 def serve(host: str = "127.0.0.1", port: int = 8080, task: str = "edge-servo", backend: str = "sim",
           seed: int | None = 0) -> int:
     """Run the console until Ctrl-C / SIGTERM; returns the exit code."""
@@ -392,5 +415,6 @@ def serve(host: str = "127.0.0.1", port: int = 8080, task: str = "edge-servo", b
             console.close()
         if server is not None:
             server.stop()
+        _dump_timing(ch)
         ch.close()
         print("tactile-console: stopped", flush=True)

@@ -37,7 +37,7 @@ from console.safety import ESTOP, HOLD, OK, SafetyLimits, SafetyMonitor
 from console.servo import Pose, ServoGains, TactileServo
 
 PHASES = ("approach", "servo", "hold", "paused")
-LOST_FRAMES = 3  # consecutive no-contact frames while servoing that count as a lost contact
+LOST_FRAMES = 5  # consecutive no-contact frames (50 ms) while servoing that count as a lost contact
 
 
 @dataclass
@@ -151,6 +151,7 @@ class ControlLoop:
         self.phase_index = 0
         self._apply_phase()
         self.contact_lost = False
+        self.lost_events: list[float] = []
         self.lost_count = 0
         self.bad_frame_msg = ""
         self.servo_start_t: float | None = None
@@ -178,9 +179,10 @@ class ControlLoop:
         self._approach_p0 = p.copy()
         self._approach_dir = R[:, 2].copy()  # {s}z in {g}: towards the object
 
-    def _start_servo(self, t: float, p: np.ndarray, R: np.ndarray) -> None:
+    def _start_servo(self, t: float, p: np.ndarray, R: np.ndarray, bumpless: bool = False) -> None:
+        """Servo from the setpoint (p, R); ``bumpless`` keeps pressing as the approach did."""
         self.phase = "servo"
-        self.servo.reset(p, R)
+        self.servo.reset(p, R, bumpless=bumpless)
         if self.servo_start_t is None:
             self.servo_start_t = t
 
@@ -315,12 +317,13 @@ class ControlLoop:
             pass
         elif self.phase == "approach":
             if feats.force > self.preset.contact_force_n:
-                self._start_servo(t, p, R)
+                self._start_servo(t, self.x_des.p, self.x_des.R, bumpless=True)
         elif self.phase == "servo":
             if not feats.in_contact:
                 self.lost_count += 1
                 if self.lost_count >= LOST_FRAMES:
                     self.contact_lost = True
+                    self.lost_events.append(t)
                     self._start_approach(t, p, R)
             else:
                 self.lost_count = 0

@@ -17,6 +17,8 @@ from backends.sim_sensor import SensorParams
 from console.jacobian import SHAT_NAMES
 from console.loop import PHASES, ControlLoop
 from console.presets import TaskPreset, load_preset
+from console.impedance import ImpedanceParams
+from console.servo import ServoGains
 
 FINAL_WINDOW_S = 0.5  # "final" values are means over the last half second
 
@@ -63,6 +65,7 @@ class RunResult:
             "max_force_n": loop.max_force,
             "max_contact_force_true_n": loop.max_true_force if loop.backend.is_simulation else None,
             "contact_lost": loop.contact_lost,
+            "contact_lost_at_s": loop.lost_events[:20],
             "phase": loop.phase,
             "safety": {"state": loop.safety.state, "reason": loop.safety.reason, "trips": loop.safety.trips},
             "tactile_frames": loop.frames,
@@ -89,13 +92,14 @@ def settle_time(loop: ControlLoop, bands: dict[str, float]) -> float | None:
 
 
 def run_task(task: str | TaskPreset, duration_s: float, *, seed: int | None = 0,
-             realtime: bool = False, sensor: SensorParams | None = None) -> RunResult:
+             realtime: bool = False, sensor: SensorParams | None = None,
+             gains: ServoGains | None = None, impedance: ImpedanceParams | None = None) -> RunResult:
     preset = load_preset(task) if isinstance(task, str) else task
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration_s!r}")
     sp = sensor or SensorParams(seed=seed)
     backend = SimBackend(preset.scene, sp, seed=seed)
-    loop = ControlLoop(backend, preset, history_s=duration_s + 1.0)
+    loop = ControlLoop(backend, preset, gains=gains, impedance=impedance, history_s=duration_s + 1.0)
     t0 = time.perf_counter()
     loop.run(duration_s, realtime=realtime)
     wall = time.perf_counter() - t0

@@ -44,8 +44,8 @@ class SafetyMonitor:
     trips: int = 0
 
     def __post_init__(self) -> None:
-        self._q_mid = 0.5 * (self.q_min + self.q_max)
-        self._q_half = 0.5 * (self.q_max - self.q_min)
+        self._q_lo = np.asarray(self.q_min, float).tolist()
+        self._q_hi = np.asarray(self.q_max, float).tolist()
 
     def trip(self, reason: str) -> None:
         """Emergency stop (latched until ``rearm``)."""
@@ -70,14 +70,22 @@ class SafetyMonitor:
         return True, "re-armed"
 
     def violation(self, q: np.ndarray, p: np.ndarray, force: float) -> str:
-        """The first limit violated by this state, or '' (runs every tick: cheap path first)."""
+        """The first limit violated by this state, or '' (runs every tick: plain floats, since
+        a numpy reduction costs more than the whole check on 7 + 3 numbers)."""
         lim = self.limits
         m = lim.joint_margin_rad
-        if (force <= lim.max_force_n
-                and lim.workspace_min[0] <= p[0] <= lim.workspace_max[0]
-                and lim.workspace_min[1] <= p[1] <= lim.workspace_max[1]
-                and lim.workspace_min[2] <= p[2] <= lim.workspace_max[2]
-                and float(np.max(np.abs(q - self._q_mid) - self._q_half)) < -m):
+        ok = force <= lim.max_force_n
+        if ok:
+            for v, lo, hi in zip(p.tolist(), lim.workspace_min.tolist(), lim.workspace_max.tolist()):
+                if not lo <= v <= hi:
+                    ok = False
+                    break
+        if ok:
+            for v, lo, hi in zip(q.tolist(), self._q_lo, self._q_hi):
+                if not lo + m <= v <= hi - m:
+                    ok = False
+                    break
+        if ok:
             return ""
         if force > lim.max_force_n:
             return f"force {force:.1f} N above the limit {lim.max_force_n:.1f} N"

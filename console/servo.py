@@ -65,10 +65,10 @@ class ServoGains:
     rad per feature unit (mm or rad); ``ki`` the same per second.
     """
 
-    kp: np.ndarray = field(default_factory=lambda: np.array([0.3, 0.3, 0.4, 0.004, 0.004, 0.3]))
-    ki: np.ndarray = field(default_factory=lambda: np.array([0.5, 0.5, 4.0, 0.01, 0.01, 1.0]))
+    kp: np.ndarray = field(default_factory=lambda: np.array([0.3, 0.3, 0.6, 0.004, 0.004, 0.2]))
+    ki: np.ndarray = field(default_factory=lambda: np.array([0.5, 0.5, 6.0, 0.01, 0.01, 0.5]))
     max_step_mm: float = 0.5  # per servo tick (0.5 mm at 100 Hz = 50 mm/s)
-    max_step_rad: float = 0.01  # per servo tick (0.57 rad/s at 100 Hz)
+    max_step_rad: float = 0.002  # per servo tick (0.2 rad/s at 100 Hz; see below)
     max_offset_mm: float = 15.0  # |x_des - x|, bounds the commanded force to K * 15 mm
     max_offset_rad: float = 0.2
 
@@ -121,14 +121,22 @@ class TactileServo:
         self.u_s = np.zeros(6)  # last offset in {s} (m, rad)
         self._active = np.zeros(6, dtype=bool)
         self._err = np.zeros(6)
+        self._bumpless = False
 
-    def reset(self, p: np.ndarray, R: np.ndarray) -> None:
-        """Start servoing from pose (p, R): clear the integral, hold this pose."""
+    def reset(self, p: np.ndarray, R: np.ndarray, bumpless: bool = False) -> None:
+        """Start servoing with the setpoint (p, R): clear the integral and hold this pose.
+
+        ``bumpless``: (p, R) is the setpoint already commanded (e.g. the end of a guarded
+        approach, which presses through the impedance spring); the first update then loads
+        the integral so that the commanded offset continues instead of jumping back to the
+        measured pose, which would release the contact.
+        """
         self.integral[:] = 0.0
         self.ref.assign(p, R)
         self.e_s[:] = 0.0
         self.u_s[:] = 0.0
         self._active[:] = False
+        self._bumpless = bumpless
 
     def feature_error(self, s_hat: np.ndarray, s_des: np.ndarray, P: Projection) -> np.ndarray:
         """e_s = P (s_des - s_hat), one entry per twist row (eq. 6). Unused setpoints may be NaN."""
@@ -151,6 +159,12 @@ class TactileServo:
         # Integrate active rows; a row that became (in)active starts from zero.
         self.integral[active != self._active] = 0.0
         self._active[:] = active
+        if self._bumpless:  # load the integral with the offset the previous setpoint commanded
+            self._bumpless = False
+            offset = np.concatenate((1e3 * (R.T @ (self.ref.p - p)), pin.log3(R.T @ self.ref.R)))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                load = np.where(g.ki > 0, (offset - g.kp * signed) / g.ki, 0.0)
+            self.integral[active] = load[active]
         self.integral[active] += signed[active] * self.dt
         # Anti-windup: the integral alone may not exceed the offset limit.
         lim = np.where(np.arange(6) < 3, g.max_offset_mm, g.max_offset_rad)

@@ -74,9 +74,13 @@ PAD_YAW = PI / 2
 # line contact costs MuJoCo 2 contacts instead of 2 per cell; backends/sim_sensor.py turns the
 # contact force into cell forces from the indentation field (see its docstring).
 COVER = (N_COLS * CELL_PITCH, N_ROWS * CELL_PITCH, CELL_PROTRUDE)  # rubber over the active area, outer face at {s}z = 0
-COVER_SOLREF = (-250.0, -30.0)          # -stiffness -damping (MuJoCo acceleration units)
+# The cover is split into tiles so that a line contact is carried at several points along the
+# pad: one box gives MuJoCo's box-capsule collision a single contact as soon as the rod is not
+# parallel to the pad, and the pad see-saws on it.
+COVER_TILES = (7, 1)                    # along {s}x, {s}y
+COVER_SOLREF = (-4.0, -3.0)          # -stiffness -damping (MuJoCo acceleration units)
 COVER_SOLIMP = (0.5, 0.5, 0.001, 0.5, 2.0)  # constant impedance 0.5
-COVER_FRICTION = (0.8, 0.005, 0.0001)
+COVER_FRICTION = (0.3, 0.005, 0.0001)  # the thin plastic film over the rubber (ZMP seed, 2)
 
 ORANGE = (1.0, 0.40, 0.0, 1.0)
 GREY = (0.55, 0.55, 0.55, 1.0)
@@ -227,7 +231,7 @@ def mjcf_text():
          '    </default>',
          f'    <default class="lwr_joint"><joint damping="{f(JOINT_DAMPING)}" armature="{f(JOINT_ARMATURE)}" limited="true"/></default>',
          '    <default class="cover">',
-         f'      <geom type="box" size="{fv([x/2 for x in COVER])}" material="pad_grey" group="2"',
+         f'      <geom type="box" size="{f(COVER[0] / COVER_TILES[0] / 2)} {f(COVER[1] / COVER_TILES[1] / 2)} {f(COVER[2] / 2)}" material="pad_grey" group="2"',
          f'            contype="1" conaffinity="1" condim="3" priority="1" friction="{fv(COVER_FRICTION)}"',
          f'            solref="{fv(COVER_SOLREF)}" solimp="{fv(COVER_SOLIMP)}"/>',
          '    </default>',
@@ -269,7 +273,11 @@ def mjcf_text():
     L.append(f'{ind}<geom name="wts_housing" type="box" size="{fv([x/2 for x in HOUSING])}" '
              f'pos="0 0 {f(HOUSING[2]/2)}" contype="0" conaffinity="0" group="1" material="lwr_dark"/>')
     L.append(f'{ind}<site name="sensor" pos="0 0 {f(SENSOR_Z)}" size="0.002" rgba="0 0.6 1 1"/>')
-    L.append(f'{ind}<geom name="wts_cover" class="cover" pos="0 0 {f(SENSOR_Z - COVER[2] / 2)}"/>')
+    tx, ty = COVER[0] / COVER_TILES[0], COVER[1] / COVER_TILES[1]
+    for a in range(COVER_TILES[0]):
+        for b in range(COVER_TILES[1]):
+            x, y = (a + 0.5) * tx - COVER[0] / 2, (b + 0.5) * ty - COVER[1] / 2
+            L.append(f'{ind}<geom name="wts_cover_{a}_{b}" class="cover" pos="{f(x)} {f(y)} {f(SENSOR_Z - COVER[2] / 2)}"/>')
     for _ in range(10):
         if ind == "    ":
             break

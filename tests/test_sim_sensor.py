@@ -193,18 +193,30 @@ def test_spread_preserves_sum(model, pressed_across):
     assert y.sum() == pytest.approx(1.0) and y[0, 1] == pytest.approx(0.15) and y[1, 0] == pytest.approx(0.15)
 
 
-@pytest.mark.parametrize("which", ["pressed_along", "pressed_across"])
-def test_vectorized_decoding_matches_mj_contactForce(model, which, request):
-    d = request.getfixturevalue(which)
-    sen = SimTactileSensor(model, SensorParams(**CLEAN))
-    np.testing.assert_allclose(sen.cell_forces(d), sen.cell_forces_reference(d), atol=1e-9)
-
-
-def test_elliptic_cone_decoding(model):
+def test_elliptic_cones_give_the_same_total(model):
     m = mujoco.MjModel.from_xml_path(L.SCENE_PATHS["rod_on_table"])
     m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     d = press(m, 5.5, T=0.8)
     sen = SimTactileSensor(m, SensorParams(**CLEAN))
     f = sen.cell_forces(d)
-    assert f.sum() > 2.0
-    np.testing.assert_allclose(f, sen.cell_forces_reference(d), atol=1e-9)
+    total = sen.contact_normal_force(d)
+    assert total > 2.0
+    assert abs(f.sum() - total) <= 0.05 * total
+
+
+def test_indentation_field_of_a_sphere(model):
+    """A sphere pressed off-centre: the cells light around the point under it."""
+    from backends.sim_sensor import _SPHERE, _geom_sdf
+
+    sen = SimTactileSensor(model, SensorParams(**CLEAN))
+    # the cover's samples against a sphere of radius 8 mm, 0.6 mm deep at {s} (6.8, -3.4) mm
+    centre_s = np.array([6.8e-3, -3.4e-3, 8e-3 - 0.6e-3])
+    loc = sen._pts_s - centre_s
+    sdf = np.zeros(len(loc))
+    assert _geom_sdf(_SPHERE, np.array([8e-3, 0, 0]), loc, sdf)
+    depth = np.maximum(-sdf, 0.0)
+    w = np.bincount(sen._pt_cell, weights=depth, minlength=85)[:84].reshape(6, 14)
+    i, j = np.unravel_index(np.argmax(w), w.shape)
+    cop = np.array([(w.sum(axis=0) @ L.CELL_X_M), (w.sum(axis=1) @ L.CELL_Y_M)]) / w.sum()
+    np.testing.assert_allclose(cop, [6.8e-3, -3.4e-3], atol=0.3e-3)
+    assert (w > 0).sum() >= 4
