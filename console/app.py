@@ -33,9 +33,10 @@ import numpy as np
 from console import control_process
 from console.shm import CONTACT_CODES, Channels, text
 
-PUBLISH_HZ = 50.0
-PLOT_EVERY = 2  # publisher cycles per plot update (25 Hz)
-SCENE_EVERY = 1  # publisher cycles per 3D update
+PUBLISH_HZ = 40.0  # heatmap at up to 40 frames/s
+PLOT_EVERY = 2  # publisher cycles per plot update (20 Hz)
+SCENE_EVERY = 2  # publisher cycles per 3D update (20 Hz)
+TEXT_EVERY = 4  # publisher cycles per text-panel update (10 Hz): markdown re-renders are costly in the page
 HEARTBEAT_HZ = 10.0
 
 
@@ -86,22 +87,32 @@ class ClientUI:
         self.estop = status.EstopBar(self)
         self.heatmap = heatmap.HeatmapPanel(self, console.heatmap)
         self.setpoints = setpoints.SetpointsPanel(self)
-        tabs = gui.add_tab_group()
-        with tabs.add_tab("Plots"):
+        # Folders, not a tab group: viser's dock tabs are drag handles that a busy page may not
+        # activate on a click, and every panel stays reachable by scrolling.
+        with gui.add_folder("Feature plots"):
             self.plots = plots.PlotsPanel(self, console.plot_data)
-        with tabs.add_tab("Projection"):
+        with gui.add_folder("Projection P and J_inv switches"):
             self.projection = projection.ProjectionPanel(self)
-        with tabs.add_tab("Gains"):
+        with gui.add_folder("Gains", expand_by_default=False):
             self.gains = gains.GainsPanel(self)
-        with tabs.add_tab("Task"):
+        with gui.add_folder("Task"):
             self.task = task.TaskPanel(self)
-        with tabs.add_tab("Status"):
+        with gui.add_folder("Status"):
             self.status = status.StatusPanel(self)
-        with tabs.add_tab("View"):
+        with gui.add_folder("View"):
             self.camera = view3d.CameraPanel(self)
         self.panels = [self.lockbar, self.estop, self.heatmap, self.setpoints, self.plots, self.projection,
                        self.gains, self.task, self.status, self.camera]
         self._errors: set[str] = set()
+        self._key = None
+
+    def _changed(self, rec) -> bool:
+        """Safety / phase / parameter changes update the text panels at once, not at 10 Hz."""
+        key = (int(rec["safety"]), int(rec["phase"]), int(rec["param_version"]), int(rec["sim_paused"]))
+        if key != self._key:
+            self._key = key
+            return True
+        return False
 
     # -- PanelContext ----------------------------------------------------------------------
     def send(self, cmd: dict[str, Any], *, safety: bool = False) -> bool:
@@ -129,9 +140,12 @@ class ClientUI:
         if not reply.get("ok"):
             self.notify("Refused", str(reply.get("msg")))
 
-    def update(self, rec, now: float, plots: bool) -> None:
+    def update(self, rec, now: float, plots: bool, texts: bool = True) -> None:
+        texts = self._changed(rec) or texts
         for p in self.panels:
             if p is self.plots and not plots:
+                continue
+            if not texts and p in (self.estop, self.status, self.task):
                 continue
             try:
                 p.update(rec, now)
@@ -273,8 +287,9 @@ class Console:
                 except Exception:
                     traceback.print_exc()
                 now = time.monotonic()
+                texts = self.cycles % TEXT_EVERY == 0
                 for c in clients:
-                    c.update(rec, now, plots)
+                    c.update(rec, now, plots, texts)
                 self.cycles += 1
             self.publish_s += time.monotonic() - t0
             next_t += period

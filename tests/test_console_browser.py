@@ -78,7 +78,10 @@ def click(locator, timeout_ms: int = 2000) -> None:
     try:
         locator.click(timeout=timeout_ms)
     except Exception:
-        locator.dispatch_event("click")
+        try:
+            locator.click(timeout=timeout_ms, force=True)
+        except Exception:
+            locator.dispatch_event("click")
 
 
 @pytest.fixture(scope="module")
@@ -120,8 +123,7 @@ def test_console_scenario(console):
         f, f_des = force(page)
         assert f_des == pytest.approx(5.0)
         box = slider_number_input(page, "f [N]")
-        box.fill("8")
-        box.press("Enter")
+        box.fill("8")  # sent once the box is quiet (no Enter needed; a busy page may delay key events)
         wait_text(page, r"f_des 8\.00 N", 5)
         t_end = time.monotonic() + 20.0
         inside = 0
@@ -134,8 +136,7 @@ def test_console_scenario(console):
         assert inside >= 5, f"force did not settle at 8 +- 0.5 N; last readings {history[-20:]}"
 
         # a conflicting P entry is refused, naming the entry already active in that row
-        click(page.get_by_role("tab", name="Projection"))
-        page.locator("label", has_text="P[ZMP_y,y]").first.wait_for(timeout=5000)
+        page.locator("label", has_text="P[ZMP_y,y]").first.scroll_into_view_if_needed()
         cb = labelled_input(page, "P[ZMP_y,y]")
         assert not cb.is_checked()
         click(cb)
@@ -150,7 +151,6 @@ def test_console_scenario(console):
         assert "You hold the control lock" in body(page)
         box2 = slider_number_input(page2, "f [N]")
         box2.fill("6")
-        box2.press("Enter")
         wait_text(page2, "view-only", 5)
         page.wait_for_timeout(800)
         assert force(page)[1] == pytest.approx(8.0), "a view-only browser changed a setpoint"
@@ -179,7 +179,6 @@ def test_console_scenario(console):
         page.goto(console.url)
         wait_text(page, "safety: EMERGENCY STOP", 60)
         wait_text(page, "You hold the control lock", 10)  # the lock was freed when its holder left
-        click(page.get_by_role("tab", name="Status"))
         t0 = int(wait_text(page, r"ticks\s+(\d+)").group(1))
         page.wait_for_timeout(1500)
         t1 = int(wait_text(page, r"ticks\s+(\d+)").group(1))
