@@ -20,13 +20,15 @@ Plant-only parameters (the MJCF has them, the URDF/Pinocchio model does not):
   joint damping 0.1 N m s/rad and armature (rotor inertia) 0.01 kg m^2 on every joint;
   timestep 0.001 s, implicitfast integrator, pyramidal friction cones.
   Arm link geoms do not collide (visual only); the pad housing does not collide; only the
-  rubber cover ``wts_cover`` collides: one box over the active area (47.6 x 20.4 mm, 1 mm
-  thick, outer face at {s}z = 0) with priority 1 so its contact parameters win:
-  solref = "-250 -30" (direct stiffness/damping), solimp = "0.5 0.5 0.001 0.5 2",
-  friction 0.3 (the plastic film over the rubber), condim 3. Measured pressing the rod along the pad at Q_HOME: 0.25 mm at
-  1.8 N, 0.63 mm at 4.4 N, 1.27 mm at 8.7 N; a line contact costs MuJoCo 2 contacts and a
-  1 ms step about 14 us. backends/sim_sensor.py derives the cell forces from the cover's
-  contact force and the indentation field.
+  rubber cover collides: 7 box tiles ``wts_cover_{a}_0`` (6.8 x 20.4 mm each, together the
+  active area 47.6 x 20.4 mm, 1 mm thick, outer face at {s}z = 0), priority 1 so their
+  contact parameters win: solref = "0.02 1", solimp = "0.02 0.99 0.004 0.5 2" (soft at
+  first touch, stiffening with depth, so a fast press cannot punch through), friction 0.3
+  (the plastic film over the rubber), condim 3. Tiles rather than one box: MuJoCo's
+  box-capsule collision gives one box a single contact as soon as the rod is not parallel
+  to it, and the pad see-saws on it. Measured pressing the rod along the pad: 0.40 mm at
+  1.6 N, 0.55 mm at 5 N, 0.65 mm at 9.4 N; across it 0.85 mm at 4.2 N. The cells come from
+  the cover's contact force and the indentation field (backends/sim_sensor.py).
 Masses: links 1-4 2.30 kg, 5: 1.60, 6: 1.49, 7: 0.109, pad 0.20 kg (in both models).
 
 Q_HOME: numerical IK (static/build_models.py) -> {s} at world (0.55, 0, 0.130), 2 cm above

@@ -101,7 +101,8 @@ class SimBackend(Backend):
 
     # -- views -----------------------------------------------------------------------------
     def truth(self) -> dict[str, float]:
-        return {"contact_force_n": float(self.sensor.contact_normal_force(self.data))}
+        """The force pressing the pad at the last tactile frame (before sensor effects)."""
+        return {"contact_force_n": self.sensor.last_force_n}
 
     def scene_objects(self) -> list[SceneObject]:
         """Geoms of the scene that are not part of the robot (table, rod, ...)."""

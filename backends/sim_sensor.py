@@ -1,8 +1,8 @@
 """Simulated Weiss WTS-0614 tactile array (6 x 14 cells) on the MuJoCo plant.
 
-Physics: the rubber cover is one soft-contact box geom ``wts_cover`` over the pad's face
-(MuJoCo needs two contacts for a line contact instead of two per cell, which keeps a 1 ms
-step cheap). The cover is read as a Winkler foundation: the local pressure is proportional
+Physics: the rubber cover is a row of 7 soft-contact box tiles ``wts_cover_*`` over the
+pad's face (a line contact costs MuJoCo about 14 contacts instead of 2 per cell, which keeps
+a 1 ms step cheap). The cover is read as a Winkler foundation: the local pressure is proportional
 to the local indentation. Every frame:
 
   1. F = the force the objects press onto the cover along -{s}z: the contact forces
@@ -130,7 +130,7 @@ def _geom_sdf(kind: int, size: np.ndarray, loc: np.ndarray, out: np.ndarray) -> 
 
 
 class SimTactileSensor:
-    """Simulated WTS-0614 reading the contacts of the ``wts_cover`` geom of a MuJoCo model."""
+    """Simulated WTS-0614 reading the contacts of the ``wts_cover_*`` tiles of a MuJoCo model."""
 
     def __init__(self, model: mujoco.MjModel, params: SensorParams | None = None):
         self.model = model
@@ -138,6 +138,10 @@ class SimTactileSensor:
         self._cover = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in COVER_GEOMS}
         if -1 in self._cover:
             raise ValueError(f"model lacks the cover geoms {COVER_GEOMS[0]}...{COVER_GEOMS[-1]}")
+        self._is_cover = np.zeros(model.ngeom, dtype=bool)
+        self._is_cover[list(self._cover)] = True
+        self._fn = np.zeros(256)
+        self.last_force_n = 0.0
         self._pts_s, self._pt_cell = _sample_grid()
         self._pts_w = np.zeros_like(self._pts_s)
         self._sdf = np.zeros(len(self._pts_s))
@@ -192,38 +196,38 @@ class SimTactileSensor:
 
     # ------------------------------------------------------------------ physics
     def cell_forces(self, data: mujoco.MjData, out: np.ndarray | None = None) -> np.ndarray:
-        """True per-cell normal force (6,14) N from the cover's contacts, before sensor effects."""
+        """True per-cell normal force (6,14) N from the cover's contacts, before sensor effects.
+
+        Also sets ``last_force_n``, the total force pressing the cover (for ``truth``)."""
         out = np.zeros((N_ROWS, N_COLS)) if out is None else out
-        ncon = data.ncon
-        if ncon == 0:
+        self.last_force_n = 0.0
+        if data.ncon == 0:
             out.fill(0.0)
             return out
-        # A pad touches a few objects at a few points: a plain loop over the contacts with
-        # mj_contactForce (which handles both cone types) beats any vectorized decoding.
-        geom = data.contact.geom.tolist()
-        cover, f6 = self._cover, self._f6
-        zs = self._zs(data)
-        force, others, pos = 0.0, [], []
-        for k in range(ncon):
-            g1, g2 = geom[k]
-            on1 = g1 in cover
-            if not on1 and g2 not in cover:
-                continue
+        con = data.contact
+        geom = con.geom
+        on1, on2 = self._is_cover[geom[:, 0]], self._is_cover[geom[:, 1]]
+        idx = np.flatnonzero(on1 | on2)
+        if idx.size == 0:
+            out.fill(0.0)
+            return out
+        # Normal force of each cover contact (mj_contactForce handles both cone types), along
+        # -{s}z: the contact normal points from geom1 to geom2, so a cover that is geom1 is
+        # pressed by fn (n . zs), one that is geom2 by -fn (n . zs). Friction is tangential
+        # to the cover's face and does not press it.
+        fn = self._fn[: idx.size]
+        f6 = self._f6
+        for j, k in enumerate(idx.tolist()):
             mujoco.mj_contactForce(self.model, data, k, f6)
-            along = float(f6[:3] @ (data.contact.frame[k].reshape(3, 3) @ zs))  # F(g1 on g2).zs
-            # cover as geom1: the object pushes with -F, pressure (-F).(-zs) = +along; else -along
-            force += along if on1 else -along
-            other = g2 if on1 else g1
-            if other not in others:
-                others.append(other)
-            pos.append(data.contact.pos[k])
-        if not others:
-            out.fill(0.0)
-            return out
-        self._distribute(data, max(force, 0.0), others, pos, out)
+            fn[j] = f6[0]
+        along = fn * (con.frame[idx, :3] @ self._zs(data))
+        force = float(along @ np.where(on1[idx], 1.0, -1.0))
+        self.last_force_n = max(force, 0.0)
+        others = sorted(set(np.where(on1[idx], geom[idx, 1], geom[idx, 0]).tolist()))
+        self._distribute(data, self.last_force_n, others, con.pos[idx], out)
         return out
 
-    def _distribute(self, data, force: float, geoms: list[int], contact_pos: list[np.ndarray],
+    def _distribute(self, data, force: float, geoms: list[int], contact_pos: np.ndarray,
                     out: np.ndarray) -> None:
         """Split ``force`` over the cells like the indentation of ``geoms`` into the cover."""
         flat = out.reshape(-1)

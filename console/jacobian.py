@@ -81,6 +81,7 @@ class Projection:
     """The binary projection matrix P (rows twist, columns s_hat) with the one-per-row rule."""
 
     matrix: np.ndarray = field(default_factory=lambda: np.zeros((6, 6)))
+    version: int = 0  # bumped on every change, so per-P derived data can be cached
 
     def __post_init__(self) -> None:
         m = np.asarray(self.matrix, dtype=float)
@@ -114,6 +115,7 @@ class Projection:
         c, r = feature_index(feature), twist_index(axis)
         if not on:
             self.matrix[r, c] = 0.0
+            self.version += 1
             return
         if (feature, axis) not in ALLOWED_ENTRIES:
             allowed = ", ".join(f"P[{f},{a}]" for f, a in ALLOWED_ENTRIES)
@@ -125,6 +127,7 @@ class Projection:
                 f"drive axis {axis} from two features ({other} and {feature}); clear P[{other},{axis}] first"
             )
         self.matrix[r, c] = 1.0
+        self.version += 1
 
     def entries(self) -> list[tuple[str, str]]:
         return [(SHAT_NAMES[c], TWIST_NAMES[r]) for r, c in zip(*np.nonzero(self.matrix))]
@@ -139,5 +142,6 @@ class Projection:
     def copy(self) -> "Projection":
         p = Projection()
         p.matrix = self.matrix.copy()
+        p.version = self.version + 1
         return p
 

@@ -32,6 +32,7 @@ Decisions:
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -104,9 +105,23 @@ class Pose:
         self.R[:] = R
 
 
-def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:
-    n = float(np.linalg.norm(v))
-    return v * (limit / n) if n > limit else v
+def _clip_norm(v: np.ndarray, limit: float) -> bool:
+    """Scale ``v`` in place to norm ``limit`` if longer; True if it was clipped."""
+    n2 = float(v @ v)
+    if n2 > limit * limit:
+        v *= limit / math.sqrt(n2)
+        return True
+    return False
+
+
+@dataclass
+class _PCache:
+    """What the servo derives from one P (recomputed only when P changes)."""
+
+    version: int
+    signed: np.ndarray  # P o G, 6 x 6
+    active: np.ndarray  # bool (6,) twist rows driven by a feature
+    used: list[int]  # s_hat columns P reads
 
 
 class TactileServo:
@@ -121,6 +136,10 @@ class TactileServo:
         self.u_s = np.zeros(6)  # last offset in {s} (m, rad)
         self._active = np.zeros(6, dtype=bool)
         self._err = np.zeros(6)
+        self._delta = np.zeros(6)
+        self._to_si = np.array([1e-3, 1e-3, 1e-3, 1.0, 1.0, 1.0])  # mm -> m on translation rows
+        self._cache: _PCache | None = None
+        self._cache_of: Projection | None = None
         self._bumpless = False
 
     def reset(self, p: np.ndarray, R: np.ndarray, bumpless: bool = False) -> None:
@@ -138,54 +157,71 @@ class TactileServo:
         self._active[:] = False
         self._bumpless = bumpless
 
+    def _derived(self, P: Projection) -> _PCache:
+        c = self._cache
+        if c is None or self._cache_of is not P or c.version != P.version:
+            m = P.matrix
+            c = _PCache(P.version, m * SIGN_MATRIX, m.any(axis=1), [int(i) for i in np.nonzero(m.any(axis=0))[0]])
+            self._cache, self._cache_of = c, P
+        return c
+
     def feature_error(self, s_hat: np.ndarray, s_des: np.ndarray, P: Projection) -> np.ndarray:
-        """e_s = P (s_des - s_hat), one entry per twist row (eq. 6). Unused setpoints may be NaN."""
-        d = np.subtract(s_des, s_hat, out=self._err)
-        used = P.matrix.any(axis=0)
-        d[~used] = 0.0
-        if not np.isfinite(d).all():
-            bad = [SHAT_NAMES[i] for i in np.nonzero(~np.isfinite(d))[0]]
-            raise ValueError(f"active feature(s) {', '.join(bad)} have no finite setpoint or measurement")
-        return P.matrix @ d
+        """s_des - s_hat on the columns P reads (others 0); raises ``ValueError`` if an active
+        feature has no finite setpoint or measurement (unused setpoints may be NaN)."""
+        used = self._derived(P).used
+        d = self._err
+        d.fill(0.0)
+        for i in used:
+            v = float(s_des[i]) - float(s_hat[i])
+            if not math.isfinite(v):
+                bad = [SHAT_NAMES[j] for j in used if not math.isfinite(float(s_des[j]) - float(s_hat[j]))]
+                raise ValueError(f"active feature(s) {', '.join(bad)} have no finite setpoint or measurement")
+            d[i] = v
+        return d
 
     def update(self, s_hat: np.ndarray, s_des: np.ndarray, P: Projection,
                p: np.ndarray, R: np.ndarray) -> Pose:
         """One servo tick: measured pose (p, R) of {s} in {g} -> new setpoint (kept in ``self.ref``)."""
-        g = self.gains
-        active = P.active_rows()
-        e = self.feature_error(s_hat, s_des, P)
-        self.e_s[:] = e
-        signed = (P.matrix * SIGN_MATRIX).sum(axis=1) * e  # G o e_s
-        # Integrate active rows; a row that became (in)active starts from zero.
-        self.integral[active != self._active] = 0.0
-        self._active[:] = active
+        g, c = self.gains, self._derived(P)
+        d = self.feature_error(s_hat, s_des, P)
+        np.dot(P.matrix, d, out=self.e_s)  # e_s = P (s_des - s_hat), eq. 6
+        signed = c.signed @ d  # G o e_s
+        active = c.active
+        if (active != self._active).any():  # a row that became (in)active starts from zero
+            self.integral[active != self._active] = 0.0
+            self._active[:] = active
         if self._bumpless:  # load the integral with the offset the previous setpoint commanded
             self._bumpless = False
             offset = np.concatenate((1e3 * (R.T @ (self.ref.p - p)), pin.log3(R.T @ self.ref.R)))
             with np.errstate(divide="ignore", invalid="ignore"):
                 load = np.where(g.ki > 0, (offset - g.kp * signed) / g.ki, 0.0)
             self.integral[active] = load[active]
-        self.integral[active] += signed[active] * self.dt
+        I = self.integral
+        I += np.where(active, signed * self.dt, 0.0)
         # Anti-windup: the integral alone may not exceed the offset limit.
-        lim = np.where(np.arange(6) < 3, g.max_offset_mm, g.max_offset_rad)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            i_max = np.where(g.ki > 0, lim / np.maximum(g.ki, 1e-12), 0.0)
-        np.clip(self.integral, -i_max, i_max, out=self.integral)
-        u = g.kp * signed + g.ki * self.integral  # mm and rad
-        u[:3] *= 1e-3
-        # Inactive rows hold the latched reference, expressed in {s}.
-        hold_v = R.T @ (self.ref.p - p)
-        hold_w = pin.log3(R.T @ self.ref.R)
-        delta = np.where(active, u, np.concatenate((hold_v, hold_w)))
+        lim = np.array((g.max_offset_mm,) * 3 + (g.max_offset_rad,) * 3) / np.maximum(g.ki, 1e-9)
+        np.minimum(I, lim, out=I)
+        np.maximum(I, -lim, out=I)
+        # Active rows: the PI offset (eq. 8); inactive rows hold the latched reference.
+        delta = self._delta
+        delta[:3] = R.T @ (self.ref.p - p)
+        delta[3:] = pin.log3(R.T @ self.ref.R)
+        np.copyto(delta, (g.kp * signed + g.ki * I) * self._to_si, where=active)
         self.u_s[:] = delta
         # x_des = x + Ad_{g<-s} delta, then the step and offset limits.
         p_des = p + R @ delta[:3]
         R_des = R @ pin.exp3(delta[3:])
-        step_p = _clip_norm(p_des - self.ref.p, g.max_step_mm * 1e-3)
-        step_w = _clip_norm(pin.log3(R_des @ self.ref.R.T), g.max_step_rad)
-        p_des = self.ref.p + step_p
-        R_des = pin.exp3(step_w) @ self.ref.R
-        off_p = _clip_norm(p_des - p, g.max_offset_mm * 1e-3)
-        off_w = _clip_norm(pin.log3(R_des @ R.T), g.max_offset_rad)
-        self.ref.assign(p + off_p, pin.exp3(off_w) @ R)
+        step_p = p_des - self.ref.p
+        if _clip_norm(step_p, g.max_step_mm * 1e-3):
+            p_des = self.ref.p + step_p
+        step_w = pin.log3(R_des @ self.ref.R.T)
+        if _clip_norm(step_w, g.max_step_rad):
+            R_des = pin.exp3(step_w) @ self.ref.R
+        off_p = p_des - p
+        if _clip_norm(off_p, g.max_offset_mm * 1e-3):
+            p_des = p + off_p
+        off_w = pin.log3(R_des @ R.T)
+        if _clip_norm(off_w, g.max_offset_rad):
+            R_des = pin.exp3(off_w) @ R
+        self.ref.assign(p_des, R_des)
         return self.ref

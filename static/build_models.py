@@ -78,8 +78,8 @@ COVER = (N_COLS * CELL_PITCH, N_ROWS * CELL_PITCH, CELL_PROTRUDE)  # rubber over
 # pad: one box gives MuJoCo's box-capsule collision a single contact as soon as the rod is not
 # parallel to the pad, and the pad see-saws on it.
 COVER_TILES = (7, 1)                    # along {s}x, {s}y
-COVER_SOLREF = (-4.0, -3.0)          # -stiffness -damping (MuJoCo acceleration units)
-COVER_SOLIMP = (0.5, 0.5, 0.001, 0.5, 2.0)  # constant impedance 0.5
+COVER_SOLREF = (0.02, 1.0)            # time constant 20 ms, critically damped
+COVER_SOLIMP = (0.02, 0.99, 0.004, 0.5, 2.0)  # soft at first touch, stiffening over 4 mm: no punch-through
 COVER_FRICTION = (0.3, 0.005, 0.0001)  # the thin plastic film over the rubber (ZMP seed, 2)
 
 ORANGE = (1.0, 0.40, 0.0, 1.0)

@@ -10,7 +10,7 @@
     <default class="cover">
       <geom type="box" size="0.0034 0.0102 0.0005" material="pad_grey" group="2"
             contype="1" conaffinity="1" condim="3" priority="1" friction="0.3 0.005 0.0001"
-            solref="-4 -3" solimp="0.5 0.5 0.001 0.5 2"/>
+            solref="0.02 1" solimp="0.02 0.99 0.004 0.5 2"/>
     </default>
   </default>
   <asset>

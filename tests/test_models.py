@@ -131,24 +131,30 @@ def test_cover_and_cells(mj_model):
     mujoco.mj_forward(m, d)
     sid = m.site(L.SENSOR_FRAME).id
     ps, Rs = d.site_xpos[sid], d.site_xmat[sid].reshape(3, 3)
-    g = m.geom(L.COVER_GEOM)
-    assert m.geom_bodyid[g.id] == m.body(L.PAD_BODY).id
-    assert m.geom_type[g.id] == mujoco.mjtGeom.mjGEOM_BOX
-    c = Rs.T @ (d.geom_xpos[g.id] - ps)
-    half = m.geom_size[g.id]
-    np.testing.assert_allclose(c[:2], 0.0, atol=1e-9)               # centred on {s}
-    assert c[2] + half[2] == pytest.approx(0.0, abs=1e-9)           # outer face at {s}z = 0
-    np.testing.assert_allclose(half[:2], [7 * 0.0034, 3 * 0.0034], atol=1e-9)  # the active area
-    np.testing.assert_allclose(Rs.T @ d.geom_xmat[g.id].reshape(3, 3), np.eye(3), atol=1e-9)
-    assert m.geom_contype[g.id] and m.geom_conaffinity[g.id]
-    assert m.geom_solref[g.id][0] < 0                               # soft, direct stiffness
+    pad = m.body(L.PAD_BODY).id
+    tiles = [m.geom(n).id for n in L.COVER_GEOMS]
+    nx, ny = L.COVER_TILES
+    assert len(tiles) == nx * ny
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+    for g in tiles:
+        assert m.geom_bodyid[g] == pad
+        assert m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+        c = Rs.T @ (d.geom_xpos[g] - ps)
+        half = m.geom_size[g]
+        assert c[2] + half[2] == pytest.approx(0.0, abs=1e-9)       # outer face at {s}z = 0
+        np.testing.assert_allclose(Rs.T @ d.geom_xmat[g].reshape(3, 3), np.eye(3), atol=1e-9)
+        assert m.geom_contype[g] and m.geom_conaffinity[g]
+        lo, hi = np.minimum(lo, c[:2] - half[:2]), np.maximum(hi, c[:2] + half[:2])
+    # together the tiles cover exactly the active area, centred on {s}
+    np.testing.assert_allclose(lo, [-7 * 0.0034, -3 * 0.0034], atol=1e-9)
+    np.testing.assert_allclose(hi, [7 * 0.0034, 3 * 0.0034], atol=1e-9)
     for i in range(L.N_ROWS):
         for j in range(L.N_COLS):
             np.testing.assert_allclose(L.CELL_CENTERS_M[i, j], [(j - 6.5) * 0.0034, (i - 2.5) * 0.0034], atol=1e-12)
     # only the cover can collide among the robot's geoms
     robot_bodies = {m.body(n).id for n in ("lwr_base", *[f"lwr_link_{i}" for i in range(1, 8)], "flange", "wts_pad")}
     for gid in range(m.ngeom):
-        if m.geom_bodyid[gid] in robot_bodies and gid != g.id:
+        if m.geom_bodyid[gid] in robot_bodies and gid not in tiles:
             assert m.geom_contype[gid] == 0 and m.geom_conaffinity[gid] == 0, m.geom(gid).name
 
 

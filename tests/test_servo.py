@@ -48,7 +48,7 @@ def test_force_error_moves_along_sensor_normal():
 
 
 def test_alpha_error_turns_about_sensor_normal():
-    sv = make()
+    sv = make(max_step_rad=0.1)
     P = Projection.from_entries([("alpha_z", "w_z")])
     x = sv.update(s_hat(alpha=0.0), np.array([NAN, NAN, NAN, NAN, NAN, 0.01]), P, P0, R0)
     w = pin.log3(R0.T @ x.R)  # rotation in {s}

@@ -63,7 +63,7 @@ def test_sum_matches_contact_force(model, which, request):
     d = request.getfixturevalue(which)
     sen = SimTactileSensor(model, SensorParams(border_sensitivity=1.0, **CLEAN))
     total = sen.contact_normal_force(d)
-    assert 3.0 <= total <= 8.0
+    assert 3.0 <= total <= 10.0
     cells = sen.cell_forces(d)
     _check_finite(cells)
     assert abs(cells.sum() - total) <= 0.05 * total
@@ -74,9 +74,9 @@ def test_sum_matches_contact_force(model, which, request):
     pen = -np.min(d.contact.dist[: d.ncon])
     assert 0.2e-3 < pen < 2.5e-3
     # only the cover touches anything
-    cover = model.geom(L.COVER_GEOM).id
+    cover = {model.geom(n).id for n in L.COVER_GEOMS}
     for g1, g2 in d.contact.geom[: d.ncon]:
-        assert cover in (g1, g2)
+        assert g1 in cover or g2 in cover
 
 
 def test_centred_edge_lights_centre_rows(model, pressed_along):
