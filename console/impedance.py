@@ -72,13 +72,18 @@ class CartesianImpedance:
         self.tau_max = np.asarray(tau_max, float)
         self._neg_tau_max = -self.tau_max
         self._null_ref = 0.0
+        self._kn_n = np.zeros(nv)
+        self._dn_n = np.zeros(nv)
         self._near_limits = True
         self._minor_cols = np.array([[c for c in range(nv) if c != i] for i in range(nv)])
         self._cofactor_sign = np.array([(-1.0) ** i for i in range(nv)])
         self.q_min = np.asarray(q_min, float)
         self.q_max = np.asarray(q_max, float)
         self.q_posture = np.asarray(q_posture, float).copy()
-        self.kin = Kinematics(J=np.zeros((6, nv)))
+        # J and the null direction n stacked, so that J^T w + n s is one product [w, s] @ A.
+        self._A = np.zeros((7, nv))
+        self._v = np.zeros(7)
+        self.kin = Kinematics(J=self._A[:6])
         self.K = np.zeros(6)
         self.D = np.zeros(6)
         self.null = np.zeros(nv)
@@ -125,8 +130,11 @@ class CartesianImpedance:
         if n @ self.null < 0:  # keep a continuous sign
             n = -n
         self.null[:] = n
+        self._A[6] = n
         prm = self.params
         self._null_ref = prm.k_null * float(n @ self.q_posture)
+        self._kn_n = prm.k_null * n
+        self._dn_n = prm.d_null * n
         # Joints cannot travel 0.05 rad within one refresh period: evaluate the limit springs
         # at 1 kHz only while some joint is that close to its margin.
         self._q_lo = self.q_min + prm.limit_margin
@@ -143,17 +151,17 @@ class CartesianImpedance:
         if self._tick % prm.slow_every == 0:
             self._refresh_slow(q)
         self._tick += 1
-        e, w, tau = self._err, self.wrench, self.tau
+        e, w, v = self._err, self.wrench, self._v
         np.subtract(p_des, k.p, out=e[:3])
         e[3:] = pin.log3(R_des @ k.R.T)
         np.multiply(self.K, e, out=w)
         w -= self.D * k.xdot
-        np.dot(w, k.J, out=tau)  # J^T w
-        tau += pin.computeGeneralizedGravity(self.model, self.data, q)
+        v[:6] = w
         # Posture spring in the null space of J: k_n n.(q_post - q) - d_n n.qd along n.
-        n = self.null
-        s_null = self._null_ref - prm.k_null * float(n @ q) - prm.d_null * float(n @ qd)
-        tau += s_null * n
+        v[6] = self._null_ref - float(self._kn_n @ q) - float(self._dn_n @ qd)
+        tau = self.tau
+        np.dot(v, self._A, out=tau)  # J^T w + n s
+        tau += pin.computeGeneralizedGravity(self.model, self.data, q)
         if self._near_limits:  # springs away from the joint limits, inside the margin
             tau += prm.k_limit * (np.maximum(np.minimum(q, self._q_hi), self._q_lo) - q)
         np.minimum(tau, self.tau_max, out=tau)
