@@ -50,10 +50,15 @@ class SimBackend(Backend):
                                for n in lwr_model.JOINT_NAMES])
         self._act = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n)
                               for n in lwr_model.ACTUATOR_NAMES])
-        # The arm's joints are contiguous in qpos/qvel: slices copy faster than index arrays.
+        # The arm's joints are contiguous in qpos/qvel/ctrl: the state is a view on MuJoCo's own
+        # arrays (no copy per tick; valid until the next step, as on hardware).
         self._qsl = _as_slice(self._qadr)
         self._dsl = _as_slice(self._dadr)
-        self._state = RobotState()
+        self._asl = _as_slice(self._act)
+        self._state = RobotState(q=self.data.qpos[self._qsl], qd=self.data.qvel[self._dsl])
+        self._views = np.shares_memory(self._state.q, self.data.qpos) and np.shares_memory(self._state.qd, self.data.qvel)
+        if not self._views:
+            self._state = RobotState()  # joints not contiguous: copy every tick instead
         self._frame_period = 1.0 / self.tactile_rate_hz
         self._steps_per_frame = max(1, int(round(self._frame_period / self.dt)))
         self._steps = 0
@@ -75,9 +80,10 @@ class SimBackend(Backend):
 
     def read_state(self) -> RobotState:
         s, d = self._state, self.data
-        s.t = float(d.time)
-        s.q[:] = d.qpos[self._qsl]
-        s.qd[:] = d.qvel[self._dsl]
+        s.t = d.time
+        if not self._views:
+            s.q[:] = d.qpos[self._qsl]
+            s.qd[:] = d.qvel[self._dsl]
         return s
 
     def poll_tactile(self) -> TactileFrame | None:
@@ -85,7 +91,7 @@ class SimBackend(Backend):
         return f
 
     def command_torque(self, tau: np.ndarray) -> None:
-        self.data.ctrl[self._act] = tau
+        self.data.ctrl[self._asl] = tau
         self._state.tau[:] = tau
 
     def step(self) -> None:
