@@ -20,7 +20,7 @@ Plant-only parameters (the MJCF has them, the URDF/Pinocchio model does not):
   joint damping 0.1 N m s/rad and armature (rotor inertia) 0.01 kg m^2 on every joint;
   timestep 0.001 s, implicitfast integrator, pyramidal friction cones.
   Arm link geoms do not collide (visual only); the pad housing does not collide; only the
-  rubber cover collides: 7 box tiles ``wts_cover_{a}_0`` (6.8 x 20.4 mm each, together the
+  rubber cover collides: 4 box tiles ``wts_cover_{a}_0`` (11.9 x 20.4 mm each, together the
   active area 47.6 x 20.4 mm, 1 mm thick, outer face at {s}z = 0), priority 1 so their
   contact parameters win: solref = "0.02 1", solimp = "0.02 0.99 0.004 0.5 2" (soft at
   first touch, stiffening with depth, so a fast press cannot punch through), friction 0.3
@@ -77,7 +77,7 @@ CELL_Y_M = (np.arange(N_ROWS) - (N_ROWS - 1) / 2.0) * CELL_PITCH_M   # row centr
 CELL_CENTERS_M = np.stack(np.broadcast_arrays(CELL_X_M[None, :], CELL_Y_M[:, None]), axis=-1)
 
 
-COVER_TILES = (7, 1)  # the rubber cover: a grid of box tiles along {s}x, {s}y (the pad's only colliding geoms)
+COVER_TILES = (4, 1)  # the rubber cover: a grid of box tiles along {s}x, {s}y (the pad's only colliding geoms)
 COVER_GEOMS = tuple(f"wts_cover_{a}_{b}" for a in range(COVER_TILES[0]) for b in range(COVER_TILES[1]))
 
 

@@ -1,7 +1,7 @@
 """Simulated Weiss WTS-0614 tactile array (6 x 14 cells) on the MuJoCo plant.
 
-Physics: the rubber cover is a row of 7 soft-contact box tiles ``wts_cover_*`` over the
-pad's face (a line contact costs MuJoCo about 14 contacts instead of 2 per cell, which keeps
+Physics: the rubber cover is a row of 4 soft-contact box tiles ``wts_cover_*`` over the
+pad's face (a line contact costs MuJoCo about 8 contacts instead of 2 per cell, which keeps
 a 1 ms step cheap). The cover is read as a Winkler foundation: the local pressure is proportional
 to the local indentation. Every frame:
 

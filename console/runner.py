@@ -21,6 +21,7 @@ from console.impedance import ImpedanceParams
 from console.servo import ServoGains
 
 FINAL_WINDOW_S = 0.5  # "final" values are means over the last half second
+SETTLE_SMOOTH_FRAMES = 10  # settle time is judged on 100 ms moving means, not single noisy frames
 
 
 @dataclass
@@ -75,13 +76,19 @@ class RunResult:
 
 def settle_time(loop: ControlLoop, bands: dict[str, float]) -> float | None:
     """First time after servoing began from which all active features stay within their
-    bands (|s_hat - s_des| <= band) until the end of the run; None if never."""
+    bands (|s_hat - s_des| <= band, on 100 ms moving means so that one noisy frame does not
+    count) until the end of the run; None if never."""
     h, t0 = loop.history, loop.servo_start_t
     if t0 is None or h.n == 0:
         return None
     n = h.n
     servo = h.phase[:n] == PHASES.index("servo")
-    err = np.abs(h.s_hat[:n] - h.s_des[:n])
+    k = min(SETTLE_SMOOTH_FRAMES, n)
+    c = np.cumsum(np.vstack([np.zeros((1, 6)), np.nan_to_num(h.s_hat[:n])]), axis=0)
+    smooth = np.empty((n, 6))
+    smooth[k - 1:] = (c[k:] - c[:-k]) / k  # mean of frames i-k+1 .. i
+    smooth[:k - 1] = h.s_hat[:k - 1]
+    err = np.abs(smooth - h.s_des[:n])
     band = np.array([bands.get(name, np.inf) for name in SHAT_NAMES])
     ok = servo & np.all(~h.active[:n] | (err <= band), axis=1)
     if not ok[-1]:

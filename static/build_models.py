@@ -77,7 +77,7 @@ COVER = (N_COLS * CELL_PITCH, N_ROWS * CELL_PITCH, CELL_PROTRUDE)  # rubber over
 # The cover is split into tiles so that a line contact is carried at several points along the
 # pad: one box gives MuJoCo's box-capsule collision a single contact as soon as the rod is not
 # parallel to the pad, and the pad see-saws on it.
-COVER_TILES = (7, 1)                    # along {s}x, {s}y
+COVER_TILES = (4, 1)                    # along {s}x, {s}y
 COVER_SOLREF = (0.02, 1.0)            # time constant 20 ms, critically damped
 COVER_SOLIMP = (0.02, 0.99, 0.004, 0.5, 2.0)  # soft at first touch, stiffening over 4 mm: no punch-through
 COVER_FRICTION = (0.3, 0.005, 0.0001)  # the thin plastic film over the rubber (ZMP seed, 2)
