@@ -313,29 +313,37 @@ class ControlLoop:
         if not edge:  # alpha_z is defined only for an elongated contact: no error from it
             self.s_hat[5] = self.s_des[5] if np.isfinite(self.s_des[5]) else 0.0
 
-        if self.holding:
-            pass
-        elif self.phase == "approach":
-            if feats.force > self.preset.contact_force_n:
-                self._start_servo(t, self.x_des.p, self.x_des.R, bumpless=True)
-        elif self.phase == "servo":
-            if not feats.in_contact:
-                self.lost_count += 1
-                if self.lost_count >= LOST_FRAMES:
-                    self.contact_lost = True
-                    self.lost_events.append(t)
-                    self._start_approach(t, p, R)
-            else:
-                self.lost_count = 0
-                ph = self.preset.phases[self.phase_index]
-                if ph.until == "edge" and edge and self.phase_index + 1 < len(self.preset.phases):
-                    self.phase_index += 1
-                    self._apply_phase()
-                    self.servo.reset(p, R)
-                x = self.servo.update(self.s_hat, self.s_des, self.P, p, R)
-                self.x_des.assign(x.p, x.R)
+        if not self.holding:
+            self._advance(t, feats, edge, p, R)
         phase_code = PHASES.index("hold" if self.safety.state != OK else ("paused" if self.paused else self.phase))
         self.history.add(t, self.s_hat, self.s_des, self.P.matrix.any(axis=0), phase_code, feats.in_contact)
+
+    def _advance(self, t: float, feats: TactileFeatures, edge: bool, p: np.ndarray, R: np.ndarray) -> None:
+        """Phase logic and the servo law for one frame (not while holding)."""
+        if self.phase == "approach":
+            if feats.force > self.preset.contact_force_n:
+                self._start_servo(t, self.x_des.p, self.x_des.R, bumpless=True)
+            return
+        if not feats.in_contact:
+            self.lost_count += 1
+            if self.lost_count >= LOST_FRAMES:  # contact lost: guarded approach from here
+                self.contact_lost = True
+                self.lost_events.append(t)
+                self._start_approach(t, p, R)
+            return
+        self.lost_count = 0
+        ph = self.preset.phases[self.phase_index]
+        if ph.until == "edge" and edge and self.phase_index + 1 < len(self.preset.phases):
+            self.phase_index += 1
+            self._apply_phase()
+            self.servo.reset(self.x_des.p, self.x_des.R, bumpless=True)
+        try:
+            x = self.servo.update(self.s_hat, self.s_des, self.P, p, R)
+        except ValueError as e:  # e.g. an active feature without a setpoint: hold, say why
+            self.safety.hold(str(e))
+            self._freeze()
+            return
+        self.x_des.assign(x.p, x.R)
 
     def _formation(self, feats: TactileFeatures) -> str:
         if not feats.in_contact:
