@@ -74,6 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--screenshot", type=Path, help="save a screenshot of the console here after 10 s")
     ap.add_argument("--json", type=Path, help="write the figures as JSON")
+    ap.add_argument("--width", type=int, default=800, help="browser window while measuring (software WebGL)")
+    ap.add_argument("--height", type=int, default=600)
     a = ap.parse_args(argv)
 
     from playwright.sync_api import sync_playwright
@@ -82,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ["TACTILE_TIMING_OUT"] = str(timing_path)
     os.environ["TACTILE_TIMING_TICKS"] = str(int(a.duration * 1000))
     con = ConsoleProcess()
-    res: dict = {"duration_s": a.duration}
+    res: dict = {"duration_s": a.duration, "viewport": [a.width, a.height]}
     try:
         kids = _children(con.proc.pid)
         with sync_playwright() as p:
@@ -93,9 +95,16 @@ def main(argv: list[str] | None = None) -> int:
             page.get_by_text(re.compile("phase: servo")).wait_for(timeout=60000)
             if a.screenshot:
                 page.wait_for_timeout(10000)
+                try:
+                    page.get_by_text("Feature plots").first.click(timeout=5000)
+                    page.wait_for_timeout(3000)
+                except Exception:
+                    pass
                 a.screenshot.parent.mkdir(parents=True, exist_ok=True)
                 page.screenshot(path=str(a.screenshot))
                 print(f"screenshot: {a.screenshot}")
+            page.set_viewport_size({"width": a.width, "height": a.height})
+            page.wait_for_timeout(1000)
             page.evaluate(OBSERVER_JS)
             c0 = _cpu_s(con.proc.pid)
             k0 = {k: _cpu_s(k) for k in kids}

@@ -89,7 +89,7 @@ class ClientUI:
         self.setpoints = setpoints.SetpointsPanel(self)
         # Folders, not a tab group: viser's dock tabs are drag handles that a busy page may not
         # activate on a click, and every panel stays reachable by scrolling.
-        with gui.add_folder("Feature plots"):
+        with gui.add_folder("Feature plots", expand_by_default=False):
             self.plots = plots.PlotsPanel(self, console.plot_data)
         with gui.add_folder("Projection P and J_inv switches"):
             self.projection = projection.ProjectionPanel(self)

@@ -17,9 +17,13 @@ Programmatic updates (``handle.value = ...`` runs ``on_update`` with ``client=No
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from typing import Any, Callable, Protocol
+
+
+_DEBUG = bool(os.environ.get("TACTILE_CONSOLE_DEBUG"))
 
 
 class PanelContext(Protocol):
@@ -62,6 +66,8 @@ class Bound:
     def _on_update(self, event: Any) -> None:
         if getattr(event, "client", None) is None:
             return  # our own sync
+        if _DEBUG:
+            print(f"[bound] edit {getattr(self.handle, 'label', '?')} = {self.handle.value!r}", flush=True)
         with self._lock:
             self.last_edit = time.monotonic()
             if self._timer is not None:
@@ -82,6 +88,8 @@ class Bound:
             self._timer = None
             self.last_edit = time.monotonic()
         value = self.handle.value
+        if _DEBUG:
+            print(f"[bound] apply {getattr(self.handle, 'label', '?')} = {value!r}", flush=True)
         self._shown = value
         self.apply(value)
 

@@ -67,10 +67,11 @@ class EstopBar:
         contact = CONTACT_CODES[int(rec["contact_kind"])] if rec["contact"] else "none"
         head = {"ok": "safety: ok", "hold": "safety: **HOLD**", "estop": "safety: **EMERGENCY STOP**"}[safety]
         reason = text(rec["reason"])
+        # fixed-width lines that never wrap differently: the panel below must not move
         t = (f"{head}{' (' + reason + ')' if reason else ''}  \n"
              f"f = {rec['force']:.2f} N (f_des {d[2]:.2f} N)  \n"
-             f"CoP_x = {s[0]:.2f} mm, CoP_y = {s[1]:.2f} mm, alpha_z = {s[5]:.3f} rad  \n"
-             f"contact: {contact}, phase: {PHASE_CODES[int(rec['phase'])]}  \n"
+             f"CoP_x = {s[0]:+.2f} mm, CoP_y = {s[1]:+.2f} mm  \n"
+             f"alpha_z = {s[5]:+.3f} rad, contact: {contact}, phase: {PHASE_CODES[int(rec['phase'])]}  \n"
              f"sensor at ({rec['p_s'][0] * 1e3:.2f}, {rec['p_s'][1] * 1e3:.2f}, {rec['p_s'][2] * 1e3:.2f}) mm")
         if t != self._text:
             self._text = t

@@ -21,6 +21,9 @@ from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
+# Software WebGL (swiftshader) renders the 3D view on the CPU: at 1400 x 950 it starves the
+# page's input handling on a 2-core machine; a smaller window keeps the page responsive.
+VIEWPORT = {"width": 800, "height": 600}
 F_RE = re.compile(r"f = (-?[\d.]+) N \(f_des (-?[\d.]+) N\)")
 POS_RE = re.compile(r"sensor at \((-?[\d.]+), (-?[\d.]+), (-?[\d.]+)\) mm")
 
@@ -73,6 +76,20 @@ def labelled_input(page, label: str):
     return el if el.evaluate("e => e.tagName") == "INPUT" else el.locator("input").first
 
 
+def type_number(box, text: str) -> None:
+    """Type into a number box and confirm with Enter (a software-rendered page may be slow)."""
+    try:
+        box.click(timeout=3000)
+    except Exception:
+        box.click(force=True)  # the panel may still be moving (a notification...)
+    box.press("Control+a", timeout=15000)
+    box.press_sequentially(text, delay=50, timeout=15000)  # real key events, as a person types
+    try:
+        box.press("Enter", timeout=15000)
+    except Exception:
+        box.dispatch_event("blur")
+
+
 def click(locator, timeout_ms: int = 2000) -> None:
     """Click; if a notification covers the element, dispatch the click instead."""
     try:
@@ -99,7 +116,7 @@ def console():
 def test_console_scenario(console):
     with sync_playwright() as p:
         browser = launch(p)
-        page = browser.new_page(viewport={"width": 1400, "height": 950})
+        page = browser.new_page(viewport=VIEWPORT)
         page.goto(console.url)
         wait_text(page, "You hold the control lock", 60)
 
@@ -123,8 +140,8 @@ def test_console_scenario(console):
         f, f_des = force(page)
         assert f_des == pytest.approx(5.0)
         box = slider_number_input(page, "f [N]")
-        box.fill("8")  # sent once the box is quiet (no Enter needed; a busy page may delay key events)
-        wait_text(page, r"f_des 8\.00 N", 5)
+        type_number(box, "8")
+        wait_text(page, r"f_des 8\.00 N", 15)
         t_end = time.monotonic() + 20.0
         inside = 0
         history = []
@@ -145,12 +162,12 @@ def test_console_scenario(console):
         assert not cb.is_checked(), "refused toggle did not return to the live P"
 
         # a second browser sees the same state, view-only
-        page2 = browser.new_page(viewport={"width": 1200, "height": 900})
+        page2 = browser.new_page(viewport=VIEWPORT)
         page2.goto(console.url)
         wait_text(page2, "View only", 60)
         assert "You hold the control lock" in body(page)
         box2 = slider_number_input(page2, "f [N]")
-        box2.fill("6")
+        type_number(box2, "6")
         wait_text(page2, "view-only", 5)
         page.wait_for_timeout(800)
         assert force(page)[1] == pytest.approx(8.0), "a view-only browser changed a setpoint"
@@ -175,7 +192,7 @@ def test_console_scenario(console):
     assert console.alive()
     with sync_playwright() as p:
         browser = launch(p)
-        page = browser.new_page(viewport={"width": 1400, "height": 950})
+        page = browser.new_page(viewport=VIEWPORT)
         page.goto(console.url)
         wait_text(page, "safety: EMERGENCY STOP", 60)
         wait_text(page, "You hold the control lock", 10)  # the lock was freed when its holder left
