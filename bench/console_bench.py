@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
             page = browser.new_page(viewport={"width": 1400, "height": 950})
             page.goto(con.url)
             page.get_by_text("You hold the control lock").wait_for(timeout=60000)
-            page.get_by_text(re.compile("phase: servo")).wait_for(timeout=60000)
+            page.get_by_text(re.compile("phase: servo")).first.wait_for(timeout=60000)
             if a.screenshot:
                 page.wait_for_timeout(10000)
                 try:

@@ -288,10 +288,19 @@ def main(names: dict[str, str], task: str, backend: str, seed: int | None, paren
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the console stops us (quit / parent gone)
+    # Best effort: real-time scheduling (SCHED_FIFO) so a busy console or browser on the same
+    # cores cannot delay a tick; falls back to a raised nice level, then to nothing.
+    # TACTILE_CONTROL_RT=0 disables it. The kernel's RT throttling keeps the machine usable.
+    rt = os.environ.get("TACTILE_CONTROL_RT", "1") != "0"
     try:
-        os.nice(-5)  # best effort: a higher priority than the console (needs privileges)
-    except (OSError, AttributeError):
-        pass
+        if not rt:
+            raise OSError
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    except (OSError, AttributeError, PermissionError):
+        try:
+            os.nice(-5)
+        except (OSError, AttributeError):
+            pass
     try:
         proc = ControlProcess(names, task, backend, seed, parent_pid, conn)
     except Exception as e:
