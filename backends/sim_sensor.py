@@ -49,6 +49,7 @@ from dataclasses import dataclass, replace
 import mujoco
 import numpy as np
 
+from console import kernels
 from backends.lwr_model import CELL_PITCH_M, COVER_GEOMS, N_COLS, N_ROWS, PAD_BODY, SENSOR_FRAME
 
 N_CELLS = N_ROWS * N_COLS
@@ -93,40 +94,15 @@ def _sample_grid(sub: int = 2) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(pts), cell.ravel().astype(np.int64)
 
 
-_SPHERE, _CAPSULE, _CYLINDER, _BOX, _ELLIPSOID, _PLANE = (int(t) for t in (
-    mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER,
-    mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_ELLIPSOID, mujoco.mjtGeom.mjGEOM_PLANE))
-
-
-def _geom_sdf(kind: int, size: np.ndarray, loc: np.ndarray, out: np.ndarray) -> bool:
-    """Signed distance (negative inside) of points ``loc``, given in the geom's own frame, to
-    a primitive geom, into ``out``; False for types without a formula here. ``loc`` is
-    scratch space and may be modified."""
-    if kind == _CAPSULE:
-        z = loc[:, 2]
-        z -= np.minimum(np.maximum(z, -size[1]), size[1])  # offset from the segment
-        np.sqrt(np.einsum("ij,ij->i", loc, loc), out=out)
-        out -= size[0]
-    elif kind == _SPHERE:
-        np.sqrt(np.einsum("ij,ij->i", loc, loc), out=out)
-        out -= size[0]
-    elif kind == _CYLINDER:
-        dr = np.hypot(loc[:, 0], loc[:, 1]) - size[0]
-        dz = np.abs(loc[:, 2]) - size[1]
-        out[:] = np.minimum(np.maximum(dr, dz), 0.0) + np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0))
-    elif kind == _BOX:
-        q = np.abs(loc) - size[:3]
-        qp = np.maximum(q, 0.0)
-        out[:] = np.sqrt(np.einsum("ij,ij->i", qp, qp)) + np.minimum(q.max(axis=1), 0.0)
-    elif kind == _ELLIPSOID:  # first-order estimate, exact on the surface
-        k0 = np.linalg.norm(loc / size[:3], axis=1)
-        k1 = np.linalg.norm(loc / (size[:3] ** 2), axis=1)
-        out[:] = k0 * (k0 - 1.0) / np.maximum(k1, 1e-12)
-    elif kind == _PLANE:
-        out[:] = loc[:, 2]
-    else:
-        return False
-    return True
+# MuJoCo geom type -> signed-distance kernel (console.kernels.sdf_union); others have no field
+_SDF_KIND = {
+    int(mujoco.mjtGeom.mjGEOM_SPHERE): kernels.SDF_SPHERE,
+    int(mujoco.mjtGeom.mjGEOM_CAPSULE): kernels.SDF_CAPSULE,
+    int(mujoco.mjtGeom.mjGEOM_CYLINDER): kernels.SDF_CYLINDER,
+    int(mujoco.mjtGeom.mjGEOM_BOX): kernels.SDF_BOX,
+    int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): kernels.SDF_ELLIPSOID,
+    int(mujoco.mjtGeom.mjGEOM_PLANE): kernels.SDF_PLANE,
+}
 
 
 class SimTactileSensor:
@@ -140,12 +116,13 @@ class SimTactileSensor:
             raise ValueError(f"model lacks the cover geoms {COVER_GEOMS[0]}...{COVER_GEOMS[-1]}")
         self._is_cover = np.zeros(model.ngeom, dtype=bool)
         self._is_cover[list(self._cover)] = True
-        self._fn = np.zeros(256)
+        self._touching = np.zeros(model.ngeom, dtype=bool)
+        self._pyramidal = model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
         self.last_force_n = 0.0
         self._pts_s, self._pt_cell = _sample_grid()
-        self._pts_w = np.zeros_like(self._pts_s)
         self._sdf = np.zeros(len(self._pts_s))
-        self._sdf_g = np.zeros(len(self._pts_s))
+        self._w = np.zeros(N_CELLS)
+        self._sdf_kind = np.array([_SDF_KIND.get(int(t), -1) for t in model.geom_type])
         pad_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PAD_BODY)
         if pad_id < 0:
             raise ValueError(f"model has no body {PAD_BODY}")
@@ -157,7 +134,6 @@ class SimTactileSensor:
         self._f6 = np.zeros(6)
         self._true = np.zeros((N_ROWS, N_COLS))
         self._work = np.zeros(N_CELLS)
-        self._work2 = np.zeros(N_CELLS)
         self._rand = np.zeros(N_CELLS)
         self._drift = np.zeros(N_CELLS)
         self._configure()
@@ -172,7 +148,6 @@ class SimTactileSensor:
         self._M = _spread_matrix(p.spread) if p.spread > 0.0 else None
         self._sat = float(p.saturation_n)
         self._knee = float(p.saturation_knee) * self._sat
-        self._span = max(self._sat - self._knee, 1e-12)
 
     def set_params(self, params: SensorParams) -> None:
         """Change the sensor effects (keeps the random generator and the drift state)."""
@@ -205,12 +180,17 @@ class SimTactileSensor:
             out.fill(0.0)
             return out
         con = data.contact
-        geom = con.geom
-        on1, on2 = self._is_cover[geom[:, 0]], self._is_cover[geom[:, 1]]
-        idx = np.flatnonzero(on1 | on2)
-        if idx.size == 0:
+        touching = self._touching
+        touching[:] = False
+        force = kernels.cover_force(con.geom, con.efc_address, con.dim, con.frame, data.efc_force,
+                                    self._pyramidal, self._is_cover, self._zs(data), touching)
+        self.last_force_n = max(force, 0.0)
+        others = np.flatnonzero(touching).tolist()
+        if not others:
             out.fill(0.0)
             return out
+        self._distribute(data, self.last_force_n, others, con.pos, out)
+        return out
         # Normal force of each cover contact (mj_contactForce handles both cone types), along
         # -{s}z: the contact normal points from geom1 to geom2, so a cover that is geom1 is
         # pressed by fn (n . zs), one that is geom2 by -fn (n . zs). Friction is tangential
@@ -237,27 +217,21 @@ class SimTactileSensor:
         sid = self._site_id
         p_s = data.site_xpos[sid]
         R_s = data.site_xmat[sid].reshape(3, 3)
-        sdf = self._sdf
-        m = self.model
+        sdf, m = self._sdf, self.model
         first = True
         for g in geoms:
+            kind = self._sdf_kind[g]
+            if kind < 0:
+                continue
             R_g = data.geom_xmat[g].reshape(3, 3)
-            # sample points in the geom's frame: loc = R_g^T (p_s + R_s x - p_g)
-            np.matmul(self._pts_s, R_s.T @ R_g, out=self._pts_w)
-            self._pts_w += (p_s - data.geom_xpos[g]) @ R_g
-            if _geom_sdf(int(m.geom_type[g]), m.geom_size[g], self._pts_w, self._sdf_g):
-                if first:
-                    sdf[:] = self._sdf_g
-                    first = False
-                else:
-                    np.minimum(sdf, self._sdf_g, out=sdf)
-        if first:
-            sdf.fill(np.inf)
-        depth = np.maximum(-sdf, 0.0)
-        w = np.bincount(self._pt_cell, weights=depth, minlength=N_CELLS + 1)
-        total = float(w.sum())
+            # sample points in the geom's frame: loc = R_g^T (p_s + R_s x - p_g) = x A + c
+            kernels.sdf_union(kind, m.geom_size[g], R_s.T @ R_g, (p_s - data.geom_xpos[g]) @ R_g,
+                              self._pts_s, sdf, first)
+            first = False
+        w = self._w
+        total = 0.0 if first else kernels.bin_depth(sdf, self._pt_cell, w)
         if total > 0.0:
-            flat[:] = w[:N_CELLS] * (force / total)
+            np.multiply(w, force / total, out=flat)
         else:  # no field (unsupported geom type): the force goes under the contact point
             c = R_s.T @ (np.mean(contact_pos, axis=0) - p_s)
             j = int(np.clip(np.floor(c[0] / CELL_PITCH_M + N_COLS / 2), 0, N_COLS - 1))
@@ -290,34 +264,20 @@ class SimTactileSensor:
             np.matmul(self._M, src, out=x)
         else:
             x[:] = src
-        x *= self._sens
-        # smooth saturation above the knee
-        over = x > self._knee
-        if over.any():
-            y = self._work2
-            np.subtract(x, self._knee, out=y)
-            y /= self._span
-            np.tanh(y, out=y)
-            y *= self._span
-            y += self._knee
-            np.copyto(x, y, where=over)
-        # drift (random walk, N/sqrt(s))
-        if p.drift_n_per_s > 0.0:
+        if p.drift_n_per_s > 0.0:  # random walk, N/sqrt(s)
             dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
             if dt > 0.0:
                 self._rng.standard_normal(out=self._rand)
                 self._rand *= p.drift_n_per_s * math.sqrt(dt)
                 self._drift += self._rand
-            x += self._drift
         self._t_last = t
         if p.noise_std_n > 0.0:
             self._rng.standard_normal(out=self._rand)
             self._rand *= p.noise_std_n
-            x += self._rand
-        if p.threshold_n > 0.0:           # the device's threshold: small readings read 0
-            x[x < p.threshold_n] = 0.0
-        np.fmax(x, 0.0, out=x)            # fmax drops NaN -> 0 (and -inf -> 0)
-        np.minimum(x, self._sat, out=x)   # +inf -> full scale
+        else:
+            self._rand.fill(0.0)
+        kernels.sensor_effects(x, self._sens, self._knee, self._sat, self._drift, self._rand,
+                               p.threshold_n, x)
         if out is None:
             return x.reshape(N_ROWS, N_COLS).copy()
         out.reshape(-1)[:] = x

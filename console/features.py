@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from console import kernels
 from console.layout import WTS0614, SensorLayout
 
 FORMATIONS = ("none", "point", "edge")
@@ -92,59 +93,36 @@ def validate_frame(pressure: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
 class FeatureExtractor:
     """Feature extraction with the layout's geometry precomputed (runs at the sensor rate).
 
-    All first and second moments come from one matrix product ``W @ p`` with the rows of ``W``
-    = (1, x, y, x^2, y^2, x y) over the cells, so a frame costs a handful of numpy calls.
+    The moments come from one compiled pass over the cells (``console.kernels.image_moments``),
+    which also finds NaN, inf and negative cells; the slow path only words the error.
     """
 
     def __init__(self, layout: SensorLayout = WTS0614, params: FeatureParams = FeatureParams()):
         self.layout = layout
         self.params = params
-        x = np.ascontiguousarray(layout.x_mm, dtype=float).ravel()
-        y = np.ascontiguousarray(layout.y_mm, dtype=float).ravel()
-        self._w = np.ascontiguousarray(np.stack([np.ones_like(x), x, y, x * x, y * y, x * y]))
-        self._w3 = np.ascontiguousarray(self._w[:3])
+        self._x = np.ascontiguousarray(layout.x_mm, dtype=float).ravel()
+        self._y = np.ascontiguousarray(layout.y_mm, dtype=float).ravel()
         self._cell_var = layout.pitch_mm**2 / 12.0
         self._shape = layout.shape
+        self._m = np.zeros(10)
 
     def extract(self, pressure: np.ndarray) -> TactileFeatures:
         """Features of one frame; raises ``ValueError`` for NaN, inf, negative or mis-shaped frames."""
         p = np.asarray(pressure)
-        if p.shape != self._shape or p.dtype.kind not in "fiu":
+        if p.shape != self._shape or p.dtype != np.float64:
             validate_frame(p, self._shape)
-        p = p.reshape(-1)
-        lo, hi = float(p.min()), float(p.max())
-        if not (lo >= 0.0 and hi < math.inf):  # NaN fails both comparisons
-            validate_frame(p.reshape(self._shape), self._shape)
-        prm = self.params
-        m = self._w @ p  # (sum, sum x, sum y, sum x^2, sum y^2, sum xy), pressure-weighted
+            p = p.astype(np.float64)
+        prm, m = self.params, self._m
+        if kernels.image_moments(p.reshape(-1), self._x, self._y, self._cell_var,
+                                 prm.cell_threshold_n, prm.rel_threshold, m):
+            validate_frame(p, self._shape)  # raises with the reason
         f = float(m[0])
         if f < prm.contact_force_n:
             return TactileFeatures(np.zeros(2), np.zeros(2), np.zeros(2), f, 0.0, "none", 0, 1.0)
-
-        cx, cy = float(m[1]) / f, float(m[2]) / f
-        # Central second moments (normalised by f), each cell counted as a uniform square.
-        mu20 = float(m[3]) / f - cx * cx + self._cell_var
-        mu02 = float(m[4]) / f - cy * cy + self._cell_var
-        mu11 = float(m[5]) / f - cx * cy
-        alpha = 0.5 * math.atan2(2.0 * mu11, mu20 - mu02)
-        if alpha <= -math.pi / 2:  # keep the half-open interval (-pi/2, pi/2]
-            alpha += math.pi
-        half_tr = 0.5 * (mu20 + mu02)
-        disc = math.sqrt(0.25 * (mu20 - mu02) ** 2 + mu11 * mu11)
-        ratio = (half_tr + disc) / max(half_tr - disc, 1e-12)
-
-        thr = max(prm.cell_threshold_n, prm.rel_threshold * hi)
-        c = self._w3 @ (p > thr)  # (count, sum x, sum y) of the binarized image
-        n = int(c[0])
-        if n == 0:  # force spread below threshold everywhere: use the CoP
-            ccx, ccy = cx, cy
-        else:
-            ccx, ccy = float(c[1]) / n, float(c[2]) / n
-        formation = "edge" if (ratio > prm.edge_ratio and n >= prm.min_edge_cells) else "point"
-        return TactileFeatures(
-            np.array((cx, cy)), np.array((ccx, ccy)), np.array((ccx - cx, ccy - cy)),
-            f, alpha, formation, n, ratio,
-        )
+        n = int(m[7])
+        formation = "edge" if (m[6] > prm.edge_ratio and n >= prm.min_edge_cells) else "point"
+        cop, coc = m[1:3].copy(), m[3:5].copy()
+        return TactileFeatures(cop, coc, coc - cop, f, float(m[5]), formation, n, float(m[6]))
 
 
 _DEFAULT = FeatureExtractor()

@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from console import kernels
+
 
 @dataclass
 class ImpedanceParams:
@@ -75,8 +77,7 @@ class CartesianImpedance:
         self._kn_n = np.zeros(nv)
         self._dn_n = np.zeros(nv)
         self._near_limits = True
-        self._minor_cols = np.array([[c for c in range(nv) if c != i] for i in range(nv)])
-        self._cofactor_sign = np.array([(-1.0) ** i for i in range(nv)])
+        self._n_new = np.zeros(nv)
         self.q_min = np.asarray(q_min, float)
         self.q_max = np.asarray(q_max, float)
         self.q_posture = np.asarray(q_posture, float).copy()
@@ -120,15 +121,9 @@ class CartesianImpedance:
         along axis i; n = the normalised generalised cross product of J's rows,
         n_c = (-1)^c det(J without column c), which spans null(J) for a full-rank 6 x 7 J.
         """
-        J = self.kin.J
         Minv = pin.computeMinverse(self.model, self.data, q)  # full symmetric matrix
-        apparent = 1.0 / np.maximum(np.einsum("ij,jk,ik->i", J, Minv, J), 1e-9)
-        self.D[:] = 2.0 * self.params.zeta * np.sqrt(self.K * apparent)
-        n = self._cofactor_sign * np.linalg.det(J[:, self._minor_cols].transpose(1, 0, 2))
-        norm = float(np.linalg.norm(n))
-        n = n / norm if norm > 1e-12 else np.zeros_like(n)  # singular J: no posture term
-        if n @ self.null < 0:  # keep a continuous sign
-            n = -n
+        n = self._n_new
+        kernels.damping_and_null(self.kin.J, Minv, self.K, self.params.zeta, self.null, self.D, n)
         self.null[:] = n
         self._A[6] = n
         prm = self.params
@@ -151,21 +146,12 @@ class CartesianImpedance:
         if self._tick % prm.slow_every == 0:
             self._refresh_slow(q)
         self._tick += 1
-        e, w, v = self._err, self.wrench, self._v
-        np.subtract(p_des, k.p, out=e[:3])
-        e[3:] = pin.log3(R_des @ k.R.T)
-        np.multiply(self.K, e, out=w)
-        w -= self.D * k.xdot
-        v[:6] = w
-        # Posture spring in the null space of J: k_n n.(q_post - q) - d_n n.qd along n.
-        v[6] = self._null_ref - float(self._kn_n @ q) - float(self._dn_n @ qd)
+        g = pin.computeGeneralizedGravity(self.model, self.data, q)
+        kernels.impedance_torque(p_des, R_des, k.p, k.R, self._A, k.xdot, self.K, self.D,
+                                 self._null_ref, self._kn_n, self._dn_n, q, qd, g,
+                                 self._near_limits, self._q_lo, self._q_hi, prm.k_limit,
+                                 self.tau_max, self._err, self.wrench, self.tau)
         tau = self.tau
-        np.dot(v, self._A, out=tau)  # J^T w + n s
-        tau += pin.computeGeneralizedGravity(self.model, self.data, q)
-        if self._near_limits:  # springs away from the joint limits, inside the margin
-            tau += prm.k_limit * (np.maximum(np.minimum(q, self._q_hi), self._q_lo) - q)
-        np.minimum(tau, self.tau_max, out=tau)
-        np.maximum(tau, self._neg_tau_max, out=tau)
         return tau
 
     def compute(self, q: np.ndarray, qd: np.ndarray, p_des: np.ndarray, R_des: np.ndarray) -> np.ndarray:

@@ -206,17 +206,56 @@ def test_elliptic_cones_give_the_same_total(model):
 
 def test_indentation_field_of_a_sphere(model):
     """A sphere pressed off-centre: the cells light around the point under it."""
-    from backends.sim_sensor import _SPHERE, _geom_sdf
+    from console import kernels
 
     sen = SimTactileSensor(model, SensorParams(**CLEAN))
     # the cover's samples against a sphere of radius 8 mm, 0.6 mm deep at {s} (6.8, -3.4) mm
     centre_s = np.array([6.8e-3, -3.4e-3, 8e-3 - 0.6e-3])
-    loc = sen._pts_s - centre_s
-    sdf = np.zeros(len(loc))
-    assert _geom_sdf(_SPHERE, np.array([8e-3, 0, 0]), loc, sdf)
+    sdf = np.zeros(len(sen._pts_s))
+    kernels.sdf_union(kernels.SDF_SPHERE, np.array([8e-3, 0, 0]), np.eye(3), -centre_s, sen._pts_s, sdf, True)
     depth = np.maximum(-sdf, 0.0)
     w = np.bincount(sen._pt_cell, weights=depth, minlength=85)[:84].reshape(6, 14)
-    i, j = np.unravel_index(np.argmax(w), w.shape)
     cop = np.array([(w.sum(axis=0) @ L.CELL_X_M), (w.sum(axis=1) @ L.CELL_Y_M)]) / w.sum()
     np.testing.assert_allclose(cop, [6.8e-3, -3.4e-3], atol=0.3e-3)
     assert (w > 0).sum() >= 4
+
+
+@pytest.mark.parametrize("kind,size,point,expect", [
+    ("SDF_SPHERE", (0.01, 0, 0), (0.0, 0.0, 0.004), -0.006),
+    ("SDF_CAPSULE", (0.005, 0.1, 0), (0.0, 0.003, 0.05), -0.002),      # beside the axis
+    ("SDF_CAPSULE", (0.005, 0.1, 0), (0.0, 0.0, 0.108), 0.003),        # past the cap
+    ("SDF_CYLINDER", (0.01, 0.02, 0), (0.015, 0.0, 0.0), 0.005),
+    ("SDF_CYLINDER", (0.01, 0.02, 0), (0.0, 0.0, 0.018), -0.002),
+    ("SDF_BOX", (0.01, 0.02, 0.03), (0.0, 0.0, 0.0), -0.01),
+    ("SDF_BOX", (0.01, 0.02, 0.03), (0.013, 0.024, 0.0), 0.005),
+    ("SDF_ELLIPSOID", (0.03, 0.011, 0.011), (0.03, 0.0, 0.0), 0.0),    # on the surface
+    ("SDF_PLANE", (1, 1, 0), (0.3, -0.2, -0.004), -0.004),
+])
+def test_signed_distance_kernels(kind, size, point, expect):
+    from console import kernels
+
+    sdf = np.zeros(1)
+    kernels.sdf_union(getattr(kernels, kind), np.array(size, float), np.eye(3), np.zeros(3),
+                      np.array([point], float), sdf, True)
+    assert sdf[0] == pytest.approx(expect, abs=1e-9)
+
+
+@pytest.mark.parametrize("cone", ["pyramidal", "elliptic"])
+def test_cover_force_decoding_matches_mj_contactForce(cone):
+    """The compiled decoding of efc_force equals mj_contactForce's normal forces along {s}z."""
+    m = mujoco.MjModel.from_xml_path(L.SCENE_PATHS["rod_on_table"])
+    m.opt.cone = getattr(mujoco.mjtCone, f"mjCONE_{cone.upper()}")
+    d = press(m, 6.0, yaw=0.3, T=0.8)
+    sen = SimTactileSensor(m, SensorParams(**CLEAN))
+    sen.cell_forces(d)
+    cover = {m.geom(n).id for n in L.COVER_GEOMS}
+    zs = d.site_xmat[m.site(L.SENSOR_FRAME).id, 2::3]
+    f6, want = np.zeros(6), 0.0
+    for k in range(d.ncon):
+        c = d.contact[k]
+        if c.geom[0] in cover or c.geom[1] in cover:
+            mujoco.mj_contactForce(m, d, k, f6)
+            along = f6[0] * (c.frame[:3] @ zs)
+            want += along if c.geom[0] in cover else -along
+    assert want > 3.0
+    assert sen.last_force_n == pytest.approx(want, rel=1e-9)
