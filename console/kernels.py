@@ -292,3 +292,129 @@ def sensor_effects(x, sens, knee, sat, drift, noise, threshold, out):
         if not v >= threshold:  # also NaN
             v = 0.0
         out[i] = min(v, sat)
+
+
+@njit(cache=True)
+def exp3(w, out):
+    """Rotation matrix of a rotation vector (Rodrigues' formula)."""
+    th = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    if th < 1e-9:
+        a, b = 1.0, 0.5
+    else:
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / (th * th)
+    x, y, z = w[0], w[1], w[2]
+    out[0, 0] = 1.0 - b * (y * y + z * z)
+    out[1, 1] = 1.0 - b * (x * x + z * z)
+    out[2, 2] = 1.0 - b * (x * x + y * y)
+    out[0, 1] = -a * z + b * x * y
+    out[1, 0] = a * z + b * x * y
+    out[0, 2] = a * y + b * x * z
+    out[2, 0] = -a * y + b * x * z
+    out[1, 2] = -a * x + b * y * z
+    out[2, 1] = a * x + b * y * z
+
+
+@njit(cache=True)
+def _mm(A, B, out):  # out = A B (3 x 3)
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+
+
+@njit(cache=True)
+def _mmt(A, B, out):  # out = A B^T
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[j, 0] + A[i, 1] * B[j, 1] + A[i, 2] * B[j, 2]
+
+
+@njit(cache=True)
+def _mtm(A, B, out):  # out = A^T B
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[0, i] * B[0, j] + A[1, i] * B[1, j] + A[2, i] * B[2, j]
+
+
+@njit(cache=True)
+def _clip3(v, limit):
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if n > limit:
+        s = limit / n
+        v[0] *= s
+        v[1] *= s
+        v[2] *= s
+        return True
+    return False
+
+
+@njit(cache=True)
+def servo_step(d, Pm, Sg, active, kp, ki, dt, to_si, p, R, ref_p, ref_R, integral, bumpless,
+               max_step_m, max_step_rad, max_off_m, max_off_rad, max_off_mm, e_s, u_s):
+    """One tick of the servo law (SPEC 5), updating the setpoint (ref_p, ref_R) in place.
+
+    d = s_des - s_hat on the columns P reads (0 elsewhere); e_s = P d (eq. 6); the signed
+    error G o e_s drives a PI per active twist row (eq. 8, in {s}, mm/rad -> m/rad); inactive
+    rows hold the latched setpoint; x_des = x + Ad_{g<-s} u (eq. 7, Ad at the {s} origin);
+    then the per-tick step limit (from the previous setpoint) and the offset limit (from the
+    measured pose). ``bumpless`` loads the integral with the offset already commanded.
+    """
+    signed = np.empty(6)
+    for i in range(6):
+        a = 0.0
+        b = 0.0
+        for j in range(6):
+            a += Pm[i, j] * d[j]
+            b += Sg[i, j] * d[j]
+        e_s[i] = a
+        signed[i] = b
+    M = np.empty((3, 3))
+    hold = np.empty(6)
+    w = np.empty(3)
+    _mtm(R, ref_R, M)  # R^T R_ref
+    log3(M, w)
+    for i in range(3):
+        hold[i] = R[0, i] * (ref_p[0] - p[0]) + R[1, i] * (ref_p[1] - p[1]) + R[2, i] * (ref_p[2] - p[2])
+        hold[3 + i] = w[i]
+    for i in range(6):
+        if not active[i]:
+            u_s[i] = hold[i]
+            continue
+        if bumpless:
+            offset = hold[i] / to_si[i]  # mm or rad
+            integral[i] = (offset - kp[i] * signed[i]) / ki[i] if ki[i] > 0.0 else 0.0
+        integral[i] += signed[i] * dt
+        lim = (max_off_mm if i < 3 else max_off_rad) / max(ki[i], 1e-9)
+        integral[i] = min(max(integral[i], -lim), lim)
+        u_s[i] = (kp[i] * signed[i] + ki[i] * integral[i]) * to_si[i]
+    # x_des = x + Ad u
+    p_des = np.empty(3)
+    for i in range(3):
+        p_des[i] = p[i] + R[i, 0] * u_s[0] + R[i, 1] * u_s[1] + R[i, 2] * u_s[2]
+    E = np.empty((3, 3))
+    R_des = np.empty((3, 3))
+    exp3(u_s[3:], E)
+    _mm(R, E, R_des)
+    # step limit from the previous setpoint
+    dp = p_des - ref_p
+    if _clip3(dp, max_step_m):
+        for i in range(3):
+            p_des[i] = ref_p[i] + dp[i]
+    _mmt(R_des, ref_R, M)
+    log3(M, w)
+    if _clip3(w, max_step_rad):
+        exp3(w, E)
+        _mm(E, ref_R, R_des)
+    # offset limit from the measured pose
+    dp = p_des - p
+    if _clip3(dp, max_off_m):
+        for i in range(3):
+            p_des[i] = p[i] + dp[i]
+    _mmt(R_des, R, M)
+    log3(M, w)
+    if _clip3(w, max_off_rad):
+        exp3(w, E)
+        _mm(E, R, R_des)
+    for i in range(3):
+        ref_p[i] = p_des[i]
+        for j in range(3):
+            ref_R[i, j] = R_des[i, j]

@@ -36,8 +36,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
+from console import kernels
 from console.jacobian import ALLOWED_ENTRIES, SHAT_NAMES, TWIST_NAMES, Projection
 
 ENTRY_SIGN: dict[tuple[str, str], float] = {
@@ -105,15 +105,6 @@ class Pose:
         self.R[:] = R
 
 
-def _clip_norm(v: np.ndarray, limit: float) -> bool:
-    """Scale ``v`` in place to norm ``limit`` if longer; True if it was clipped."""
-    n2 = float(v @ v)
-    if n2 > limit * limit:
-        v *= limit / math.sqrt(n2)
-        return True
-    return False
-
-
 @dataclass
 class _PCache:
     """What the servo derives from one P (recomputed only when P changes)."""
@@ -136,7 +127,6 @@ class TactileServo:
         self.u_s = np.zeros(6)  # last offset in {s} (m, rad)
         self._active = np.zeros(6, dtype=bool)
         self._err = np.zeros(6)
-        self._delta = np.zeros(6)
         self._to_si = np.array([1e-3, 1e-3, 1e-3, 1.0, 1.0, 1.0])  # mm -> m on translation rows
         self._cache: _PCache | None = None
         self._cache_of: Projection | None = None
@@ -184,44 +174,13 @@ class TactileServo:
         """One servo tick: measured pose (p, R) of {s} in {g} -> new setpoint (kept in ``self.ref``)."""
         g, c = self.gains, self._derived(P)
         d = self.feature_error(s_hat, s_des, P)
-        np.dot(P.matrix, d, out=self.e_s)  # e_s = P (s_des - s_hat), eq. 6
-        signed = c.signed @ d  # G o e_s
         active = c.active
         if (active != self._active).any():  # a row that became (in)active starts from zero
             self.integral[active != self._active] = 0.0
             self._active[:] = active
-        if self._bumpless:  # load the integral with the offset the previous setpoint commanded
-            self._bumpless = False
-            offset = np.concatenate((1e3 * (R.T @ (self.ref.p - p)), pin.log3(R.T @ self.ref.R)))
-            with np.errstate(divide="ignore", invalid="ignore"):
-                load = np.where(g.ki > 0, (offset - g.kp * signed) / g.ki, 0.0)
-            self.integral[active] = load[active]
-        I = self.integral
-        I += np.where(active, signed * self.dt, 0.0)
-        # Anti-windup: the integral alone may not exceed the offset limit.
-        lim = np.array((g.max_offset_mm,) * 3 + (g.max_offset_rad,) * 3) / np.maximum(g.ki, 1e-9)
-        np.minimum(I, lim, out=I)
-        np.maximum(I, -lim, out=I)
-        # Active rows: the PI offset (eq. 8); inactive rows hold the latched reference.
-        delta = self._delta
-        delta[:3] = R.T @ (self.ref.p - p)
-        delta[3:] = pin.log3(R.T @ self.ref.R)
-        np.copyto(delta, (g.kp * signed + g.ki * I) * self._to_si, where=active)
-        self.u_s[:] = delta
-        # x_des = x + Ad_{g<-s} delta, then the step and offset limits.
-        p_des = p + R @ delta[:3]
-        R_des = R @ pin.exp3(delta[3:])
-        step_p = p_des - self.ref.p
-        if _clip_norm(step_p, g.max_step_mm * 1e-3):
-            p_des = self.ref.p + step_p
-        step_w = pin.log3(R_des @ self.ref.R.T)
-        if _clip_norm(step_w, g.max_step_rad):
-            R_des = pin.exp3(step_w) @ self.ref.R
-        off_p = p_des - p
-        if _clip_norm(off_p, g.max_offset_mm * 1e-3):
-            p_des = p + off_p
-        off_w = pin.log3(R_des @ R.T)
-        if _clip_norm(off_w, g.max_offset_rad):
-            R_des = pin.exp3(off_w) @ R
-        self.ref.assign(p_des, R_des)
+        kernels.servo_step(d, P.matrix, c.signed, active, g.kp, g.ki, self.dt, self._to_si,
+                           p, R, self.ref.p, self.ref.R, self.integral, self._bumpless,
+                           g.max_step_mm * 1e-3, g.max_step_rad, g.max_offset_mm * 1e-3,
+                           g.max_offset_rad, g.max_offset_mm, self.e_s, self.u_s)
+        self._bumpless = False
         return self.ref
