@@ -4,17 +4,42 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 CHROMIUM = os.environ.get("TACTILE_CHROMIUM", "/usr/bin/chromium")
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--no-first-run", "--disable-sync",
-                 "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
+# A lean but real headless browser (docs/performance.md):
+# - WebGL in SwiftShader (software Vulkan behind ANGLE), as on a machine without a GPU;
+# - the compositor on the same GPU process (no --disable-gpu): with software compositing,
+#   Chromium reads every WebGL frame back into the page's main thread (glReadPixels), which
+#   blocked that thread, and with it the console's websocket updates, for most of each frame;
+# - no background networking (the machines have no internet; Chromium would keep retrying).
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-background-networking", "--disable-component-update",
+                 "--no-first-run", "--disable-sync", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+
+
+def _unprivileged_chromium() -> str:
+    """Chromium raises its GPU and browser threads to nice -8 when it may; as root (the test
+    machines) it may, which a desktop user's browser cannot, and the software-WebGL GPU process
+    then starves the console (nice 0). A wrapper without CAP_SYS_NICE keeps it at the priority
+    an ordinary user's browser gets. TACTILE_CHROMIUM_PRIVILEGED=1 skips the wrapper."""
+    setpriv = shutil.which("setpriv")
+    if os.geteuid() != 0 or not setpriv or os.environ.get("TACTILE_CHROMIUM_PRIVILEGED") == "1":
+        return CHROMIUM
+    path = Path(tempfile.gettempdir()) / f"tactile-chromium-{os.getuid()}.sh"
+    body = f'#!/bin/sh\nexec {setpriv} --bounding-set -sys_nice --inh-caps -sys_nice -- {CHROMIUM} "$@"\n'
+    if not path.exists() or path.read_text() != body:
+        tmp = path.with_suffix(f".{os.getpid()}")
+        tmp.write_text(body)
+        tmp.chmod(0o755)
+        tmp.replace(path)
+    return str(path)
 
 
 def free_port() -> int:
@@ -66,4 +91,5 @@ class ConsoleProcess:
 
 
 def launch(playwright, **kw):
-    return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True, **kw)
+    return playwright.chromium.launch(executable_path=_unprivileged_chromium(), args=CHROMIUM_ARGS,
+                                      headless=True, **kw)

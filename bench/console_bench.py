@@ -8,8 +8,9 @@ Prints (and with --json writes):
 - heatmap frames the browser received per second (a MutationObserver counts every new
   ``src`` of the heatmap <img> in the page);
 - latency from a state change to the browser: the Status table shows the epoch time at which
-  the control process published the record it displays; the page samples it every 5 ms and
-  takes Date.now() - stamp when it changes (p50 / p95; includes up to 5 ms sampling delay);
+  the control process published the record it displays; a MutationObserver in the page takes
+  Date.now() - stamp as soon as the cell's text changed in the DOM (p50 / p95; includes the
+  age of the record when the 40 Hz publisher read it);
 - CPU share of the console process and of the control process (of one core, /proc).
 """
 from __future__ import annotations
@@ -32,17 +33,22 @@ TICK = os.sysconf("SC_CLK_TCK")
 OBSERVER_JS = r"""() => {
   window.__hm = []; window.__lat = [];
   let lastSrc = '';
+  let img = null;
   const findImg = () => {
+    if (img && document.body.contains(img)) return img;
     const lab = [...document.querySelectorAll('p,div,span')].find(e => e.textContent.startsWith('Tactile image') && e.children.length === 0);
-    return lab && lab.parentElement ? lab.parentElement.querySelector('img') : null;
+    img = lab && lab.parentElement ? lab.parentElement.querySelector('img') : null;
+    return img;
   };
   const obs = new MutationObserver(() => {
-    const img = findImg();
+    findImg();
     if (img && img.src !== lastSrc) { lastSrc = img.src; window.__hm.push(performance.now()); }
   });
   obs.observe(document.body, {subtree: true, attributes: true, attributeFilter: ['src'], childList: true});
+  // Latency: a MutationObserver (it runs right after the DOM changed, no polling) reads the
+  // "published (epoch s)" cell of the Status table whenever the page mutates.
   let cell = null, last = '';
-  setInterval(() => {
+  const readCell = () => {
     if (!cell || !document.body.contains(cell)) {
       const td = [...document.querySelectorAll('td')].find(e => e.textContent.trim() === 'published (epoch s)');
       cell = td ? td.nextElementSibling : null;
@@ -50,7 +56,8 @@ OBSERVER_JS = r"""() => {
     if (!cell) return;
     const v = cell.textContent.trim();
     if (v !== last) { last = v; window.__lat.push(Date.now() - parseFloat(v) * 1000); }
-  }, 5);
+  };
+  new MutationObserver(readCell).observe(document.body, {subtree: true, childList: true, characterData: true});
 }"""
 
 

@@ -35,7 +35,7 @@ from console.shm import CONTACT_CODES, Channels, text
 
 PUBLISH_HZ = 40.0  # heatmap at up to 40 frames/s
 PLOT_EVERY = 2  # publisher cycles per plot update (20 Hz)
-SCENE_EVERY = 2  # publisher cycles per 3D update (20 Hz)
+SCENE_EVERY = 4  # publisher cycles per 3D update (10 Hz; only nodes that moved are re-sent)
 TEXT_EVERY = 4  # publisher cycles per text-panel update (10 Hz): markdown re-renders are costly in the page
 HEARTBEAT_HZ = 10.0
 
@@ -281,15 +281,20 @@ class Console:
                         self.plot_data.refresh(wanted)
                     except Exception:
                         traceback.print_exc()
-                try:
-                    if self.cycles % SCENE_EVERY == 0 and clients:
-                        self.scene3d.update(rec)
-                except Exception:
-                    traceback.print_exc()
                 now = time.monotonic()
                 texts = self.cycles % TEXT_EVERY == 0
                 for c in clients:
                     c.update(rec, now, plots, texts)
+                if self.cycles % SCENE_EVERY == SCENE_EVERY // 2 and clients:
+                    # The panels' updates leave in a batch of their own, ahead of the scene's: the
+                    # browser applies a GUI-only batch at once, but holds a batch with scene
+                    # changes until its next 3D frame (slow with software WebGL).
+                    try:
+                        self.server.flush()
+                        self.scene3d.update(rec)
+                        self.server.flush()
+                    except Exception:
+                        traceback.print_exc()
                 self.cycles += 1
             self.publish_s += time.monotonic() - t0
             next_t += period

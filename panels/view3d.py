@@ -16,6 +16,10 @@ import numpy as np
 from backends import lwr_model
 
 TRAIL_LEN = 150
+TRAIL_STEP_M = 0.0005  # a new trail point only once the contact point moved 0.5 mm
+TRAIL_EVERY = 2  # scene updates per trail re-send
+Q_TOL = 5e-4  # rad: joint changes below this are not re-sent (0.3 mm at 0.6 m reach)
+POSE_TOL = 3e-4  # m (and rotation-matrix entries): frame / arrow changes below this are not re-sent
 ARROW_M_PER_N = 0.01
 
 
@@ -37,6 +41,11 @@ class Scene3D:
         self.server = server
         sc = server.scene
         sc.set_up_direction("+z")
+        # Lean rendering (docs/performance.md): no shadow maps and no environment map. On a
+        # software-WebGL browser they cost most of a frame; the default lights alone still shade
+        # the arm's cylinders clearly.
+        sc.configure_default_lights(enabled=True, cast_shadow=False)
+        sc.configure_environment_map(None)
         sc.add_grid("/grid", width=1.6, height=1.6, cell_size=0.1, position=(0.4, 0.0, 0.0))
         self.urdf = ViserUrdf(server, __import__("pathlib").Path(lwr_model.URDF_PATH), root_node_name="/arm")
         sc.add_frame("/g", axes_length=0.15, axes_radius=0.004)
@@ -50,6 +59,8 @@ class Scene3D:
         self.trail = deque(maxlen=TRAIL_LEN)
         self.trail_handle = None
         self._last_frames = -1
+        self._trail_dirty = False
+        self._sent: dict = {}  # what the browsers show: node -> last value sent
         self.updates = 0
 
     def set_scene(self, scene: list[dict]) -> None:
@@ -76,47 +87,76 @@ class Scene3D:
             self.objects.append(h)
 
     def update(self, rec) -> None:
+        """Send what changed visibly since the last update, in one atomic batch.
+
+        Every scene message makes the browser render the 3D view for a while (viser renders on
+        demand, then keeps rendering for a short settle window), which is the dominant cost of a
+        software-WebGL browser; so nodes are re-sent only when they moved by more than a
+        fraction of a millimetre / degree, and nothing is sent for a still arm."""
         sc = self.server.scene
         q = np.asarray(rec["q"], dtype=float)
         p, R = np.asarray(rec["p_s"], float), np.asarray(rec["R_s"], float)
-        with self.server.atomic():
-            self.urdf.update_cfg(q)
-            self.s.position = p
-            self.s.wxyz = _quat_wxyz(R)
-            if rec["contact"]:
-                cop = np.asarray(rec["cop"], float) * 1e-3
-                po = p + R @ np.array([cop[0], cop[1], 0.0])
-                Ro = R @ _rz(float(rec["alpha"]))
-                self.o.position = po
-                self.o.wxyz = _quat_wxyz(Ro)
-                self.o.visible = True
-                tip = po - R[:, 2] * ARROW_M_PER_N * float(rec["force"])
-                pts = np.stack([po, tip])[None].astype(np.float32)
-                if self.arrow is None:
-                    self.arrow = sc.add_arrows("/force", pts, (230, 40, 40), shaft_radius=0.002,
-                                               head_radius=0.005, head_length=0.01)
-                else:
-                    self.arrow.points = pts
-                    self.arrow.visible = True
-                if int(rec["frames"]) != self._last_frames:
-                    self._last_frames = int(rec["frames"])
+        contact = bool(rec["contact"])
+        if contact:
+            cop = np.asarray(rec["cop"], float) * 1e-3
+            po = p + R @ np.array([cop[0], cop[1], 0.0])
+            Ro = R @ _rz(float(rec["alpha"]))
+            tip = po - R[:, 2] * ARROW_M_PER_N * float(rec["force"])
+            if int(rec["frames"]) != self._last_frames:
+                self._last_frames = int(rec["frames"])
+                if not self.trail or np.linalg.norm(po - self.trail[-1]) > TRAIL_STEP_M:
                     self.trail.append(po.copy())
-            else:
-                self.o.visible = False
+                    self._trail_dirty = True
+        sent = self._sent
+        with self.server.atomic():
+            if _moved(sent.get("q"), q, Q_TOL):
+                self.urdf.update_cfg(q)
+                sent["q"] = q.copy()
+            pose = np.concatenate([p, R.ravel()])
+            if _moved(sent.get("s"), pose, POSE_TOL):
+                self.s.position = p
+                self.s.wxyz = _quat_wxyz(R)
+                sent["s"] = pose
+            if contact:
+                opose = np.concatenate([po, Ro.ravel()])
+                if _moved(sent.get("o"), opose, POSE_TOL):
+                    self.o.position = po
+                    self.o.wxyz = _quat_wxyz(Ro)
+                    sent["o"] = opose
+                seg = np.concatenate([po, tip])
+                if _moved(sent.get("arrow"), seg, POSE_TOL):
+                    pts = np.stack([po, tip])[None].astype(np.float32)
+                    if self.arrow is None:
+                        self.arrow = sc.add_arrows("/force", pts, (230, 40, 40), shaft_radius=0.002,
+                                                   head_radius=0.005, head_length=0.01)
+                    else:
+                        self.arrow.points = pts
+                    sent["arrow"] = seg
+            if sent.get("contact") != contact:
+                self.o.visible = contact
                 if self.arrow is not None:
-                    self.arrow.visible = False
-            if len(self.trail) >= 2 and self.updates % 3 == 0:
-                pts = np.array(self.trail, dtype=np.float32)
-                seg = np.stack([pts[:-1], pts[1:]], axis=1)
-                fade = np.linspace(0.15, 1.0, len(seg))[:, None]
-                col = (np.array([255, 255, 255]) * (1 - fade) + np.array([20, 120, 255]) * fade).astype(np.uint8)
-                cols = np.repeat(col[:, None, :], 2, axis=1)
-                if self.trail_handle is None:
-                    self.trail_handle = sc.add_line_segments("/trail", seg, cols, thickness=0.002)
-                else:
-                    self.trail_handle.points = seg
-                    self.trail_handle.colors = cols
+                    self.arrow.visible = contact
+                sent["contact"] = contact
+            if self._trail_dirty and len(self.trail) >= 2 and self.updates % TRAIL_EVERY == 0:
+                self._send_trail()
         self.updates += 1
+
+    def _send_trail(self) -> None:
+        pts = np.array(self.trail, dtype=np.float32)
+        seg = np.stack([pts[:-1], pts[1:]], axis=1)
+        fade = np.linspace(0.15, 1.0, len(seg))[:, None]
+        col = (np.array([255, 255, 255]) * (1 - fade) + np.array([20, 120, 255]) * fade).astype(np.uint8)
+        cols = np.repeat(col[:, None, :], 2, axis=1)
+        if self.trail_handle is None:
+            self.trail_handle = self.server.scene.add_line_segments("/trail", seg, cols, thickness=0.002)
+        else:
+            self.trail_handle.points = seg
+            self.trail_handle.colors = cols
+        self._trail_dirty = False
+
+
+def _moved(old, new, tol: float) -> bool:
+    return old is None or old.shape != new.shape or float(np.max(np.abs(new - old))) > tol
 
 
 CAMERAS = {
