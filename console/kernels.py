@@ -348,6 +348,23 @@ def _clip3(v, limit):
 
 
 @njit(cache=True)
+def _limit_pose(p_des, R_des, p0, R0, max_m, max_rad):
+    """Pull the pose (p_des, R_des) to within max_m and max_rad of (p0, R0), in place."""
+    dp = p_des - p0
+    if _clip3(dp, max_m):
+        for i in range(3):
+            p_des[i] = p0[i] + dp[i]
+    M = np.empty((3, 3))
+    w = np.empty(3)
+    _mmt(R_des, R0, M)
+    log3(M, w)
+    if _clip3(w, max_rad):
+        E = np.empty((3, 3))
+        exp3(w, E)
+        _mm(E, R0, R_des)
+
+
+@njit(cache=True)
 def servo_step(d, Pm, Sg, active, kp, ki, dt, to_si, p, R, ref_p, ref_R, integral, bumpless,
                max_step_m, max_step_rad, max_off_m, max_off_rad, max_off_mm, e_s, u_s):
     """One tick of the servo law (SPEC 5), updating the setpoint (ref_p, ref_R) in place.
@@ -394,26 +411,8 @@ def servo_step(d, Pm, Sg, active, kp, ki, dt, to_si, p, R, ref_p, ref_R, integra
     R_des = np.empty((3, 3))
     exp3(u_s[3:], E)
     _mm(R, E, R_des)
-    # step limit from the previous setpoint
-    dp = p_des - ref_p
-    if _clip3(dp, max_step_m):
-        for i in range(3):
-            p_des[i] = ref_p[i] + dp[i]
-    _mmt(R_des, ref_R, M)
-    log3(M, w)
-    if _clip3(w, max_step_rad):
-        exp3(w, E)
-        _mm(E, ref_R, R_des)
-    # offset limit from the measured pose
-    dp = p_des - p
-    if _clip3(dp, max_off_m):
-        for i in range(3):
-            p_des[i] = p[i] + dp[i]
-    _mmt(R_des, R, M)
-    log3(M, w)
-    if _clip3(w, max_off_rad):
-        exp3(w, E)
-        _mm(E, R, R_des)
+    _limit_pose(p_des, R_des, ref_p, ref_R, max_step_m, max_step_rad)  # step from the previous setpoint
+    _limit_pose(p_des, R_des, p, R, max_off_m, max_off_rad)  # offset from the measured pose
     for i in range(3):
         ref_p[i] = p_des[i]
         for j in range(3):

@@ -362,8 +362,8 @@ class ControlLoop:
                 now = clock()
                 if t_next - now > 0.0002:
                     time.sleep(t_next - now - 0.0002)
-                while clock() < t_next:
-                    pass
+                while clock() < t_next:  # spin the last 0.2 ms
+                    continue
             start = clock()
             self.tick()
             end = clock()
