@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from console import kernels
-from console.layout import WTS0614, SensorLayout
+from console.layout import WTS0614, SensorLayout, load_layout
 
 FORMATIONS = ("none", "point", "edge")
 FEATURE_NAMES = ("CoP_x", "CoP_y", "f", "CoC_x", "CoC_y", "alpha_z")  # s, eq. 3
@@ -129,13 +129,16 @@ _DEFAULT = FeatureExtractor()
 _BY_LAYOUT: dict[SensorLayout, FeatureExtractor] = {}
 
 
-def extract(pressure: np.ndarray, layout: SensorLayout | None = None) -> TactileFeatures:
+def extract(pressure: np.ndarray, layout: SensorLayout | str | None = None) -> TactileFeatures:
     """Tactile features of a pressure image (SPEC 3).
 
     ``pressure``: array (rows, cols) in newtons per cell, default the WTS-0614's (6, 14), row i
     along {s}y, column j along {s}x. Raises ``ValueError`` naming the problem for NaN, inf,
     negative values or a wrong shape; a frame with no contact returns formation "none".
+    ``layout`` is a ``SensorLayout`` or the name of one in ``static/layouts/``.
     """
+    if isinstance(layout, str):
+        layout = load_layout(layout)
     if layout is None or layout == WTS0614:
         return _DEFAULT.extract(pressure)
     ex = _BY_LAYOUT.get(layout)
