@@ -16,10 +16,14 @@ import numpy as np
 from backends import lwr_model
 
 TRAIL_LEN = 150
-TRAIL_STEP_M = 0.0005  # a new trail point only once the contact point moved 0.5 mm
+TRAIL_STEP_M = 0.001  # a new trail point only once the contact point moved 1 mm
 TRAIL_EVERY = 2  # scene updates per trail re-send
-Q_TOL = 5e-4  # rad: joint changes below this are not re-sent (0.3 mm at 0.6 m reach)
-POSE_TOL = 3e-4  # m (and rotation-matrix entries): frame / arrow changes below this are not re-sent
+# Changes below these are not re-sent (invisible at the overview camera's 1.5 m; the close-up
+# camera at 0.3 m shows 1 mm as about 2 px of 950):
+Q_TOL = 1e-3  # rad on any joint (0.6 mm at 0.6 m reach)
+POSE_TOL = 6e-4  # m, and rotation-matrix entries (0.03 deg), for {s}
+CONTACT_TOL = 1.5e-3  # m / rotation-matrix entries (0.09 deg) for {o} and the force arrow (0.15 N),
+# which follow the measured CoP, edge angle and force, and would otherwise jitter with the sensor noise
 ARROW_M_PER_N = 0.01
 
 
@@ -119,12 +123,12 @@ class Scene3D:
                 sent["s"] = pose
             if contact:
                 opose = np.concatenate([po, Ro.ravel()])
-                if _moved(sent.get("o"), opose, POSE_TOL):
+                if _moved(sent.get("o"), opose, CONTACT_TOL):
                     self.o.position = po
                     self.o.wxyz = _quat_wxyz(Ro)
                     sent["o"] = opose
                 seg = np.concatenate([po, tip])
-                if _moved(sent.get("arrow"), seg, POSE_TOL):
+                if _moved(sent.get("arrow"), seg, CONTACT_TOL):
                     pts = np.stack([po, tip])[None].astype(np.float32)
                     if self.arrow is None:
                         self.arrow = sc.add_arrows("/force", pts, (230, 40, 40), shaft_radius=0.002,
