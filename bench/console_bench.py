@@ -76,6 +76,15 @@ def _children(pid: int) -> list[int]:
     return out
 
 
+def _open_plots(page) -> None:
+    """Click the Feature plots folder header (it toggles), then let the plots fill."""
+    try:
+        page.get_by_text("Feature plots").first.click(timeout=5000)
+        page.wait_for_timeout(3000)
+    except Exception:
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=60.0)
@@ -83,6 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, help="write the figures as JSON")
     ap.add_argument("--width", type=int, default=800, help="browser window while measuring (software WebGL)")
     ap.add_argument("--height", type=int, default=600)
+    ap.add_argument("--plots-open", action="store_true",
+                    help="measure with the Feature plots folder open (default: the layout of a first load, plots folded)")
     a = ap.parse_args(argv)
 
     from playwright.sync_api import sync_playwright
@@ -100,16 +111,9 @@ def main(argv: list[str] | None = None) -> int:
             page.goto(con.url)
             page.get_by_text("You hold the control lock").wait_for(timeout=60000)
             page.get_by_text(re.compile("phase: servo")).first.wait_for(timeout=60000)
-            if a.screenshot:
-                page.wait_for_timeout(10000)
-                try:
-                    page.get_by_text("Feature plots").first.click(timeout=5000)
-                    page.wait_for_timeout(3000)
-                except Exception:
-                    pass
-                a.screenshot.parent.mkdir(parents=True, exist_ok=True)
-                page.screenshot(path=str(a.screenshot))
-                print(f"screenshot: {a.screenshot}")
+            page.wait_for_timeout(10000)  # ~10 s of servoing
+            if a.plots_open:
+                _open_plots(page)
             page.set_viewport_size({"width": a.width, "height": a.height})
             page.wait_for_timeout(1000)
             page.evaluate(OBSERVER_JS)
@@ -122,6 +126,13 @@ def main(argv: list[str] | None = None) -> int:
             k1 = {k: _cpu_s(k) for k in kids if Path(f"/proc/{k}").exists()}
             hm = page.evaluate("window.__hm")
             lat = np.array(page.evaluate("window.__lat"), dtype=float)
+            if a.screenshot:  # after the measurement, with the plots shown
+                page.set_viewport_size({"width": 1400, "height": 950})
+                if not a.plots_open:
+                    _open_plots(page)
+                a.screenshot.parent.mkdir(parents=True, exist_ok=True)
+                page.screenshot(path=str(a.screenshot))
+                print(f"screenshot: {a.screenshot}")
             browser.close()
         res["heatmap_fps_in_browser"] = len(hm) / wall
         if lat.size:
@@ -138,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     res["console_exit_code"] = code
     lp = res.get("loop", {})
     lines = [
-        f"console streaming to headless Chromium for {a.duration:.0f} s",
+        f"console streaming to headless Chromium for {a.duration:.0f} s ({'plots open' if a.plots_open else 'first-load layout, plots folded'})",
         f"1 kHz lateness p99            {lp.get('late_p99_ms', float('nan')):.3f} ms   (target <= 0.2 ms)",
         f"ticks over 1 ms late          {100 * lp.get('over_1ms_share', float('nan')):.3f} %  "
         f"({lp.get('over_1ms', '?')} of {lp.get('ticks', '?')}; target < 0.1 %)",

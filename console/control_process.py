@@ -18,6 +18,7 @@ On hardware, pause would be ``ControlLoop.set_paused`` (hold the pose); only "si
 """
 from __future__ import annotations
 
+import gc
 import os
 import sys
 import time
@@ -236,6 +237,12 @@ class ControlProcess:
         frames_seen = 0
         t_next = clock()
         self.publish()
+        # The tick allocates no reference cycles worth a collector pass: a full collection can
+        # pause for milliseconds, so the automatic collector is off and the young generation
+        # is collected once a second, right after a tick (a fraction of a millisecond).
+        gc.collect()
+        gc.freeze()
+        gc.disable()
         while not self.stop:
             wait = t_next - clock()
             if wait > 0.0002:
@@ -266,6 +273,8 @@ class ControlProcess:
                 self.publish()
             if n % STATS_EVERY == 0:
                 self._stats()
+            elif n % STATS_EVERY == STATS_EVERY // 2:
+                gc.collect(0)
             end = clock()
             if late > period:
                 self.overruns += 1
@@ -273,6 +282,7 @@ class ControlProcess:
             t_next += period
             if end > t_next + 0.05:  # far behind (suspended, task rebuilt): resynchronise
                 t_next = end
+        gc.enable()
         self.publish()
         return 0
 

@@ -12,7 +12,7 @@ import numpy as np
 from console.jacobian import SHAT_NAMES, UNITS
 
 WINDOWS = ("5", "10", "30", "60")
-MAX_POINTS = 600
+MAX_POINTS = 200  # a plot is a few hundred pixels wide
 TITLES = {"CoP_x": "CoP_x", "CoP_y": "CoP_y", "f": "f", "ZMP_x": "DZMP_x (ZMP_x)", "ZMP_y": "DZMP_y (ZMP_y)",
           "alpha_z": "alpha_z"}
 

@@ -21,9 +21,10 @@ TRAIL_EVERY = 2  # scene updates per trail re-send
 # Changes below these are not re-sent (invisible at the overview camera's 1.5 m; the close-up
 # camera at 0.3 m shows 1 mm as about 2 px of 950):
 Q_TOL = 1e-3  # rad on any joint (0.6 mm at 0.6 m reach)
-POSE_TOL = 6e-4  # m, and rotation-matrix entries (0.03 deg), for {s}
-CONTACT_TOL = 1.5e-3  # m / rotation-matrix entries (0.09 deg) for {o} and the force arrow (0.15 N),
-# which follow the measured CoP, edge angle and force, and would otherwise jitter with the sensor noise
+POSE_TOL, POSE_TOL_RAD = 6e-4, 3e-3  # m, rad for {s} (the arm's own pose is the URDF's: Q_TOL)
+CONTACT_TOL, CONTACT_TOL_RAD = 1.5e-3, 0.02  # m, rad (1 deg) for {o} and the force arrow (0.15 N),
+# which follow the measured CoP, edge angle and force, and would otherwise jitter with the sensor
+# noise: every re-sent node costs the browser a quarter second of 3D drawing
 ARROW_M_PER_N = 0.01
 
 
@@ -117,13 +118,13 @@ class Scene3D:
                 self.urdf.update_cfg(q)
                 sent["q"] = q.copy()
             pose = np.concatenate([p, R.ravel()])
-            if _moved(sent.get("s"), pose, POSE_TOL):
+            if _moved_pose(sent.get("s"), pose, POSE_TOL, POSE_TOL_RAD):
                 self.s.position = p
                 self.s.wxyz = _quat_wxyz(R)
                 sent["s"] = pose
             if contact:
                 opose = np.concatenate([po, Ro.ravel()])
-                if _moved(sent.get("o"), opose, CONTACT_TOL):
+                if _moved_pose(sent.get("o"), opose, CONTACT_TOL, CONTACT_TOL_RAD):
                     self.o.position = po
                     self.o.wxyz = _quat_wxyz(Ro)
                     sent["o"] = opose
@@ -161,6 +162,12 @@ class Scene3D:
 
 def _moved(old, new, tol: float) -> bool:
     return old is None or old.shape != new.shape or float(np.max(np.abs(new - old))) > tol
+
+
+def _moved_pose(old, new, tol_m: float, tol_rad: float) -> bool:
+    """[position, R.ravel()] moved by more than tol_m, or turned by about more than tol_rad
+    (a rotation-matrix entry changes by at most the angle)."""
+    return old is None or _moved(old[:3], new[:3], tol_m) or _moved(old[3:], new[3:], tol_rad)
 
 
 CAMERAS = {
