@@ -51,6 +51,7 @@ class Scene3D:
         # the arm's cylinders clearly.
         sc.configure_default_lights(enabled=True, cast_shadow=False)
         sc.configure_environment_map(None)
+        sc.add_light_ambient("/lights/ambient", intensity=0.7)  # faces away from the lights stay readable
         sc.add_grid("/grid", width=1.6, height=1.6, cell_size=0.1, position=(0.4, 0.0, 0.0))
         self.urdf = ViserUrdf(server, __import__("pathlib").Path(lwr_model.URDF_PATH), root_node_name="/arm")
         sc.add_frame("/g", axes_length=0.15, axes_radius=0.004)
