@@ -3,7 +3,7 @@ dashed; rolling window 5 / 10 / 30 / 60 s; pause (freeze) per browser.
 
 The data come from the feature ring in shared memory (one sample per tactile frame, 100 Hz).
 ``PlotData`` builds each window once per publish for all browsers, decimated to at most
-``MAX_POINTS`` points (min/max preserving) so a 60 s window costs the same as a 5 s one.
+``MAX_POINTS`` points (every k-th sample, newest kept) so a 60 s window costs the same as a 5 s one.
 """
 from __future__ import annotations
 
