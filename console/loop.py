@@ -133,7 +133,7 @@ class ControlLoop:
         self.servo = TactileServo(gains, dt=1.0 / backend.tactile_rate_hz)
         self.extractor = FeatureExtractor(params=features or FeatureParams())
         limits = safety or SafetyLimits(max_force_n=preset.max_force_n)
-        self.safety = SafetyMonitor(limits, lwr_model.Q_MIN.copy(), lwr_model.Q_MAX.copy())
+        self.safety = SafetyMonitor(limits, lwr_model.Q_MIN.copy(), lwr_model.Q_MAX.copy(), lwr_model.QD_MAX.copy())
         self.timing = TimingStats()
         self.history = History(int(history_s * backend.tactile_rate_hz) + 16)
         self.x_des = Pose()
@@ -268,7 +268,7 @@ class ControlLoop:
             self._approach_step(st.t)
         force = self.features.force if self.features is not None else 0.0
         prev = self.safety.state
-        if self.safety.check(st.q, kin.p, force) == ESTOP and prev != ESTOP:
+        if self.safety.check(st.q, kin.p, force, st.qd) == ESTOP and prev != ESTOP:
             self.x_des.assign(kin.p, kin.R)
             self.servo.reset(kin.p, kin.R)
         tau = self.impedance.torque(st.q, st.qd, self.x_des.p, self.x_des.R)

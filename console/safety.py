@@ -5,6 +5,7 @@ Checked every 1 kHz tick (cheap comparisons) and on every tactile frame:
 - force: measured tactile force above ``max_force_n``            -> emergency stop
 - workspace: {s} origin outside the box ``workspace_min/max``     -> emergency stop
 - joints: a joint closer than ``joint_margin_rad`` to its limit   -> emergency stop
+- joint speed above the arm's velocity limit, or a non-finite state -> emergency stop
 - tactile watchdog: no new frame for ``tactile_timeout_s`` while servoing -> hold
 - bad frames: ``max_bad_frames`` consecutive invalid frames (NaN, inf, negative) -> hold
 - the operator's EMERGENCY STOP                                  -> emergency stop
@@ -38,6 +39,7 @@ class SafetyMonitor:
     limits: SafetyLimits = field(default_factory=SafetyLimits)
     q_min: np.ndarray = field(default_factory=lambda: np.full(7, -np.inf))
     q_max: np.ndarray = field(default_factory=lambda: np.full(7, np.inf))
+    qd_max: np.ndarray = field(default_factory=lambda: np.full(7, np.inf))
     state: str = OK
     reason: str = ""
     bad_frames: int = 0
@@ -46,6 +48,7 @@ class SafetyMonitor:
     def __post_init__(self) -> None:
         self._q_lo = np.asarray(self.q_min, float).tolist()
         self._q_hi = np.asarray(self.q_max, float).tolist()
+        self._qd_max = np.asarray(self.qd_max, float).tolist()
 
     def trip(self, reason: str) -> None:
         """Emergency stop (latched until ``rearm``)."""
@@ -69,12 +72,12 @@ class SafetyMonitor:
         self.state, self.reason, self.bad_frames = OK, "", 0
         return True, "re-armed"
 
-    def violation(self, q: np.ndarray, p: np.ndarray, force: float) -> str:
+    def violation(self, q: np.ndarray, p: np.ndarray, force: float, qd: np.ndarray | None = None) -> str:
         """The first limit violated by this state, or '' (runs every tick: plain floats, since
-        a numpy reduction costs more than the whole check on 7 + 3 numbers)."""
+        a numpy reduction costs more than the whole check on 7 + 7 + 3 numbers)."""
         lim = self.limits
         m = lim.joint_margin_rad
-        ok = force <= lim.max_force_n
+        ok = force <= lim.max_force_n  # False for NaN too: the slow path says why
         if ok:
             for v, lo, hi in zip(p.tolist(), lim.workspace_min.tolist(), lim.workspace_max.tolist()):
                 if not lo <= v <= hi:
@@ -85,8 +88,20 @@ class SafetyMonitor:
                 if not lo + m <= v <= hi - m:
                     ok = False
                     break
+        if ok and qd is not None:
+            for v, vmax in zip(qd.tolist(), self._qd_max):
+                if not -vmax <= v <= vmax:
+                    ok = False
+                    break
         if ok:
             return ""
+        return self._describe(q, p, force, qd)
+
+    def _describe(self, q: np.ndarray, p: np.ndarray, force: float, qd: np.ndarray | None) -> str:
+        lim, m = self.limits, self.limits.joint_margin_rad
+        if not (np.isfinite(force) and np.isfinite(p).all() and np.isfinite(q).all()
+                and (qd is None or np.isfinite(qd).all())):
+            return "non-finite robot state (force, pose or joints): the plant or a driver failed"
         if force > lim.max_force_n:
             return f"force {force:.1f} N above the limit {lim.max_force_n:.1f} N"
         if (p < lim.workspace_min).any() or (p > lim.workspace_max).any():
@@ -94,10 +109,16 @@ class SafetyMonitor:
         bad = np.nonzero((q < self.q_min + m) | (q > self.q_max - m))[0]
         if bad.size:
             return f"joint {int(bad[0]) + 1} at {np.degrees(q[bad[0]]):.1f} deg is at its limit"
+        if qd is not None:
+            bad = np.nonzero(np.abs(qd) > self.qd_max)[0]
+            if bad.size:
+                j = int(bad[0])
+                return (f"joint {j + 1} moving at {np.degrees(abs(qd[j])):.0f} deg/s, above its limit "
+                        f"{np.degrees(self.qd_max[j]):.0f} deg/s")
         return ""
 
-    def check(self, q: np.ndarray, p: np.ndarray, force: float) -> str:
-        why = self.violation(q, p, force)
+    def check(self, q: np.ndarray, p: np.ndarray, force: float, qd: np.ndarray | None = None) -> str:
+        why = self.violation(q, p, force, qd)
         if why:
             self.trip(why)
         return self.state

@@ -115,3 +115,20 @@ def test_refused_operator_commands_change_nothing(servoing):
         loop.set_formation_mode("square")
     np.testing.assert_array_equal(loop.s_des, s_des)
     np.testing.assert_array_equal(loop.P.matrix, P)
+
+
+def test_monitor_trips_on_speed_and_non_finite_state():
+    from backends import lwr_model as L
+    from console.safety import SafetyMonitor
+
+    mon = SafetyMonitor(q_min=L.Q_MIN, q_max=L.Q_MAX, qd_max=L.QD_MAX)
+    q, p = L.Q_HOME.copy(), np.array([0.55, 0.0, 0.13])
+    assert mon.violation(q, p, 1.0, np.zeros(7)) == ""
+    fast = np.zeros(7)
+    fast[3] = 3.0  # rad/s, above joint 4's 128 deg/s
+    assert "joint 4 moving" in mon.violation(q, p, 1.0, fast)
+    p_nan = p.copy()
+    p_nan[2] = np.nan
+    assert "non-finite" in mon.violation(q, p_nan, 1.0)
+    assert "non-finite" in mon.violation(q, p, float("nan"))
+    assert mon.check(q, p, 1.0, fast) == "estop"
