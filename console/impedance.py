@@ -107,10 +107,10 @@ class CartesianImpedance:
         """Forward kinematics, Jacobian and twist of {s} (one pass; call once per tick)."""
         m, d, k = self.model, self.data, self.kin
         pin.computeJointJacobians(m, d, q)
-        oMf = pin.updateFramePlacement(m, d, self.fid)
+        H = pin.updateFramePlacement(m, d, self.fid).homogeneous
         k.J[:] = pin.getFrameJacobian(m, d, self.fid, pin.LOCAL_WORLD_ALIGNED)
-        k.p[:] = oMf.translation
-        k.R[:] = oMf.rotation
+        k.p[:] = H[:3, 3]
+        k.R[:] = H[:3, :3]
         np.dot(k.J, qd, out=k.xdot)
         return k
 

@@ -417,3 +417,26 @@ def servo_step(d, Pm, Sg, active, kp, ki, dt, to_si, p, R, ref_p, ref_R, integra
         ref_p[i] = p_des[i]
         for j in range(3):
             ref_R[i, j] = R_des[i, j]
+
+
+def warm_up() -> None:
+    """Call every kernel once on dummy data, so that loading (or compiling) them happens
+    before a paced loop starts rather than as a late tick in the middle of a run."""
+    z3, z6, z7, I3 = np.zeros(3), np.zeros(6), np.zeros(7), np.eye(3)
+    A = np.zeros((7, 7))
+    impedance_torque(z3, I3, z3, I3, A, z6, z6, z6, 0.0, z7, z7, z7, z7, z7, False, z7, z7, 0.0,
+                     np.ones(7), np.zeros(6), np.zeros(6), np.zeros(7))
+    damping_and_null(np.eye(6, 7), np.eye(7), np.ones(6), 0.7, np.ones(7), np.zeros(6), np.zeros(7))
+    image_moments(np.ones(84), np.zeros(84), np.zeros(84), 1.0, 0.05, 0.05, np.zeros(10))
+    pts = np.zeros((4, 3))
+    sdf = np.zeros(4)
+    for kind in range(6):
+        sdf_union(kind, np.ones(3), I3, z3, pts, sdf, True)
+    bin_depth(sdf, np.zeros(4, dtype=np.int64), np.zeros(84))
+    touching = np.zeros(2, dtype=bool)
+    cover_force(np.zeros((0, 2), dtype=np.int32), np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32),
+                np.zeros((0, 9)), np.zeros(0), True, touching, z3, touching)
+    sensor_effects(np.zeros(84), np.ones(84), 2.3, 2.9, np.zeros(84), np.zeros(84), 0.02, np.zeros(84))
+    servo_step(z6, np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6, dtype=bool), z6, z6, 0.01, np.ones(6),
+               z3, I3, np.zeros(3), np.eye(3), np.zeros(6), False, 1e-3, 1e-2, 1e-2, 0.1, 10.0,
+               np.zeros(6), np.zeros(6))

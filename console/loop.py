@@ -20,6 +20,7 @@ Operator commands (``set_setpoint``, ``set_projection``, ...) are validated here
 """
 from __future__ import annotations
 
+import gc
 import math
 import time
 from dataclasses import dataclass, field
@@ -29,6 +30,7 @@ import pinocchio as pin
 
 from backends import lwr_model
 from backends.base import Backend
+from console import kernels
 from console.features import FeatureExtractor, FeatureParams, TactileFeatures
 from console.impedance import CartesianImpedance, ImpedanceParams
 from console.jacobian import SHAT_NAMES, Projection, transform_features
@@ -124,6 +126,7 @@ class ControlLoop:
                  gains: ServoGains | None = None, impedance: ImpedanceParams | None = None,
                  features: FeatureParams | None = None, safety: SafetyLimits | None = None,
                  history_s: float = 600.0):
+        kernels.warm_up()  # load the compiled kernels now, not as a late tick mid-run
         self.backend = backend
         self.dt = backend.dt
         self.model = pin.buildModelFromUrdf(lwr_model.URDF_PATH)
@@ -355,20 +358,30 @@ class ControlLoop:
         """Run ``duration_s`` of backend time, as fast as possible or paced to the wall clock."""
         n = int(round(duration_s / self.dt))
         period = self.dt
-        clock = time.perf_counter
+        clock, tick, record = time.perf_counter, self.tick, self.timing.add
+        if not realtime:  # lockstep, as fast as possible
+            for _ in range(n):
+                start = clock()
+                tick()
+                record(clock() - start, 0.0, period)
+            return
+        gc_was_on = gc.isenabled()
+        gc.disable()  # a full collection can pause for milliseconds: young generation once a second
         t_next = clock()
-        for _ in range(n):
-            if realtime:
-                now = clock()
-                if t_next - now > 0.0002:
-                    time.sleep(t_next - now - 0.0002)
-                while clock() < t_next:  # spin the last 0.2 ms
-                    continue
+        for i in range(n):
+            if i % 1000 == 500:
+                gc.collect(0)
+            now = clock()
+            if t_next - now > 0.0002:
+                time.sleep(t_next - now - 0.0002)
+            while clock() < t_next:  # spin the last 0.2 ms
+                continue
             start = clock()
-            self.tick()
+            tick()
             end = clock()
-            late = start - t_next if realtime else 0.0
-            self.timing.add(end - start, max(late, 0.0), period)
+            record(end - start, max(start - t_next, 0.0), period)
             t_next += period
-            if realtime and end > t_next + 0.05:  # far behind (e.g. suspended): resynchronise
+            if end > t_next + 0.05:  # far behind (e.g. suspended): resynchronise
                 t_next = end
+        if gc_was_on:
+            gc.enable()
