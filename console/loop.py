@@ -21,7 +21,6 @@ Operator commands (``set_setpoint``, ``set_projection``, ...) are validated here
 from __future__ import annotations
 
 import gc
-import math
 import time
 from dataclasses import dataclass, field
 
