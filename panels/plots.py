@@ -3,10 +3,16 @@ dashed; rolling window 5 / 10 / 30 / 60 s; pause (freeze) per browser.
 
 The data come from the feature ring in shared memory (one sample per tactile frame, 100 Hz).
 ``PlotData`` builds each window once per publish for all browsers, decimated to at most
-``MAX_POINTS`` points (every k-th sample, newest kept) so a 60 s window costs the same as a 5 s one.
+``MAX_POINTS`` points (every k-th sample, newest kept) so a 60 s window costs the same as a 5 s
+one, and draws the six plots into one image (``PlotStrip``, OpenCV), JPEG-encoded once for
+every browser, like the heatmap. One image per update costs a browser a decode; six chart
+widgets redrawn 20 times a second were the page's main cost (docs/performance.md).
 """
 from __future__ import annotations
 
+import threading
+
+import cv2
 import numpy as np
 
 from console.jacobian import SHAT_NAMES, UNITS
@@ -27,14 +33,77 @@ def _decimate(t: np.ndarray, y: np.ndarray, d: np.ndarray, n: int):
     return t[sel], y[sel], d[sel]
 
 
+# y-range never narrower than this (units of SHAT_NAMES), so noise is not blown up to full height
+MIN_SPAN = {"CoP_x": 1.0, "CoP_y": 1.0, "f": 0.5, "ZMP_x": 1.0, "ZMP_y": 1.0, "alpha_z": 0.04}
+PLOT_W, PLOT_H = 400, 84  # pixels per plot
+LEFT, RIGHT, TOP, BOTTOM = 52, 10, 18, 14
+BLUE, RED, GREY, BLACK = (31, 119, 180), (214, 39, 40), (200, 200, 200), (20, 20, 20)
+
+
+class PlotStrip:
+    """Six plots (value solid, setpoint dashed) drawn into one RGB image."""
+
+    def __init__(self):
+        self.img = np.full((PLOT_H * 6, PLOT_W, 3), 255, np.uint8)
+
+    def render(self, out: list[tuple[np.ndarray, np.ndarray, np.ndarray]], window_s: float) -> np.ndarray:
+        img = self.img
+        img.fill(255)
+        for k, (name, (t, y, d)) in enumerate(zip(SHAT_NAMES, out)):
+            self._plot(img[k * PLOT_H:(k + 1) * PLOT_H], name, t, y, d, window_s)
+        return img
+
+    @staticmethod
+    def _plot(img, name, t, y, d, window_s) -> None:
+        w, h = PLOT_W - LEFT - RIGHT, PLOT_H - TOP - BOTTOM
+        cv2.rectangle(img, (LEFT, TOP), (LEFT + w, TOP + h), GREY, 1)
+        label = f"{TITLES[name]} [{UNITS[name]}]"
+        if t.size:
+            label += f"   {y[-1]:+.3f}"
+            if np.isfinite(d[-1]):
+                label += f"   (setpoint {d[-1]:+.3f})"
+        cv2.putText(img, label, (LEFT, TOP - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.4, BLACK, 1, cv2.LINE_AA)
+        cv2.putText(img, f"-{window_s:g} s", (LEFT, TOP + h + 11), cv2.FONT_HERSHEY_SIMPLEX, 0.33, BLACK, 1,
+                    cv2.LINE_AA)
+        cv2.putText(img, "now", (LEFT + w - 22, TOP + h + 11), cv2.FONT_HERSHEY_SIMPLEX, 0.33, BLACK, 1,
+                    cv2.LINE_AA)
+        if t.size < 2:
+            return
+        fin = np.isfinite(d)
+        vals = np.concatenate([y, d[fin]])
+        lo, hi = float(vals.min()), float(vals.max())
+        span = max(hi - lo, MIN_SPAN[name])
+        mid = 0.5 * (hi + lo)
+        lo, hi = mid - 0.55 * span, mid + 0.55 * span
+        for v, yy in ((hi, TOP + 4), (lo, TOP + h - 1)):
+            cv2.putText(img, f"{v:+.2f}", (2, yy + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.33, BLACK, 1, cv2.LINE_AA)
+        x_px = LEFT + (t - (t[-1] - window_s)) / window_s * w
+
+        def pts(v):
+            yp = TOP + (hi - v) / (hi - lo) * h
+            return np.stack([x_px, yp], axis=1).round().astype(np.int32)
+
+        if fin.any():  # setpoint dashed: every other run of 6 samples
+            sp = pts(np.where(fin, d, mid))
+            for a in range(0, len(sp) - 1, 12):
+                seg = sp[a:a + 7][fin[a:a + 7]]
+                if len(seg) >= 2:
+                    cv2.polylines(img, [seg], False, RED, 1, cv2.LINE_AA)
+        cv2.polylines(img, [pts(y)], False, BLUE, 2, cv2.LINE_AA)
+
+
 class PlotData:
-    """Windows of the feature ring, built once per publish cycle and shared by every browser."""
+    """Windows of the feature ring, built and drawn once per publish cycle for every browser."""
 
     def __init__(self, ring, rate_hz: float = 100.0):
         self.ring = ring
         self.rate = rate_hz
         self.cache: dict[str, tuple] = {}
+        self.jpeg: dict[str, bytes] = {}
+        self.strip = PlotStrip()
         self.count = -1
+        self.version = 0  # bumped whenever new images are drawn
+        self.lock = threading.Lock()
 
     def refresh(self, wanted: set[str]) -> None:
         n = self.ring.count
@@ -54,30 +123,29 @@ class PlotData:
             tt = t[i0:]
             out = []
             for j in range(6):
-                a, b, c = _decimate(tt, s[i0:, j], d[i0:, j], MAX_POINTS)
-                out.append((a, b, c))
+                a, b, c = _decimate(tt, s[i0:, j], np.where(np.isfinite(d[i0:, j]), d[i0:, j], np.nan), MAX_POINTS)
+                out.append((a, np.nan_to_num(b), c))
             self.cache[w] = out
+            img = self.strip.render(out, float(w))
+            ok, buf = cv2.imencode(".jpg", img[:, :, ::-1], [int(cv2.IMWRITE_JPEG_QUALITY), 60])
+            if ok:
+                with self.lock:
+                    self.jpeg[w] = buf.tobytes()
+        self.version += 1
 
 
 class PlotsPanel:
+    """One browser's plots: window selector, freeze, and the shared plot image."""
+
     def __init__(self, ctx, data: PlotData):
         self.ctx = ctx
         self.data = data
         gui = ctx.gui
         self.window = gui.add_dropdown("Window [s]", WINDOWS, initial_value="10")
         self.freeze = gui.add_checkbox("Pause plots (freeze)", initial_value=False)
-        self.plots = []
-        empty = np.zeros(2)
-        for i, name in enumerate(SHAT_NAMES):
-            unit = UNITS[name]
-            series = (
-                {"label": "t [s]"},
-                {"label": f"{name} [{unit}]", "stroke": "#1f77b4", "width": 2},
-                {"label": f"{name}_des", "stroke": "#d62728", "dash": [6, 4], "width": 1.5},
-            )
-            h = gui.add_uplot((empty, empty, empty), series, title=f"{TITLES[name]} [{unit}]", aspect=2.2,
-                              scales={"x": {"time": False}})
-            self.plots.append(h)
+        self.handle = gui.add_image(data.strip.img, label="CoP_x, CoP_y, f, DZMP_x, DZMP_y, alpha_z (setpoints dashed)",
+                                    format="jpeg", jpeg_quality=85)
+        self._version = -1
         self.updates = 0
 
     def wanted(self) -> str | None:
@@ -85,14 +153,16 @@ class PlotsPanel:
 
     def update(self, rec, now: float) -> None:
         w = self.wanted()
-        if w is None:
+        if w is None or self.data.version == self._version:
             return
-        out = self.data.cache.get(w)
-        if not out:
+        with self.data.lock:
+            jpeg = self.data.jpeg.get(w)
+        if not jpeg:
             return
-        for h, (t, y, d) in zip(self.plots, out):
-            if t.size < 2:
-                continue
-            dd = np.where(np.isfinite(d), d, np.nan)
-            h.data = (t, np.nan_to_num(y), dd)
+        self._version = self.data.version
+        try:  # reuse the bytes encoded once for all browsers (viser's own setter re-encodes)
+            self.handle._format = "jpeg"
+            self.handle._data = jpeg
+        except AttributeError:
+            self.handle.image = self.data.strip.img.copy()
         self.updates += 1
