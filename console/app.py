@@ -35,7 +35,7 @@ from console.shm import CONTACT_CODES, Channels, text
 
 PUBLISH_HZ = 40.0  # heatmap at up to 40 frames/s
 PLOT_EVERY = 2  # publisher cycles per plot update (20 Hz)
-SCENE_EVERY = 8  # publisher cycles per 3D update (5 Hz; only nodes that moved are re-sent)
+SCENE_EVERY = 16  # publisher cycles per 3D update (2.5 Hz; only nodes that moved are re-sent)
 TEXT_EVERY = 4  # publisher cycles per text-panel update (10 Hz): markdown re-renders are costly in the page
 HEARTBEAT_HZ = 10.0
 

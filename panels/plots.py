@@ -35,7 +35,7 @@ def _decimate(t: np.ndarray, y: np.ndarray, d: np.ndarray, n: int):
 
 # y-range never narrower than this (units of SHAT_NAMES), so noise is not blown up to full height
 MIN_SPAN = {"CoP_x": 1.0, "CoP_y": 1.0, "f": 0.5, "ZMP_x": 1.0, "ZMP_y": 1.0, "alpha_z": 0.04}
-PLOT_W, PLOT_H = 400, 84  # pixels per plot
+PLOT_W, PLOT_H = 360, 76  # pixels per plot
 LEFT, RIGHT, TOP, BOTTOM = 52, 10, 18, 14
 BLUE, RED, GREY, BLACK = (31, 119, 180), (214, 39, 40), (200, 200, 200), (20, 20, 20)
 
@@ -127,7 +127,7 @@ class PlotData:
                 out.append((a, np.nan_to_num(b), c))
             self.cache[w] = out
             img = self.strip.render(out, float(w))
-            ok, buf = cv2.imencode(".jpg", img[:, :, ::-1], [int(cv2.IMWRITE_JPEG_QUALITY), 60])
+            ok, buf = cv2.imencode(".jpg", img[:, :, ::-1], [int(cv2.IMWRITE_JPEG_QUALITY), 50])
             if ok:
                 with self.lock:
                     self.jpeg[w] = buf.tobytes()
