@@ -189,26 +189,10 @@ class SimTactileSensor:
         if not others:
             out.fill(0.0)
             return out
-        self._distribute(data, self.last_force_n, others, con.pos, out)
-        return out
-        # Normal force of each cover contact (mj_contactForce handles both cone types), along
-        # -{s}z: the contact normal points from geom1 to geom2, so a cover that is geom1 is
-        # pressed by fn (n . zs), one that is geom2 by -fn (n . zs). Friction is tangential
-        # to the cover's face and does not press it.
-        fn = self._fn[: idx.size]
-        f6 = self._f6
-        for j, k in enumerate(idx.tolist()):
-            mujoco.mj_contactForce(self.model, data, k, f6)
-            fn[j] = f6[0]
-        along = fn * (con.frame[idx, :3] @ self._zs(data))
-        force = float(along @ np.where(on1[idx], 1.0, -1.0))
-        self.last_force_n = max(force, 0.0)
-        others = sorted(set(np.where(on1[idx], geom[idx, 1], geom[idx, 0]).tolist()))
-        self._distribute(data, self.last_force_n, others, con.pos[idx], out)
+        self._distribute(data, self.last_force_n, others, con, out)
         return out
 
-    def _distribute(self, data, force: float, geoms: list[int], contact_pos: np.ndarray,
-                    out: np.ndarray) -> None:
+    def _distribute(self, data, force: float, geoms: list[int], con, out: np.ndarray) -> None:
         """Split ``force`` over the cells like the indentation of ``geoms`` into the cover."""
         flat = out.reshape(-1)
         flat.fill(0.0)
@@ -232,8 +216,9 @@ class SimTactileSensor:
         total = 0.0 if first else kernels.bin_depth(sdf, self._pt_cell, w)
         if total > 0.0:
             np.multiply(w, force / total, out=flat)
-        else:  # no field (unsupported geom type): the force goes under the contact point
-            c = R_s.T @ (np.mean(contact_pos, axis=0) - p_s)
+        else:  # no field (unsupported geom type): the force goes under the cover's contacts
+            on = self._is_cover[con.geom].any(axis=1)
+            c = R_s.T @ (con.pos[on].mean(axis=0) - p_s)
             j = int(np.clip(np.floor(c[0] / CELL_PITCH_M + N_COLS / 2), 0, N_COLS - 1))
             i = int(np.clip(np.floor(c[1] / CELL_PITCH_M + N_ROWS / 2), 0, N_ROWS - 1))
             flat[i * N_COLS + j] = force

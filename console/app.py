@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from console import control_process
-from console.shm import CONTACT_CODES, Channels, text
+from console.shm import CONTACT_CODES, Channels
 
 PUBLISH_HZ = 40.0  # heatmap at up to 40 frames/s
 PLOT_EVERY = 2  # publisher cycles per plot update (20 Hz)

@@ -13,7 +13,6 @@ import time
 from typing import Callable
 
 import mujoco
-import numpy as np
 
 from console.runner import run_task
 

@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 
-from console.impedance import ImpedanceParams
 from console.jacobian import SHAT_NAMES, TWIST_NAMES, UNITS
 from console.servo import ServoGains
 

@@ -24,7 +24,6 @@ Decisions the seeds leave open, made here:
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

@@ -32,7 +32,7 @@ from backends.base import Backend
 from console import kernels
 from console.features import FeatureExtractor, FeatureParams, TactileFeatures
 from console.impedance import CartesianImpedance, ImpedanceParams
-from console.jacobian import SHAT_NAMES, Projection, transform_features
+from console.jacobian import SHAT_NAMES, transform_features
 from console.presets import FORMATION_MODES, SETPOINT_RANGES, TaskPreset, check_setpoint
 from console.safety import ESTOP, HOLD, OK, SafetyLimits, SafetyMonitor
 from console.servo import Pose, ServoGains, TactileServo

@@ -57,7 +57,7 @@ STATE_DTYPE = np.dtype([
     ("param_version", "u8"),  # bumped by every accepted command
     ("last_cmd_id", "u8"),
     ("scene_version", "u4"),
-    ("task", f"S32"), ("phase_name", "S32"), ("backend", "S16"),
+    ("task", "S32"), ("phase_name", "S32"), ("backend", "S16"),
     ("reason", f"S{MSG_LEN}"),  # safety reason
     ("message", f"S{MSG_LEN}"),  # last command reply / event
 ])
