@@ -140,8 +140,14 @@ def test_console_scenario(console):
         f, f_des = force(page)
         assert f_des == pytest.approx(5.0)
         box = slider_number_input(page, "f [N]")
-        type_number(box, "8")
-        wait_text(page, r"f_des 8\.00 N", 15)
+        for attempt in range(2):  # a software-rendered page can drop the first keystrokes
+            type_number(box, "8")
+            try:
+                wait_text(page, r"f_des 8\.00 N", 15)
+                break
+            except AssertionError:
+                if attempt:
+                    raise
         t_end = time.monotonic() + 20.0
         inside = 0
         history = []
