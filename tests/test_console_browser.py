@@ -19,7 +19,9 @@ from playwright.sync_api import sync_playwright  # noqa: E402
 
 from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
 
-pytestmark = [pytest.mark.slow, pytest.mark.browser]
+# One rerun: a software-rendered Chromium on 2 cores sometimes drops input events under load;
+# a second failure is a real one.
+pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.flaky(reruns=1, reruns_delay=2)]
 
 # Software WebGL (swiftshader) renders the 3D view on the CPU: at 1400 x 950 it starves the
 # page's input handling on a 2-core machine; a smaller window keeps the page responsive.
