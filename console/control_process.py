@@ -247,8 +247,8 @@ class ControlProcess:
             wait = t_next - clock()
             if wait > 0.0002:
                 time.sleep(wait - 0.0002)
-            while clock() < t_next:
-                pass
+            while clock() < t_next:  # spin the last 0.2 ms
+                continue
             start = clock()
             late = start - t_next
             L = self.loop

@@ -197,4 +197,4 @@ class CameraPanel:
         cam.look_at = look
 
     def update(self, rec, now: float) -> None:
-        pass
+        """Camera presets have no live state to show."""
