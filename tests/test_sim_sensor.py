@@ -79,10 +79,14 @@ def test_sum_matches_contact_force(model, which, request):
         assert g1 in cover or g2 in cover
 
 
+def _lit_cells(model, d):
+    """True cell forces of a press (uniform sensitivity, no noise) and the cells above 2 % of the peak."""
+    f = SimTactileSensor(model, SensorParams(border_sensitivity=1.0, **CLEAN)).cell_forces(d)
+    return f, f > 0.02 * f.max()
+
+
 def test_centred_edge_lights_centre_rows(model, pressed_along):
-    sen = SimTactileSensor(model, SensorParams(border_sensitivity=1.0, **CLEAN))
-    f = sen.cell_forces(pressed_along)
-    lit = f > 0.02 * f.max()
+    f, lit = _lit_cells(model, pressed_along)
     rows = np.flatnonzero(lit.any(axis=1))
     assert set(rows) <= {1, 2, 3, 4} and {2, 3} <= set(rows)
     assert lit[2].all() and lit[3].all()          # the rod spans the whole long side
@@ -92,9 +96,7 @@ def test_centred_edge_lights_centre_rows(model, pressed_along):
 
 
 def test_rod_across_lights_centre_columns(model, pressed_across):
-    sen = SimTactileSensor(model, SensorParams(border_sensitivity=1.0, **CLEAN))
-    f = sen.cell_forces(pressed_across)
-    lit = f > 0.02 * f.max()
+    f, lit = _lit_cells(model, pressed_across)
     cols = np.flatnonzero(lit.any(axis=0))
     assert set(cols) <= {5, 6, 7, 8} and {6, 7} <= set(cols)
     cop_x = (f.sum(axis=0) @ L.CELL_X_M) / f.sum()
