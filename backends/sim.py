@@ -10,9 +10,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from backends import lwr_model
-from backends.base import Backend, RobotState, SceneObject, TactileFrame
+from backends import sim_sensor
+from backends.sim_model import scene_path
 from backends.sim_sensor import SensorParams, SimTactileSensor
+from console import robot
+from console.backend import Backend, RobotState, SceneObject, TactileFrame
 
 _KINDS = {
     mujoco.mjtGeom.mjGEOM_BOX: "box",
@@ -23,33 +25,28 @@ _KINDS = {
 }
 
 
-def scene_names() -> list[str]:
-    return sorted(lwr_model.SCENE_PATHS)
-
-
 class SimBackend(Backend):
     name = "sim"
     is_simulation = True
 
     def __init__(self, scene: str = "rod_on_table", sensor: SensorParams | None = None,
                  q0: np.ndarray | None = None, seed: int | None = None):
-        if scene not in lwr_model.SCENE_PATHS:
-            raise ValueError(f"unknown scene {scene!r}; valid scenes: {', '.join(scene_names())}")
         self.scene = scene
-        self.model = mujoco.MjModel.from_xml_path(lwr_model.SCENE_PATHS[scene])
+        self.model = mujoco.MjModel.from_xml_path(scene_path(scene))  # raises for unknown scenes
+        sim_sensor.warm_up()
         self.data = mujoco.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
         self.sensor_params = sensor or SensorParams()
         self.sensor = SimTactileSensor(self.model, self.sensor_params)
         self.tactile_rate_hz = float(self.sensor_params.rate_hz)
-        self.q0 = np.array(lwr_model.Q_HOME if q0 is None else q0, dtype=float)
+        self.q0 = np.array(robot.Q_HOME if q0 is None else q0, dtype=float)
         m = self.model
         self._qadr = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]
-                               for n in lwr_model.JOINT_NAMES])
+                               for n in robot.JOINT_NAMES])
         self._dadr = np.array([m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]
-                               for n in lwr_model.JOINT_NAMES])
+                               for n in robot.JOINT_NAMES])
         self._act = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n)
-                              for n in lwr_model.ACTUATOR_NAMES])
+                              for n in robot.ACTUATOR_NAMES])
         # The arm's joints are contiguous in qpos/qvel/ctrl: the state is a view on MuJoCo's own
         # arrays (no copy per tick; valid until the next step, as on hardware).
         self._qsl = _as_slice(self._qadr)
@@ -104,6 +101,25 @@ class SimBackend(Backend):
         p = self.sensor.sample(self.data, float(self.data.time))
         self._seq += 1
         self._pending = TactileFrame(float(self.data.time), self._seq, p)
+
+    # -- benchmark -------------------------------------------------------------------------
+    def stage_costs(self, n: int = 3000) -> dict[str, float]:
+        """Microseconds per call of the plant's own stages, on copies of the current state
+        (``tactile-console bench``): one ``mj_step`` and one simulated tactile frame."""
+        from console.bench import cost_us
+
+        d = mujoco.MjData(self.model)
+        d.qpos[:], d.qvel[:], d.ctrl[:] = self.data.qpos, self.data.qvel, self.data.ctrl
+        mujoco.mj_forward(self.model, d)
+        live = self.data
+
+        def mj_step() -> None:
+            d.qpos[:] = live.qpos
+            d.qvel[:] = live.qvel
+            mujoco.mj_step(self.model, d)
+
+        return {"mj_step (per tick)": cost_us(mj_step, n),
+                "sensor sample (per frame)": cost_us(lambda: self.sensor.sample(live, 1.0), n // 3)}
 
     # -- views -----------------------------------------------------------------------------
     def truth(self) -> dict[str, float]:

@@ -39,7 +39,7 @@ Timing: ``sample`` computes a new frame each time it is called; the caller sched
 
 Row/column convention: array index [i, j], row i = 0..5 along {s}y, column j = 0..13 along
 {s}x, cell centre (x, y) = ((j - 6.5) * 3.4 mm, (i - 2.5) * 3.4 mm) in {s}
-(``backends.lwr_model.CELL_CENTERS_M``).
+(``console.robot.CELL_CENTERS_M``).
 """
 from __future__ import annotations
 
@@ -48,17 +48,118 @@ from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
+from numba import njit
 
-from console import kernels
-from backends.lwr_model import CELL_PITCH_M, COVER_GEOMS, N_COLS, N_ROWS, PAD_BODY, SENSOR_FRAME
+from backends.sim_model import COVER_GEOMS
+from console.robot import CELL_PITCH_M, CELL_SATURATION_N, N_COLS, N_ROWS, PAD_BODY, SENSOR_FRAME
 
 N_CELLS = N_ROWS * N_COLS
+
+
+
+# -- compiled kernels of the sensor model ---------------------------------------------------
+SDF_SPHERE, SDF_CAPSULE, SDF_CYLINDER, SDF_BOX, SDF_ELLIPSOID, SDF_PLANE = range(6)
+
+
+@njit(cache=True)
+def sdf_union(kind, size, A, c, pts, sdf, first):
+    """sdf = min(sdf, distance of ``pts`` to a primitive), points mapped into the geom frame
+    by loc = pts A + c; negative inside. ``first``: overwrite instead of min."""
+    for i in range(pts.shape[0]):
+        lx = pts[i, 0] * A[0, 0] + pts[i, 1] * A[1, 0] + pts[i, 2] * A[2, 0] + c[0]
+        ly = pts[i, 0] * A[0, 1] + pts[i, 1] * A[1, 1] + pts[i, 2] * A[2, 1] + c[1]
+        lz = pts[i, 0] * A[0, 2] + pts[i, 1] * A[1, 2] + pts[i, 2] * A[2, 2] + c[2]
+        if kind == SDF_SPHERE:
+            d = math.sqrt(lx * lx + ly * ly + lz * lz) - size[0]
+        elif kind == SDF_CAPSULE:
+            z = lz - min(max(lz, -size[1]), size[1])
+            d = math.sqrt(lx * lx + ly * ly + z * z) - size[0]
+        elif kind == SDF_CYLINDER:
+            dr = math.sqrt(lx * lx + ly * ly) - size[0]
+            dz = abs(lz) - size[1]
+            d = min(max(dr, dz), 0.0) + math.sqrt(max(dr, 0.0) ** 2 + max(dz, 0.0) ** 2)
+        elif kind == SDF_BOX:
+            qx, qy, qz = abs(lx) - size[0], abs(ly) - size[1], abs(lz) - size[2]
+            d = math.sqrt(max(qx, 0.0) ** 2 + max(qy, 0.0) ** 2 + max(qz, 0.0) ** 2) + min(max(qx, max(qy, qz)), 0.0)
+        elif kind == SDF_ELLIPSOID:  # first-order estimate, exact on the surface
+            ax, ay, az = lx / size[0], ly / size[1], lz / size[2]
+            k0 = math.sqrt(ax * ax + ay * ay + az * az)
+            bx, by, bz = ax / size[0], ay / size[1], az / size[2]
+            k1 = math.sqrt(bx * bx + by * by + bz * bz)
+            d = k0 * (k0 - 1.0) / max(k1, 1e-12)
+        else:  # plane
+            d = lz
+        if first or d < sdf[i]:
+            sdf[i] = d
+
+
+@njit(cache=True)
+def bin_depth(sdf, cell, out):
+    """out[c] = sum of max(-sdf, 0) over the samples of cell c; returns the total."""
+    out[:] = 0.0
+    total = 0.0
+    for i in range(sdf.shape[0]):
+        d = -sdf[i]
+        if d > 0.0:
+            out[cell[i]] += d
+            total += d
+    return total
+
+
+@njit(cache=True)
+def cover_force(geom, efc_address, dim, frame, efc_force, pyramidal, is_cover, zs, touching):
+    """Force pressing the cover along -{s}z from the contact solver's forces (decoded as
+    mujoco.mj_contactForce does: the normal force is the sum of the pyramid's edge forces,
+    or the first row of an elliptic cone); marks the geoms touching the cover in
+    ``touching``. The contact normal points from geom1 to geom2: a cover that is geom1 is
+    pressed by fn (n . zs), one that is geom2 by -fn (n . zs). Friction is tangential to the
+    cover's face and does not press it."""
+    total = 0.0
+    for k in range(geom.shape[0]):
+        g1, g2 = geom[k, 0], geom[k, 1]
+        on1, on2 = is_cover[g1], is_cover[g2]
+        if not (on1 or on2):
+            continue
+        adr = efc_address[k]
+        if adr < 0:
+            continue
+        fn = 0.0
+        if pyramidal and dim[k] > 1:
+            for e in range(2 * (dim[k] - 1)):
+                fn += efc_force[adr + e]
+        else:
+            fn = efc_force[adr]
+        along = fn * (frame[k, 0] * zs[0] + frame[k, 1] * zs[1] + frame[k, 2] * zs[2])
+        if on1:
+            total += along
+            touching[g2] = True
+        else:
+            total -= along
+            touching[g1] = True
+    return total
+
+
+@njit(cache=True)
+def sensor_effects(x, sens, knee, sat, drift, noise, threshold, out):
+    """The WTS's own effects on true cell forces ``x`` (flat): sensitivity map, smooth
+    saturation above ``knee`` (knee + (sat - knee) tanh((x - knee)/(sat - knee))), drift
+    offset, noise sample, threshold (readings below it read 0), clip to [0, sat]; NaN reads 0."""
+    span = max(sat - knee, 1e-12)
+    for i in range(x.shape[0]):
+        v = x[i] * sens[i]
+        if v > knee:
+            v = knee + span * math.tanh((v - knee) / span)
+        v += drift[i] + noise[i]
+        if not v >= threshold:  # also NaN
+            v = 0.0
+        out[i] = min(v, sat)
+
 
 
 @dataclass
 class SensorParams:
     rate_hz: float = 100.0
-    saturation_n: float = 2.9          # a cell saturates smoothly near this value
+    saturation_n: float = CELL_SATURATION_N          # a cell saturates smoothly near this value
     noise_std_n: float = 0.01          # white noise per cell, N
     drift_n_per_s: float = 0.0         # random-walk drift per cell, N / sqrt(s)
     border_sensitivity: float = 0.85   # gain of the outer ring of cells (1.0 = uniform)
@@ -94,14 +195,14 @@ def _sample_grid(sub: int = 2) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(pts), cell.ravel().astype(np.int64)
 
 
-# MuJoCo geom type -> signed-distance kernel (console.kernels.sdf_union); others have no field
+# MuJoCo geom type -> signed-distance kernel (console.sdf_union); others have no field
 _SDF_KIND = {
-    int(mujoco.mjtGeom.mjGEOM_SPHERE): kernels.SDF_SPHERE,
-    int(mujoco.mjtGeom.mjGEOM_CAPSULE): kernels.SDF_CAPSULE,
-    int(mujoco.mjtGeom.mjGEOM_CYLINDER): kernels.SDF_CYLINDER,
-    int(mujoco.mjtGeom.mjGEOM_BOX): kernels.SDF_BOX,
-    int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): kernels.SDF_ELLIPSOID,
-    int(mujoco.mjtGeom.mjGEOM_PLANE): kernels.SDF_PLANE,
+    int(mujoco.mjtGeom.mjGEOM_SPHERE): SDF_SPHERE,
+    int(mujoco.mjtGeom.mjGEOM_CAPSULE): SDF_CAPSULE,
+    int(mujoco.mjtGeom.mjGEOM_CYLINDER): SDF_CYLINDER,
+    int(mujoco.mjtGeom.mjGEOM_BOX): SDF_BOX,
+    int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): SDF_ELLIPSOID,
+    int(mujoco.mjtGeom.mjGEOM_PLANE): SDF_PLANE,
 }
 
 
@@ -182,7 +283,7 @@ class SimTactileSensor:
         con = data.contact
         touching = self._touching
         touching[:] = False
-        force = kernels.cover_force(con.geom, con.efc_address, con.dim, con.frame, data.efc_force,
+        force = cover_force(con.geom, con.efc_address, con.dim, con.frame, data.efc_force,
                                     self._pyramidal, self._is_cover, self._zs(data), touching)
         self.last_force_n = max(force, 0.0)
         others = np.flatnonzero(touching).tolist()
@@ -209,11 +310,11 @@ class SimTactileSensor:
                 continue
             R_g = data.geom_xmat[g].reshape(3, 3)
             # sample points in the geom's frame: loc = R_g^T (p_s + R_s x - p_g) = x A + c
-            kernels.sdf_union(kind, m.geom_size[g], R_s.T @ R_g, (p_s - data.geom_xpos[g]) @ R_g,
+            sdf_union(kind, m.geom_size[g], R_s.T @ R_g, (p_s - data.geom_xpos[g]) @ R_g,
                               self._pts_s, sdf, first)
             first = False
         w = self._w
-        total = 0.0 if first else kernels.bin_depth(sdf, self._pt_cell, w)
+        total = 0.0 if first else bin_depth(sdf, self._pt_cell, w)
         if total > 0.0:
             np.multiply(w, force / total, out=flat)
         else:  # no field (unsupported geom type): the force goes under the cover's contacts
@@ -261,7 +362,7 @@ class SimTactileSensor:
             self._rand *= p.noise_std_n
         else:
             self._rand.fill(0.0)
-        kernels.sensor_effects(x, self._sens, self._knee, self._sat, self._drift, self._rand,
+        sensor_effects(x, self._sens, self._knee, self._sat, self._drift, self._rand,
                                p.threshold_n, x)
         if out is None:
             return x.reshape(N_ROWS, N_COLS).copy()
@@ -274,3 +375,16 @@ class SimTactileSensor:
         Returns a new array unless ``out`` (a (6,14) float64 array) is given."""
         self.cell_forces(data, self._true)
         return self.apply_effects(self._true, t, out)
+
+
+def warm_up() -> None:
+    """Load the sensor's compiled kernels (the plant's side; the controller warms up its own)."""
+    I3, z3 = np.eye(3), np.zeros(3)
+    pts, sdf = np.zeros((4, 3)), np.zeros(4)
+    for kind in range(6):
+        sdf_union(kind, np.ones(3), I3, z3, pts, sdf, True)
+    bin_depth(sdf, np.zeros(4, dtype=np.int64), np.zeros(84))
+    touching = np.zeros(2, dtype=bool)
+    cover_force(np.zeros((0, 2), dtype=np.int32), np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32),
+                np.zeros((0, 9)), np.zeros(0), True, touching, z3, touching)
+    sensor_effects(np.zeros(84), np.ones(84), 2.3, 2.9, np.zeros(84), np.zeros(84), 0.02, np.zeros(84))

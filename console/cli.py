@@ -5,18 +5,49 @@
     tactile-console run --task edge-servo --duration 20 --metrics out.json [--realtime] [--seed N]
     tactile-console bench                per-stage costs and the headless real-time factor
     tactile-console tasks                list the task presets
+
+This module is the composition root: the only place in ``console/`` that names concrete
+backends (``make_backend``) and the browser console (``panels.server``). Everything else in
+``console/`` is the controller core and knows neither.
 """
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 from console.presets import load_preset, preset_names
 
 BACKENDS = ("sim",)
+
+
+def make_backend(name: str, scene: str, seed: int | None, **options: Any):
+    """Build the backend ``name`` for ``scene`` (the factory every run and the console use).
+
+    sim: the MuJoCo plant (``backends/sim.py``); ``options`` go to ``SimBackend`` (``sensor``:
+    ``SensorParams``; ``q0``: start posture)."""
+    if name == "sim":
+        from backends.sim import SimBackend
+        from backends.sim_sensor import SensorParams
+
+        sensor = options.pop("sensor", None) or SensorParams(seed=seed)
+        return SimBackend(scene, sensor, seed=seed, **options)
+    raise ValueError(f"unknown backend {name!r}; valid: {', '.join(BACKENDS)}")
+
+
+def backend_factory(name: str, **options: Any):
+    """``factory(scene, seed)`` for the backend ``name`` (picklable, for the control process)."""
+    if name not in BACKENDS:
+        raise ValueError(f"unknown backend {name!r}; valid: {', '.join(BACKENDS)}")
+    return functools.partial(_build, name, options)
+
+
+def _build(name: str, options: dict, scene: str, seed: int | None):
+    return make_backend(name, scene, seed, **dict(options))
 
 
 class _Parser(argparse.ArgumentParser):
@@ -93,7 +124,8 @@ def _summary(m: dict) -> str:
 def cmd_run(args: argparse.Namespace) -> int:
     from console.runner import run_task
 
-    result = run_task(args.task, args.duration, seed=args.seed, realtime=args.realtime)
+    result = run_task(args.task, args.duration, backend_factory(args.backend), seed=args.seed,
+                      realtime=args.realtime)
     m = result.metrics()
     print(_summary(m))
     if args.metrics:
@@ -125,16 +157,16 @@ def cmd_tasks(_: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from console.bench import main as bench_main
 
-    return bench_main(args.duration)
+    return bench_main(backend_factory("sim"), args.duration)
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
     try:
-        from console.app import serve
+        from panels.server import serve
     except ImportError as e:  # the console is not installed in this checkout
         print(f"tactile-console: the browser console is not available: {e}", file=sys.stderr)
         return 1
-    return serve(host=args.host, port=args.port, task=args.task, backend=args.backend, seed=args.seed)
+    return serve(args.host, args.port, args.task, backend_factory(args.backend), args.backend, seed=args.seed)
 
 
 def main(argv: list[str] | None = None) -> int:

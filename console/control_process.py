@@ -14,7 +14,11 @@ the watchdogs:
 
 Simulation pause freezes the plant and the controller together (no ticks: simulated time
 stops, the arm stays where it is); ``step`` then advances one tactile period (10 ticks).
-On hardware, pause would be ``ControlLoop.set_paused`` (hold the pose); only "sim" exists now.
+On hardware (a backend that is not a simulation), pause is ``ControlLoop.set_paused``: the
+loop keeps ticking and holds the pose.
+
+The backend is built by a factory the command line hands over (``backend_factory(scene, seed)``,
+a picklable callable): this module names no concrete backend.
 """
 from __future__ import annotations
 
@@ -29,8 +33,11 @@ from typing import Any
 import numpy as np
 
 from console import commands
+from console.backend import BackendFactory
+from console.pacer import Pacer
 from console.shm import (CONTACT_CODES, FORMATION_CODES, PHASE_CODES, SAFETY_CODES, STATE_DTYPE,
                          Channels, put_text)
+from console.states import ESTOP, OK
 
 PUBLISH_EVERY = 4  # ticks between state records (250 Hz)
 COMMAND_EVERY = 10  # ticks between command drains (100 Hz)
@@ -43,17 +50,9 @@ def scene_description(backend) -> list[dict[str, Any]]:
                  rgba=list(o.rgba), body=o.body) for o in backend.scene_objects()]
 
 
-def _make_backend(name: str, scene: str, seed: int | None):
-    if name != "sim":
-        raise ValueError(f"unknown backend {name!r}; valid: sim")
-    from backends.sim import SimBackend
-
-    return SimBackend(scene=scene, seed=seed)
-
-
 class ControlProcess:
-    def __init__(self, names: dict[str, str], task: str, backend: str, seed: int | None,
-                 parent_pid: int, conn=None):
+    def __init__(self, names: dict[str, str], task: str, backend_factory: BackendFactory,
+                 seed: int | None, parent_pid: int, conn=None):
         from console.loop import ControlLoop
         from console.presets import load_preset
 
@@ -61,10 +60,10 @@ class ControlProcess:
         self.ch = Channels(names)
         self.conn = conn
         self.parent_pid = parent_pid
-        self.backend_name = backend
+        self.make_backend = backend_factory
         self.seed = seed
         self.preset = load_preset(task)
-        self.backend = _make_backend(backend, self.preset.scene, seed)
+        self.backend = backend_factory(self.preset.scene, seed)
         self.loop = ControlLoop(self.backend, self.preset)
         self.rec = np.zeros((), STATE_DTYPE)
         self.sim_paused = False
@@ -96,11 +95,11 @@ class ControlProcess:
         old = self.loop
         gains = replace(old.servo.gains, kp=old.servo.gains.kp.copy(), ki=old.servo.gains.ki.copy())
         imp = replace(old.impedance.params)
-        estop = old.safety.state == "estop"
+        estop = old.safety.state == ESTOP
         reason = old.safety.reason
         if preset.scene != self.backend.scene:
             self.backend.close()
-            self.backend = _make_backend(self.backend_name, preset.scene, self.seed)
+            self.backend = self.make_backend(preset.scene, self.seed)
             self.scene_version += 1
             self._send_scene()
         else:
@@ -114,7 +113,10 @@ class ControlProcess:
     def handle(self, cmd: dict[str, Any]) -> tuple[bool, str]:
         op = cmd.get("op")
         try:
-            if op == "pause":
+            if op == "pause" and not self.backend.is_simulation:  # a real arm: hold the pose
+                self.loop.set_paused(bool(cmd.get("paused", True)))
+                msg = "paused (holding the pose)" if self.loop.paused else "running"
+            elif op == "pause":
                 self.sim_paused = bool(cmd.get("paused", True))
                 self.step_budget = 0
                 msg = "simulation paused" if self.sim_paused else "simulation running"
@@ -159,7 +161,7 @@ class ControlProcess:
             self.loop.emergency_stop("console process gone")
             self.stop = True
             return
-        if self.ch.state.heartbeat_age() > HEARTBEAT_TIMEOUT_S and self.loop.safety.state != "estop":
+        if self.ch.state.heartbeat_age() > HEARTBEAT_TIMEOUT_S and self.loop.safety.state != ESTOP:
             self.loop.emergency_stop("console heartbeat lost")
             self.message = "EMERGENCY STOP: console heartbeat lost"
             self.param_version += 1
@@ -209,7 +211,7 @@ class ControlProcess:
         r["formation_mode"] = FORMATION_CODES.index(L.formation_mode)
         safety = L.safety.state
         r["safety"] = SAFETY_CODES.index(safety)
-        r["phase"] = PHASE_CODES.index("hold" if safety != "ok" else ("paused" if L.paused else L.phase))
+        r["phase"] = PHASE_CODES.index("hold" if safety != OK else ("paused" if L.paused else L.phase))
         r["sim_paused"] = self.sim_paused
         r["overruns"] = self.overruns
         g = L.servo.gains
@@ -235,7 +237,7 @@ class ControlProcess:
         feats = self.ch.features
         n = 0
         frames_seen = 0
-        t_next = clock()
+        pacer = Pacer(period)
         self.publish()
         # The tick allocates no reference cycles worth a collector pass: a full collection can
         # pause for milliseconds, so the automatic collector is off and the young generation
@@ -244,13 +246,8 @@ class ControlProcess:
         gc.freeze()
         gc.disable()
         while not self.stop:
-            wait = t_next - clock()
-            if wait > 0.0002:
-                time.sleep(wait - 0.0002)
-            while clock() < t_next:  # spin the last 0.2 ms
-                continue
+            late = pacer.wait()
             start = clock()
-            late = start - t_next
             L = self.loop
             if not self.sim_paused or self.step_budget > 0:
                 L.tick()
@@ -278,10 +275,8 @@ class ControlProcess:
             end = clock()
             if late > period:
                 self.overruns += 1
-            state.add_timing(max(late, 0.0), end - start)
-            t_next += period
-            if end > t_next + 0.05:  # far behind (suspended, task rebuilt): resynchronise
-                t_next = end
+            state.add_timing(late, end - start)
+            pacer.done()
         gc.enable()
         self.publish()
         return 0
@@ -293,7 +288,8 @@ class ControlProcess:
             self.ch.close()
 
 
-def main(names: dict[str, str], task: str, backend: str, seed: int | None, parent_pid: int, conn=None) -> None:
+def main(names: dict[str, str], task: str, backend_factory: BackendFactory, seed: int | None,
+         parent_pid: int, conn=None) -> None:
     """Entry point of the spawned process."""
     import signal
 
@@ -312,7 +308,7 @@ def main(names: dict[str, str], task: str, backend: str, seed: int | None, paren
         except (OSError, AttributeError):
             pass
     try:
-        proc = ControlProcess(names, task, backend, seed, parent_pid, conn)
+        proc = ControlProcess(names, task, backend_factory, seed, parent_pid, conn)
     except Exception as e:
         if conn is not None:
             try:

@@ -1,4 +1,4 @@
-"""Tactile features from one pressure image (SPEC section 3, edge-CF seed eq. 3).
+"""Tactile features from one pressure image (docs/method.md §3).
 
 From the image I (rows x cols, newtons per cell, cell centres (x_ij, y_ij) in mm in {s}):
 
@@ -24,15 +24,13 @@ Decisions the seeds leave open, made here:
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from console import kernels
 from console.layout import WTS0614, SensorLayout, load_layout
-
-FORMATIONS = ("none", "point", "edge")
-FEATURE_NAMES = ("CoP_x", "CoP_y", "f", "CoC_x", "CoC_y", "alpha_z")  # s, eq. 3
 
 
 @dataclass(frozen=True)
@@ -55,7 +53,7 @@ class TactileFeatures:
     zmp: np.ndarray  # (2,) CoC - CoP
     force: float  # total normal force
     alpha: float  # principal-axis angle w.r.t. {s}x, (-pi/2, pi/2]
-    formation: str  # "none", "point" or "edge"
+    formation: str  # one of console.states.CONTACT_FORMATIONS: "none", "point" or "edge"
     n_cells: int = 0  # cells above the binarization threshold
     elongation: float = 1.0  # lambda_max / lambda_min of the second-moment matrix
 
@@ -63,11 +61,89 @@ class TactileFeatures:
     def in_contact(self) -> bool:
         return self.formation != "none"
 
-    def vector(self) -> np.ndarray:
-        """s = [CoP_x, CoP_y, f, CoC_x, CoC_y, alpha_z] (eq. 3)."""
-        return np.array(
-            [self.cop[0], self.cop[1], self.force, self.coc[0], self.coc[1], self.alpha]
-        )
+
+
+
+# -- image moments: the numpy reference and the compiled kernel ----------------------------------
+def image_moments_ref(p: np.ndarray, x: np.ndarray, y: np.ndarray, cell_var: float,
+                      thr_abs: float, thr_rel: float) -> np.ndarray:
+    """Numpy reference of ``image_moments`` for a valid (finite, non-negative) flat image:
+    (f, CoP_x, CoP_y, CoC_x, CoC_y, alpha, lambda_max/lambda_min, n_contact, min, max)."""
+    f = p.sum()
+    out = np.zeros(10)
+    out[0], out[8], out[9] = f, p.min(), p.max()
+    if f <= 0.0:
+        return out
+    cx, cy = p @ x / f, p @ y / f
+    mu20 = p @ (x * x) / f - cx * cx + cell_var
+    mu02 = p @ (y * y) / f - cy * cy + cell_var
+    mu11 = p @ (x * y) / f - cx * cy
+    alpha = 0.5 * math.atan2(2.0 * mu11, mu20 - mu02)
+    if alpha <= -0.5 * math.pi:
+        alpha += math.pi
+    lam = np.linalg.eigvalsh(np.array([[mu20, mu11], [mu11, mu02]]))
+    on = p > max(thr_abs, thr_rel * p.max())
+    coc = (x[on].mean(), y[on].mean()) if on.any() else (cx, cy)
+    out[1:8] = cx, cy, coc[0], coc[1], alpha, lam[1] / max(lam[0], 1e-12), on.sum()
+    return out
+
+
+@njit(cache=True)
+def image_moments(p, x, y, cell_var, thr_abs, thr_rel, out):
+    """Moments of a pressure image (flat), docs/method.md §3, compiled. Returns a status code:
+    0 ok, 1 NaN, 2 inf, 3 negative. ``out`` receives
+    (f, CoP_x, CoP_y, CoC_x, CoC_y, alpha, lambda_max/lambda_min, n_contact, min, max)."""
+    n = p.shape[0]
+    f = sx = sy = sxx = syy = sxy = 0.0
+    lo, hi = math.inf, -math.inf
+    for i in range(n):
+        v = p[i]
+        if math.isnan(v):
+            return 1
+        if math.isinf(v):
+            return 2
+        if v < 0.0:
+            return 3
+        lo = min(lo, v)
+        hi = max(hi, v)
+        f += v
+        sx += v * x[i]
+        sy += v * y[i]
+        sxx += v * x[i] * x[i]
+        syy += v * y[i] * y[i]
+        sxy += v * x[i] * y[i]
+    out[0], out[8], out[9] = f, lo, hi
+    if f <= 0.0:
+        for k in range(1, 8):
+            out[k] = 0.0
+        return 0
+    cx, cy = sx / f, sy / f
+    mu20 = sxx / f - cx * cx + cell_var
+    mu02 = syy / f - cy * cy + cell_var
+    mu11 = sxy / f - cx * cy
+    alpha = 0.5 * math.atan2(2.0 * mu11, mu20 - mu02)
+    if alpha <= -0.5 * math.pi:
+        alpha += math.pi
+    half_tr = 0.5 * (mu20 + mu02)
+    disc = math.sqrt(0.25 * (mu20 - mu02) ** 2 + mu11 * mu11)
+    ratio = (half_tr + disc) / max(half_tr - disc, 1e-12)
+    thr = max(thr_abs, thr_rel * hi)
+    cnt = 0
+    bx = by = 0.0
+    for i in range(n):
+        if p[i] > thr:
+            cnt += 1
+            bx += x[i]
+            by += y[i]
+    if cnt == 0:
+        ccx, ccy = cx, cy
+    else:
+        ccx, ccy = bx / cnt, by / cnt
+    out[1], out[2], out[3], out[4], out[5], out[6], out[7] = cx, cy, ccx, ccy, alpha, ratio, cnt
+    return 0
+
+
+SDF_SPHERE, SDF_CAPSULE, SDF_CYLINDER, SDF_BOX, SDF_ELLIPSOID, SDF_PLANE = range(6)
 
 
 def validate_frame(pressure: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -92,7 +168,7 @@ def validate_frame(pressure: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
 class FeatureExtractor:
     """Feature extraction with the layout's geometry precomputed (runs at the sensor rate).
 
-    The moments come from one compiled pass over the cells (``console.kernels.image_moments``),
+    The moments come from one compiled pass over the cells (``image_moments``),
     which also finds NaN, inf and negative cells; the slow path only words the error.
     """
 
@@ -112,7 +188,7 @@ class FeatureExtractor:
             validate_frame(p, self._shape)
             p = p.astype(np.float64)
         prm, m = self.params, self._m
-        if kernels.image_moments(p.reshape(-1), self._x, self._y, self._cell_var,
+        if image_moments(p.reshape(-1), self._x, self._y, self._cell_var,
                                  prm.cell_threshold_n, prm.rel_threshold, m):
             validate_frame(p, self._shape)  # raises with the reason
         f = float(m[0])
@@ -129,7 +205,7 @@ _BY_LAYOUT: dict[SensorLayout, FeatureExtractor] = {}
 
 
 def extract(pressure: np.ndarray, layout: SensorLayout | str | None = None) -> TactileFeatures:
-    """Tactile features of a pressure image (SPEC 3).
+    """Tactile features of a pressure image (docs/method.md §3).
 
     ``pressure``: array (rows, cols) in newtons per cell, default the WTS-0614's (6, 14), row i
     along {s}y, column j along {s}x. Raises ``ValueError`` naming the problem for NaN, inf,
@@ -144,3 +220,8 @@ def extract(pressure: np.ndarray, layout: SensorLayout | str | None = None) -> T
     if ex is None:
         ex = _BY_LAYOUT[layout] = FeatureExtractor(layout)
     return ex.extract(pressure)
+
+
+def warm_up() -> None:
+    """Load the compiled kernel before a paced loop starts."""
+    image_moments(np.ones(84), np.zeros(84), np.zeros(84), 1.0, 0.05, 0.05, np.zeros(10))

@@ -1,21 +1,30 @@
-"""Cartesian impedance control of the sensor frame {s} at 1 kHz (SPEC section 5, edge-CF eq. 1).
+"""Cartesian impedance control of the sensor frame {s} at 1 kHz (docs/method.md §5, eq. 1).
 
-    tau = J^T (K (x_des - x) - D xdot) + g(q) + n n^T (k_n (q_post - q) - d_n qdot) + tau_lim
+    tau = J^T (K (x_des - x) - D xdot) + [g(q)] + N^T tau_0 + tau_lim,   saturated at tau_max
+    tau_0 = k_n (q_post - q) - d_n qdot                                   posture torque
 
 - J: frame Jacobian of {s}, LOCAL_WORLD_ALIGNED (linear velocity of the {s} origin, axes of {g}).
 - x_des - x: position error p_des - p and rotation error log3(R_des R^T), both in {g} axes.
-- K = diag(k_t, k_t, k_t, k_r, k_r, k_r); D = 2 zeta sqrt(K Lambda) per axis, with
-  Lambda = (J M^-1 J^T)^-1 the Cartesian inertia (the "damping ratio 0.7" of the seeds).
-- n: unit vector of null(J) (the LWR's 7th degree of freedom, the elbow); the posture term
-  only acts there, so it never disturbs the Cartesian task. n n^T = I - J^+ J for a full-rank
-  6 x 7 J.
+- K = diag(k_t, k_t, k_t, k_r, k_r, k_r).
+- D: modal damping on the Cartesian inertia Lambda = (J M^-1 J^T)^-1 of the controller's model
+  (which carries the plant's rotor inertia, ``console/robot.py``):
+      D = 2 zeta K^1/2 sqrtm(K^-1/2 Lambda K^-1/2) K^1/2
+  so that every mode of the linearised closed loop Lambda xdd + D xd + K x = 0 has the damping
+  ratio zeta (the seeds' "damping ratio 0.7"); with a diagonal Lambda it is the textbook
+  D_i = 2 zeta sqrt(K_i Lambda_ii).
+- N^T = I - J^T Lambda J M^-1, the dynamically consistent null-space projector: the posture
+  torque accelerates no Cartesian coordinate (J M^-1 N^T = 0), so it never disturbs the task.
+- g(q): gravity of the controller's model. ``ImpedanceParams.gravity = False`` leaves it out for
+  a robot whose controller compensates gravity itself (the KUKA KRC in joint-impedance mode).
 - tau_lim: a spring pushing away from each joint limit inside a margin.
-- The sum is saturated at the joint torque limits.
 
-Damping and the null vector change slowly with q; they are refreshed every
-``slow_every`` ticks (50 Hz by default) to keep the 1 kHz tick cheap.
-The rubber cover's compliance (d = C f) adds in series with K and needs no term here: with
-x_des = x the commanded wrench is zero whatever the cover's deflection (edge-CF, after eq. 3).
+D and N^T change slowly with q; they are refreshed every ``slow_every`` ticks (50 Hz by
+default) to keep the 1 kHz tick cheap. The rubber cover's compliance (d = C f) adds in series
+with K and needs no term here: with x_des = x the commanded wrench is zero whatever the cover's
+deflection.
+
+Compiled kernel ``impedance_torque`` (numba) beside its numpy reference ``impedance_torque_ref``;
+the damping and projector are numpy (``damping_and_projector``), run at the slow rate.
 """
 from __future__ import annotations
 
@@ -23,8 +32,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
-from console import kernels
+from console import so3
 
 
 @dataclass
@@ -36,7 +46,8 @@ class ImpedanceParams:
     d_null: float = 2.0  # Nms/rad
     limit_margin: float = 0.15  # rad from a joint limit where the limit spring starts
     k_limit: float = 200.0  # Nm/rad
-    slow_every: int = 20  # ticks between refreshes of damping and null vector (50 Hz)
+    slow_every: int = 20  # ticks between refreshes of damping and null-space projector (50 Hz)
+    gravity: bool = True  # add g(q); False where the robot's own controller compensates it
 
     LIMITS = {"k_trans": (50.0, 5000.0), "k_rot": (2.0, 300.0), "zeta": (0.1, 2.0)}
 
@@ -57,8 +68,81 @@ class Kinematics:
     xdot: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
 
+# -- the slow part: damping and null-space projector (numpy, 50 Hz) -------------------------------
+def damping_and_projector(J: np.ndarray, Minv: np.ndarray, K: np.ndarray, zeta: float
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(D, N^T, Lambda) of eq. 1 for the Jacobian J, inverse mass matrix M^-1 and stiffness K.
+
+    Lambda = (J M^-1 J^T)^-1; D = 2 zeta K^1/2 sqrtm(K^-1/2 Lambda K^-1/2) K^1/2;
+    N^T = I - J^T Lambda J M^-1. A singular J gives a pseudo-inverse Lambda (no NaN).
+    """
+    A = J @ Minv @ J.T
+    Lam = np.linalg.pinv(A, hermitian=True)
+    s = np.sqrt(K)
+    mu, V = np.linalg.eigh(Lam / np.outer(s, s))
+    root = (V * np.sqrt(np.clip(mu, 0.0, None))) @ V.T
+    D = 2.0 * zeta * (s[:, None] * root * s[None, :])
+    Nt = np.eye(J.shape[1]) - J.T @ Lam @ J @ Minv
+    return D, Nt, Lam
+
+
+# -- the 1 kHz part: eq. 1 ------------------------------------------------------------------------
+def impedance_torque_ref(p_des, R_des, p, R, J, xdot, K, D, Nt, q_post, k_null, d_null, q, qd, g,
+                         q_lo, q_hi, k_limit, tau_max) -> np.ndarray:
+    """Numpy reference of ``impedance_torque`` (eq. 1), for reading and for the tests."""
+    err = np.concatenate([p_des - p, so3.log3_ref(R_des @ R.T)])
+    wrench = K * err - D @ xdot
+    tau0 = k_null * (q_post - q) - d_null * qd
+    tau_lim = k_limit * (np.clip(q, q_lo, q_hi) - q)
+    return np.clip(J.T @ wrench + g + Nt @ tau0 + tau_lim, -tau_max, tau_max)
+
+
+@njit(cache=True)
+def impedance_torque(p_des, R_des, p, R, J, xdot, K, D, Nt, q_post, k_null, d_null, q, qd, g,
+                     near_limits, q_lo, q_hi, k_limit, tau_max, err, wrench, tau0, tau):
+    """Eq. 1, compiled: fills err (x_des - x), wrench (K err - D xdot), tau0 (posture) and tau.
+
+    ``near_limits`` False skips the limit springs (no joint is within reach of its margin)."""
+    Re = np.empty((3, 3))
+    so3.mmt(R_des, R, Re)
+    rot = np.empty(3)
+    so3.log3(Re, rot)
+    for i in range(3):
+        err[i] = p_des[i] - p[i]
+        err[3 + i] = rot[i]
+    for i in range(6):
+        w = K[i] * err[i]
+        for j in range(6):
+            w -= D[i, j] * xdot[j]
+        wrench[i] = w
+    n = q.shape[0]
+    for j in range(n):
+        tau0[j] = k_null * (q_post[j] - q[j]) - d_null * qd[j]
+    for j in range(n):
+        t = g[j]
+        for i in range(6):
+            t += J[i, j] * wrench[i]
+        for k in range(n):
+            t += Nt[j, k] * tau0[k]
+        if near_limits:
+            if q[j] < q_lo[j]:
+                t += k_limit * (q_lo[j] - q[j])
+            elif q[j] > q_hi[j]:
+                t += k_limit * (q_hi[j] - q[j])
+        tau[j] = min(max(t, -tau_max[j]), tau_max[j])
+
+
+def warm_up() -> None:
+    """Load the compiled kernels before a paced loop starts (not as a late tick mid-run)."""
+    so3.warm_up()
+    z3, z6, z7, I3 = np.zeros(3), np.zeros(6), np.zeros(7), np.eye(3)
+    impedance_torque(z3, I3, z3, I3, np.zeros((6, 7)), z6, z6, np.zeros((6, 6)), np.zeros((7, 7)), z7,
+                     0.0, 0.0, z7, z7, z7, False, z7, z7, 0.0, np.ones(7), np.zeros(6), np.zeros(6),
+                     np.zeros(7), np.zeros(7))
+
+
 class CartesianImpedance:
-    """Eq. (1) on a Pinocchio model of the arm (never the plant's internals)."""
+    """Eq. 1 on a Pinocchio model of the arm (never the plant's internals)."""
 
     def __init__(self, model: pin.Model, frame: str, tau_max: np.ndarray,
                  q_min: np.ndarray, q_max: np.ndarray, q_posture: np.ndarray,
@@ -72,25 +156,22 @@ class CartesianImpedance:
         self.params.validate()
         nv = model.nv
         self.tau_max = np.asarray(tau_max, float)
-        self._neg_tau_max = -self.tau_max
-        self._null_ref = 0.0
-        self._kn_n = np.zeros(nv)
-        self._dn_n = np.zeros(nv)
-        self._near_limits = True
-        self._n_new = np.zeros(nv)
         self.q_min = np.asarray(q_min, float)
         self.q_max = np.asarray(q_max, float)
         self.q_posture = np.asarray(q_posture, float).copy()
-        # J and the null direction n stacked, so that J^T w + n s is one product [w, s] @ A.
-        self._A = np.zeros((7, nv))
-        self._v = np.zeros(7)
-        self.kin = Kinematics(J=self._A[:6])
+        self._near_limits = True
+        self._q_lo = self.q_min + self.params.limit_margin
+        self._q_hi = self.q_max - self.params.limit_margin
+        self.kin = Kinematics()
         self.K = np.zeros(6)
-        self.D = np.zeros(6)
-        self.null = np.zeros(nv)
+        self.D = np.zeros((6, 6))
+        self.Nt = np.eye(nv)  # N^T, the dynamically consistent null-space projector
+        self.Lambda = np.eye(6)
         self.tau = np.zeros(nv)
         self.wrench = np.zeros(6)  # commanded Cartesian wrench (before gravity), for monitoring
         self._err = np.zeros(6)
+        self._tau0 = np.zeros(nv)
+        self._zero_g = np.zeros(nv)
         self._tick = 0
         self.set_stiffness(self.params.k_trans, self.params.k_rot)
 
@@ -115,21 +196,11 @@ class CartesianImpedance:
         return k
 
     def _refresh_slow(self, q: np.ndarray) -> None:
-        """Damping and the null-space direction (every ``slow_every`` ticks).
-
-        D_i = 2 zeta sqrt(K_i m_i) with m_i = 1 / (J M^-1 J^T)_ii, the apparent mass of {s}
-        along axis i; n = the normalised generalised cross product of J's rows,
-        n_c = (-1)^c det(J without column c), which spans null(J) for a full-rank 6 x 7 J.
-        """
-        Minv = pin.computeMinverse(self.model, self.data, q)  # full symmetric matrix
-        n = self._n_new
-        kernels.damping_and_null(self.kin.J, Minv, self.K, self.params.zeta, self.null, self.D, n)
-        self.null[:] = n
-        self._A[6] = n
+        """Damping, null-space projector and limit-spring activity (every ``slow_every`` ticks)."""
+        Minv = pin.computeMinverse(self.model, self.data, q)  # upper triangle is enough
+        Minv = np.triu(Minv) + np.triu(Minv, 1).T
+        self.D[:], self.Nt[:], self.Lambda[:] = damping_and_projector(self.kin.J, Minv, self.K, self.params.zeta)
         prm = self.params
-        self._null_ref = prm.k_null * float(n @ self.q_posture)
-        self._kn_n = prm.k_null * n
-        self._dn_n = prm.d_null * n
         # Joints cannot travel 0.05 rad within one refresh period: evaluate the limit springs
         # at 1 kHz only while some joint is that close to its margin.
         self._q_lo = self.q_min + prm.limit_margin
@@ -137,7 +208,7 @@ class CartesianImpedance:
         self._near_limits = bool(((q < self._q_lo + 0.05) | (q > self._q_hi - 0.05)).any())
 
     def torque(self, q: np.ndarray, qd: np.ndarray, p_des: np.ndarray, R_des: np.ndarray) -> np.ndarray:
-        """Eq. (1) for the setpoint (p_des, R_des) of {s}, using the kinematics of this tick.
+        """Eq. 1 for the setpoint (p_des, R_des) of {s}, using the kinematics of this tick.
 
         ``kinematics(q, qd)`` must have been called for the same (q, qd). Returns the internal
         torque buffer (saturated at the joint torque limits).
@@ -146,13 +217,12 @@ class CartesianImpedance:
         if self._tick % prm.slow_every == 0:
             self._refresh_slow(q)
         self._tick += 1
-        g = pin.computeGeneralizedGravity(self.model, self.data, q)
-        kernels.impedance_torque(p_des, R_des, k.p, k.R, self._A, k.xdot, self.K, self.D,
-                                 self._null_ref, self._kn_n, self._dn_n, q, qd, g,
-                                 self._near_limits, self._q_lo, self._q_hi, prm.k_limit,
-                                 self.tau_max, self._err, self.wrench, self.tau)
-        tau = self.tau
-        return tau
+        g = pin.computeGeneralizedGravity(self.model, self.data, q) if prm.gravity else self._zero_g
+        impedance_torque(p_des, R_des, k.p, k.R, k.J, k.xdot, self.K, self.D, self.Nt,
+                         self.q_posture, prm.k_null, prm.d_null, q, qd, g,
+                         self._near_limits, self._q_lo, self._q_hi, prm.k_limit,
+                         self.tau_max, self._err, self.wrench, self._tau0, self.tau)
+        return self.tau
 
     def compute(self, q: np.ndarray, qd: np.ndarray, p_des: np.ndarray, R_des: np.ndarray) -> np.ndarray:
         """Kinematics and torque in one call (tests, tools)."""

@@ -23,6 +23,22 @@ import numpy as np
 SHAT_NAMES = ("CoP_x", "CoP_y", "f", "ZMP_x", "ZMP_y", "alpha_z")
 TWIST_NAMES = ("x", "y", "z", "w_x", "w_y", "w_z")
 UNITS = {"CoP_x": "mm", "CoP_y": "mm", "f": "N", "ZMP_x": "mm", "ZMP_y": "mm", "alpha_z": "rad"}
+ALPHA = SHAT_NAMES.index("alpha_z")
+
+
+def wrap_angle_error(e):
+    """An edge-angle difference taken modulo pi, into [-pi/2, pi/2) (docs/method.md §3, §5).
+
+    An edge has no direction: alpha and alpha + pi are the same edge, so with alpha_des = 1.50
+    rad and a measured -1.55 rad the error is +0.09 rad, not 3.05. Floats or arrays."""
+    return (np.asarray(e, dtype=float) + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+
+
+def feature_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a - b over s_hat vectors (..., 6), with the alpha_z column wrapped modulo pi."""
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    d[..., ALPHA] = wrap_angle_error(d[..., ALPHA])
+    return d
 
 # (feature, twist) entries of P that the seeds use (SPEC 4). The edge-CF seed prints
 # P[CoP_x, w_x]/P[CoP_y, w_x] in its damaged eq. 5; its text and the ZMP seed use the pairs below.

@@ -2,7 +2,7 @@
 
 A layout maps a pressure image of shape ``(rows, cols)`` to cell centres in millimetres.
 Row ``i`` runs along {s}y and column ``j`` along {s}x; the centre of cell ``(i, j)`` of a
-regular grid is ``x = (j - (cols-1)/2) * pitch``, ``y = (i - (rows-1)/2) * pitch`` (SPEC 3).
+regular grid is ``x = (j - (cols-1)/2) * pitch``, ``y = (i - (rows-1)/2) * pitch`` (docs/method.md §3).
 For the WTS-0614 that is ``x = (j - 6.5) * 3.4 mm``, ``y = (i - 2.5) * 3.4 mm``.
 """
 from __future__ import annotations
@@ -70,4 +70,4 @@ def load_layout(name: str) -> SensorLayout:
     return SensorLayout.from_json(path)
 
 
-WTS0614 = SensorLayout(name="wts0614", rows=6, cols=14, pitch_mm=3.4, cell_saturation_n=2.9)
+WTS0614 = load_layout("wts0614")  # the pad of this project: its one home is the JSON file

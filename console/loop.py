@@ -5,7 +5,7 @@ One tick (``ControlLoop.tick``), every ``backend.dt`` = 1 ms:
     state  = backend.read_state()                       joint state
     kin    = impedance.kinematics(q, qd)                 FK of {s} (Pinocchio, the controller's model)
     frame  = backend.poll_tactile()                      new tactile image? (100 Hz)
-      -> features (SPEC 3), s_hat = J_inv s (SPEC 4), task phase, servo law -> x_des (SPEC 5)
+      -> features (§3), s_hat = J_inv s (§4), task phase, servo law -> x_des (§5)
     safety.check(...)                                    force, workspace, joints, watchdog
     tau    = impedance.compute(q, qd, x_des)             eq. 1
     backend.command_torque(tau); backend.step()
@@ -17,6 +17,10 @@ guarded approach from where the arm is.
 
 Operator commands (``set_setpoint``, ``set_projection``, ...) are validated here and raise
 ``ValueError`` with a message; a refused command changes nothing.
+
+A backend that raises ``BackendError`` (lost link, device error) puts the loop on hold with the
+error as the reason; the tick goes on (the hold commands the measured pose) and the hold clears
+once the backend answers again. Section numbers (§) are those of docs/method.md.
 """
 from __future__ import annotations
 
@@ -25,19 +29,20 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
-from backends import lwr_model
-from backends.base import Backend
-from console import kernels
+from console import features as features_mod
+from console import impedance as impedance_mod
+from console import robot
+from console import servo as servo_mod
+from console.backend import Backend, BackendError
 from console.features import FeatureExtractor, FeatureParams, TactileFeatures
 from console.impedance import CartesianImpedance, ImpedanceParams
 from console.jacobian import SHAT_NAMES, transform_features
-from console.presets import FORMATION_MODES, SETPOINT_RANGES, TaskPreset, check_setpoint
-from console.safety import ESTOP, HOLD, OK, SafetyLimits, SafetyMonitor
+from console.pacer import Pacer
+from console.presets import SETPOINT_RANGES, TaskPreset, check_setpoint
+from console.safety import SafetyLimits, SafetyMonitor
 from console.servo import Pose, ServoGains, TactileServo
-
-PHASES = ("approach", "servo", "hold", "paused")
+from console.states import ESTOP, FORMATION_MODES, HOLD, OK, PHASES
 LOST_FRAMES = 5  # consecutive no-contact frames (50 ms) while servoing that count as a lost contact
 
 
@@ -125,20 +130,22 @@ class ControlLoop:
                  gains: ServoGains | None = None, impedance: ImpedanceParams | None = None,
                  features: FeatureParams | None = None, safety: SafetyLimits | None = None,
                  history_s: float = 600.0):
-        kernels.warm_up()  # load the compiled kernels now, not as a late tick mid-run
+        for kernels in (features_mod, impedance_mod, servo_mod):
+            kernels.warm_up()  # load the compiled kernels now, not as a late tick mid-run
         self.backend = backend
         self.dt = backend.dt
-        self.model = pin.buildModelFromUrdf(lwr_model.URDF_PATH)
+        self.model = robot.controller_model()
         self.impedance = CartesianImpedance(
-            self.model, lwr_model.SENSOR_FRAME, lwr_model.TAU_MAX, lwr_model.Q_MIN,
-            lwr_model.Q_MAX, lwr_model.Q_HOME, impedance)
+            self.model, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN,
+            robot.Q_MAX, robot.Q_HOME, impedance)
         self.servo = TactileServo(gains, dt=1.0 / backend.tactile_rate_hz)
         self.extractor = FeatureExtractor(params=features or FeatureParams())
         limits = safety or SafetyLimits(max_force_n=preset.max_force_n)
-        self.safety = SafetyMonitor(limits, lwr_model.Q_MIN.copy(), lwr_model.Q_MAX.copy(), lwr_model.QD_MAX.copy())
+        self.safety = SafetyMonitor(limits, robot.Q_MIN.copy(), robot.Q_MAX.copy(), robot.QD_MAX.copy())
         self.timing = TimingStats()
         self.history = History(int(history_s * backend.tactile_rate_hz) + 16)
         self.x_des = Pose()
+        self.backend_error = ""  # the message of the last BackendError, until the backend answers
         self.s_hat = np.zeros(6)
         self._s = np.zeros(6)
         self.features: TactileFeatures | None = None
@@ -155,7 +162,6 @@ class ControlLoop:
         self.contact_lost = False
         self.lost_events: list[float] = []
         self.lost_count = 0
-        self.bad_frame_msg = ""
         self.servo_start_t: float | None = None
         self.frames = 0
         self.max_force = 0.0
@@ -257,9 +263,33 @@ class ControlLoop:
 
     # -- the tick ---------------------------------------------------------------------------
     def tick(self) -> None:
+        """One control period; a ``BackendError`` holds the pose and is reported, never raised."""
+        try:
+            self._tick()
+        except BackendError as e:
+            self._backend_failed(str(e))
+
+    def _backend_failed(self, msg: str) -> None:
+        self.backend_error = msg
+        self.safety.hold(f"backend: {msg}")
+        try:  # hold where the arm is, if the state can still be read
+            st = self.backend.read_state()
+            kin = self.impedance.kinematics(st.q, st.qd)
+            self.x_des.assign(kin.p, kin.R)
+            self.servo.reset(kin.p, kin.R)
+            self.backend.command_torque(self.impedance.torque(st.q, st.qd, kin.p, kin.R))
+            self.backend.step()
+        except BackendError:
+            pass
+
+    def _tick(self) -> None:
         b = self.backend
         st = b.read_state()
         kin = self.impedance.kinematics(st.q, st.qd)
+        if self.backend_error:  # the backend answers again: release its hold
+            self.backend_error = ""
+            if self.safety.state == HOLD and self.safety.reason.startswith("backend:"):
+                self.safety.release_hold()
         frame = b.poll_tactile()
         if frame is not None:
             self._on_frame(st.t, frame.pressure, kin.p, kin.R)
@@ -290,7 +320,6 @@ class ControlLoop:
         try:
             feats = self.extractor.extract(pressure)
         except ValueError as e:  # a bad frame: keep the last setpoint, count it
-            self.bad_frame_msg = str(e)
             self.safety.frame_bad(str(e))
             if self.safety.state == HOLD:
                 self._freeze()
@@ -366,21 +395,14 @@ class ControlLoop:
             return
         gc_was_on = gc.isenabled()
         gc.disable()  # a full collection can pause for milliseconds: young generation once a second
-        t_next = clock()
+        pacer = Pacer(period)
         for i in range(n):
             if i % 1000 == 500:
                 gc.collect(0)
-            now = clock()
-            if t_next - now > 0.0002:
-                time.sleep(t_next - now - 0.0002)
-            while clock() < t_next:  # spin the last 0.2 ms
-                continue
+            late = pacer.wait()
             start = clock()
             tick()
-            end = clock()
-            record(end - start, max(start - t_next, 0.0), period)
-            t_next += period
-            if end > t_next + 0.05:  # far behind (e.g. suspended): resynchronise
-                t_next = end
+            record(clock() - start, late, period)
+            pacer.done()
         if gc_was_on:
             gc.enable()

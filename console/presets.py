@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from console.jacobian import SHAT_NAMES, Projection
+from console.states import FORMATION_MODES
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "static" / "presets"
-FORMATION_MODES = ("auto", "point", "edge")
 
 # Operator-facing ranges of the six setpoints (units as in SHAT_NAMES order).
 SETPOINT_RANGES: dict[str, tuple[float, float]] = {

@@ -1,8 +1,9 @@
 """Headless runs of a task preset on a backend, and the metrics they produce.
 
-``run_task`` builds the backend and the loop, runs for a duration (as fast as possible or
-paced to the wall clock), and returns a ``RunResult`` whose ``metrics()`` is the JSON the
-CLI writes (``tactile-console run --metrics out.json``).
+``run_task`` builds the backend (with the factory the command line hands over) and the loop,
+runs for a duration (as fast as possible or paced to the wall clock), and returns a
+``RunResult`` whose ``metrics()`` is the JSON the CLI writes
+(``tactile-console run --metrics out.json``).
 """
 from __future__ import annotations
 
@@ -12,13 +13,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from backends.sim import SimBackend
-from backends.sim_sensor import SensorParams
-from console.jacobian import SHAT_NAMES
-from console.loop import PHASES, ControlLoop
-from console.presets import TaskPreset, load_preset
+from console.backend import BackendFactory
 from console.impedance import ImpedanceParams
+from console.jacobian import ALPHA, SHAT_NAMES, feature_difference, wrap_angle_error
+from console.loop import ControlLoop
+from console.presets import TaskPreset, load_preset
 from console.servo import ServoGains
+from console.states import PHASES
 
 FINAL_WINDOW_S = 0.5  # "final" values are means over the last half second
 SETTLE_SMOOTH_FRAMES = 10  # settle time is judged on 100 ms moving means, not single noisy frames
@@ -46,7 +47,13 @@ class RunResult:
         out = {}
         for i in np.nonzero(h.active[h.n - 1])[0]:
             name = SHAT_NAMES[i]
-            out[name] = {"value": float(np.mean(h.s_hat[sel, i])), "setpoint": float(h.s_des[h.n - 1, i])}
+            v, sp = h.s_hat[sel, i], float(h.s_des[h.n - 1, i])
+            if i == ALPHA:  # the mean angle of an edge, told on the setpoint's side of +-pi/2
+                m = float(np.mean(np.unwrap(v, period=np.pi)))
+                value = sp + float(wrap_angle_error(m - sp)) if np.isfinite(sp) else m
+            else:
+                value = float(np.mean(v))
+            out[name] = {"value": value, "setpoint": sp}
         return out
 
     def metrics(self) -> dict:
@@ -84,11 +91,13 @@ def settle_time(loop: ControlLoop, bands: dict[str, float]) -> float | None:
     n = h.n
     servo = h.phase[:n] == PHASES.index("servo")
     k = min(SETTLE_SMOOTH_FRAMES, n)
-    c = np.cumsum(np.vstack([np.zeros((1, 6)), np.nan_to_num(h.s_hat[:n])]), axis=0)
+    s = np.nan_to_num(h.s_hat[:n])
+    s[:, ALPHA] = np.unwrap(s[:, ALPHA], period=np.pi)  # an edge angle jumps by pi at +-pi/2: mean it unwrapped
+    c = np.cumsum(np.vstack([np.zeros((1, 6)), s]), axis=0)
     smooth = np.empty((n, 6))
     smooth[k - 1:] = (c[k:] - c[:-k]) / k  # mean of frames i-k+1 .. i
-    smooth[:k - 1] = h.s_hat[:k - 1]
-    err = np.abs(smooth - h.s_des[:n])
+    smooth[:k - 1] = s[:k - 1]
+    err = np.abs(feature_difference(smooth, h.s_des[:n]))  # alpha_z modulo pi
     band = np.array([bands.get(name, np.inf) for name in SHAT_NAMES])
     ok = servo & np.all(~h.active[:n] | (err <= band), axis=1)
     if not ok[-1]:
@@ -98,14 +107,14 @@ def settle_time(loop: ControlLoop, bands: dict[str, float]) -> float | None:
     return float(max(h.t[first_ok] - t0, 0.0))
 
 
-def run_task(task: str | TaskPreset, duration_s: float, *, seed: int | None = 0,
-             realtime: bool = False, sensor: SensorParams | None = None,
+def run_task(task: str | TaskPreset, duration_s: float, backend_factory: BackendFactory, *,
+             seed: int | None = 0, realtime: bool = False,
              gains: ServoGains | None = None, impedance: ImpedanceParams | None = None) -> RunResult:
+    """Run ``task`` for ``duration_s`` of backend time on ``backend_factory(scene, seed)``."""
     preset = load_preset(task) if isinstance(task, str) else task
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration_s!r}")
-    sp = sensor or SensorParams(seed=seed)
-    backend = SimBackend(preset.scene, sp, seed=seed)
+    backend = backend_factory(preset.scene, seed)
     loop = ControlLoop(backend, preset, gains=gains, impedance=impedance, history_s=duration_s + 1.0)
     t0 = time.perf_counter()
     loop.run(duration_s, realtime=realtime)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-OK, HOLD, ESTOP = "ok", "hold", "estop"
+from console.states import ESTOP, HOLD, OK  # noqa: F401  (re-exported)
 
 
 @dataclass

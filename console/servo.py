@@ -1,4 +1,4 @@
-"""Tactile servo law (SPEC section 5; edge-CF eq. 2, 6, 7, 8; ZMP seed's PI regulator).
+"""Tactile servo law (docs/method.md §5: eq. 2, 6, 7, 8 and the PI regulator).
 
     e_s   = P (s_des - s_hat)                              (eq. 2, 6)   feature error per twist row
     u_s   = G o (K_P e_s + K_I integral e_s)               (eq. 8)      offset in {s}, mm / rad
@@ -7,7 +7,7 @@
 
 ``G`` holds the physical sign of each allowed P entry (how moving along a twist axis changes
 the feature), so positive gains always reduce the error; the signs below are derived from the
-geometry and confirmed by the closed-loop tests, not copied from the seeds (SPEC 4):
+geometry and confirmed by the closed-loop tests, not copied from the papers (docs/method.md §4):
 
 - CoP_x -> x, CoP_y -> y: moving {s} by +d moves the contact by -d in {s}: G = -1.
 - f -> z: {s}z points out of the pad into the object; moving along +z presses harder: G = +1.
@@ -36,9 +36,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
-from console import kernels
-from console.jacobian import ALLOWED_ENTRIES, SHAT_NAMES, TWIST_NAMES, Projection
+from console import so3
+from console.jacobian import ALLOWED_ENTRIES, ALPHA, SHAT_NAMES, TWIST_NAMES, Projection, wrap_angle_error
 
 ENTRY_SIGN: dict[tuple[str, str], float] = {
     ("CoP_x", "x"): -1.0, ("ZMP_x", "x"): -1.0,
@@ -56,6 +57,103 @@ for (_f, _a), _s in ENTRY_SIGN.items():
 
 # Range checks of the tunable values (also used by the console to refuse bad input).
 GAIN_LIMITS = {"kp": (0.0, 5.0), "ki": (0.0, 20.0)}
+
+
+
+# -- one servo tick: the numpy reference and the compiled kernel ---------------------------------
+def servo_step_ref(d, Pm, Sg, active, kp, ki, dt, to_si, p, R, ref_p, ref_R, integral):
+    """Numpy reference of ``servo_step`` without the limits and the bumpless start:
+    returns (e_s, u_s, p_des, R_des) and advances ``integral`` in place (eq. 2, 6, 7, 8)."""
+    e_s, signed = Pm @ d, Sg @ d
+    hold = np.concatenate([R.T @ (ref_p - p), so3.log3_ref(R.T @ ref_R)])
+    integral[active] += signed[active] * dt
+    u_s = np.where(active, (kp * signed + ki * integral) * to_si, hold)
+    return e_s, u_s, p + R @ u_s[:3], R @ so3.exp3_ref(u_s[3:])
+
+
+@njit(cache=True)
+def _clip3(v, limit):
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if n > limit:
+        s = limit / n
+        v[0] *= s
+        v[1] *= s
+        v[2] *= s
+        return True
+    return False
+
+
+@njit(cache=True)
+def _limit_pose(p_des, R_des, p0, R0, max_m, max_rad):
+    """Pull the pose (p_des, R_des) to within max_m and max_rad of (p0, R0), in place."""
+    dp = p_des - p0
+    if _clip3(dp, max_m):
+        for i in range(3):
+            p_des[i] = p0[i] + dp[i]
+    M = np.empty((3, 3))
+    w = np.empty(3)
+    so3.mmt(R_des, R0, M)
+    so3.log3(M, w)
+    if _clip3(w, max_rad):
+        E = np.empty((3, 3))
+        so3.exp3(w, E)
+        so3.mm(E, R0, R_des)
+
+
+@njit(cache=True)
+def servo_step(d, Pm, Sg, active, kp, ki, dt, to_si, p, R, ref_p, ref_R, integral, bumpless,
+               max_step_m, max_step_rad, max_off_m, max_off_rad, max_off_mm, e_s, u_s):
+    """One tick of the servo law (docs/method.md §5), compiled; updating the setpoint (ref_p, ref_R) in place.
+
+    d = s_des - s_hat on the columns P reads (0 elsewhere); e_s = P d (eq. 6); the signed
+    error G o e_s drives a PI per active twist row (eq. 8, in {s}, mm/rad -> m/rad); inactive
+    rows hold the latched setpoint; x_des = x + Ad_{g<-s} u (eq. 7, Ad at the {s} origin);
+    then the per-tick step limit (from the previous setpoint) and the offset limit (from the
+    measured pose). ``bumpless`` loads the integral with the offset already commanded.
+    """
+    signed = np.empty(6)
+    for i in range(6):
+        a = 0.0
+        b = 0.0
+        for j in range(6):
+            a += Pm[i, j] * d[j]
+            b += Sg[i, j] * d[j]
+        e_s[i] = a
+        signed[i] = b
+    M = np.empty((3, 3))
+    hold = np.empty(6)
+    w = np.empty(3)
+    so3.mtm(R, ref_R, M)  # R^T R_ref
+    so3.log3(M, w)
+    for i in range(3):
+        hold[i] = R[0, i] * (ref_p[0] - p[0]) + R[1, i] * (ref_p[1] - p[1]) + R[2, i] * (ref_p[2] - p[2])
+        hold[3 + i] = w[i]
+    for i in range(6):
+        if not active[i]:
+            u_s[i] = hold[i]
+            continue
+        if bumpless:
+            offset = hold[i] / to_si[i]  # mm or rad
+            integral[i] = (offset - kp[i] * signed[i]) / ki[i] if ki[i] > 0.0 else 0.0
+        integral[i] += signed[i] * dt
+        lim = (max_off_mm if i < 3 else max_off_rad) / max(ki[i], 1e-9)
+        integral[i] = min(max(integral[i], -lim), lim)
+        u_s[i] = (kp[i] * signed[i] + ki[i] * integral[i]) * to_si[i]
+    # x_des = x + Ad u
+    p_des = np.empty(3)
+    for i in range(3):
+        p_des[i] = p[i] + R[i, 0] * u_s[0] + R[i, 1] * u_s[1] + R[i, 2] * u_s[2]
+    E = np.empty((3, 3))
+    R_des = np.empty((3, 3))
+    so3.exp3(u_s[3:], E)
+    so3.mm(R, E, R_des)
+    _limit_pose(p_des, R_des, ref_p, ref_R, max_step_m, max_step_rad)  # step from the previous setpoint
+    _limit_pose(p_des, R_des, p, R, max_off_m, max_off_rad)  # offset from the measured pose
+    for i in range(3):
+        ref_p[i] = p_des[i]
+        for j in range(3):
+            ref_R[i, j] = R_des[i, j]
+
 
 
 @dataclass
@@ -163,6 +261,8 @@ class TactileServo:
         d.fill(0.0)
         for i in used:
             v = float(s_des[i]) - float(s_hat[i])
+            if i == ALPHA:  # an edge has no direction: its angle error is taken modulo pi
+                v = wrap_angle_error(v)
             if not math.isfinite(v):
                 bad = [SHAT_NAMES[j] for j in used if not math.isfinite(float(s_des[j]) - float(s_hat[j]))]
                 raise ValueError(f"active feature(s) {', '.join(bad)} have no finite setpoint or measurement")
@@ -178,9 +278,18 @@ class TactileServo:
         if (active != self._active).any():  # a row that became (in)active starts from zero
             self.integral[active != self._active] = 0.0
             self._active[:] = active
-        kernels.servo_step(d, P.matrix, c.signed, active, g.kp, g.ki, self.dt, self._to_si,
+        servo_step(d, P.matrix, c.signed, active, g.kp, g.ki, self.dt, self._to_si,
                            p, R, self.ref.p, self.ref.R, self.integral, self._bumpless,
                            g.max_step_mm * 1e-3, g.max_step_rad, g.max_offset_mm * 1e-3,
                            g.max_offset_rad, g.max_offset_mm, self.e_s, self.u_s)
         self._bumpless = False
         return self.ref
+
+
+def warm_up() -> None:
+    """Load the compiled kernels before a paced loop starts."""
+    so3.warm_up()
+    z3, z6 = np.zeros(3), np.zeros(6)
+    servo_step(z6, np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6, dtype=bool), z6, z6, 0.01, np.ones(6),
+               z3, np.eye(3), np.zeros(3), np.eye(3), np.zeros(6), False, 1e-3, 1e-2, 1e-2, 0.1, 10.0,
+               np.zeros(6), np.zeros(6))

@@ -1,4 +1,4 @@
-"""Shared-memory transport between the control process and the console (DESIGN: "why two processes").
+"""Shared-memory transport between the control process and the console (README: architecture; docs/performance.md).
 
 Three kinds of block, all fixed size and lock-free for the control process:
 
@@ -27,11 +27,10 @@ from typing import Any
 
 import numpy as np
 
-# codes of the enumerations carried in the record
-PHASE_CODES = ("approach", "servo", "hold", "paused")
-SAFETY_CODES = ("ok", "hold", "estop")
-FORMATION_CODES = ("auto", "point", "edge")
-CONTACT_CODES = ("none", "point", "edge")
+from console.states import CONTACT_FORMATIONS, FORMATION_MODES, PHASES, SAFETY_STATES
+
+# codes of the enumerations carried in the record: the index into their one home, console/states.py
+PHASE_CODES, SAFETY_CODES, FORMATION_CODES, CONTACT_CODES = PHASES, SAFETY_STATES, FORMATION_MODES, CONTACT_FORMATIONS
 MSG_LEN = 120
 
 STATE_DTYPE = np.dtype([

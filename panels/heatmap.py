@@ -8,7 +8,7 @@ JPEG-encoded once, and the same bytes go to every browser's ``gui.add_image`` el
 Markers: CoP = white cross, CoC = cyan ring, edge orientation = cyan line through the CoC at
 alpha_z (drawn for an edge contact formation), binarized contact outline = white contour
 (cells above the feature extractor's threshold). Colour scale: 0 to the cell saturation
-(2.9 N), in newtons, on the right.
+(the cell saturation, 2.9 N), in newtons, on the right.
 """
 from __future__ import annotations
 
@@ -18,12 +18,12 @@ import threading
 import cv2
 import numpy as np
 
-from backends.lwr_model import CELL_PITCH_M, N_COLS, N_ROWS
+from console.robot import CELL_PITCH_M, CELL_SATURATION_N, N_COLS, N_ROWS
 from console.features import FeatureParams
 
 CELL_PX = 24
-SCALE_MAX_N = 2.9
-GAMMA = 0.5  # colour = (f / 2.9 N) ** GAMMA: light loads (0.1-0.5 N per cell) stay visible
+SCALE_MAX_N = CELL_SATURATION_N
+GAMMA = 0.5  # colour = (f / saturation) ** GAMMA: light loads (0.1-0.5 N per cell) stay visible
 BAR_W = 64
 PITCH_MM = CELL_PITCH_M * 1e3
 

@@ -13,7 +13,7 @@ from collections import deque
 
 import numpy as np
 
-from backends import lwr_model
+from console import robot
 
 TRAIL_LEN = 150
 TRAIL_STEP_M = 0.001  # a new trail point only once the contact point moved 1 mm
@@ -53,7 +53,7 @@ class Scene3D:
         sc.configure_environment_map(None)
         sc.add_light_ambient("/lights/ambient", intensity=0.7)  # faces away from the lights stay readable
         sc.add_grid("/grid", width=1.6, height=1.6, cell_size=0.1, position=(0.4, 0.0, 0.0))
-        self.urdf = ViserUrdf(server, __import__("pathlib").Path(lwr_model.URDF_PATH), root_node_name="/arm")
+        self.urdf = ViserUrdf(server, __import__("pathlib").Path(robot.URDF_PATH), root_node_name="/arm")
         sc.add_frame("/g", axes_length=0.15, axes_radius=0.004)
         sc.add_label("/g/label", "{g}", position=(0.0, 0.0, 0.17))
         self.s = sc.add_frame("/s", axes_length=0.06, axes_radius=0.002)

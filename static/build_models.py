@@ -9,11 +9,11 @@ Writes (next to this file):
   scenes/rod_on_table.xml  floor, table, fixed rod, includes ../lwr4plus.xml
 
 and prints a home configuration found by numerical IK (copy it into
-backends/lwr_model.py::Q_HOME when the geometry changes; tests/test_models.py checks it).
+console/robot.py::Q_HOME when the geometry changes; tests/test_models.py checks it).
 
 Frame layout (both files):
   body/link ``lwr_link_i`` has its origin on joint i's axis, z along that axis; joint i+1 sits at
-  Tz(d_i) Rx(alpha_i) in link i (standard DH of SPEC section 1 rewritten as a chain of fixed
+  Tz(d_i) Rx(alpha_i) in link i (standard DH of docs/method.md §1 rewritten as a chain of fixed
   transforms followed by a rotation about z, which is what URDF and MJCF express).
   ``flange`` = link 7 * Tz(0.078).  ``wts_pad`` coincides with the flange frame; the housing
   sits on z in [0, HOUSING_H], the cells protrude CELL_PROTRUDE above it, and the sensing
@@ -29,74 +29,41 @@ import sys
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))  # the repository root: the one table lives in the packages
+
+from console import robot as R  # noqa: E402  (robot and sensor description)
+from backends import sim_model as S  # noqa: E402  (plant-only parameters: cover, scenes)
+
 PI = math.pi
 
 # --------------------------------------------------------------------------------------
-# The one parameter table
+# The one parameter table: console/robot.py (robot, pad) and backends/sim_model.py (plant)
 # --------------------------------------------------------------------------------------
-DH_D = [0.3105, 0.0, 0.40, 0.0, 0.39, 0.0, 0.0]
-DH_ALPHA = [PI / 2, -PI / 2, -PI / 2, PI / 2, PI / 2, -PI / 2, 0.0]
-FLANGE_D = 0.078
-
+DH_D, DH_ALPHA, FLANGE_D = R.DH_D, R.DH_ALPHA, R.FLANGE_D
 DEG = PI / 180.0
-Q_LIMIT = [170 * DEG, 120 * DEG, 170 * DEG, 120 * DEG, 170 * DEG, 120 * DEG, 170 * DEG]
-QD_LIMIT = [110 * DEG, 110 * DEG, 128 * DEG, 128 * DEG, 204 * DEG, 184 * DEG, 184 * DEG]
-TAU_LIMIT = [176.0, 176.0, 100.0, 100.0, 100.0, 38.0, 38.0]
-JOINT_DAMPING = 0.1    # N m s / rad, MJCF only (plant)
-JOINT_ARMATURE = 0.01  # kg m^2, MJCF only (plant)
+Q_LIMIT, QD_LIMIT, TAU_LIMIT = R.Q_MAX.tolist(), R.QD_MAX.tolist(), R.TAU_MAX.tolist()
+JOINT_DAMPING, JOINT_ARMATURE = R.JOINT_DAMPING, R.JOINT_ARMATURE
+LINKS, BASE_MASS = R.LINKS, R.BASE_MASS
 
-# Link inertial data in the link frame: mass, com, (cylinder axis, radius, length) -> inertia
-LINKS = [
-    # mass, com, axis, r, h
-    (2.30, (0.0, 0.0, 0.20), "z", 0.060, 0.20),
-    (2.30, (0.0, 0.06, 0.0), "y", 0.060, 0.20),
-    (2.30, (0.0, 0.0, 0.20), "z", 0.060, 0.20),
-    (2.30, (0.0, -0.06, 0.0), "y", 0.060, 0.20),
-    (1.60, (0.0, 0.0, 0.19), "z", 0.055, 0.20),
-    (1.49, (0.0, 0.01, 0.0), "y", 0.055, 0.12),
-    (0.109, (0.0, 0.0, 0.065), "z", 0.040, 0.03),
-]
-BASE_MASS = 3.0  # fixed, irrelevant for dynamics
+N_ROWS, N_COLS, CELL_PITCH = R.N_ROWS, R.N_COLS, R.CELL_PITCH_M
+CELL_PROTRUDE, HOUSING, PAD_MASS, SENSOR_Z, PAD_YAW = (R.CELL_PROTRUDE, R.PAD_HOUSING, R.PAD_MASS,
+                                                       R.SENSOR_Z, R.PAD_YAW)
 
-# WTS-0614 pad
-N_ROWS, N_COLS = 6, 14
-CELL_PITCH = 0.0034
-CELL_PROTRUDE = 0.001      # cells stand 1 mm above the housing
-HOUSING = (0.051, 0.024, 0.008)
-PAD_MASS = 0.20
-SENSOR_Z = HOUSING[2] + CELL_PROTRUDE  # {s} origin above the flange
-# The pad is mounted on the flange rotated by PAD_YAW about the flange z axis (an adapter
-# plate); with +90 deg the home pose (pad long side along world y) is the planar arm
-# configuration with joint 7 at 0, which leaves joint 7 its full +-170 deg for alpha_z.
-PAD_YAW = PI / 2
-
-# Soft contact of the rubber cover: one collision box over the pad's face (the cover), so a
-# line contact costs MuJoCo 2 contacts instead of 2 per cell; backends/sim_sensor.py turns the
-# contact force into cell forces from the indentation field (see its docstring).
-COVER = (N_COLS * CELL_PITCH, N_ROWS * CELL_PITCH, CELL_PROTRUDE)  # rubber over the active area, outer face at {s}z = 0
-# The cover is split into tiles so that a line contact is carried at several points along the
-# pad: one box gives MuJoCo's box-capsule collision a single contact as soon as the rod is not
-# parallel to the pad, and the pad see-saws on it.
-COVER_TILES = (4, 1)                    # along {s}x, {s}y
-COVER_SOLREF = (0.02, 1.0)            # time constant 20 ms, critically damped
-COVER_SOLIMP = (0.02, 0.99, 0.004, 0.5, 2.0)  # soft at first touch, stiffening over 4 mm: no punch-through
-COVER_FRICTION = (0.3, 0.005, 0.0001)  # the thin plastic film over the rubber (ZMP seed, 2)
+# The rubber cover: box tiles over the active area (backends/sim_model.py says why tiles)
+COVER = (N_COLS * CELL_PITCH, N_ROWS * CELL_PITCH, CELL_PROTRUDE)  # outer face at {s}z = 0
+COVER_TILES, COVER_SOLREF, COVER_SOLIMP, COVER_FRICTION = (S.COVER_TILES, S.COVER_SOLREF,
+                                                           S.COVER_SOLIMP, S.COVER_FRICTION)
 
 ORANGE = (1.0, 0.40, 0.0, 1.0)
 GREY = (0.55, 0.55, 0.55, 1.0)
 DARK = (0.20, 0.20, 0.22, 1.0)
 
 # Scene
-TABLE_TOP_Z = 0.10
-TABLE_CENTER_XY = (0.60, 0.0)
-TABLE_HALF_XY = (0.30, 0.40)
-ROD_RADIUS = 0.005
-ROD_LENGTH = 0.30  # overall, caps included
-ROD_CENTER = (0.55, 0.0, TABLE_TOP_Z + ROD_RADIUS)
+TABLE_TOP_Z, TABLE_CENTER_XY, TABLE_HALF_XY = S.TABLE_TOP_Z, S.TABLE_CENTER_XY, S.TABLE_HALF_XY
+ROD_RADIUS, ROD_LENGTH, ROD_CENTER = S.ROD_RADIUS_M, S.ROD_LENGTH_M, tuple(S.ROD_CENTER)
 
-# Home pose target: {s} at HOME_POS, z_s = -z_w, x_s = +y_w
-HOME_POS = (0.55, 0.0, 0.130)
-HOME_ROT = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+# Home pose target
+HOME_POS, HOME_ROT = tuple(R.HOME_SENSOR_POS), R.HOME_SENSOR_ROT
 
 
 def cylinder_inertia(m, axis, r, h):

@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from console.cli import backend_factory
 from console.runner import run_task
 
 pytestmark = pytest.mark.slow
@@ -16,7 +17,7 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def runs():
-    return {seed: run_task("edge-servo", 14.0, seed=seed) for seed in range(5)}
+    return {seed: run_task("edge-servo", 14.0, backend_factory("sim"), seed=seed) for seed in range(5)}
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -39,7 +40,7 @@ def test_edge_turns_by_the_commanded_angle(runs):
     sensor frame turned by -0.2 rad about its normal."""
     loop = runs[0].loop
     import pinocchio as pin
-    from backends import lwr_model as L
+    from console import robot as L
 
     R = loop.impedance.kin.R
     turn = pin.log3(L.HOME_SENSOR_ROT.T @ R)

@@ -4,7 +4,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from backends import lwr_model as L
+from console import robot as L
+from backends import sim_model as S
 
 
 @pytest.fixture(scope="module")
@@ -15,7 +16,7 @@ def pin_model():
 
 @pytest.fixture(scope="module")
 def mj_model():
-    m = mujoco.MjModel.from_xml_path(L.SCENE_PATHS["rod_on_table"])
+    m = mujoco.MjModel.from_xml_path(S.scene_path("rod_on_table"))
     return m, mujoco.MjData(m)
 
 
@@ -132,8 +133,8 @@ def test_cover_and_cells(mj_model):
     sid = m.site(L.SENSOR_FRAME).id
     ps, Rs = d.site_xpos[sid], d.site_xmat[sid].reshape(3, 3)
     pad = m.body(L.PAD_BODY).id
-    tiles = [m.geom(n).id for n in L.COVER_GEOMS]
-    nx, ny = L.COVER_TILES
+    tiles = [m.geom(n).id for n in S.COVER_GEOMS]
+    nx, ny = S.COVER_TILES
     assert len(tiles) == nx * ny
     lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
     for g in tiles:

@@ -118,7 +118,7 @@ def test_refused_operator_commands_change_nothing(servoing):
 
 
 def test_monitor_trips_on_speed_and_non_finite_state():
-    from backends import lwr_model as L
+    from console import robot as L
     from console.safety import SafetyMonitor
 
     mon = SafetyMonitor(q_min=L.Q_MIN, q_max=L.Q_MAX, qd_max=L.QD_MAX)

@@ -3,7 +3,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from backends import lwr_model as L
+from console import robot as L
+from backends import sim_model as S
 from backends.sim_sensor import SensorParams, SimTactileSensor
 
 CLEAN = dict(noise_std_n=0.0, drift_n_per_s=0.0)
@@ -19,14 +20,14 @@ def press(m, force, yaw=0.0, offset=(0.0, 0.0), T=1.2, K=1000.0):
     jp, jr = np.zeros((3, 7)), np.zeros((3, 7))
     c, s = np.cos(yaw), np.sin(yaw)
     R_des = L.HOME_SENSOR_ROT @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    rod_top = L.ROD_CENTER[2] + L.ROD_RADIUS_M
+    rod_top = S.ROD_CENTER[2] + S.ROD_RADIUS_M
     dt = m.opt.timestep
     for k in range(int(T / dt)):
         mujoco.mj_jacSite(m, d, jp, jr, sid)
         p = d.site_xpos[sid]
         R = d.site_xmat[sid].reshape(3, 3)
         z = max(rod_top - force / K, 0.130 - 0.05 * k * dt)
-        p_des = np.array([L.ROD_CENTER[0] + offset[0], L.ROD_CENTER[1] + offset[1], z])
+        p_des = np.array([S.ROD_CENTER[0] + offset[0], S.ROD_CENTER[1] + offset[1], z])
         er = 0.5 * sum(np.cross(R[:, i], R_des[:, i]) for i in range(3))
         F = K * (p_des - p) - 2.8 * np.sqrt(K) * (jp @ d.qvel)
         M = 100.0 * er - 5.0 * (jr @ d.qvel)
@@ -38,7 +39,7 @@ def press(m, force, yaw=0.0, offset=(0.0, 0.0), T=1.2, K=1000.0):
 
 @pytest.fixture(scope="module")
 def model():
-    return mujoco.MjModel.from_xml_path(L.SCENE_PATHS["rod_on_table"])
+    return mujoco.MjModel.from_xml_path(S.scene_path("rod_on_table"))
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +75,7 @@ def test_sum_matches_contact_force(model, which, request):
     pen = -np.min(d.contact.dist[: d.ncon])
     assert 0.2e-3 < pen < 2.5e-3
     # only the cover touches anything
-    cover = {model.geom(n).id for n in L.COVER_GEOMS}
+    cover = {model.geom(n).id for n in S.COVER_GEOMS}
     for g1, g2 in d.contact.geom[: d.ncon]:
         assert g1 in cover or g2 in cover
 
@@ -196,7 +197,7 @@ def test_spread_preserves_sum(model, pressed_across):
 
 
 def test_elliptic_cones_give_the_same_total(model):
-    m = mujoco.MjModel.from_xml_path(L.SCENE_PATHS["rod_on_table"])
+    m = mujoco.MjModel.from_xml_path(S.scene_path("rod_on_table"))
     m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     d = press(m, 5.5, T=0.8)
     sen = SimTactileSensor(m, SensorParams(**CLEAN))
@@ -208,7 +209,7 @@ def test_elliptic_cones_give_the_same_total(model):
 
 def test_indentation_field_of_a_sphere(model):
     """A sphere pressed off-centre: the cells light around the point under it."""
-    from console import kernels
+    from backends import sim_sensor as kernels
 
     sen = SimTactileSensor(model, SensorParams(**CLEAN))
     # the cover's samples against a sphere of radius 8 mm, 0.6 mm deep at {s} (6.8, -3.4) mm
@@ -234,7 +235,7 @@ def test_indentation_field_of_a_sphere(model):
     ("SDF_PLANE", (1, 1, 0), (0.3, -0.2, -0.004), -0.004),
 ])
 def test_signed_distance_kernels(kind, size, point, expect):
-    from console import kernels
+    from backends import sim_sensor as kernels
 
     sdf = np.zeros(1)
     kernels.sdf_union(getattr(kernels, kind), np.array(size, float), np.eye(3), np.zeros(3),
@@ -245,12 +246,12 @@ def test_signed_distance_kernels(kind, size, point, expect):
 @pytest.mark.parametrize("cone", ["pyramidal", "elliptic"])
 def test_cover_force_decoding_matches_mj_contactForce(cone):
     """The compiled decoding of efc_force equals mj_contactForce's normal forces along {s}z."""
-    m = mujoco.MjModel.from_xml_path(L.SCENE_PATHS["rod_on_table"])
+    m = mujoco.MjModel.from_xml_path(S.scene_path("rod_on_table"))
     m.opt.cone = getattr(mujoco.mjtCone, f"mjCONE_{cone.upper()}")
     d = press(m, 6.0, yaw=0.3, T=0.8)
     sen = SimTactileSensor(m, SensorParams(**CLEAN))
     sen.cell_forces(d)
-    cover = {m.geom(n).id for n in L.COVER_GEOMS}
+    cover = {m.geom(n).id for n in S.COVER_GEOMS}
     zs = d.site_xmat[m.site(L.SENSOR_FRAME).id, 2::3]
     f6, want = np.zeros(6), 0.0
     for k in range(d.ncon):

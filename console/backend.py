@@ -1,4 +1,4 @@
-"""The one interface between the control loop and a plant (DESIGN: "the shape").
+"""The one interface between the control loop and a plant (docs/method.md §2; README: architecture).
 
 The simulation, the real LWR 4+ (FRI) with the WTS-0614 (serial), and the replay backend all
 implement it. The controller sees only what a real robot gives: joint state, tactile frames
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -47,7 +48,11 @@ class SceneObject:
 
 
 class BackendError(RuntimeError):
-    """A backend failed (lost link, device error); the loop holds and reports it."""
+    """A backend failed (lost link, device error, bad data from a device).
+
+    Any method of a backend may raise it. The control loop catches it, holds the pose (the
+    safety monitor's HOLD with the error's message as the reason) and keeps ticking, so a
+    console shows why; the operator re-arms once the cause is fixed."""
 
 
 class Backend(ABC):
@@ -82,13 +87,16 @@ class Backend(ABC):
         """Static and moving objects for the 3D view (empty if unknown, e.g. on hardware)."""
         return []
 
-    def body_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Poses (position, quaternion wxyz) of moving scene bodies, for the 3D view."""
-        return {}
-
     def truth(self) -> dict[str, float]:
         """Ground truth a simulation can give for metrics (contact force...); empty on hardware."""
         return {}
 
     def close(self) -> None:
         """Release devices; safe to call twice."""
+
+
+BackendFactory = Callable[[str, "int | None"], Backend]
+"""Builds a backend for a scene and a seed: ``factory(scene, seed)``. The command line (the
+composition root) makes one for the backend the operator chose; the control process calls it
+again when a task with another scene is loaded. Picklable (a module-level function or a
+``functools.partial`` of one), because the console's control process is spawned."""

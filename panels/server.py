@@ -1,6 +1,6 @@
-"""The browser console: a viser server over the control process (DESIGN: "the shape").
+"""The browser console: a viser server over the control process (README: architecture).
 
-    serve(host, port, task, backend, seed) -> exit code
+    serve(host, port, task, backend_factory, backend_name, seed) -> exit code
 
 - starts the control process ('spawn') with its shared-memory channels (``console.shm``) and
   waits for the scene description it sends over a pipe;
@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from console import control_process
+from console.backend import BackendFactory
 from console.shm import CONTACT_CODES, Channels
 
 PUBLISH_HZ = 40.0  # heatmap at up to 40 frames/s
@@ -332,18 +333,18 @@ def _dump_timing(ch: Channels) -> None:
         print(f"tactile-console: cannot write timing to {path}: {e}", file=sys.stderr)
 
 
-def serve(host: str = "127.0.0.1", port: int = 8080, task: str = "edge-servo", backend: str = "sim",
+def serve(host: str, port: int, task: str, backend_factory: BackendFactory, backend_name: str,
           seed: int | None = 0) -> int:
-    """Run the console until Ctrl-C / SIGTERM; returns the exit code."""
+    """Run the console until Ctrl-C / SIGTERM; returns the exit code.
+
+    ``backend_factory(scene, seed)`` builds the plant in the control process (picklable: the
+    command line passes a ``functools.partial`` of its own module-level factory)."""
     from console.presets import load_preset
 
     try:
         load_preset(task)
     except ValueError as e:
         print(f"tactile-console: error: {e}", file=sys.stderr)
-        return 2
-    if backend != "sim":
-        print(f"tactile-console: error: unknown backend {backend!r}; valid: sim", file=sys.stderr)
         return 2
     if not _is_loopback(host):
         print(f"tactile-console: WARNING: binding {host}: anyone who can reach this address and port "
@@ -358,7 +359,7 @@ def serve(host: str = "127.0.0.1", port: int = 8080, task: str = "edge-servo", b
     ctx = mp.get_context("spawn")
     parent_conn, child_conn = ctx.Pipe()
     proc = ctx.Process(target=control_process.main, name="tactile-control",
-                       args=(ch.names, task, backend, seed, os.getpid(), child_conn), daemon=True)
+                       args=(ch.names, task, backend_factory, seed, os.getpid(), child_conn), daemon=True)
     beating = threading.Event()
 
     def _heartbeat() -> None:  # from before the child starts until the console closes
@@ -410,7 +411,7 @@ def serve(host: str = "127.0.0.1", port: int = 8080, task: str = "edge-servo", b
         server.gui.configure_theme(control_width="large", show_share_button=False, show_logo=False)
         console = Console(server, ch, proc, parent_conn, scene)
         shown = "localhost" if host in ("127.0.0.1", "localhost") else host
-        print(f"tactile-console: task {task} on backend {backend}; open http://{shown}:{server.get_port()}",
+        print(f"tactile-console: task {task} on backend {backend_name}; open http://{shown}:{server.get_port()}",
               flush=True)
         while not stop.is_set():
             if not proc.is_alive():
