@@ -167,7 +167,7 @@ class ServoGains:
     kp: np.ndarray = field(default_factory=lambda: np.array([0.3, 0.3, 0.6, 0.004, 0.004, 0.2]))
     ki: np.ndarray = field(default_factory=lambda: np.array([0.5, 0.5, 6.0, 0.01, 0.01, 0.5]))
     max_step_mm: float = 0.5  # per servo tick (0.5 mm at 100 Hz = 50 mm/s)
-    max_step_rad: float = 0.002  # per servo tick (0.2 rad/s at 100 Hz; see below)
+    max_step_rad: float = 0.01  # per servo tick (1 rad/s at 100 Hz): a safety bound, not a shaping limit
     max_offset_mm: float = 15.0  # |x_des - x|, bounds the commanded force to K * 15 mm
     max_offset_rad: float = 0.2
 
