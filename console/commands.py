@@ -14,10 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from console.jacobian import SHAT_NAMES, TWIST_NAMES, UNITS
+from console.jacobian import TWIST_NAMES, UNITS
 from console.servo import ServoGains
 
-LOOP_OPS = ("setpoint", "projection", "switches", "formation", "estop", "rearm", "gains", "impedance")
 
 
 def _num(v: Any, name: str) -> float:
@@ -106,4 +105,4 @@ def apply(loop, cmd: dict[str, Any]) -> str:
     raise ValueError(f"unknown command {op!r}")
 
 
-__all__ = ["apply", "set_gains", "set_impedance", "LOOP_OPS", "SHAT_NAMES"]
+__all__ = ["apply", "set_gains", "set_impedance"]

@@ -105,7 +105,36 @@ class Bound:
             self.handle.value = value
 
 
-def fmt(v: float, digits: int = 2) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "-"
-    return f"{v:.{digits}f}"
+def _image_props_are_known() -> bool:
+    """Whether viser's image element still carries its encoded bytes in the props
+    ``_data``/``_format`` (viser 1.x); checked once, loudly, instead of failing silently."""
+    import dataclasses
+
+    from viser._messages import GuiImageProps
+
+    names = {f.name for f in dataclasses.fields(GuiImageProps)}
+    return {"_data", "_format"} <= names
+
+
+_ENCODED_OK: bool | None = None
+
+
+def set_jpeg(handle, jpeg: bytes, image) -> None:
+    """Show already encoded JPEG bytes in a viser image element.
+
+    Encoding once and sending the same bytes to every browser saves a JPEG encode per browser
+    per frame (viser's ``image`` setter re-encodes). This writes the element's props directly;
+    if a viser release renames them, ``image`` (the public setter) takes over, with a warning.
+    """
+    global _ENCODED_OK
+    if _ENCODED_OK is None:
+        _ENCODED_OK = _image_props_are_known()
+        if not _ENCODED_OK:
+            import warnings
+
+            warnings.warn("viser's image props changed: falling back to re-encoding images per browser")
+    if _ENCODED_OK:
+        handle._format = "jpeg"
+        handle._data = jpeg
+    else:
+        handle.image = image.copy()

@@ -20,6 +20,7 @@ import numpy as np
 
 from console.robot import CELL_PITCH_M, CELL_SATURATION_N, N_COLS, N_ROWS
 from console.features import FeatureParams
+from panels.common import set_jpeg
 
 CELL_PX = 24
 SCALE_MAX_N = CELL_SATURATION_N
@@ -134,9 +135,5 @@ class HeatmapPanel:
         with r._lock:
             data, frame = r.jpeg, r.frame
         self._frame = frame
-        try:  # reuse the bytes encoded once for all browsers (viser's own setter re-encodes)
-            self.handle._format = "jpeg"
-            self.handle._data = data
-        except AttributeError:
-            self.handle.image = r.img.copy()
+        set_jpeg(self.handle, data, r.img)  # the bytes encoded once for all browsers
         self.sent += 1

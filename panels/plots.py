@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from console.jacobian import SHAT_NAMES, UNITS
+from panels.common import set_jpeg
 
 WINDOWS = ("5", "10", "30", "60")
 MAX_POINTS = 200  # a plot is a few hundred pixels wide
@@ -160,9 +161,5 @@ class PlotsPanel:
         if not jpeg:
             return
         self._version = self.data.version
-        try:  # reuse the bytes encoded once for all browsers (viser's own setter re-encodes)
-            self.handle._format = "jpeg"
-            self.handle._data = jpeg
-        except AttributeError:
-            self.handle.image = self.data.strip.img.copy()
+        set_jpeg(self.handle, jpeg, self.data.strip.img)  # the bytes encoded once for all browsers
         self.updates += 1

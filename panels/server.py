@@ -179,7 +179,6 @@ class Console:
         self.scene3d = Scene3D(server, scene)
         self.rec = None
         self.cycles = 0
-        self.publish_s = 0.0
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(self._on_disconnect)
         self.threads = [threading.Thread(target=f, name=n, daemon=True) for f, n in
@@ -261,7 +260,6 @@ class Console:
         next_t = time.monotonic()
         last_frames = -1
         while not self.stop.is_set():
-            t0 = time.monotonic()
             try:
                 rec = self.ch.state.read()
             except TimeoutError:
@@ -297,7 +295,6 @@ class Console:
                     except Exception:
                         traceback.print_exc()
                 self.cycles += 1
-            self.publish_s += time.monotonic() - t0
             next_t += period
             delay = next_t - time.monotonic()
             if delay < -0.5:
