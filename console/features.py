@@ -10,10 +10,10 @@ From the image I (rows x cols, newtons per cell, cell centres (x_ij, y_ij) in mm
 - formation: "none" (f below threshold), "point" or "edge" from the ratio of the
   eigenvalues of the second-moment matrix.
 
-Decisions the seeds leave open, made here:
+Decisions the papers leave open, made here:
 
 - Second moments are pressure-weighted (the image is read as a grey-level image, as in the
-  edge-CF seed's "geometric moments"), and each cell counts as a uniform square, so its own
+  edge-contact paper's "geometric moments"), and each cell counts as a uniform square, so its own
   second moment pitch^2/12 is added to both principal variances. A single lit cell therefore
   has ratio 1 ("point") instead of 0/0, and a one-row line has a finite ratio.
 - The binarization threshold is ``max(cell_threshold_n, rel_threshold * max cell)``: absolute

@@ -10,7 +10,7 @@
   (which carries the plant's rotor inertia, ``console/robot.py``):
       D = 2 zeta K^1/2 sqrtm(K^-1/2 Lambda K^-1/2) K^1/2
   so that every mode of the linearised closed loop Lambda xdd + D xd + K x = 0 has the damping
-  ratio zeta (the seeds' "damping ratio 0.7"); with a diagonal Lambda it is the textbook
+  ratio zeta (the papers' "damping ratio 0.7"); with a diagonal Lambda it is the textbook
   D_i = 2 zeta sqrt(K_i Lambda_ii).
 - N^T = I - J^T Lambda J M^-1, the dynamically consistent null-space projector: the posture
   torque accelerates no Cartesian coordinate (J M^-1 N^T = 0), so it never disturbs the task.
@@ -39,7 +39,7 @@ from console import so3
 
 @dataclass
 class ImpedanceParams:
-    k_trans: float = 1000.0  # N/m (the seeds' KUKA setting)
+    k_trans: float = 1000.0  # N/m (the papers' KUKA setting)
     k_rot: float = 50.0  # Nm/rad
     zeta: float = 0.7  # damping ratio
     k_null: float = 20.0  # Nm/rad, posture spring in the null space

@@ -1,16 +1,16 @@
-"""Inverse tactile Jacobian and projection matrix (SPEC section 4; edge-CF eq. 4-6, ZMP seed).
+"""Inverse tactile Jacobian and projection matrix (docs/method.md §4; edge-contact paper, eq. 4-6, ZMP paper).
 
     s_hat = J_inv(a1, a2) s,   s = [CoP_x, CoP_y, f, CoC_x, CoC_y, alpha_z]
                                s_hat = [CoP_x, CoP_y, f, ZMP_x, ZMP_y, alpha_z]
 
-Both seeds print a garbled J_inv; the project reads the ZMP seed's text (SPEC 4):
+Both papers print a garbled J_inv; the project reads the ZMP paper's text (docs/method.md §4):
 row 4 is ZMP_x = CoC_x - CoP_x when a1 = 1 and plain CoP_x when a1 = 0, row 5 likewise with
 a2 for the y-components. So with a1 = 0 the entry P[ZMP_x, w_y] drives w_y from the CoP_x
-error, exactly like P[CoP_x, w_y]: the ZMP seed's switch (a1: 0 -> 1) and the edge-CF seed's
+error, exactly like P[CoP_x, w_y]: the ZMP paper's switch (a1: 0 -> 1) and the edge-contact paper's
 switch (move the w_y entry from the CoP_x to the ZMP_x column) give the same motion.
 
 P is 6 x 6 binary, rows = twist components (x, y, z, w_x, w_y, w_z) in {s}, columns = s_hat.
-Only the entries the seeds use may be set, and at most one per row (edge-CF, after eq. 5):
+Only the entries the papers use may be set, and at most one per row (edge-contact paper, after eq. 5):
 two active entries in one row would add two tasks' errors on one axis.
 """
 from __future__ import annotations
@@ -40,8 +40,8 @@ def feature_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     d[..., ALPHA] = wrap_angle_error(d[..., ALPHA])
     return d
 
-# (feature, twist) entries of P that the seeds use (SPEC 4). The edge-CF seed prints
-# P[CoP_x, w_x]/P[CoP_y, w_x] in its damaged eq. 5; its text and the ZMP seed use the pairs below.
+# (feature, twist) entries of P that the papers use (docs/method.md §4). The edge-contact paper prints
+# P[CoP_x, w_x]/P[CoP_y, w_x] in its damaged eq. 5; its text and the ZMP paper use the pairs below.
 ALLOWED_ENTRIES: tuple[tuple[str, str], ...] = (
     ("CoP_x", "x"), ("ZMP_x", "x"),
     ("CoP_y", "y"), ("ZMP_y", "y"),
@@ -67,7 +67,7 @@ def twist_index(name: str) -> int:
 
 
 def j_inv(a1: int = 1, a2: int = 1) -> np.ndarray:
-    """The 6 x 6 inverse tactile Jacobian for switches a1, a2 in {0, 1} (SPEC 4)."""
+    """The 6 x 6 inverse tactile Jacobian for switches a1, a2 in {0, 1} (docs/method.md §4)."""
     for name, a in (("a1", a1), ("a2", a2)):
         if a not in (0, 1):
             raise ValueError(f"switch {name} must be 0 or 1, got {a!r}")

@@ -37,12 +37,13 @@ from console import servo as servo_mod
 from console.backend import Backend, BackendError
 from console.features import FeatureExtractor, FeatureParams, TactileFeatures
 from console.impedance import CartesianImpedance, ImpedanceParams
-from console.jacobian import SHAT_NAMES, transform_features
+from console.jacobian import SHAT_NAMES, TWIST_NAMES, transform_features
 from console.pacer import Pacer
 from console.presets import SETPOINT_RANGES, TaskPreset, check_setpoint
 from console.safety import SafetyLimits, SafetyMonitor
 from console.servo import Pose, ServoGains, TactileServo
 from console.states import ESTOP, FORMATION_MODES, HOLD, OK, PHASES
+from pinocchio import exp3 as pin_exp3, log3 as pin_log3
 LOST_FRAMES = 5  # consecutive no-contact frames (50 ms) while servoing that count as a lost contact
 
 
@@ -94,7 +95,11 @@ class History:
     s_des: np.ndarray = field(init=False)
     active: np.ndarray = field(init=False)
     phase: np.ndarray = field(init=False)  # index into PHASES
+    step: np.ndarray = field(init=False)  # index of the preset's phase
     contact: np.ndarray = field(init=False)
+    p: np.ndarray = field(init=False)  # measured {s} origin in {g}, m
+    R: np.ndarray = field(init=False)  # measured {s} axes in {g} (columns x, y, z)
+    cop_g: np.ndarray = field(init=False)  # the CoP as a point in {g}, m (NaN without contact)
     n: int = 0
 
     def __post_init__(self) -> None:
@@ -104,13 +109,21 @@ class History:
         self.s_des = np.full((c, 6), np.nan)
         self.active = np.zeros((c, 6), dtype=bool)
         self.phase = np.zeros(c, dtype=np.int8)
+        self.step = np.zeros(c, dtype=np.int8)
         self.contact = np.zeros(c, dtype=bool)
+        self.p = np.zeros((c, 3))
+        self.R = np.zeros((c, 3, 3))
+        self.cop_g = np.full((c, 3), np.nan)
+
+    def _arrays(self) -> tuple[np.ndarray, ...]:
+        return (self.t, self.s_hat, self.s_des, self.active, self.phase, self.step, self.contact,
+                self.p, self.R, self.cop_g)
 
     def add(self, t: float, s_hat: np.ndarray, s_des: np.ndarray, active: np.ndarray,
-            phase: int, contact: bool) -> None:
+            phase: int, step: int, contact: bool, p: np.ndarray, R: np.ndarray, cop_mm: np.ndarray) -> None:
         if self.n >= self.capacity:  # keep the newest: shift by half (rare, bounded memory)
             h = self.capacity // 2
-            for a in (self.t, self.s_hat, self.s_des, self.active, self.phase, self.contact):
+            for a in self._arrays():
                 a[:h] = a[self.n - h:self.n]
             self.n = h
         i = self.n
@@ -119,8 +132,40 @@ class History:
         self.s_des[i] = s_des
         self.active[i] = active
         self.phase[i] = phase
+        self.step[i] = step
         self.contact[i] = contact
+        self.p[i] = p
+        self.R[i] = R
+        if contact:  # CoP in {g}: p + R (CoP_x, CoP_y, 0) mm
+            for k in range(3):
+                self.cop_g[i, k] = p[k] + 1e-3 * (R[k, 0] * cop_mm[0] + R[k, 1] * cop_mm[1])
+        else:
+            self.cop_g[i] = np.nan
         self.n += 1
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The recorded series (copies of the filled part), for estimators and metrics."""
+        n = self.n
+        return {"t": self.t[:n].copy(), "s_hat": self.s_hat[:n].copy(), "s_des": self.s_des[:n].copy(),
+                "active": self.active[:n].copy(), "phase": self.phase[:n].copy(), "step": self.step[:n].copy(),
+                "contact": self.contact[:n].copy(), "p": self.p[:n].copy(), "R": self.R[:n].copy(),
+                "cop_g": self.cop_g[:n].copy()}
+
+
+def preset_gains(preset: TaskPreset) -> ServoGains:
+    """The default servo gains with the preset's overrides (``"gains": {"kp": {"x": 0.02}, ...}``)."""
+    g = ServoGains()
+    spec = preset.gains
+    for key in ("kp", "ki"):
+        for axis, v in (spec.get(key) or {}).items():
+            if axis not in TWIST_NAMES:
+                raise ValueError(f"preset {preset.name}: gains.{key} names unknown axis {axis!r}")
+            getattr(g, key)[TWIST_NAMES.index(axis)] = float(v)
+    for key in ("max_step_mm", "max_step_rad", "max_offset_mm", "max_offset_rad"):
+        if key in spec:
+            setattr(g, key, float(spec[key]))
+    g.validate()
+    return g
 
 
 class ControlLoop:
@@ -138,7 +183,8 @@ class ControlLoop:
         self.impedance = CartesianImpedance(
             self.model, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN,
             robot.Q_MAX, robot.Q_HOME, impedance)
-        self.servo = TactileServo(gains, dt=1.0 / backend.tactile_rate_hz)
+        self.servo = TactileServo(gains if gains is not None else preset_gains(preset),
+                                  dt=1.0 / backend.tactile_rate_hz)
         self.extractor = FeatureExtractor(params=features or FeatureParams())
         limits = safety or SafetyLimits(max_force_n=preset.max_force_n)
         self.safety = SafetyMonitor(limits, robot.Q_MIN.copy(), robot.Q_MAX.copy(), robot.QD_MAX.copy())
@@ -158,7 +204,7 @@ class ControlLoop:
         self.preset = preset
         self.safety.limits.max_force_n = preset.max_force_n
         self.phase_index = 0
-        self._apply_phase()
+        self._apply_phase(backend_time=self.backend.read_state().t)
         self.contact_lost = False
         self.lost_events: list[float] = []
         self.lost_count = 0
@@ -173,19 +219,32 @@ class ControlLoop:
         self.x_des.assign(kin.p, kin.R)
         self._start_approach(st.t, kin.p, kin.R)
 
-    def _apply_phase(self) -> None:
+    def _apply_phase(self, backend_time: float) -> None:
         ph = self.preset.phases[self.phase_index]
         self.s_des = ph.s_des.copy()
         self.P = ph.P.copy()
         self.a1, self.a2 = ph.a1, ph.a2
         self.formation_mode = ph.formation
         self.phase_name = ph.name
+        self.servo.accumulate[:] = [axis in ph.integrate for axis in TWIST_NAMES]
+        self._phase_t0 = backend_time
+        self._phase_p0: np.ndarray | None = None  # set at the phase's first servo frame
 
     def _start_approach(self, t: float, p: np.ndarray, R: np.ndarray) -> None:
+        """Guarded approach from (p, R): first to the preset's start pose (in free space, only
+        the first time), then along {s}z until the contact force exceeds its threshold."""
         self.phase = "approach"
         self._approach_t0 = t
-        self._approach_p0 = p.copy()
-        self._approach_dir = R[:, 2].copy()  # {s}z in {g}: towards the object
+        st = self.preset.start
+        self._move_from = (p.copy(), R.copy())
+        if self.servo_start_t is None and not st.is_identity:
+            R1 = R @ pin_exp3(np.radians(st.rot_deg))
+            p1 = p + 1e-3 * np.asarray(st.offset_mm)
+            self._move_to, self._move_s = (p1, R1), st.duration_s
+        else:
+            self._move_to, self._move_s = (p.copy(), R.copy()), 0.0
+        self._approach_p0 = self._move_to[0].copy()
+        self._approach_dir = self._move_to[1][:, 2].copy()  # {s}z in {g}: towards the object
 
     def _start_servo(self, t: float, p: np.ndarray, R: np.ndarray, bumpless: bool = False) -> None:
         """Servo from the setpoint (p, R); ``bumpless`` keeps pressing as the approach did."""
@@ -227,7 +286,7 @@ class ControlLoop:
     def rearm(self) -> tuple[bool, str]:
         st = self.backend.read_state()
         kin = self.impedance.kinematics(st.q, st.qd)
-        ok, msg = self.safety.rearm(st.q, kin.p, self.features.force if self.features else 0.0)
+        ok, msg = self.safety.rearm(st.q, kin.p, self.features.force if self.features else 0.0, st.qd)
         if ok:
             self.x_des.assign(kin.p, kin.R)
             if self._in_contact():
@@ -295,7 +354,9 @@ class ControlLoop:
             self._on_frame(st.t, frame.pressure, kin.p, kin.R)
         elif (self.phase == "servo" and self._last_frame_t is not None
               and st.t - self._last_frame_t > self.safety.limits.tactile_timeout_s):
-            self.safety.hold(f"no tactile frame for {1e3 * (st.t - self._last_frame_t):.0f} ms")
+            self.safety.hold(f"no tactile frame for {1e3 * (st.t - self._last_frame_t):.0f} ms",
+                             clears_with_frames=True)
+            self._freeze()
         if self.safety.state == OK and not self.paused and self.phase == "approach":
             self._approach_step(st.t)
         force = self.features.force if self.features is not None else 0.0
@@ -309,9 +370,17 @@ class ControlLoop:
 
     def _approach_step(self, t: float) -> None:
         pre = self.preset
-        travel = pre.approach_speed_mm_s * 1e-3 * (t - self._approach_t0)
+        el = t - self._approach_t0
+        if el < self._move_s:  # to the start pose: smooth in position and rotation
+            a = 0.5 - 0.5 * np.cos(np.pi * el / self._move_s)
+            (p0, R0), (p1, R1) = self._move_from, self._move_to
+            self.x_des.p[:] = p0 + a * (p1 - p0)
+            self.x_des.R[:] = R0 @ pin_exp3(a * pin_log3(R0.T @ R1))
+            return
+        travel = pre.approach_speed_mm_s * 1e-3 * (el - self._move_s)
         if travel > pre.approach_max_travel_mm * 1e-3:
             self.safety.hold(f"no contact within {pre.approach_max_travel_mm:.0f} mm of approach")
+            self._freeze()
             return
         self.x_des.p[:] = self._approach_p0 + travel * self._approach_dir
 
@@ -337,7 +406,7 @@ class ControlLoop:
         s[0], s[1], s[2] = feats.cop[0], feats.cop[1], feats.force
         s[3], s[4], s[5] = feats.coc[0], feats.coc[1], feats.alpha
         edge = self._formation(feats) == "edge"
-        # J_inv switches: the phase's a1/a2 apply once an edge is seen (ZMP seed: a1 = 0 until
+        # J_inv switches: the phase's a1/a2 apply once an edge is seen (ZMP paper: a1 = 0 until
         # the edge is long enough to measure); forced by the operator's formation mode.
         a1, a2 = (self.a1, self.a2) if edge else (0, 0)
         transform_features(s, a1, a2, out=self.s_hat)
@@ -347,7 +416,8 @@ class ControlLoop:
         if not self.holding:
             self._advance(t, feats, edge, p, R)
         phase_code = PHASES.index("hold" if self.safety.state != OK else ("paused" if self.paused else self.phase))
-        self.history.add(t, self.s_hat, self.s_des, self.P.matrix.any(axis=0), phase_code, feats.in_contact)
+        self.history.add(t, self.s_hat, self.s_des, self.P.matrix.any(axis=0), phase_code, self.phase_index,
+                         feats.in_contact, p, R, feats.cop)
 
     def _advance(self, t: float, feats: TactileFeatures, edge: bool, p: np.ndarray, R: np.ndarray) -> None:
         """Phase logic and the servo law for one frame (not while holding)."""
@@ -364,10 +434,16 @@ class ControlLoop:
             return
         self.lost_count = 0
         ph = self.preset.phases[self.phase_index]
-        if ph.until == "edge" and edge and self.phase_index + 1 < len(self.preset.phases):
+        if self._phase_p0 is None:
+            self._phase_p0 = p.copy()
+        if self._phase_done(ph, t, edge, p) and self.phase_index + 1 < len(self.preset.phases):
             self.phase_index += 1
-            self._apply_phase()
+            self._apply_phase(t)
+            self._phase_p0 = p.copy()
             self.servo.reset(self.x_des.p, self.x_des.R, bumpless=True)
+            ph = self.preset.phases[self.phase_index]
+        if ph.wave is not None:  # a setpoint that moves with time (square or triangle wave)
+            self.s_des[SHAT_NAMES.index(ph.wave.feature)] = ph.wave.value(t - self._phase_t0)
         try:
             x = self.servo.update(self.s_hat, self.s_des, self.P, p, R)
         except ValueError as e:  # e.g. an active feature without a setpoint: hold, say why
@@ -375,6 +451,17 @@ class ControlLoop:
             self._freeze()
             return
         self.x_des.assign(x.p, x.R)
+
+    def _phase_done(self, ph, t: float, edge: bool, p: np.ndarray) -> bool:
+        """The phase's ``until`` condition (docs/method.md §6)."""
+        u = ph.until
+        if u is None:
+            return False
+        if u == "edge":
+            return edge
+        if "time_s" in u:
+            return t - self._phase_t0 >= u["time_s"]
+        return float(np.linalg.norm(p - self._phase_p0)) * 1e3 >= u["travel_mm"]
 
     def _formation(self, feats: TactileFeatures) -> str:
         if not feats.in_contact:

@@ -1,20 +1,33 @@
-"""Task presets: the setpoints, projection entries and phases of each task (SPEC section 6).
+"""Task presets: setpoints, projection entries, phases and parameters of each task (docs/method.md §6).
 
 A preset is a JSON file in ``static/presets/``. Its ``phases`` list the servo phases in order;
-each has ``s_des`` (``null`` = '-' in the SPEC, unused), ``P`` as (feature, twist) pairs,
-the switches ``a1``/``a2``, the contact-formation mode, and optionally ``until`` (a condition
-that moves to the next phase, e.g. ``"edge"`` once an edge contact formation is seen).
+each has ``s_des`` (``null`` = '-' in the papers' tables, unused), ``P`` as (feature, twist)
+pairs, the switches ``a1``/``a2``, the contact-formation mode, and optionally ``until``: the
+condition that moves to the next phase (``"edge"`` once an edge contact formation is seen,
+``{"time_s": T}`` after T s in the phase, ``{"travel_mm": D}`` once the sensor has moved D mm
+since the phase began), ``integrate`` (twist rows whose setpoint accumulates the servo's
+correction instead of being an offset from the measured pose: a constant feature error then
+becomes a constant speed, the papers' way of sliding along an edge) and ``wave`` (a setpoint
+that moves as a square or triangle wave).
+
+**Parameters.** ``params`` declares the task's named parameters, each with a default, a valid
+range and a unit; any string ``"$name"`` in the preset is replaced by the parameter's value.
+``load_preset(name, {"initial_misalignment_deg": 30})`` or the command line's
+``--set initial_misalignment_deg=30`` / ``--params FILE.toml`` choose them; an unknown name, a
+bad number or a value out of range raises ``ValueError`` naming the parameter and its range.
 """
 from __future__ import annotations
 
+import copy
 import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Mapping
 
 import numpy as np
 
-from console.jacobian import SHAT_NAMES, Projection
+from console.jacobian import SHAT_NAMES, TWIST_NAMES, Projection
 from console.states import FORMATION_MODES
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "static" / "presets"
@@ -44,6 +57,156 @@ def check_setpoint(name: str, value: float) -> float:
     return v
 
 
+# -- task parameters ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TaskParam:
+    """A named task parameter: numbers within [lo, hi], or one of ``choices``, or a bool."""
+
+    name: str
+    default: Any
+    lo: float | None = None
+    hi: float | None = None
+    unit: str = ""
+    help: str = ""
+    choices: tuple[str, ...] = ()
+    tunable: bool = False  # a gain the tuner may search by default
+
+    @property
+    def kind(self) -> str:
+        if isinstance(self.default, bool):
+            return "bool"
+        if self.choices:
+            return "choice"
+        return "int" if isinstance(self.default, int) else "float"
+
+    def range_text(self) -> str:
+        if self.kind == "bool":
+            return "true or false"
+        if self.kind == "choice":
+            return "one of " + ", ".join(self.choices)
+        return f"[{self.lo:g}, {self.hi:g}]{' ' + self.unit if self.unit else ''}"
+
+    def parse(self, value: Any) -> Any:
+        """The value as this parameter's type, or ``ValueError`` naming it and its range."""
+        bad = f"task parameter {self.name} = {value!r} is not valid; valid: {self.range_text()}"
+        if self.kind == "bool":
+            if isinstance(value, bool):
+                return value
+            if str(value).strip().lower() in ("true", "1", "yes", "on"):
+                return True
+            if str(value).strip().lower() in ("false", "0", "no", "off"):
+                return False
+            raise ValueError(bad)
+        if self.kind == "choice":
+            if str(value) not in self.choices:
+                raise ValueError(bad)
+            return str(value)
+        try:
+            v = float(value) if not isinstance(value, bool) else math.nan
+        except (TypeError, ValueError):
+            raise ValueError(bad) from None
+        if not (math.isfinite(v) and self.lo <= v <= self.hi):
+            raise ValueError(bad)
+        if self.kind == "int":
+            if v != round(v):
+                raise ValueError(bad)
+            return int(round(v))
+        return v
+
+    @classmethod
+    def from_dict(cls, name: str, d: Mapping[str, Any]) -> "TaskParam":
+        default = d["default"]
+        if isinstance(default, (int, float)) and not isinstance(default, bool) and not d.get("choices"):
+            lo, hi = float(d["min"]), float(d["max"])
+            if not lo <= default <= hi:
+                raise ValueError(f"parameter {name}: default {default} outside [{lo}, {hi}]")
+        else:
+            lo = hi = None
+        return cls(name, default, lo, hi, d.get("unit", ""), d.get("help", ""),
+                   tuple(d.get("choices", ())), bool(d.get("tunable", False)))
+
+
+def parse_assignments(items: list[str] | None) -> dict[str, str]:
+    """``["a=1", "b=x"]`` (from ``--set``) -> ``{"a": "1", "b": "x"}``; ``ValueError`` if malformed."""
+    out: dict[str, str] = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"--set takes NAME=VALUE, got {item!r}")
+        out[name.strip()] = value.strip()
+    return out
+
+
+def load_params_toml(path: str | Path) -> dict[str, Any]:
+    """Task parameters from a TOML file: the ``[task]`` table (or top-level scalar keys).
+
+    ``ValueError`` with the file and line for a malformed file."""
+    import tomllib
+
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise ValueError(f"cannot read parameter file {p}: {e.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{p}: {e}") from None
+    table = data.get("task", None)
+    if table is None:
+        table = {k: v for k, v in data.items() if not isinstance(v, dict)}
+    if not isinstance(table, dict):
+        raise ValueError(f"{p}: [task] must be a table of NAME = VALUE")
+    return {k: v for k, v in table.items() if k != "name"}
+
+
+def _substitute(obj: Any, values: Mapping[str, Any]) -> Any:
+    if isinstance(obj, str) and obj.startswith("$"):
+        name = obj[1:]
+        if name not in values:
+            raise ValueError(f"preset refers to an undeclared parameter ${name}")
+        return values[name]
+    if isinstance(obj, dict):
+        return {k: _substitute(v, values) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_substitute(v, values) for v in obj]
+    return obj
+
+
+# -- phases and presets --------------------------------------------------------------------------
+@dataclass
+class Wave:
+    """A setpoint moving as a square or triangle wave: centre +- amplitude, period in s."""
+
+    feature: str
+    shape: str = "square"
+    center: float = 0.0
+    amplitude: float = 0.0
+    period_s: float = 10.0
+
+    def value(self, t: float) -> float:
+        ph = (t / self.period_s) % 1.0
+        if self.shape == "square":
+            return self.center + (self.amplitude if ph < 0.5 else -self.amplitude)
+        tri = 4.0 * ph - 1.0 if ph < 0.5 else 3.0 - 4.0 * ph  # -1 .. 1 .. -1
+        return self.center + self.amplitude * tri
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "Wave":
+        feat = d["feature"]
+        if feat not in SHAT_NAMES:
+            raise ValueError(f"wave feature {feat!r} unknown; valid: {', '.join(SHAT_NAMES)}")
+        shape = d.get("shape", "square")
+        if shape not in ("square", "triangle"):
+            raise ValueError(f"wave shape must be square or triangle, got {shape!r}")
+        w = cls(feat, shape, float(d.get("center", 0.0)), float(d.get("amplitude", 0.0)), float(d.get("period_s", 10.0)))
+        if not w.period_s > 0:
+            raise ValueError("wave period_s must be positive")
+        for v in (w.center - w.amplitude, w.center + w.amplitude):
+            check_setpoint(feat, v)
+        return w
+
+
 @dataclass
 class Phase:
     name: str
@@ -52,7 +215,10 @@ class Phase:
     a1: int = 1
     a2: int = 1
     formation: str = "auto"
-    until: str | None = None  # "edge": go to the next phase once an edge formation is seen
+    until: Any = None  # None, "edge", {"time_s": T} or {"travel_mm": D}
+    integrate: tuple[str, ...] = ()  # twist rows whose setpoint accumulates the correction
+    wave: Wave | None = None
+    note: str = ""  # what this phase does, for the console
 
     @classmethod
     def from_dict(cls, d: dict) -> "Phase":
@@ -68,8 +234,32 @@ class Phase:
         formation = d.get("formation", "auto")
         if formation not in FORMATION_MODES:
             raise ValueError(f"formation must be one of {FORMATION_MODES}, got {formation!r}")
+        until = d.get("until")
+        if until not in (None, "edge") and not (isinstance(until, dict) and len(until) == 1
+                                                and next(iter(until)) in ("time_s", "travel_mm")):
+            raise ValueError(f"phase {d.get('name')!r}: until must be 'edge', {{'time_s': T}} or "
+                             f"{{'travel_mm': D}}, got {until!r}")
+        integrate = tuple(d.get("integrate", ()))
+        bad = [a for a in integrate if a not in TWIST_NAMES]
+        if bad:
+            raise ValueError(f"phase {d.get('name')!r}: integrate names unknown axes {bad}; valid: {TWIST_NAMES}")
+        wave = Wave.from_dict(d["wave"]) if d.get("wave") else None
         return cls(d.get("name", "servo"), s, P, int(d.get("a1", 1)), int(d.get("a2", 1)),
-                   formation, d.get("until"))
+                   formation, until, integrate, wave, d.get("note", ""))
+
+
+@dataclass
+class StartPose:
+    """Where the sensor goes (in free space, before the guarded approach): rotated about its own
+    axes by ``rot_deg`` (x, y, z) and moved by ``offset_mm`` in {g}, over ``duration_s``."""
+
+    rot_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    offset_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    duration_s: float = 1.0
+
+    @property
+    def is_identity(self) -> bool:
+        return not any(self.rot_deg) and not any(self.offset_mm)
 
 
 @dataclass
@@ -84,11 +274,26 @@ class TaskPreset:
     bands: dict[str, float] = field(default_factory=dict)
     max_force_n: float = 20.0
     description: str = ""
+    params: dict[str, TaskParam] = field(default_factory=dict)
+    values: dict[str, Any] = field(default_factory=dict)  # the parameter values this preset was built with
+    scene_options: dict[str, float] = field(default_factory=dict)  # passed to the backend factory
+    start: StartPose = field(default_factory=StartPose)
+    gains: dict[str, Any] = field(default_factory=dict)  # {"kp": {"x": 0.02}, "ki": {...}, "max_step_mm": ...}
+    task: dict[str, Any] = field(default_factory=dict)  # task-specific settings (estimators, metrics)
+    source: str = ""
 
     @classmethod
-    def from_json(cls, path: Path) -> "TaskPreset":
-        d = json.loads(Path(path).read_text())
+    def from_dict(cls, d: dict, values: Mapping[str, Any] | None = None) -> "TaskPreset":
+        params = {k: TaskParam.from_dict(k, v) for k, v in d.get("params", {}).items()}
+        chosen = {k: p.default for k, p in params.items()}
+        for k, v in (values or {}).items():
+            if k not in params:
+                valid = ", ".join(sorted(params)) or "none"
+                raise ValueError(f"unknown task parameter {k!r} for task {d['name']}; valid: {valid}")
+            chosen[k] = params[k].parse(v)
+        d = _substitute({k: v for k, v in d.items() if k != "params"}, chosen)
         ap = d.get("approach", {})
+        st = d.get("start", {})
         return cls(
             name=d["name"], title=d.get("title", d["name"]), scene=d["scene"],
             phases=[Phase.from_dict(p) for p in d["phases"]],
@@ -98,15 +303,33 @@ class TaskPreset:
             bands={k: float(v) for k, v in d.get("bands", {}).items()},
             max_force_n=float(d.get("safety", {}).get("max_force_n", 20.0)),
             description=d.get("description", ""),
+            params=params, values=chosen,
+            scene_options={k: float(v) for k, v in d.get("scene_options", {}).items()},
+            start=StartPose(tuple(float(v) for v in st.get("rot_deg", (0, 0, 0))),
+                            tuple(float(v) for v in st.get("offset_mm", (0, 0, 0))),
+                            float(st.get("duration_s", 1.0))),
+            gains=copy.deepcopy(d.get("gains", {})),
+            task=copy.deepcopy(d.get("task", {})),
+            source=d.get("source", ""),
         )
+
+    @classmethod
+    def from_json(cls, path: Path, values: Mapping[str, Any] | None = None) -> "TaskPreset":
+        return cls.from_dict(json.loads(Path(path).read_text()), values)
 
 
 def preset_names() -> list[str]:
     return sorted(p.stem for p in PRESET_DIR.glob("*.json"))
 
 
-def load_preset(name: str) -> TaskPreset:
+def load_preset(name: str, values: Mapping[str, Any] | None = None) -> TaskPreset:
+    """The preset ``name`` with its parameters set to ``values`` (defaults for the others)."""
     path = PRESET_DIR / f"{name}.json"
     if not path.exists():
         raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(preset_names())}")
-    return TaskPreset.from_json(path)
+    return TaskPreset.from_json(path, values)
+
+
+def task_params(name: str) -> dict[str, TaskParam]:
+    """The declared parameters of task ``name``."""
+    return load_preset(name).params

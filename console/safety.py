@@ -44,6 +44,7 @@ class SafetyMonitor:
     reason: str = ""
     bad_frames: int = 0
     trips: int = 0
+    _frames_clear: bool = False
 
     def __post_init__(self) -> None:
         self._q_lo = np.asarray(self.q_min, float).tolist()
@@ -56,17 +57,21 @@ class SafetyMonitor:
             self.trips += 1
         self.state, self.reason = ESTOP, reason
 
-    def hold(self, reason: str) -> None:
+    def hold(self, reason: str, clears_with_frames: bool = False) -> None:
+        """Hold the pose. ``clears_with_frames``: the hold ends by itself when valid tactile
+        frames flow again (watchdog, bad frames); any other hold stays until ``rearm`` or until
+        its source releases it (``release_hold``)."""
         if self.state == OK:
             self.state, self.reason = HOLD, reason
+            self._frames_clear = clears_with_frames
 
     def release_hold(self) -> None:
         if self.state == HOLD:
             self.state, self.reason = OK, ""
 
-    def rearm(self, q: np.ndarray, p: np.ndarray, force: float) -> tuple[bool, str]:
-        """Operator re-arm: allowed only if no limit is violated now."""
-        why = self.violation(q, p, force)
+    def rearm(self, q: np.ndarray, p: np.ndarray, force: float, qd: np.ndarray | None = None) -> tuple[bool, str]:
+        """Operator re-arm: allowed only if no limit (joint speed included) is violated now."""
+        why = self.violation(q, p, force, qd)
         if why:
             return False, f"cannot re-arm: {why}"
         self.state, self.reason, self.bad_frames = OK, "", 0
@@ -125,10 +130,10 @@ class SafetyMonitor:
 
     def frame_ok(self) -> None:
         self.bad_frames = 0
-        if self.state == HOLD:
+        if self.state == HOLD and self._frames_clear:
             self.release_hold()
 
     def frame_bad(self, why: str) -> None:
         self.bad_frames += 1
         if self.bad_frames >= self.limits.max_bad_frames:
-            self.hold(f"{self.bad_frames} bad tactile frames in a row ({why})")
+            self.hold(f"{self.bad_frames} bad tactile frames in a row ({why})", clears_with_frames=True)

@@ -21,7 +21,7 @@ Decisions:
 
 - ``x`` in eq. 7 is the *measured* pose (forward kinematics at the servo tick). With the
   impedance spring in between, a pure P law would settle at f = f_des K K_P / (1 + K K_P);
-  the integral term of the ZMP seed carries the spring offset that presses f_des.
+  the integral term of the ZMP paper carries the spring offset that presses f_des.
 - Twist rows that P leaves inactive hold the pose they had (artificial constraint): their
   offset is the error to the latched reference, so friction cannot drag them away.
 - Every servo tick the setpoint may move at most ``max_step_mm`` / ``max_step_rad`` from the
@@ -101,13 +101,15 @@ def _limit_pose(p_des, R_des, p0, R0, max_m, max_rad):
 
 
 @njit(cache=True)
-def servo_step(d, Pm, Sg, active, kp, ki, dt, to_si, p, R, ref_p, ref_R, integral, bumpless,
+def servo_step(d, Pm, Sg, active, accumulate, kp, ki, dt, to_si, p, R, ref_p, ref_R, integral, bumpless,
                max_step_m, max_step_rad, max_off_m, max_off_rad, max_off_mm, e_s, u_s):
     """One tick of the servo law (docs/method.md §5), compiled; updating the setpoint (ref_p, ref_R) in place.
 
     d = s_des - s_hat on the columns P reads (0 elsewhere); e_s = P d (eq. 6); the signed
     error G o e_s drives a PI per active twist row (eq. 8, in {s}, mm/rad -> m/rad); inactive
-    rows hold the latched setpoint; x_des = x + Ad_{g<-s} u (eq. 7, Ad at the {s} origin);
+    rows hold the latched setpoint; ``accumulate`` rows add K_P G e_s to the latched setpoint
+    (x_des += u: a constant error becomes a constant speed, the papers' sliding);
+    x_des = x + Ad_{g<-s} u (eq. 7, Ad at the {s} origin);
     then the per-tick step limit (from the previous setpoint) and the offset limit (from the
     measured pose). ``bumpless`` loads the integral with the offset already commanded.
     """
@@ -131,6 +133,9 @@ def servo_step(d, Pm, Sg, active, kp, ki, dt, to_si, p, R, ref_p, ref_R, integra
     for i in range(6):
         if not active[i]:
             u_s[i] = hold[i]
+            continue
+        if accumulate[i]:
+            u_s[i] = hold[i] + kp[i] * signed[i] * to_si[i]
             continue
         if bumpless:
             offset = hold[i] / to_si[i]  # mm or rad
@@ -224,6 +229,7 @@ class TactileServo:
         self.e_s = np.zeros(6)  # last e_s = P (s_des - s_hat), per twist row
         self.u_s = np.zeros(6)  # last offset in {s} (m, rad)
         self._active = np.zeros(6, dtype=bool)
+        self.accumulate = np.zeros(6, dtype=bool)  # twist rows whose setpoint integrates u (sliding)
         self._err = np.zeros(6)
         self._to_si = np.array([1e-3, 1e-3, 1e-3, 1.0, 1.0, 1.0])  # mm -> m on translation rows
         self._cache: _PCache | None = None
@@ -278,7 +284,7 @@ class TactileServo:
         if (active != self._active).any():  # a row that became (in)active starts from zero
             self.integral[active != self._active] = 0.0
             self._active[:] = active
-        servo_step(d, P.matrix, c.signed, active, g.kp, g.ki, self.dt, self._to_si,
+        servo_step(d, P.matrix, c.signed, active, self.accumulate, g.kp, g.ki, self.dt, self._to_si,
                            p, R, self.ref.p, self.ref.R, self.integral, self._bumpless,
                            g.max_step_mm * 1e-3, g.max_step_rad, g.max_offset_mm * 1e-3,
                            g.max_offset_rad, g.max_offset_mm, self.e_s, self.u_s)
@@ -290,6 +296,7 @@ def warm_up() -> None:
     """Load the compiled kernels before a paced loop starts."""
     so3.warm_up()
     z3, z6 = np.zeros(3), np.zeros(6)
-    servo_step(z6, np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6, dtype=bool), z6, z6, 0.01, np.ones(6),
+    servo_step(z6, np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6, dtype=bool), np.zeros(6, dtype=bool), z6, z6,
+               0.01, np.ones(6),
                z3, np.eye(3), np.zeros(3), np.eye(3), np.zeros(6), False, 1e-3, 1e-2, 1e-2, 0.1, 10.0,
                np.zeros(6), np.zeros(6))

@@ -1,6 +1,6 @@
 """Projection P, the J_inv switches a1/a2 and the contact-formation mode.
 
-One checkbox per P entry that SPEC section 4 allows, grouped by twist row. The rule "at most
+One checkbox per P entry that docs/method.md §4 allows, grouped by twist row. The rule "at most
 one active entry per row" is enforced by the control loop (``Projection.set``): a toggle that
 would conflict is refused, the refusal (which names the entry already active in that row)
 is shown as a notification and in this panel, and the checkbox returns to the live P.

@@ -2,7 +2,7 @@
 
 A change is sent when the operator lets go of the slider or stops typing in its number box
 (``Bound``: quiet for 0.35 s), never while dragging, and the widget is not overwritten from
-the live state while it is being edited. An unused setpoint ('-' in the SPEC) shows as
+the live state while it is being edited. An unused setpoint ('-' in the papers' tables) shows as
 "(unused)" in its label and keeps the slider at the middle of its range.
 """
 from __future__ import annotations

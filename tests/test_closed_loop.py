@@ -1,4 +1,4 @@
-"""Closed-loop edge servoing on the MuJoCo plant (SPEC 6, first row; edge-CF Fig. 3).
+"""Closed-loop edge servoing on the MuJoCo plant (docs/method.md §6, first row; edge-contact paper Fig. 3).
 
 Real physics, sensor noise on (the default 0.01 N per cell), seeds 0-4.
 """

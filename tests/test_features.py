@@ -1,4 +1,4 @@
-"""Features on synthetic images with known answers (SPEC 3)."""
+"""Features on synthetic images with known answers (docs/method.md §3)."""
 import math
 
 import numpy as np

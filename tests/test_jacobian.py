@@ -1,4 +1,4 @@
-"""Inverse tactile Jacobian and the projection rule (SPEC 4)."""
+"""Inverse tactile Jacobian and the projection rule (docs/method.md §4)."""
 import numpy as np
 import pytest
 
@@ -20,7 +20,7 @@ def test_jinv_switches():
 
 
 def test_both_switch_mechanisms_give_the_same_error():
-    # ZMP seed: P[ZMP_x, w_y] with a1 = 0;  edge-CF seed: P[CoP_x, w_y]. Same e_s on w_y.
+    # ZMP paper: P[ZMP_x, w_y] with a1 = 0;  edge-contact paper: P[CoP_x, w_y]. Same e_s on w_y.
     s_des = np.array([0.0, 0.0, 5.0, 0.0, 0.0, 0.0])
     p_zmp = Projection.from_entries([("ZMP_x", "w_y")])
     p_cop = Projection.from_entries([("CoP_x", "w_y")])

@@ -90,7 +90,7 @@ def test_servo_kernel_matches_reference_without_limits():
     e_s, u_s = np.zeros(6), np.zeros(6)
     want = servo.servo_step_ref(d, m, Sg, active, kp, ki, 0.01, to_si, p, R, ref_p.copy(), ref_R.copy(), i2)
     kp_ref, kR_ref = ref_p.copy(), ref_R.copy()
-    servo.servo_step(d, m, Sg, active, kp, ki, 0.01, to_si, p, R, kp_ref, kR_ref, i1, False,
+    servo.servo_step(d, m, Sg, active, np.zeros(6, dtype=bool), kp, ki, 0.01, to_si, p, R, kp_ref, kR_ref, i1, False,
                      1.0, 10.0, 1.0, 10.0, 1e3, e_s, u_s)  # limits far away
     np.testing.assert_allclose(e_s, want[0], atol=1e-12)
     np.testing.assert_allclose(u_s, want[1], atol=1e-12)

@@ -1,4 +1,4 @@
-"""The servo law's frames, signs and limits (SPEC 5, eq. 2, 6, 7, 8)."""
+"""The servo law's frames, signs and limits (docs/method.md §5, eq. 2, 6, 7, 8)."""
 import numpy as np
 import pinocchio as pin
 import pytest
