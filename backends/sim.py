@@ -30,9 +30,12 @@ class SimBackend(Backend):
     is_simulation = True
 
     def __init__(self, scene: str = "rod_on_table", sensor: SensorParams | None = None,
-                 q0: np.ndarray | None = None, seed: int | None = None):
+                 q0: np.ndarray | None = None, seed: int | None = None,
+                 scene_options: dict[str, float] | None = None):
         self.scene = scene
         self.model = mujoco.MjModel.from_xml_path(scene_path(scene))  # raises for unknown scenes
+        self.scene_options = dict(scene_options or {})
+        apply_scene_options(self.model, self.scene_options)
         sim_sensor.warm_up()
         self.data = mujoco.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
@@ -102,6 +105,22 @@ class SimBackend(Backend):
         self._seq += 1
         self._pending = TactileFrame(float(self.data.time), self._seq, p)
 
+    def ground_truth(self, what: str, **query):
+        """``"body_pose"`` (body=name) -> (position, rotation matrix) now; ``"stiffness"``
+        (points = (n, 3) contact points in {g}, force_n) -> N/mm under a rigid probe at each
+        point (``backends/sim_truth.py``); ``"scene"`` -> the scene's plant parameters."""
+        from backends import sim_truth
+
+        if what == "body_pose":
+            b = self.model.body(query["body"]).id
+            return self.data.xpos[b].copy(), self.data.xmat[b].reshape(3, 3).copy()
+        if what == "stiffness":
+            return sim_truth.probe_stiffness(self.scene, np.asarray(query["points"], float),
+                                             float(query.get("force_n", 5.0)), self.scene_options)
+        if what == "scene":
+            return sim_truth.scene_facts(self.scene)
+        return None
+
     # -- benchmark -------------------------------------------------------------------------
     def stage_costs(self, n: int = 3000) -> dict[str, float]:
         """Microseconds per call of the plant's own stages, on copies of the current state
@@ -150,6 +169,42 @@ class SimBackend(Backend):
                                    tuple(float(v) for v in _mat_to_quat(self.data.geom_xmat[g])),
                                    tuple(float(v) for v in m.geom_rgba[g]), body))
         return out
+
+
+def apply_scene_options(model: mujoco.MjModel, options: dict[str, float]) -> None:
+    """Change a scene before a run: ``"<body>.x_mm"``, ``.y_mm``, ``.z_mm`` (added to the
+    body's position in its parent) and ``"<body>.yaw_deg"`` (turned about the parent's z); a
+    body with a free joint moves through its initial joint position instead.
+    ``"<joint prefix>*.stiffness_scale"`` scales the stiffness of the joints whose names start
+    with the prefix, and their armature alike (the same natural frequency, so the same step
+    stays stable): e.g. ``rod_hinge_*.stiffness_scale = 30`` makes the cantilever nearly rigid."""
+    for key, value in options.items():
+        body, _, what = key.partition(".")
+        if body.endswith("*") and what == "stiffness_scale":
+            js = [j for j in range(model.njnt) if model.joint(j).name.startswith(body[:-1])]
+            if not js or not float(value) > 0:
+                raise ValueError(f"scene option {key!r}: no joint named {body} or a scale that is not positive")
+            for j in js:
+                model.jnt_stiffness[j] *= float(value)
+                model.dof_armature[model.jnt_dofadr[j]] *= float(value)
+            continue
+        try:
+            b = model.body(body).id
+        except KeyError:
+            raise ValueError(f"scene option {key!r}: the scene has no body {body!r}") from None
+        jnt = model.body_jntadr[b]
+        free = jnt >= 0 and model.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_FREE
+        pos = model.qpos0[model.jnt_qposadr[jnt]:][:3] if free else model.body_pos[b]
+        quat = model.qpos0[model.jnt_qposadr[jnt] + 3:][:4] if free else model.body_quat[b]
+        if what in ("x_mm", "y_mm", "z_mm"):
+            pos["xyz".index(what[0])] += 1e-3 * float(value)
+        elif what == "yaw_deg":
+            h = 0.5 * np.radians(float(value))
+            q = np.zeros(4)
+            mujoco.mju_mulQuat(q, np.array([np.cos(h), 0.0, 0.0, np.sin(h)]), np.array(quat))
+            quat[:] = q
+        else:
+            raise ValueError(f"scene option {key!r}: valid are <body>.x_mm, .y_mm, .z_mm, .yaw_deg")
 
 
 def _as_slice(idx: np.ndarray) -> slice | np.ndarray:

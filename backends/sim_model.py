@@ -47,3 +47,33 @@ def scene_path(name: str) -> str:
     if not os.path.exists(path):
         raise ValueError(f"unknown scene {name!r}; valid: {', '.join(scene_names())}")
     return path
+
+# -- scene short_bar: a rigid bar shorter than the pad, its +y end under the pad's centre -------
+SHORT_BAR_RADIUS_M = 0.005
+SHORT_BAR_LENGTH_M = 0.030  # overall, caps included (the pad's active length is 47.6 mm)
+SHORT_BAR_END_Y = 0.005  # world y of the bar's +y end (the vertex the baseline rolls over)
+
+# -- scene cantilever_rod: a rod clamped at one end, bending stiffness 3 EI / x^3 ----------------
+# A chain of capsule segments with hinges about world x (vertical bending); hinge stiffness
+# k_h = EI / L makes the discrete chain a cantilever of bending stiffness EI. EI is chosen so
+# that k = 3 EI / x^3 falls from about 15 N/mm at x = 82 mm from the clamp to 0.15 N/mm at
+# 382 mm (the edge-contact paper's figures); the rod's own weight is compensated (gravcomp).
+CANTILEVER_RADIUS_M = 0.005
+CANTILEVER_SEGMENT_M = 0.020
+CANTILEVER_SEGMENTS = 22
+CANTILEVER_EI = 3.6  # N m^2
+CANTILEVER_CLAMP_Y = -0.232  # world y of the clamp; the rod extends towards +y
+CANTILEVER_X = 0.45  # world x of the rod (10 cm nearer the robot than the home pose)
+CANTILEVER_EXPLORE_FROM_M = 0.082  # exploration starts this far from the clamp (under the pad centre)
+CANTILEVER_ARMATURE = 2e-3  # kg m^2 per hinge: keeps the stiff short segments stable at 1 ms
+CANTILEVER_DAMPING = 0.3  # N m s / rad per hinge
+CANTILEVER_SEGMENT_MASS = 0.010  # kg
+CANTILEVER_HEIGHT_M = 0.05  # the rod's axis above the table top
+
+# -- scene ellipse_on_table: an elliptic cylinder free to roll on the table ----------------------
+ELLIPSE_AXES_M = (0.060, 0.022)  # full axes (major, minor): the edge-contact paper's object
+ELLIPSE_LENGTH_M = 0.100  # along world x (the pad's {s}y at home)
+ELLIPSE_MASS = 0.10
+ELLIPSE_FACETS = 96  # vertices around the elliptic section of the convex mesh
+ELLIPSE_CENTER_Y = 0.0
+SDF_USER_ELLIPTIC_CYLINDER = 1  # geom user[0] marking a mesh as an elliptic cylinder for the sensor

@@ -91,12 +91,19 @@ class Backend(ABC):
         """Ground truth a simulation can give for metrics (contact force...); empty on hardware."""
         return {}
 
+    def ground_truth(self, what: str, **query):
+        """Ground truth measured independently of the controller, for metrics (a simulation
+        measures it in its own model: body poses, an object's stiffness under a static probe,
+        an object's dimensions). None where the backend cannot know it (hardware)."""
+        return None
+
     def close(self) -> None:
         """Release devices; safe to call twice."""
 
 
-BackendFactory = Callable[[str, "int | None"], Backend]
-"""Builds a backend for a scene and a seed: ``factory(scene, seed)``. The command line (the
+BackendFactory = Callable[..., Backend]
+"""Builds a backend for a scene and a seed: ``factory(scene, seed, scene_options=None)``
+(``scene_options``: the task's changes to its scene, ``TaskPreset.scene_options``). The command line (the
 composition root) makes one for the backend the operator chose; the control process calls it
 again when a task with another scene is loaded. Picklable (a module-level function or a
 ``functools.partial`` of one), because the console's control process is spawned."""

@@ -29,7 +29,7 @@ def make_backend(name: str, scene: str, seed: int | None, **options: Any):
     """Build the backend ``name`` for ``scene`` (the factory every run and the console use).
 
     sim: the MuJoCo plant (``backends/sim.py``); ``options`` go to ``SimBackend`` (``sensor``:
-    ``SensorParams``; ``q0``: start posture)."""
+    ``SensorParams``; ``q0``: start posture; ``scene_options``: the task's scene changes)."""
     if name == "sim":
         from backends.sim import SimBackend
         from backends.sim_sensor import SensorParams
@@ -46,8 +46,11 @@ def backend_factory(name: str, **options: Any):
     return functools.partial(_build, name, options)
 
 
-def _build(name: str, options: dict, scene: str, seed: int | None):
-    return make_backend(name, scene, seed, **dict(options))
+def _build(name: str, options: dict, scene: str, seed: int | None, scene_options: dict | None = None):
+    opts = dict(options)
+    if scene_options:
+        opts["scene_options"] = dict(scene_options)
+    return make_backend(name, scene, seed, **opts)
 
 
 class _Parser(argparse.ArgumentParser):

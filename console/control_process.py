@@ -63,7 +63,7 @@ class ControlProcess:
         self.make_backend = backend_factory
         self.seed = seed
         self.preset = load_preset(task)
-        self.backend = backend_factory(self.preset.scene, seed)
+        self.backend = backend_factory(self.preset.scene, seed, self.preset.scene_options or None)
         self.loop = ControlLoop(self.backend, self.preset)
         self.rec = np.zeros((), STATE_DTYPE)
         self.sim_paused = False
@@ -97,9 +97,9 @@ class ControlProcess:
         imp = replace(old.impedance.params)
         estop = old.safety.state == ESTOP
         reason = old.safety.reason
-        if preset.scene != self.backend.scene:
+        if preset.scene != self.backend.scene or preset.scene_options != self.preset.scene_options:
             self.backend.close()
-            self.backend = self.make_backend(preset.scene, self.seed)
+            self.backend = self.make_backend(preset.scene, self.seed, preset.scene_options or None)
             self.scene_version += 1
             self._send_scene()
         else:

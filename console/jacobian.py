@@ -3,11 +3,14 @@
     s_hat = J_inv(a1, a2) s,   s = [CoP_x, CoP_y, f, CoC_x, CoC_y, alpha_z]
                                s_hat = [CoP_x, CoP_y, f, ZMP_x, ZMP_y, alpha_z]
 
-Both papers print a garbled J_inv; the project reads the ZMP paper's text (docs/method.md §4):
-row 4 is ZMP_x = CoC_x - CoP_x when a1 = 1 and plain CoP_x when a1 = 0, row 5 likewise with
-a2 for the y-components. So with a1 = 0 the entry P[ZMP_x, w_y] drives w_y from the CoP_x
-error, exactly like P[CoP_x, w_y]: the ZMP paper's switch (a1: 0 -> 1) and the edge-contact paper's
-switch (move the w_y entry from the CoP_x to the ZMP_x column) give the same motion.
+Both papers print a garbled J_inv; the project reads row 4 as ZMP_x = a1 CoC_x - CoP_x: the
+moment feature CoC_x - CoP_x for an edge contact (a1 = 1) and -CoP_x, the CoP's moment arm
+about the pad's centre with the ZMP's sign, for a point contact (a1 = 0); row 5 likewise with
+a2 (docs/method.md §4, §10). So with a1 = 0 the entry P[ZMP_x, w_y] drives w_y from the CoP_x
+error exactly like P[CoP_x, w_y] does with its own sign: the ZMP paper's switch (a1: 0 -> 1)
+and the edge-contact paper's switch (move the w_y entry from the CoP_x to the ZMP_x column) give
+the same motion. (A plain +CoP_x in that row, as a literal reading of the ZMP paper's text
+gives, would turn the same rotation the wrong way: measured, the pad rolled off the bar.)
 
 P is 6 x 6 binary, rows = twist components (x, y, z, w_x, w_y, w_z) in {s}, columns = s_hat.
 Only the entries the papers use may be set, and at most one per row (edge-contact paper, after eq. 5):
@@ -72,13 +75,13 @@ def j_inv(a1: int = 1, a2: int = 1) -> np.ndarray:
         if a not in (0, 1):
             raise ValueError(f"switch {name} must be 0 or 1, got {a!r}")
     J = np.eye(6)
-    # row 3: a1 (CoC_x - CoP_x) + (1 - a1) CoP_x
+    # row 3: a1 CoC_x - CoP_x (the ZMP feature; -CoP_x about a point contact)
     J[3, :] = 0.0
-    J[3, 0] = 1.0 - 2.0 * a1
+    J[3, 0] = -1.0
     J[3, 3] = float(a1)
-    # row 4: a2 (CoC_y - CoP_y) + (1 - a2) CoP_y
+    # row 4: a2 CoC_y - CoP_y
     J[4, :] = 0.0
-    J[4, 1] = 1.0 - 2.0 * a2
+    J[4, 1] = -1.0
     J[4, 4] = float(a2)
     return J
 
@@ -87,8 +90,8 @@ def transform_features(s: np.ndarray, a1: int = 1, a2: int = 1, out: np.ndarray 
     """s_hat = J_inv(a1, a2) s without building the matrix (100 Hz path)."""
     out = np.empty(6) if out is None else out
     out[:] = s
-    out[3] = s[3] - s[0] if a1 else s[0]
-    out[4] = s[4] - s[1] if a2 else s[1]
+    out[3] = s[3] - s[0] if a1 else -s[0]
+    out[4] = s[4] - s[1] if a2 else -s[1]
     return out
 
 
@@ -150,6 +153,11 @@ class Projection:
 
     def active_features(self) -> list[str]:
         return [SHAT_NAMES[c] for c in sorted({c for _, c in zip(*np.nonzero(self.matrix))})]
+
+    def rows_of(self, feature: str) -> list[str]:
+        """The twist rows ``feature`` drives."""
+        c = SHAT_NAMES.index(feature)
+        return [TWIST_NAMES[r] for r in np.nonzero(self.matrix[:, c])[0]]
 
     def active_rows(self) -> np.ndarray:
         """Boolean (6,) mask of twist rows driven by a feature."""

@@ -41,7 +41,7 @@ from console.jacobian import SHAT_NAMES, TWIST_NAMES, transform_features
 from console.pacer import Pacer
 from console.presets import SETPOINT_RANGES, TaskPreset, check_setpoint
 from console.safety import SafetyLimits, SafetyMonitor
-from console.servo import Pose, ServoGains, TactileServo
+from console.servo import SIGN_MATRIX, Pose, ServoGains, TactileServo
 from console.states import ESTOP, FORMATION_MODES, HOLD, OK, PHASES
 from pinocchio import exp3 as pin_exp3, log3 as pin_log3
 LOST_FRAMES = 5  # consecutive no-contact frames (50 ms) while servoing that count as a lost contact
@@ -100,6 +100,7 @@ class History:
     p: np.ndarray = field(init=False)  # measured {s} origin in {g}, m
     R: np.ndarray = field(init=False)  # measured {s} axes in {g} (columns x, y, z)
     cop_g: np.ndarray = field(init=False)  # the CoP as a point in {g}, m (NaN without contact)
+    s: np.ndarray = field(init=False)  # the raw features s = (CoP_x, CoP_y, f, CoC_x, CoC_y, alpha_z)
     n: int = 0
 
     def __post_init__(self) -> None:
@@ -114,13 +115,14 @@ class History:
         self.p = np.zeros((c, 3))
         self.R = np.zeros((c, 3, 3))
         self.cop_g = np.full((c, 3), np.nan)
+        self.s = np.zeros((c, 6))
 
     def _arrays(self) -> tuple[np.ndarray, ...]:
         return (self.t, self.s_hat, self.s_des, self.active, self.phase, self.step, self.contact,
-                self.p, self.R, self.cop_g)
+                self.p, self.R, self.cop_g, self.s)
 
     def add(self, t: float, s_hat: np.ndarray, s_des: np.ndarray, active: np.ndarray,
-            phase: int, step: int, contact: bool, p: np.ndarray, R: np.ndarray, cop_mm: np.ndarray) -> None:
+            phase: int, step: int, contact: bool, p: np.ndarray, R: np.ndarray, s: np.ndarray) -> None:
         if self.n >= self.capacity:  # keep the newest: shift by half (rare, bounded memory)
             h = self.capacity // 2
             for a in self._arrays():
@@ -136,9 +138,10 @@ class History:
         self.contact[i] = contact
         self.p[i] = p
         self.R[i] = R
+        self.s[i] = s
         if contact:  # CoP in {g}: p + R (CoP_x, CoP_y, 0) mm
             for k in range(3):
-                self.cop_g[i, k] = p[k] + 1e-3 * (R[k, 0] * cop_mm[0] + R[k, 1] * cop_mm[1])
+                self.cop_g[i, k] = p[k] + 1e-3 * (R[k, 0] * s[0] + R[k, 1] * s[1])
         else:
             self.cop_g[i] = np.nan
         self.n += 1
@@ -149,7 +152,24 @@ class History:
         return {"t": self.t[:n].copy(), "s_hat": self.s_hat[:n].copy(), "s_des": self.s_des[:n].copy(),
                 "active": self.active[:n].copy(), "phase": self.phase[:n].copy(), "step": self.step[:n].copy(),
                 "contact": self.contact[:n].copy(), "p": self.p[:n].copy(), "R": self.R[:n].copy(),
-                "cop_g": self.cop_g[:n].copy()}
+                "cop_g": self.cop_g[:n].copy(), "s": self.s[:n].copy()}
+
+
+LIFT_CLEARANCE_M = 0.015  # a move to the start pose passes this far above the higher of its ends
+
+
+def lift_over(p0: np.ndarray, p1: np.ndarray, s: float, clearance: float) -> np.ndarray:
+    """A point of the free-space move from p0 to p1 at progress s in [0, 1]: up to
+    ``clearance`` above the higher end (first third), across (second), down to p1 (last),
+    each leg smooth (cosine), so the pad never sweeps through an object between the two."""
+    top = max(p0[2], p1[2]) + clearance
+    leg, k = min(int(s * 3.0), 2), (s * 3.0) % 1.0 if s < 1.0 else 1.0
+    a = 0.5 - 0.5 * np.cos(np.pi * k)
+    if leg == 0:
+        return np.array([p0[0], p0[1], p0[2] + a * (top - p0[2])])
+    if leg == 1:
+        return np.array([p0[0] + a * (p1[0] - p0[0]), p0[1] + a * (p1[1] - p0[1]), top])
+    return np.array([p1[0], p1[1], top + a * (p1[2] - top)])
 
 
 def preset_gains(preset: TaskPreset) -> ServoGains:
@@ -228,7 +248,8 @@ class ControlLoop:
         self.phase_name = ph.name
         self.servo.accumulate[:] = [axis in ph.integrate for axis in TWIST_NAMES]
         self._phase_t0 = backend_time
-        self._phase_p0: np.ndarray | None = None  # set at the phase's first servo frame
+        self._phase_p0: np.ndarray | None = None  # set at the phase's first servo frame (with _phase_t0)
+        self._slide_pending = ph.slide is not None
 
     def _start_approach(self, t: float, p: np.ndarray, R: np.ndarray) -> None:
         """Guarded approach from (p, R): first to the preset's start pose (in free space, only
@@ -371,10 +392,10 @@ class ControlLoop:
     def _approach_step(self, t: float) -> None:
         pre = self.preset
         el = t - self._approach_t0
-        if el < self._move_s:  # to the start pose: smooth in position and rotation
-            a = 0.5 - 0.5 * np.cos(np.pi * el / self._move_s)
+        if el < self._move_s:  # to the start pose, over the top: up, across, down
             (p0, R0), (p1, R1) = self._move_from, self._move_to
-            self.x_des.p[:] = p0 + a * (p1 - p0)
+            self.x_des.p[:] = lift_over(p0, p1, el / self._move_s, LIFT_CLEARANCE_M)
+            a = 0.5 - 0.5 * np.cos(np.pi * el / self._move_s)
             self.x_des.R[:] = R0 @ pin_exp3(a * pin_log3(R0.T @ R1))
             return
         travel = pre.approach_speed_mm_s * 1e-3 * (el - self._move_s)
@@ -417,7 +438,7 @@ class ControlLoop:
             self._advance(t, feats, edge, p, R)
         phase_code = PHASES.index("hold" if self.safety.state != OK else ("paused" if self.paused else self.phase))
         self.history.add(t, self.s_hat, self.s_des, self.P.matrix.any(axis=0), phase_code, self.phase_index,
-                         feats.in_contact, p, R, feats.cop)
+                         feats.in_contact, p, R, s)
 
     def _advance(self, t: float, feats: TactileFeatures, edge: bool, p: np.ndarray, R: np.ndarray) -> None:
         """Phase logic and the servo law for one frame (not while holding)."""
@@ -434,14 +455,17 @@ class ControlLoop:
             return
         self.lost_count = 0
         ph = self.preset.phases[self.phase_index]
-        if self._phase_p0 is None:
+        if self._phase_p0 is None:  # the phase's first servo frame: its time and travel start here
             self._phase_p0 = p.copy()
+            self._phase_t0 = t
         if self._phase_done(ph, t, edge, p) and self.phase_index + 1 < len(self.preset.phases):
             self.phase_index += 1
             self._apply_phase(t)
             self._phase_p0 = p.copy()
             self.servo.reset(self.x_des.p, self.x_des.R, bumpless=True)
             ph = self.preset.phases[self.phase_index]
+        if ph.slide is not None and self._slide_pending:
+            self._start_slide(ph)
         if ph.wave is not None:  # a setpoint that moves with time (square or triangle wave)
             self.s_des[SHAT_NAMES.index(ph.wave.feature)] = ph.wave.value(t - self._phase_t0)
         try:
@@ -452,6 +476,20 @@ class ControlLoop:
             return
         self.x_des.assign(x.p, x.R)
 
+    def _start_slide(self, ph) -> None:
+        """The setpoint offset that makes an accumulating row slide at the phase's speed:
+        the row moves by K_P G e per servo tick, so e = v / (rate K_P G) (docs/method.md §5),
+        taken from where the contact is when the phase begins."""
+        sl = ph.slide
+        r, c = TWIST_NAMES.index(sl["axis"]), SHAT_NAMES.index(sl["feature"])
+        kp = float(self.servo.gains.kp[r])
+        if kp <= 0.0:
+            raise ValueError(f"sliding along {sl['axis']} needs K_P > 0 on that row")
+        e = sl["speed_mm_s"] / (self.backend.tactile_rate_hz * kp * SIGN_MATRIX[r, c])
+        lo, hi = SETPOINT_RANGES[sl["feature"]]
+        self.s_des[c] = float(np.clip(self.s_hat[c] + e, lo, hi))
+        self._slide_pending = False
+
     def _phase_done(self, ph, t: float, edge: bool, p: np.ndarray) -> bool:
         """The phase's ``until`` condition (docs/method.md §6)."""
         u = ph.until
@@ -459,6 +497,10 @@ class ControlLoop:
             return False
         if u == "edge":
             return edge
+        if "edge" in u:
+            c, f = u["edge"], self.features
+            return (edge and abs(f.alpha) <= float(c.get("max_alpha_rad", np.pi / 2))
+                    and f.n_cells >= int(c.get("min_cells", 0)))
         if "time_s" in u:
             return t - self._phase_t0 >= u["time_s"]
         return float(np.linalg.norm(p - self._phase_p0)) * 1e3 >= u["travel_mm"]

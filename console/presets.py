@@ -4,7 +4,9 @@ A preset is a JSON file in ``static/presets/``. Its ``phases`` list the servo ph
 each has ``s_des`` (``null`` = '-' in the papers' tables, unused), ``P`` as (feature, twist)
 pairs, the switches ``a1``/``a2``, the contact-formation mode, and optionally ``until``: the
 condition that moves to the next phase (``"edge"`` once an edge contact formation is seen,
-``{"time_s": T}`` after T s in the phase, ``{"travel_mm": D}`` once the sensor has moved D mm
+``{"edge": {"max_alpha_rad": A, "min_cells": N}}`` once an edge within A rad of {s}x covering
+at least N cells is seen (an edge where the task expects it and long enough to measure, not the
+pad's border pressing across an object), ``{"time_s": T}`` after T s in the phase, ``{"travel_mm": D}`` once the sensor has moved D mm
 since the phase began), ``integrate`` (twist rows whose setpoint accumulates the servo's
 correction instead of being an offset from the measured pose: a constant feature error then
 becomes a constant speed, the papers' way of sliding along an edge) and ``wave`` (a setpoint
@@ -215,9 +217,10 @@ class Phase:
     a1: int = 1
     a2: int = 1
     formation: str = "auto"
-    until: Any = None  # None, "edge", {"time_s": T} or {"travel_mm": D}
+    until: Any = None  # None, "edge", {"edge": {"max_alpha_rad", "min_cells"}}, {"time_s": T}, {"travel_mm": D}
     integrate: tuple[str, ...] = ()  # twist rows whose setpoint accumulates the correction
     wave: Wave | None = None
+    slide: dict | None = None  # {"feature": "CoP_x", "speed_mm_s": v}: the setpoint offset that slides at v
     note: str = ""  # what this phase does, for the console
 
     @classmethod
@@ -236,16 +239,25 @@ class Phase:
             raise ValueError(f"formation must be one of {FORMATION_MODES}, got {formation!r}")
         until = d.get("until")
         if until not in (None, "edge") and not (isinstance(until, dict) and len(until) == 1
-                                                and next(iter(until)) in ("time_s", "travel_mm")):
-            raise ValueError(f"phase {d.get('name')!r}: until must be 'edge', {{'time_s': T}} or "
-                             f"{{'travel_mm': D}}, got {until!r}")
+                                                and next(iter(until)) in ("time_s", "travel_mm", "edge")):
+            raise ValueError(f"phase {d.get('name')!r}: until must be 'edge', {{'edge': {{...}}}}, "
+                             f"{{'time_s': T}} or {{'travel_mm': D}}, got {until!r}")
         integrate = tuple(d.get("integrate", ()))
         bad = [a for a in integrate if a not in TWIST_NAMES]
         if bad:
             raise ValueError(f"phase {d.get('name')!r}: integrate names unknown axes {bad}; valid: {TWIST_NAMES}")
         wave = Wave.from_dict(d["wave"]) if d.get("wave") else None
+        slide = d.get("slide")
+        if slide is not None:
+            feat = slide.get("feature")
+            rows = [a for a in (P.rows_of(feat) if feat in SHAT_NAMES else []) if a in integrate]
+            axis = rows[0] if rows else None
+            if axis is None:
+                raise ValueError(f"phase {d.get('name')!r}: slide needs an active feature on an integrate row, "
+                                 f"got {feat!r}")
+            slide = {"feature": feat, "axis": axis, "speed_mm_s": float(slide["speed_mm_s"])}
         return cls(d.get("name", "servo"), s, P, int(d.get("a1", 1)), int(d.get("a2", 1)),
-                   formation, until, integrate, wave, d.get("note", ""))
+                   formation, until, integrate, wave, slide, d.get("note", ""))
 
 
 @dataclass

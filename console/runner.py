@@ -114,7 +114,7 @@ def run_task(task: str | TaskPreset, duration_s: float, backend_factory: Backend
     preset = load_preset(task) if isinstance(task, str) else task
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration_s!r}")
-    backend = backend_factory(preset.scene, seed)
+    backend = backend_factory(preset.scene, seed, preset.scene_options or None)
     loop = ControlLoop(backend, preset, gains=gains, impedance=impedance, history_s=duration_s + 1.0)
     t0 = time.perf_counter()
     loop.run(duration_s, realtime=realtime)

@@ -14,8 +14,12 @@ geometry and confirmed by the closed-loop tests, not copied from the papers (doc
 - alpha_z -> w_z: turning {s} by +t about its normal turns the edge by -t in {s}: G = -1.
 - ZMP_x -> w_y: more pressure at the +x end makes ZMP_x negative; +w_y lifts the +x end: G = +1.
 - ZMP_y -> w_x: more pressure at the +y end makes ZMP_y negative; +w_x presses the +y end: G = -1.
-- CoP -> rotation (point contact, a1/a2 = 0): the same sign as the ZMP entry of that row,
-  because with a1 = 0 the ZMP_x column *is* CoP_x and both switch mechanisms must move alike.
+- CoP_x -> w_y: pressure at the -x end (CoP_x < 0) needs the +x end lowered, -w_y: G = -1.
+- CoP_y -> w_x: pressure at the +y end (CoP_y > 0) needs that end lifted, -w_x: G = +1.
+  The CoP and ZMP entries of a rotation row have opposite signs, because for the same shift of
+  pressure CoP and ZMP = CoC - CoP move in opposite directions.
+- ZMP_x -> x, ZMP_y -> y: with a1 (a2) = 0 the ZMP column is -CoP (docs/method.md §4): G = +1,
+  the CoP entry's motion; with a1 = 1 a translation moves CoC and CoP alike and leaves ZMP be.
 
 Decisions:
 
@@ -42,11 +46,11 @@ from console import so3
 from console.jacobian import ALLOWED_ENTRIES, ALPHA, SHAT_NAMES, TWIST_NAMES, Projection, wrap_angle_error
 
 ENTRY_SIGN: dict[tuple[str, str], float] = {
-    ("CoP_x", "x"): -1.0, ("ZMP_x", "x"): -1.0,
-    ("CoP_y", "y"): -1.0, ("ZMP_y", "y"): -1.0,
+    ("CoP_x", "x"): -1.0, ("ZMP_x", "x"): 1.0,
+    ("CoP_y", "y"): -1.0, ("ZMP_y", "y"): 1.0,
     ("f", "z"): 1.0,
-    ("CoP_y", "w_x"): -1.0, ("ZMP_y", "w_x"): -1.0,
-    ("CoP_x", "w_y"): 1.0, ("ZMP_x", "w_y"): 1.0,
+    ("CoP_y", "w_x"): 1.0, ("ZMP_y", "w_x"): -1.0,
+    ("CoP_x", "w_y"): -1.0, ("ZMP_x", "w_y"): 1.0,
     ("alpha_z", "w_z"): -1.0,
 }
 assert set(ENTRY_SIGN) == set(ALLOWED_ENTRIES)

@@ -9,9 +9,9 @@ S = np.array([1.0, 2.0, 5.0, 1.5, 2.5, 0.2])  # CoP_x, CoP_y, f, CoC_x, CoC_y, a
 
 def test_jinv_switches():
     np.testing.assert_allclose(j_inv(1, 1) @ S, [1.0, 2.0, 5.0, 0.5, 0.5, 0.2])
-    np.testing.assert_allclose(j_inv(0, 1) @ S, [1.0, 2.0, 5.0, 1.0, 0.5, 0.2])
-    np.testing.assert_allclose(j_inv(1, 0) @ S, [1.0, 2.0, 5.0, 0.5, 2.0, 0.2])
-    np.testing.assert_allclose(j_inv(0, 0) @ S, [1.0, 2.0, 5.0, 1.0, 2.0, 0.2])
+    np.testing.assert_allclose(j_inv(0, 1) @ S, [1.0, 2.0, 5.0, -1.0, 0.5, 0.2])
+    np.testing.assert_allclose(j_inv(1, 0) @ S, [1.0, 2.0, 5.0, 0.5, -2.0, 0.2])
+    np.testing.assert_allclose(j_inv(0, 0) @ S, [1.0, 2.0, 5.0, -1.0, -2.0, 0.2])
     for a1 in (0, 1):
         for a2 in (0, 1):
             np.testing.assert_allclose(transform_features(S, a1, a2), j_inv(a1, a2) @ S)
@@ -19,15 +19,20 @@ def test_jinv_switches():
         j_inv(2, 0)
 
 
-def test_both_switch_mechanisms_give_the_same_error():
-    # ZMP paper: P[ZMP_x, w_y] with a1 = 0;  edge-contact paper: P[CoP_x, w_y]. Same e_s on w_y.
+def test_both_switch_mechanisms_give_the_same_motion():
+    # ZMP paper: P[ZMP_x, w_y] with a1 = 0;  edge-contact paper: P[CoP_x, w_y]. The signed error
+    # G o e_s that drives the w_y row is the same (docs/method.md §4), and so is the y row's.
+    from console.servo import SIGN_MATRIX
+
     s_des = np.array([0.0, 0.0, 5.0, 0.0, 0.0, 0.0])
-    p_zmp = Projection.from_entries([("ZMP_x", "w_y")])
-    p_cop = Projection.from_entries([("CoP_x", "w_y")])
-    e_zmp = p_zmp.matrix @ (s_des - transform_features(S, a1=0))
-    e_cop = p_cop.matrix @ (s_des - transform_features(S, a1=0))
-    np.testing.assert_allclose(e_zmp, e_cop)
-    assert e_cop[4] == pytest.approx(-1.0)
+    for zmp, cop, row in ((("ZMP_x", "w_y"), ("CoP_x", "w_y"), 4), (("ZMP_y", "w_x"), ("CoP_y", "w_x"), 3),
+                          (("ZMP_x", "x"), ("CoP_x", "x"), 0), (("ZMP_y", "y"), ("CoP_y", "y"), 1)):
+        p_zmp, p_cop = Projection.from_entries([zmp]), Projection.from_entries([cop])
+        d = s_des - transform_features(S, a1=0, a2=0)
+        g_zmp = (p_zmp.matrix * SIGN_MATRIX) @ d
+        g_cop = (p_cop.matrix * SIGN_MATRIX) @ d
+        np.testing.assert_allclose(g_zmp, g_cop)
+        assert g_cop[row] != 0.0
 
 
 def test_edge_servo_projection():

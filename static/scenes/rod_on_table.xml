@@ -2,20 +2,24 @@
 <!-- Fixed rigid rod (capsule r=0.005 m, overall length 0.3 m along world y) on a table. -->
 <mujoco model="rod_on_table">
   <include file="../lwr4plus.xml"/>
-  <option timestep="0.001" integrator="implicitfast" cone="pyramidal"/>
+  <option timestep="0.001" integrator="implicitfast" cone="pyramidal"></option>
+  <size nuser_geom="4"/>
   <visual><global offwidth="640" offheight="480"/></visual>
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.3 0.32 0.35" rgb2="0.25 0.27 0.3" width="256" height="256"/>
     <material name="floor_mat" texture="grid" texrepeat="8 8"/>
     <material name="table_mat" rgba="0.6 0.5 0.38 1"/>
     <material name="rod_mat" rgba="0.75 0.75 0.8 1"/>
+    <material name="object_mat" rgba="0.35 0.55 0.85 1"/>
   </asset>
   <worldbody>
     <light name="key" pos="0.5 -0.5 2.0" dir="0 0.2 -1" directional="true"/>
     <geom name="floor" type="plane" size="2 2 0.05" material="floor_mat"/>
     <body name="table" pos="0.6 0 0.05">
-      <geom name="table_top" type="box" size="0.3 0.4 0.05" material="table_mat"/>
-      <geom name="rod" type="capsule" size="0.005" fromto="-0.0499999999999999 -0.145 0.055 -0.0499999999999999 0.145 0.055" material="rod_mat"/>
+      <geom name="table_top" type="box" size="0.3 0.4 0.05" material="table_mat" friction="1 0.005 0.0001"/>
+    </body>
+    <body name="rod_body" pos="0.55 0 0.105">
+      <geom name="rod" type="capsule" size="0.005" fromto="0 -0.145 0 0 0.145 0" material="rod_mat"/>
     </body>
   </worldbody>
 </mujoco>
