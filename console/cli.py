@@ -3,8 +3,11 @@
     tactile-console                      start the browser console on the simulation
     tactile-console serve [...]          the same, with options
     tactile-console run --task edge-servo --duration 20 --metrics out.json [--realtime] [--seed N]
+                        [--set NAME=VALUE ...] [--params FILE.toml]
     tactile-console bench                per-stage costs and the headless real-time factor
-    tactile-console tasks                list the task presets
+    tactile-console tasks [--params]     list the task presets (and their parameters)
+    tactile-console results [--tasks ...] run every task and regenerate docs/results.md
+    tactile-console calibrate            measure the pad's compliance (static/calibration/)
 
 This module is the composition root: the only place in ``console/`` that names concrete
 backends (``make_backend``) and the browser console (``panels.server``). Everything else in
@@ -20,7 +23,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from console.presets import load_preset, preset_names
+from console.presets import load_params_toml, load_preset, parse_assignments, preset_names
 
 BACKENDS = ("sim",)
 
@@ -93,6 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
     r.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise (default 0)")
     r.add_argument("--backend", default="sim", choices=BACKENDS, help="plant (%(choices)s)")
+    _task_value_args(r)
 
     s = sub.add_parser("serve", help="start the browser console")
     s.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
@@ -100,12 +104,37 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--task", default="edge-servo", choices=tasks, help="task preset (%(choices)s)")
     s.add_argument("--backend", default="sim", choices=BACKENDS, help="plant (%(choices)s)")
     s.add_argument("--seed", type=int, default=0)
+    _task_value_args(s)
 
     b = sub.add_parser("bench", help="print per-stage costs and the headless real-time factor")
     b.add_argument("--duration", type=_positive_float, default=10.0)
 
-    sub.add_parser("tasks", help="list the task presets")
+    t = sub.add_parser("tasks", help="list the task presets")
+    t.add_argument("--params", action="store_true", help="also list each task's parameters")
+
+    res = sub.add_parser("results", help="run every task and regenerate docs/results.md with plots")
+    res.add_argument("--tasks", nargs="*", help="only these tasks (default: all with a results entry)")
+    res.add_argument("--out", type=Path, default=Path("docs"), help="where results.md and the plots go")
+
+    sub.add_parser("calibrate", help="measure the pad's compliance on the stiffened rod (static/calibration/)")
     return p
+
+
+def _task_value_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a task parameter (repeatable; `tactile-console tasks --params` lists them)")
+    p.add_argument("--params", type=Path, metavar="FILE.toml", help="task parameters from a TOML file ([task] table)")
+
+
+def task_values(args: argparse.Namespace) -> dict:
+    """Task parameter values from ``--params FILE.toml`` then ``--set NAME=VALUE`` (which wins),
+    checked against the task's declared names and ranges (``ValueError`` names the one at fault)."""
+    values: dict = {}
+    if getattr(args, "params", None):
+        values.update(load_params_toml(args.params))
+    values.update(parse_assignments(getattr(args, "set", None)))
+    load_preset(args.task, values)  # validates every name and value
+    return values
 
 
 def _summary(m: dict) -> str:
@@ -127,19 +156,31 @@ def _summary(m: dict) -> str:
 def cmd_run(args: argparse.Namespace) -> int:
     from console.runner import run_task
 
-    result = run_task(args.task, args.duration, backend_factory(args.backend), seed=args.seed,
+    preset = load_preset(args.task, task_values(args))
+    result = run_task(preset, args.duration, backend_factory(args.backend), seed=args.seed,
                       realtime=args.realtime)
     m = result.metrics()
     print(_summary(m))
     if args.metrics:
         try:
             args.metrics.parent.mkdir(parents=True, exist_ok=True)
-            args.metrics.write_text(json.dumps(m, indent=2, allow_nan=False, default=_json_default))
+            args.metrics.write_text(json.dumps(_finite(m), indent=2, allow_nan=False, default=_json_default))
         except OSError as e:
             print(f"tactile-console: cannot write metrics to {args.metrics}: {e}", file=sys.stderr)
             return 1
         print(f"metrics written to {args.metrics}")
     return 0
+
+
+def _finite(o):
+    """NaN and inf become null: the metrics file is strict JSON."""
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    return o
 
 
 def _json_default(o):
@@ -150,10 +191,31 @@ def _json_default(o):
     raise TypeError(f"cannot serialise {type(o).__name__}")
 
 
-def cmd_tasks(_: argparse.Namespace) -> int:
+def cmd_tasks(args: argparse.Namespace) -> int:
     for name in preset_names():
         pre = load_preset(name)
-        print(f"{name:16s} {pre.title}  (scene {pre.scene})")
+        print(f"{name:22s} {pre.title}  (scene {pre.scene})")
+        if getattr(args, "params", False):
+            for p in pre.params.values():
+                print(f"    --set {p.name}={p.default!r:<8}  {p.range_text():24s} {p.help}")
+    return 0
+
+
+def cmd_results(args: argparse.Namespace) -> int:
+    from console.results import main as results_main
+
+    return results_main(backend_factory("sim"), args.out, args.tasks)
+
+
+def cmd_calibrate(_: argparse.Namespace) -> int:
+    from console.calibration import calibrate_pad_compliance
+    from console.estimators import CALIBRATION_DIR
+
+    pc = calibrate_pad_compliance(backend_factory("sim"))
+    path = CALIBRATION_DIR / "pad_compliance.json"
+    pc.save(path)
+    print(f"pad compliance: {len(pc.force_n)} points, sink {1e3 * pc.sink_m[-1]:.3f} mm at "
+          f"{pc.force_n[-1]:.1f} N; written to {path}")
     return 0
 
 
@@ -169,7 +231,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     except ImportError as e:  # the console is not installed in this checkout
         print(f"tactile-console: the browser console is not available: {e}", file=sys.stderr)
         return 1
-    return serve(args.host, args.port, args.task, backend_factory(args.backend), args.backend, seed=args.seed)
+    return serve(args.host, args.port, args.task, backend_factory(args.backend), args.backend, seed=args.seed,
+                 task_values=task_values(args))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -181,7 +244,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd is None:
         parser.print_help()
         return 2
-    handlers = {"run": cmd_run, "serve": cmd_serve, "bench": cmd_bench, "tasks": cmd_tasks}
+    handlers = {"run": cmd_run, "serve": cmd_serve, "bench": cmd_bench, "tasks": cmd_tasks,
+                "results": cmd_results, "calibrate": cmd_calibrate}
     try:
         return handlers[args.cmd](args)
     except ValueError as e:  # bad input that got past argparse: a message, no traceback

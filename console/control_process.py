@@ -28,7 +28,7 @@ import sys
 import time
 import traceback
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -38,6 +38,9 @@ from console.pacer import Pacer
 from console.shm import (CONTACT_CODES, FORMATION_CODES, PHASE_CODES, SAFETY_CODES, STATE_DTYPE,
                          Channels, put_text)
 from console.states import ESTOP, OK
+
+if TYPE_CHECKING:
+    from console.presets import TaskPreset
 
 PUBLISH_EVERY = 4  # ticks between state records (250 Hz)
 COMMAND_EVERY = 10  # ticks between command drains (100 Hz)
@@ -51,7 +54,7 @@ def scene_description(backend) -> list[dict[str, Any]]:
 
 
 class ControlProcess:
-    def __init__(self, names: dict[str, str], task: str, backend_factory: BackendFactory,
+    def __init__(self, names: dict[str, str], task: "str | TaskPreset", backend_factory: BackendFactory,
                  seed: int | None, parent_pid: int, conn=None):
         from console.loop import ControlLoop
         from console.presets import load_preset
@@ -62,7 +65,7 @@ class ControlProcess:
         self.parent_pid = parent_pid
         self.make_backend = backend_factory
         self.seed = seed
-        self.preset = load_preset(task)
+        self.preset = load_preset(task) if isinstance(task, str) else task
         self.backend = backend_factory(self.preset.scene, seed, self.preset.scene_options or None)
         self.loop = ControlLoop(self.backend, self.preset)
         self.rec = np.zeros((), STATE_DTYPE)
@@ -132,7 +135,7 @@ class ControlProcess:
             elif op == "load_task":
                 from console.presets import load_preset
 
-                self._rebuild(load_preset(str(cmd.get("task"))))
+                self._rebuild(load_preset(str(cmd.get("task")), cmd.get("params") or None))
                 msg = f"task {self.preset.name} loaded"
             elif op == "quit":
                 self.stop = True
@@ -288,7 +291,7 @@ class ControlProcess:
             self.ch.close()
 
 
-def main(names: dict[str, str], task: str, backend_factory: BackendFactory, seed: int | None,
+def main(names: dict[str, str], task: "str | TaskPreset", backend_factory: BackendFactory, seed: int | None,
          parent_pid: int, conn=None) -> None:
     """Entry point of the spawned process."""
     import signal

@@ -20,6 +20,7 @@ from console.loop import ControlLoop
 from console.presets import TaskPreset, load_preset
 from console.servo import ServoGains
 from console.states import PHASES
+from console.task_metrics import task_metrics
 
 FINAL_WINDOW_S = 0.5  # "final" values are means over the last half second
 SETTLE_SMOOTH_FRAMES = 10  # settle time is judged on 100 ms moving means, not single noisy frames
@@ -78,6 +79,8 @@ class RunResult:
             "safety": {"state": loop.safety.state, "reason": loop.safety.reason, "trips": loop.safety.trips},
             "tactile_frames": loop.frames,
             "timing": loop.timing.summary(),
+            "params": dict(self.preset.values),
+            **task_metrics(self),
         }
 
 

@@ -331,7 +331,7 @@ def _dump_timing(ch: Channels) -> None:
 
 
 def serve(host: str, port: int, task: str, backend_factory: BackendFactory, backend_name: str,
-          seed: int | None = 0) -> int:
+          seed: int | None = 0, task_values: dict | None = None) -> int:
     """Run the console until Ctrl-C / SIGTERM; returns the exit code.
 
     ``backend_factory(scene, seed)`` builds the plant in the control process (picklable: the
@@ -339,7 +339,7 @@ def serve(host: str, port: int, task: str, backend_factory: BackendFactory, back
     from console.presets import load_preset
 
     try:
-        load_preset(task)
+        preset = load_preset(task, task_values)
     except ValueError as e:
         print(f"tactile-console: error: {e}", file=sys.stderr)
         return 2
@@ -356,7 +356,7 @@ def serve(host: str, port: int, task: str, backend_factory: BackendFactory, back
     ctx = mp.get_context("spawn")
     parent_conn, child_conn = ctx.Pipe()
     proc = ctx.Process(target=control_process.main, name="tactile-control",
-                       args=(ch.names, task, backend_factory, seed, os.getpid(), child_conn), daemon=True)
+                       args=(ch.names, preset, backend_factory, seed, os.getpid(), child_conn), daemon=True)
     beating = threading.Event()
 
     def _heartbeat() -> None:  # from before the child starts until the console closes

@@ -1,4 +1,10 @@
-"""Task: preset selector (static/presets), current phase, start / pause / reset, single step."""
+"""Task: preset selector with the task's parameters, current phase, start / pause / reset, single step.
+
+Choosing a task in the dropdown shows its declared parameters (``params`` of the preset:
+number inputs with the valid range in the label, checkboxes, dropdowns) with their defaults;
+"Load task" sends the task and the values. The control process validates them (a refused
+value names the parameter and its range) and rebuilds the plant when the scene changes.
+"""
 from __future__ import annotations
 
 from console.presets import load_preset, preset_names
@@ -11,8 +17,11 @@ class TaskPanel:
         gui = ctx.gui
         names = preset_names()
         self.select = gui.add_dropdown("Task preset", names, initial_value=names[0] if names else "")
+        self.params_folder = None
+        self.inputs: dict[str, object] = {}
+        self._params_of = ""
         self.load = gui.add_button("Load task", icon=None)
-        self.load.on_click(lambda e: ctx.send({"op": "load_task", "task": self.select.value}))
+        self.load.on_click(lambda e: self._load())
         self.start = gui.add_button("Start", color="green")
         self.start.on_click(lambda e: ctx.send({"op": "pause", "paused": False}))
         self.pause = gui.add_button("Pause")
@@ -22,15 +31,49 @@ class TaskPanel:
         self.reset = gui.add_button("Reset task")
         self.reset.on_click(lambda e: ctx.send({"op": "reset"}))
         self.info = gui.add_markdown("")
+        self.select.on_update(lambda e: self._show_params(self.select.value))
+        self._show_params(self.select.value)
         self._task = ""
         self._text = ""
         self._paused = None
+        self._title = ""
+
+    def _show_params(self, task: str) -> None:
+        """Rebuild the parameter inputs for ``task`` (its declared parameters, defaults shown)."""
+        if task == self._params_of:
+            return
+        self._params_of = task
+        if self.params_folder is not None:
+            self.params_folder.remove()
+        self.inputs = {}
+        try:
+            params = load_preset(task).params
+        except ValueError:
+            params = {}
+        gui = self.ctx.gui
+        self.params_folder = gui.add_folder(f"Parameters of {task}" if params else f"{task}: no parameters",
+                                            order=self.load.order - 0.5)
+        with self.params_folder:
+            for p in params.values():
+                label = f"{p.name} [{p.range_text()}]"
+                if p.kind == "bool":
+                    h = gui.add_checkbox(label, initial_value=bool(p.default), hint=p.help)
+                elif p.kind == "choice":
+                    h = gui.add_dropdown(label, p.choices, initial_value=str(p.default), hint=p.help)
+                else:
+                    step = 1.0 if p.kind == "int" else max((p.hi - p.lo) / 1000.0, 1e-4)
+                    h = gui.add_number(label, initial_value=p.default, step=step, hint=p.help)
+                self.inputs[p.name] = h
+
+    def _load(self) -> None:
+        values = {name: h.value for name, h in self.inputs.items()}
+        self.ctx.send({"op": "load_task", "task": self.select.value, "params": values})
 
     def update(self, rec, now: float) -> None:
         task = text(rec["task"])
         if task != self._task:
             self._task = task
-            if task in self.select.options:
+            if task in self.select.options and self.select.value != task:
                 self.select.value = task
             try:
                 self._title = load_preset(task).title
