@@ -4,8 +4,20 @@ The controller only sees what the real robot would give it (``Backend``): joint 
 1 ms and a tactile frame at the sensor rate. Physics runs in lockstep with the controller:
 one ``step`` is one ``mj_step`` of ``dt`` = 1 ms, so a simulated result never depends on
 wall-clock timing.
+
+Model mismatch (``SimBackend(mismatch=...)``): by default the plant has exactly the
+controller's inertial parameters (both models come from one table, static/build_models.py),
+which no real arm does. A ``PlantMismatch`` (or the name of one in ``MISMATCH_PRESETS``)
+changes the arm links' inertial parameters in the loaded MjModel (``body_mass``,
+``body_inertia``, ``body_ipos`` of ``lwr_link_1..7``; then ``mj_setConst``), so that gravity
+compensation, the Cartesian inertia behind the damping and the null-space term are computed
+on a model that is not the plant's, as on hardware. The pad (weighed with the sensor), the
+base and the scene keep theirs. The changes are deterministic: the per-link factors and
+directions come from ``numpy.random.default_rng(seed)`` drawn in link order.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -27,17 +39,100 @@ def scene_names() -> list[str]:
     return sorted(lwr_model.SCENE_PATHS)
 
 
+MISMATCH_BODIES = tuple(f"lwr_link_{i}" for i in range(1, 8))
+
+
+@dataclass(frozen=True)
+class PlantMismatch:
+    """Inertial parameters of the plant's arm links other than the controller's.
+
+    Link i (in order 1..7) gets, from one ``numpy.random.default_rng(seed)``:
+      mass      m_i * mass_scale * (1 + mass_spread * u_i), u_i ~ U(-1, 1)
+      inertia   I_i * (its mass factor) * (1 + inertia_spread * v_i), v_i ~ U(-1, 1)
+                (the principal moments scaled alike, so they stay a valid inertia)
+      CoM       c_i + com_shift_m * n_i, n_i a uniform random unit vector (link frame)
+    """
+
+    mass_scale: float = 1.0
+    mass_spread: float = 0.0
+    inertia_spread: float = 0.0
+    com_shift_m: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("mass_scale", "mass_spread", "inertia_spread", "com_shift_m"):
+            v = getattr(self, name)
+            if not np.isfinite(v) or v < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        if not (self.mass_scale > 0 and self.mass_spread < 1 and self.inertia_spread < 1):
+            raise ValueError("mass_scale must be > 0 and the spreads below 1")
+
+    def apply(self, model: mujoco.MjModel) -> list[dict]:
+        """Change ``model``'s arm links in place; returns per link the old and new values."""
+        rng = np.random.default_rng(self.seed)
+        table = []
+        for name in MISMATCH_BODIES:
+            b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+            if b < 0:
+                raise ValueError(f"model has no body {name}")
+            u, v = rng.uniform(-1.0, 1.0, size=2)
+            n = rng.normal(size=3)
+            n /= np.linalg.norm(n)
+            k_mass = self.mass_scale * (1.0 + self.mass_spread * u)
+            k_inertia = k_mass * (1.0 + self.inertia_spread * v)
+            row = {"body": name, "mass": float(model.body_mass[b]), "com": model.body_ipos[b].tolist(),
+                   "inertia": model.body_inertia[b].tolist()}
+            model.body_mass[b] *= k_mass
+            model.body_inertia[b] *= k_inertia
+            model.body_ipos[b] += self.com_shift_m * n
+            row.update(plant_mass=float(model.body_mass[b]), plant_com=model.body_ipos[b].tolist(),
+                       plant_inertia=model.body_inertia[b].tolist())
+            table.append(row)
+        return table
+
+
+MISMATCH_PRESETS: dict[str, PlantMismatch] = {
+    # a CAD model against the real arm: every link's mass within +-10 %, its inertia within
+    # a further +-25 %, its centre of mass 15 mm away (identified LWR models differ from the
+    # CAD values by about this much)
+    "cad": PlantMismatch(mass_spread=0.10, inertia_spread=0.25, com_shift_m=0.015, seed=0),
+    # the same with the whole arm 10 % heavier / lighter than the controller believes
+    "cad+10": PlantMismatch(mass_scale=1.10, mass_spread=0.10, inertia_spread=0.25, com_shift_m=0.015, seed=0),
+    "cad-10": PlantMismatch(mass_scale=0.90, mass_spread=0.10, inertia_spread=0.25, com_shift_m=0.015, seed=0),
+}
+
+
+def mismatch_names() -> list[str]:
+    return list(MISMATCH_PRESETS)
+
+
+def resolve_mismatch(mismatch: "str | PlantMismatch | None") -> PlantMismatch | None:
+    """None, a preset name, or a ``PlantMismatch`` -> ``PlantMismatch`` or None."""
+    if mismatch is None or isinstance(mismatch, PlantMismatch):
+        return mismatch
+    if isinstance(mismatch, str) and mismatch in MISMATCH_PRESETS:
+        return MISMATCH_PRESETS[mismatch]
+    raise ValueError(f"unknown plant mismatch {mismatch!r}; valid: {', '.join(mismatch_names())} "
+                     "(or a PlantMismatch, or None)")
+
+
 class SimBackend(Backend):
     name = "sim"
     is_simulation = True
 
     def __init__(self, scene: str = "rod_on_table", sensor: SensorParams | None = None,
-                 q0: np.ndarray | None = None, seed: int | None = None):
+                 q0: np.ndarray | None = None, seed: int | None = None,
+                 mismatch: "str | PlantMismatch | None" = None):
         if scene not in lwr_model.SCENE_PATHS:
             raise ValueError(f"unknown scene {scene!r}; valid scenes: {', '.join(scene_names())}")
         self.scene = scene
+        self.mismatch = resolve_mismatch(mismatch)
         self.model = mujoco.MjModel.from_xml_path(lwr_model.SCENE_PATHS[scene])
         self.data = mujoco.MjData(self.model)
+        self.mismatch_table: list[dict] = []
+        if self.mismatch is not None:  # the plant's inertial parameters, not the controller's
+            self.mismatch_table = self.mismatch.apply(self.model)
+            mujoco.mj_setConst(self.model, self.data)
         self.dt = float(self.model.opt.timestep)
         self.sensor_params = sensor or SensorParams()
         self.sensor = SimTactileSensor(self.model, self.sensor_params)
@@ -107,8 +202,12 @@ class SimBackend(Backend):
 
     # -- views -----------------------------------------------------------------------------
     def truth(self) -> dict[str, float]:
-        """The force pressing the pad at the last tactile frame (before sensor effects)."""
-        return {"contact_force_n": self.sensor.last_force_n}
+        """The force pressing the pad at the last tactile frame (before sensor effects) and
+        its centre of pressure in {s} (the contact forces' and that of their elastic part)."""
+        s = self.sensor
+        return {"contact_force_n": s.last_force_n,
+                "contact_cop_x_mm": 1e3 * float(s.last_cop_m[0]), "contact_cop_y_mm": 1e3 * float(s.last_cop_m[1]),
+                "elastic_cop_x_mm": 1e3 * float(s.elastic_cop_m[0]), "elastic_cop_y_mm": 1e3 * float(s.elastic_cop_m[1])}
 
     def scene_objects(self) -> list[SceneObject]:
         """Geoms of the scene that are not part of the robot (table, rod, ...)."""

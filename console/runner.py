@@ -100,12 +100,16 @@ def settle_time(loop: ControlLoop, bands: dict[str, float]) -> float | None:
 
 def run_task(task: str | TaskPreset, duration_s: float, *, seed: int | None = 0,
              realtime: bool = False, sensor: SensorParams | None = None,
-             gains: ServoGains | None = None, impedance: ImpedanceParams | None = None) -> RunResult:
+             gains: ServoGains | None = None, impedance: ImpedanceParams | None = None,
+             mismatch=None) -> RunResult:
+    """Run ``task`` for ``duration_s`` on the simulation. ``mismatch``: plant inertial
+    parameters other than the controller's (a ``backends.sim.MISMATCH_PRESETS`` name or a
+    ``PlantMismatch``; None = the controller's own)."""
     preset = load_preset(task) if isinstance(task, str) else task
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration_s!r}")
     sp = sensor or SensorParams(seed=seed)
-    backend = SimBackend(preset.scene, sp, seed=seed)
+    backend = SimBackend(preset.scene, sp, seed=seed, mismatch=mismatch)
     loop = ControlLoop(backend, preset, gains=gains, impedance=impedance, history_s=duration_s + 1.0)
     t0 = time.perf_counter()
     loop.run(duration_s, realtime=realtime)
