@@ -34,7 +34,7 @@ cell forces (the image before the sensor's own effects):
      c_e. The cells then carry the force and the moments about {s}x and {s}y of the cover's
      elastic load (docs/method.md §3: CoP and ZMP are read from them); on average, and
      exactly at rest, those of the contact forces. ``match_moments=False`` leaves step 4's
-     field (the force law alone puts the CoP of a rod tilted by 1 mrad 10 % short).
+     field (the force law alone puts the CoP of a tilted rod 6-9 % short).
   A touching geom of another type (mesh...) gives no field: its force goes to the sample
   under the contact forces' CoP and is spread from there.
 

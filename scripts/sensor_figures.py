@@ -152,6 +152,20 @@ def section_band() -> None:
         print(f"  {name}: F {f.sum():.2f} N, rows lit {lit.sum(axis=0).mean():.2f} "
               f"(min {lit.sum(axis=0).min()}, max {lit.sum(axis=0).max()}), load outside the rows "
               f"under the rod {100 * outside:.0f} %, row shares {np.round(rows, 3).tolist()}{cut}")
+    if ideal is None or "psf_sigma_mm" in SENSOR:
+        return
+    print("  the point-spread's width: rows lit (centred / on a row) and the load the 0.02 N threshold removes")
+    states = {"centred": press(m, 5.5), "on a row": press(m, 5.5, offset=(L.CELL_PITCH_M / 2, 0.0)),
+              "2 N centred": press(m, 2.2)}
+    for sigma in (0.0, 1.0, 1.2, 1.4, 1.6, 2.0, 2.5):
+        cells = SimTactileSensor(m, params(**clean, psf_sigma_mm=sigma))
+        frames = SimTactileSensor(m, params(**clean, psf_sigma_mm=sigma, hysteresis=0.0, adc_counts=0, latency_frames=0))
+        out = []
+        for name, d in states.items():
+            f = cells.cell_forces(d)
+            lit = (f > max(0.05, 0.05 * f.max())).sum(axis=0).mean()
+            out.append(f"{name} {lit:.1f} rows, -{100 * (1 - frames.sample(d, 0.0).sum() / f.sum()):.1f} %")
+        print(f"    sigma {sigma:.1f} mm: " + "; ".join(out))
 
 
 def _runs(**kw):
