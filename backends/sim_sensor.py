@@ -45,7 +45,8 @@ lists the device's: saturation near 2.9 N, less sensitive border cells, drift, h
      m <- clip(m - (ln(x + x0) - ln(x_prev + x0)) / HYST_SPAN, -1, 1): rising loads read up
      to h low, falling loads up to h high; a reversal needs a relative load change of about
      2 HYST_SPAN to cross the loop, and a small reversal still moves the reading (slope
-     1 + h m - h / HYST_SPAN > 0.7: no dead band). Rate-independent. Default 0.05.
+     1 + h m - h / HYST_SPAN >= 0.7 at the default: no dead band). Rate-independent.
+     Default 0.05.
   2. sensitivity map: cells of the outer ring (rows 0 and 5, columns 0 and 13) have gain
      ``border_sensitivity``; all others 1.
   3. smooth saturation: identity up to knee = ``saturation_knee`` * S (S = saturation_n),
@@ -93,7 +94,7 @@ N_CELLS = N_ROWS * N_COLS
 SUB = 2  # samples per cell along each axis
 HYST_SPAN = 0.2  # relative load change (in ln) that moves the hysteresis memory across half its range
 HYST_X0_N = 1e-3  # load offset inside the logarithm of the hysteresis memory (keeps ln finite at 0)
-MAX_TILT_PER_M = 200.0  # bound of the moment-matching tilt (e^(200/m * 23.8 mm) = 117 end to end)
+MAX_TILT_PER_M = 200.0  # bound of the moment-matching tilt (a factor e^(200/m * 23.8 mm) = 117 centre to end)
 
 
 @dataclass
@@ -110,7 +111,7 @@ class SensorParams:
     hysteresis: float = 0.05           # half-width of the loading/unloading loop, fraction of the reading
     adc_counts: int = 4095             # full-scale counts of the 12-bit reading (0 = no quantisation)
     latency_frames: int = 1            # frames between the contact state and the frame that reports it
-    match_moments: bool = True         # tilt the image so that its CoP is the contact forces' CoP
+    match_moments: bool = True         # tilt the image so that its CoP is the contacts' (elastic) CoP
 
     def validate(self) -> None:
         if not (self.rate_hz > 0 and self.saturation_n > 0):
