@@ -524,11 +524,10 @@ def warm_up() -> None:
     touching = np.zeros(2, dtype=np.bool_)
     out6 = np.zeros(6)
     law = np.array([0.02, 0.99, 0.004, 0.5, 2.0])
-    for strided in (False, True):  # MuJoCo's contact fields are strided views of a struct array
-        k = 2 if strided else 1
-        cover_wrench(np.zeros((1, 2 * k), np.int32)[:, ::k], np.full(k, -1, np.int32)[::k],
-                     np.zeros(k, np.int32)[::k], np.zeros((1, 9 * k))[:, ::k], np.zeros((1, 3 * k))[:, ::k],
-                     np.zeros(k)[::k], np.zeros(1), True, touching, law, z3, I3, touching, out6)
+    for k in (1, 2):  # MuJoCo's contact fields are strided views of a struct array (k = 2)
+        cover_wrench(np.zeros((2, 2 * k), np.int32)[:, ::k], np.full(2 * k, -1, np.int32)[::k],
+                     np.zeros(2 * k, np.int32)[::k], np.zeros((2, 9 * k))[:, ::k], np.zeros((2, 3 * k))[:, ::k],
+                     np.zeros(2 * k)[::k], np.zeros(1), True, touching, law, z3, I3, touching, out6)
     T, lo, hi = np.ones((1, 2)), np.zeros(2, np.int64), np.ones(2, np.int64)
     cover_cells(np.zeros(4), 2, law, T, lo, hi, T, lo, hi, np.zeros((2, 1)), np.zeros(1))
     w = np.ones(N_CELLS)
