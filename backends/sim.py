@@ -120,7 +120,7 @@ class SimBackend(Backend):
 
     def __init__(self, scene: str = "rod_on_table", sensor: SensorParams | None = None,
                  q0: np.ndarray | None = None, seed: int | None = None,
-                 scene_options: dict[str, float] | None = None,
+                 scene_options: dict | None = None,
                  mismatch: "str | PlantMismatch | None" = None):
         self.scene = scene
         self.mismatch = resolve_mismatch(mismatch)
@@ -135,6 +135,16 @@ class SimBackend(Backend):
             mujoco.mj_setConst(self.model, self.data)
         self.dt = float(self.model.opt.timestep)
         self.sensor_params = sensor or SensorParams()
+        sensor_opts = {k.partition(".")[2]: v for k, v in self.scene_options.items() if k.startswith("sensor.")}
+        if sensor_opts:  # a scene's own sensor settings (e.g. sensor.match_moments = 0)
+            from dataclasses import replace as _replace
+
+            valid = set(SensorParams.__dataclass_fields__)
+            bad = sorted(set(sensor_opts) - valid)
+            if bad:
+                raise ValueError(f"scene option sensor.{bad[0]}: not a sensor parameter; valid: {', '.join(sorted(valid))}")
+            self.sensor_params = _replace(self.sensor_params, **{
+                k: type(getattr(self.sensor_params, k))(v) for k, v in sensor_opts.items()})
         self.sensor = SimTactileSensor(self.model, self.sensor_params)
         self.tactile_rate_hz = float(self.sensor_params.rate_hz)
         self.q0 = np.array(robot.Q_HOME if q0 is None else q0, dtype=float)
@@ -270,15 +280,36 @@ class SimBackend(Backend):
         return out
 
 
-def apply_scene_options(model: mujoco.MjModel, options: dict[str, float]) -> None:
+def apply_scene_options(model: mujoco.MjModel, options: dict) -> None:
     """Change a scene before a run: ``"<body>.x_mm"``, ``.y_mm``, ``.z_mm`` (added to the
     body's position in its parent) and ``"<body>.yaw_deg"`` (turned about the parent's z); a
     body with a free joint moves through its initial joint position instead.
     ``"<joint prefix>*.stiffness_scale"`` scales the stiffness of the joints whose names start
     with the prefix, and their armature alike (the same natural frequency, so the same step
-    stays stable): e.g. ``rod_hinge_*.stiffness_scale = 30`` makes the cantilever nearly rigid."""
+    stays stable): e.g. ``rod_hinge_*.stiffness_scale = 30`` makes the cantilever nearly rigid.
+    ``"<geom prefix>*.friction"`` sets the sliding friction of those geoms: e.g.
+    ``wts_cover_*.friction = 1.5`` is the bare rubber cover (the default 0.3 is the plastic film
+    the ZMP paper put over it in all but its rolling experiments); ``.solref`` / ``.solimp``
+    (lists) set those geoms' contact law (the simulated sensor reads the cover's own)."""
     for key, value in options.items():
         body, _, what = key.partition(".")
+        if body == "sensor":  # the simulated sensor's parameters: SimBackend reads them
+            continue
+        if body.endswith("*") and what in ("friction", "solref", "solimp"):
+            gs = [g for g in range(model.ngeom) if model.geom(g).name.startswith(body[:-1])]
+            if not gs:
+                raise ValueError(f"scene option {key!r}: no geom named {body}")
+            if what == "friction":
+                if not float(value) > 0:
+                    raise ValueError(f"scene option {key!r}: friction must be positive")
+                model.geom_friction[gs, 0] = float(value)
+            else:
+                v = np.asarray(value, float).ravel()
+                arr = model.geom_solref if what == "solref" else model.geom_solimp
+                if v.size != arr.shape[1]:
+                    raise ValueError(f"scene option {key!r}: {what} takes {arr.shape[1]} numbers")
+                arr[gs] = v
+            continue
         if body.endswith("*") and what == "stiffness_scale":
             js = [j for j in range(model.njnt) if model.joint(j).name.startswith(body[:-1])]
             if not js or not float(value) > 0:

@@ -74,6 +74,13 @@ CANTILEVER_HEIGHT_M = 0.05  # the rod's axis above the table top
 ELLIPSE_AXES_M = (0.060, 0.022)  # full axes (major, minor): the edge-contact paper's object
 ELLIPSE_LENGTH_M = 0.100  # along world x (the pad's {s}y at home)
 ELLIPSE_MASS = 0.10
-ELLIPSE_FACETS = 96  # vertices around the elliptic section of the convex mesh
+ELLIPSE_FACETS = 256  # vertices around the elliptic section of the convex mesh
 ELLIPSE_CENTER_Y = 0.0
 SDF_USER_ELLIPTIC_CYLINDER = 1  # geom user[0] marking a mesh as an elliptic cylinder for the sensor
+# A firm contact law for the cylinder, its table and (through the task's scene options) the
+# pad's cover, so that the contact lines stay narrow on its flat sides (radius of curvature
+# a^2 / b = 82 mm at the minor axis: under the cover's soft law the pad sank 2.8 mm into it and
+# the contact patch grew 40 mm wide, which no friction can roll), and friction does not creep
+# (solimp near 1).
+ELLIPSE_SOLREF = (0.004, 1.0)
+ELLIPSE_SOLIMP = (0.98, 0.999, 0.001, 0.5, 2.0)

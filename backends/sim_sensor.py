@@ -133,7 +133,7 @@ class SensorParams:
 # Kernels (numba) and their numpy references
 # --------------------------------------------------------------------------------------------
 
-SDF_SPHERE, SDF_CAPSULE, SDF_CYLINDER, SDF_BOX, SDF_ELLIPSOID, SDF_PLANE = range(6)
+SDF_SPHERE, SDF_CAPSULE, SDF_CYLINDER, SDF_BOX, SDF_ELLIPSOID, SDF_PLANE, SDF_ELLIPTIC_CYLINDER = range(7)
 
 
 @njit(cache=True)
@@ -162,6 +162,14 @@ def sdf_union(kind, size, A, c, pts, sdf, first):
             bx, by, bz = ax / size[0], ay / size[1], az / size[2]
             k1 = math.sqrt(bx * bx + by * by + bz * bz)
             d = k0 * (k0 - 1.0) / max(k1, 1e-12)
+        elif kind == SDF_ELLIPTIC_CYLINDER:  # section (size[0], size[1]) in x, y; half-length size[2] along z
+            ax, ay = lx / size[0], ly / size[1]
+            k0 = math.sqrt(ax * ax + ay * ay)
+            bx, by = ax / size[0], ay / size[1]
+            k1 = math.sqrt(bx * bx + by * by)
+            dr = k0 * (k0 - 1.0) / max(k1, 1e-12)
+            dz = abs(lz) - size[2]
+            d = min(max(dr, dz), 0.0) + math.sqrt(max(dr, 0.0) ** 2 + max(dz, 0.0) ** 2)
         else:  # plane
             d = lz
         if first or d < sdf[i]:
@@ -187,6 +195,11 @@ def sdf_ref(kind: int, size, A, c, pts) -> np.ndarray:
         k0 = np.linalg.norm(loc / s[:3], axis=1)
         k1 = np.linalg.norm(loc / s[:3] ** 2, axis=1)
         return k0 * (k0 - 1.0) / np.maximum(k1, 1e-12)
+    if kind == SDF_ELLIPTIC_CYLINDER:
+        k0 = np.linalg.norm(loc[:, :2] / s[:2], axis=1)
+        k1 = np.linalg.norm(loc[:, :2] / s[:2] ** 2, axis=1)
+        w = np.stack([k0 * (k0 - 1.0) / np.maximum(k1, 1e-12), np.abs(z) - s[2]], axis=1)
+        return np.minimum(w.max(axis=1), 0.0) + np.linalg.norm(np.maximum(w, 0.0), axis=1)
     return z.copy()
 
 
@@ -510,6 +523,20 @@ _SDF_KIND = {
     int(mujoco.mjtGeom.mjGEOM_PLANE): SDF_PLANE,
 }
 
+USER_ELLIPTIC_CYLINDER = 1.0  # geom user[0] of a mesh that is an elliptic cylinder (static/build_models.py)
+
+
+def _sdf_kind(model: mujoco.MjModel, g: int) -> int:
+    """The signed-distance kernel of geom ``g``: its primitive's, or for a mesh marked as an
+    elliptic cylinder (user[0] = 1) the elliptic cylinder of its extents in its own frame (MuJoCo
+    puts a mesh in its principal frame: the axis along the longest extent, z); -1 for no field."""
+    t = int(model.geom_type[g])
+    if t == int(mujoco.mjtGeom.mjGEOM_MESH) and model.nuser_geom >= 1 \
+            and model.geom_user[g][0] == USER_ELLIPTIC_CYLINDER:
+        return SDF_ELLIPTIC_CYLINDER
+    return _SDF_KIND.get(t, -1)
+
+
 _CELL_X = np.ascontiguousarray(np.broadcast_to(CELL_X_M[None, :], (N_ROWS, N_COLS)).reshape(-1))
 _CELL_Y = np.ascontiguousarray(np.broadcast_to(CELL_Y_M[:, None], (N_ROWS, N_COLS)).reshape(-1))
 
@@ -520,7 +547,7 @@ def warm_up() -> None:
     than in the first frames of a run."""
     z3, I3 = np.zeros(3), np.eye(3)
     pts, sdf = np.zeros((4, 3)), np.zeros(4)
-    for kind in range(6):
+    for kind in range(7):
         sdf_union(kind, np.ones(3), I3, z3, pts, sdf, True)
     touching = np.zeros(2, dtype=np.bool_)
     out6 = np.zeros(6)
@@ -568,7 +595,7 @@ class SimTactileSensor:
         self._wrench = np.zeros(6)
         self._cells = np.zeros(N_CELLS)
         self._tmp = np.zeros((SUB * N_ROWS, N_COLS))
-        self._sdf_kind = np.array([_SDF_KIND.get(int(t), -1) for t in model.geom_type])
+        self._sdf_kind = np.array([_sdf_kind(model, g) for g in range(model.ngeom)])
         pad_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PAD_BODY)
         if pad_id < 0:
             raise ValueError(f"model has no body {PAD_BODY}")

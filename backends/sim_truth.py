@@ -41,7 +41,7 @@ def _probe_model(scene: str, options: tuple) -> mujoco.MjModel:
             model.geom_contype[g] = model.geom_conaffinity[g] = 0
     from backends.sim import apply_scene_options
 
-    apply_scene_options(model, dict(options))
+    apply_scene_options(model, {k: list(v) if isinstance(v, tuple) else v for k, v in options})
     return model
 
 
@@ -75,7 +75,8 @@ def _press(model: mujoco.MjModel, data: mujoco.MjData, xy: np.ndarray, z0: float
 def probe_stiffness(scene: str, points: np.ndarray, force_n: float = 5.0,
                     options: dict[str, float] | None = None) -> np.ndarray:
     """N/mm at each contact point (n, 3) in {g}: a rigid probe pressed with ``force_n``."""
-    model = _probe_model(scene, tuple(sorted((options or {}).items())))
+    model = _probe_model(scene, tuple(sorted((k, tuple(v) if isinstance(v, list) else v)
+                                              for k, v in (options or {}).items())))
     data = mujoco.MjData(model)
     out = np.empty(len(points))
     for i, p in enumerate(np.atleast_2d(points)):

@@ -6,7 +6,7 @@ back from a recording), never the simulator, so they run the same on hardware da
 - ``stiffness_profile``: k = f / (z(0) - z) along a slide (edge-contact paper, task B), with
   the pad's own compression removed (``PadCompliance``).
 - ``ellipse_from_rolling``: the axes of an elliptic cylinder rolled under the pad (task C),
-  from the extreme contact points and the rolling relation; its perimeter by Ramanujan.
+  from its contact point cloud in {g} and the rolling relation; its perimeter by Ramanujan.
 - ``step_response``: rise time, overshoot, settling time and steady-state error of a step.
 """
 from __future__ import annotations
@@ -120,48 +120,66 @@ def ramanujan_perimeter(a: float, b: float) -> float:
     return math.pi * (3.0 * (a + b) - math.sqrt(10.0 * a * b + 3.0 * (a * a + b * b)))
 
 
-def rolled_travel(a: float, b: float, phi: np.ndarray) -> np.ndarray:
-    """Travel of a plate pressed on an ellipse (semi-axes a, b) rolled without slip on a table
-    by phi from lying flat: du = h(phi) dphi with the height h = 2 sqrt(a^2 sin^2 + b^2 cos^2).
-    A full turn moves the plate twice the perimeter."""
-    grid = np.linspace(0.0, float(np.max(np.abs(phi))) + 1e-9, 2001)
-    h = 2.0 * np.sqrt((a * np.sin(grid)) ** 2 + (b * np.cos(grid)) ** 2)
-    u = np.concatenate([[0.0], np.cumsum(0.5 * (h[1:] + h[:-1]) * np.diff(grid))])
-    return np.sign(phi) * np.interp(np.abs(phi), grid, u)
+def rolling_contact_curve(a: float, b: float, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where the top contact of an elliptic cylinder (semi-axes a, b) rolled on a table by phi
+    from lying flat is, in the world: horizontal X (from the flat position) and height Z.
+
+    The flat pad touches where the section's tangent is horizontal: at the support point, a
+    horizontal offset s = (a^2 - b^2) sin cos / w from the centre, w = sqrt(a^2 sin^2 + b^2 cos^2);
+    the height is Z = 2 w. Rolling without slip about the table contact moves the centre by
+    w dphi the other way (the pad drags the top one way, the section's support point swings back
+    the other). So X = s - int w dphi. The pad's own travel (2 int w dphi) would slip; the
+    contact point in {g} does not depend on it."""
+    p = np.asarray(phi, float)
+    grid = np.linspace(0.0, float(np.max(np.abs(p))) + 1e-9, 2001)
+    w = np.sqrt((a * np.sin(grid)) ** 2 + (b * np.cos(grid)) ** 2)
+    xc = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(grid))])
+    ap = np.abs(p)
+    wp = np.sqrt((a * np.sin(ap)) ** 2 + (b * np.cos(ap)) ** 2)
+    s = (a * a - b * b) * np.sin(ap) * np.cos(ap) / wp
+    return np.sign(p) * (s - np.interp(ap, grid, xc)), 2.0 * wp
 
 
-def ellipse_from_rolling(travel_m: np.ndarray, height_m: np.ndarray) -> dict[str, float]:
-    """Full axes (major, minor) in mm of an elliptic cylinder rolled under the pad.
+def ellipse_from_rolling(x_m: np.ndarray, z_m: np.ndarray) -> dict[str, float]:
+    """Full axes (major, minor) in mm of an elliptic cylinder rolled back and forth under the pad,
+    from its contact point cloud: ``x_m`` along the rolling direction and ``z_m`` the height above
+    the table (both of the CoP in {g}).
 
-    ``travel_m``: the pad's travel along the rolling direction; ``height_m``: the contact's
-    height above the table. The minor axis is the lowest height (lying flat); at each extreme of
-    the travel the height h and the travel u from the flat position fix the major axis through
-    the rolling relation (``rolled_travel``): a is solved per extreme and averaged."""
-    u, h = np.asarray(travel_m, float), np.asarray(height_m, float)
-    if u.size < 10:
+    The lowest contact is the section lying flat: the minor axis 2b. The major axis is the one
+    whose rolling curve (``rolling_contact_curve``) passes through the extreme contacts: a is
+    fitted by least squares on the points' heights at their horizontal places (for small rolls
+    x = (a^2 - 2 b^2) phi / b and z = 2b + (a^2 - b^2) phi^2 / b)."""
+    x, z = np.asarray(x_m, float), np.asarray(z_m, float)
+    if x.size < 10:
         raise ValueError("too few rolling samples")
-    i0 = int(np.argmin(h))
-    b = 0.5 * float(h[i0])
-    us = u - u[i0]
-    sols = []
-    for idx in (int(np.argmax(us)), int(np.argmin(us))):
-        hu, uu = 0.5 * float(h[idx]), abs(float(us[idx]))
-        if hu <= b * 1.01 or uu < 1e-3:
-            continue
-        lo, hi = hu * 1.0000001, 20.0 * b + hu  # a >= the half height reached
-        for _ in range(80):  # bisection on a: the travel to reach half height hu is monotone in a
-            a = 0.5 * (lo + hi)
-            phi = math.asin(min(1.0, math.sqrt(max(hu * hu - b * b, 0.0) / max(a * a - b * b, 1e-18))))
-            if float(rolled_travel(a, b, np.array([phi]))[0]) > uu:
-                lo = a
-            else:
-                hi = a
-        sols.append(0.5 * (lo + hi))
-    if not sols:
+    i0 = int(np.argmin(z))
+    b = 0.5 * float(np.median(z[z <= z[i0] + 2e-5]))
+    x = x - float(np.median(x[z <= z[i0] + 2e-5]))
+    if float(z.max()) - 2.0 * b < 2e-4:
         raise ValueError("the roll did not lift the object: no major axis")
-    a = float(np.mean(sols))
+
+    phi = np.linspace(0.0, 1.2, 2401)
+    ax = np.abs(x)
+
+    def cost(a: float) -> float:
+        # the curve's height at each sample's horizontal place (X rises with the roll angle)
+        cx, cz = rolling_contact_curve(a, b, phi)
+        stop = np.nonzero(np.diff(cx) <= 0.0)[0]  # X rises with phi only up to a point
+        n = int(stop[0]) + 1 if stop.size else cx.size
+        return float(np.mean((z - np.interp(ax, cx[:n], cz[:n])) ** 2))
+
+    lo, hi = b * 1.5, b * 10.0  # a^2 > 2 b^2: the contact moves the way the data shows
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    c, d = hi - g * (hi - lo), lo + g * (hi - lo)
+    for _ in range(80):  # golden-section search on a
+        if cost(c) < cost(d):
+            hi = d
+        else:
+            lo = c
+        c, d = hi - g * (hi - lo), lo + g * (hi - lo)
+    a = 0.5 * (lo + hi)
     return {"major_mm": 2e3 * a, "minor_mm": 2e3 * b, "perimeter_mm": 1e3 * ramanujan_perimeter(a, b),
-            "extremes": len(sols)}
+            "residual_mm": 1e3 * math.sqrt(cost(a)), "lift_mm": 1e3 * (float(z.max()) - 2.0 * b)}
 
 
 # -- step response ----------------------------------------------------------------------------------------

@@ -288,7 +288,7 @@ class TaskPreset:
     description: str = ""
     params: dict[str, TaskParam] = field(default_factory=dict)
     values: dict[str, Any] = field(default_factory=dict)  # the parameter values this preset was built with
-    scene_options: dict[str, float] = field(default_factory=dict)  # passed to the backend factory
+    scene_options: dict[str, Any] = field(default_factory=dict)  # passed to the backend factory
     start: StartPose = field(default_factory=StartPose)
     gains: dict[str, Any] = field(default_factory=dict)  # {"kp": {"x": 0.02}, "ki": {...}, "max_step_mm": ...}
     task: dict[str, Any] = field(default_factory=dict)  # task-specific settings (estimators, metrics)
@@ -316,7 +316,8 @@ class TaskPreset:
             max_force_n=float(d.get("safety", {}).get("max_force_n", 20.0)),
             description=d.get("description", ""),
             params=params, values=chosen,
-            scene_options={k: float(v) for k, v in d.get("scene_options", {}).items()},
+            scene_options={k: (float(v) if not isinstance(v, list) else [float(x) for x in v])
+                           for k, v in d.get("scene_options", {}).items()},
             start=StartPose(tuple(float(v) for v in st.get("rot_deg", (0, 0, 0))),
                             tuple(float(v) for v in st.get("offset_mm", (0, 0, 0))),
                             float(st.get("duration_s", 1.0))),

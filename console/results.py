@@ -190,17 +190,22 @@ def _ellipse_verdict(rs):
     ok = max(err) <= 2.0 and dev <= 1.0 and not m["contact_lost"]
     return ok, (f"axes {axes[0]:.1f} x {axes[1]:.1f} mm against {true[0]:.0f} x {true[1]:.0f} mm "
                 f"({100 - err[0]:.1f} % and {100 - err[1]:.1f} %), perimeter {m['ellipse_perimeter_mm']:.1f} mm; "
-                f"max |f - 5 N| {dev:.2f} N")
+                f"max |f - 5 N| {dev:.2f} N (100 ms means)")
 
 
 def _roll_force_dev(r):
+    """max |f - f_des| while rolling, on 100 ms means (a single frame's contact event is not a
+    force the object feels)."""
     s = r.loop.history.series()
-    sel = (s["phase"] == 1) & s["contact"] & (s["t"] > s["t"][np.argmax(s["phase"] == 1)] + 2.0)
-    return float(np.abs(s["s_hat"][sel, 2] - s["s_des"][sel, 2]).max()) if sel.any() else math.inf
+    sel = (s["step"] == 1) & s["contact"]
+    if sel.sum() < 10:
+        return math.inf
+    e = s["s_hat"][sel, 2] - s["s_des"][sel, 2]
+    return float(np.abs(np.convolve(e, np.ones(10) / 10.0, mode="valid")).max())
 
 
 def _ellipse_plot(rs, path):
-    from console.estimators import contact_point_cloud, rolled_travel
+    from console.estimators import contact_point_cloud
 
     plt = _plt()
     m = _m(rs[0])
@@ -227,7 +232,7 @@ def _ellipse_plot(rs, path):
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
-    del rolled_travel
+
 
 
 ENTRIES: list[Entry] = [

@@ -88,8 +88,15 @@ def ellipse(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     if table_z is None or len(pts) < 20:
         return m
     axis = np.asarray(cfg.get("roll_axis_g", [0.0, 1.0, 0.0]), float)  # the rolling direction in {g}
+    # The pad presses into the object at the working force: its face sits lower than the object's
+    # top. The first touch of the guarded approach sees the top unloaded; the lowest contacts of the
+    # roll (lying flat, pressed) are lower by the sink, which is put back on every point.
+    first = np.nonzero(series["contact"])[0]
+    flat = pts[:, 2] <= pts[:, 2].min() + 2e-5
+    sink = float(series["cop_g"][first[0], 2] - np.median(pts[flat, 2])) if first.size else 0.0
+    m["pad_sink_mm"] = 1e3 * sink
     try:
-        est = estimators.ellipse_from_rolling(pts @ axis, pts[:, 2] - table_z)
+        est = estimators.ellipse_from_rolling(pts @ axis, pts[:, 2] + max(sink, 0.0) - table_z)
     except ValueError as e:
         m["ellipse_error"] = str(e)
         return m

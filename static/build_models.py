@@ -260,7 +260,7 @@ def mjcf_text():
     return "\n".join(L) + "\n"
 
 
-def scene_text(name, comment, bodies, assets="", option_extra=""):
+def scene_text(name, comment, bodies, assets="", option_extra="", option_attrs="", table_geom_attrs=""):
     """A scene: the arm, floor, table and light, with ``bodies`` inside the worldbody."""
     tx, ty = TABLE_CENTER_XY
     hx, hy = TABLE_HALF_XY
@@ -268,7 +268,7 @@ def scene_text(name, comment, bodies, assets="", option_extra=""):
 <!-- {comment} -->
 <mujoco model="{name}">
   <include file="../lwr4plus.xml"/>
-  <option timestep="{f(S.TIMESTEP)}" integrator="implicitfast" cone="pyramidal">{option_extra}</option>
+  <option timestep="{f(S.TIMESTEP)}" integrator="implicitfast" cone="pyramidal"{option_attrs}>{option_extra}</option>
   <size nuser_geom="4"/>
   <visual><global offwidth="640" offheight="480"/></visual>
   <asset>
@@ -282,7 +282,7 @@ def scene_text(name, comment, bodies, assets="", option_extra=""):
     <light name="key" pos="0.5 -0.5 2.0" dir="0 0.2 -1" directional="true"/>
     <geom name="floor" type="plane" size="2 2 0.05" material="floor_mat"/>
     <body name="table" pos="{f(tx)} {f(ty)} {f(TABLE_TOP_Z/2)}">
-      <geom name="table_top" type="box" size="{f(hx)} {f(hy)} {f(TABLE_TOP_Z/2)}" material="table_mat" friction="1 0.005 0.0001"/>
+      <geom name="table_top" type="box" size="{f(hx)} {f(hy)} {f(TABLE_TOP_Z/2)}" material="table_mat" friction="1 0.005 0.0001"{table_geom_attrs}/>
     </body>
 {bodies}
   </worldbody>
@@ -348,14 +348,21 @@ def scene_ellipse_text():
     a, b = S.ELLIPSE_AXES_M[0] / 2, S.ELLIPSE_AXES_M[1] / 2
     verts = " ".join(fv(v) for v in ellipse_mesh_vertices())
     assets = f'\n    <mesh name="ellipse_mesh" vertex="{verts}"/>'
-    bodies = f"""    <body name="ellipse" pos="{f(ROD_CENTER[0])} {f(S.ELLIPSE_CENTER_Y)} {f(TABLE_TOP_Z + b)}">
+    # The cylinder rests on a plane at the table's height (plane-mesh contacts keep its axis level)
+    # rather than on the table box (box-mesh gives one contact); the box then collides with nothing.
+    bodies = f"""    <geom name="table_surface" type="plane" pos="{f(TABLE_CENTER_XY[0])} {f(TABLE_CENTER_XY[1])} {f(TABLE_TOP_Z)}"
+          size="{f(TABLE_HALF_XY[0])} {f(TABLE_HALF_XY[1])} 0.01" rgba="0 0 0 0" friction="1 0.005 0.0001"
+          solref="{fv(S.ELLIPSE_SOLREF)}" solimp="{fv(S.ELLIPSE_SOLIMP)}"/>
+    <body name="ellipse" pos="{f(ROD_CENTER[0])} {f(S.ELLIPSE_CENTER_Y)} {f(TABLE_TOP_Z + b)}">
       <freejoint name="ellipse_free"/>
       <geom name="ellipse" type="mesh" mesh="ellipse_mesh" mass="{f(S.ELLIPSE_MASS)}" material="object_mat"
-            friction="1 0.005 0.0001" user="{S.SDF_USER_ELLIPTIC_CYLINDER} {f(a)} {f(b)} {f(S.ELLIPSE_LENGTH_M / 2)}"/>
+            friction="1 0.005 0.0001" solref="{fv(S.ELLIPSE_SOLREF)}" solimp="{fv(S.ELLIPSE_SOLIMP)}"
+            user="{S.SDF_USER_ELLIPTIC_CYLINDER} {f(a)} {f(b)} {f(S.ELLIPSE_LENGTH_M / 2)}"/>
     </body>"""
     return scene_text("ellipse_on_table", f"An elliptic cylinder (full axes {S.ELLIPSE_AXES_M[0]} and "
                       f"{S.ELLIPSE_AXES_M[1]} m, length {S.ELLIPSE_LENGTH_M} m along world x) free to roll on the table.",
-                      bodies, assets, option_extra='<flag multiccd="enable"/>')
+                      bodies, assets, option_attrs=' noslip_iterations="4"',
+                      table_geom_attrs=' contype="2" conaffinity="2"')
 
 
 SCENES = {

@@ -384,13 +384,13 @@ def test_sdf_union_matches_reference():
     union = np.full(300, np.inf)
     sdf = np.zeros(300)
     for kind, size in enumerate([(0.01, 0, 0), (0.004, 0.02, 0), (0.008, 0.01, 0), (0.01, 0.005, 0.02),
-                                 (0.02, 0.01, 0.005), (1, 1, 0)]):
+                                 (0.02, 0.01, 0.005), (1, 1, 0), (0.011, 0.03, 0.05)]):
         want = S.sdf_ref(kind, size, A, c, pts)
         S.sdf_union(kind, np.array(size, float), A, c, pts, sdf, True)
         np.testing.assert_allclose(sdf, want, atol=1e-12)
         union = np.minimum(union, want)
     for kind, size in enumerate([(0.01, 0, 0), (0.004, 0.02, 0), (0.008, 0.01, 0), (0.01, 0.005, 0.02),
-                                 (0.02, 0.01, 0.005), (1, 1, 0)]):
+                                 (0.02, 0.01, 0.005), (1, 1, 0), (0.011, 0.03, 0.05)]):
         S.sdf_union(kind, np.array(size, float), A, c, pts, sdf, kind == 0)
     np.testing.assert_allclose(sdf, union, atol=1e-12)
 
@@ -498,3 +498,18 @@ def test_warm_up_and_no_console_import():
     mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
     # the plant reads the neutral robot description only, never the controller's modules
     assert {str(x) for x in names | mods if str(x).startswith("console")} <= {"console.robot"}
+
+
+def test_elliptic_cylinder_distance_is_exact_on_the_axes():
+    size = np.array([0.011, 0.03, 0.05])  # the scene's mesh in its principal frame
+    pts = np.array([[0.011, 0, 0], [0, 0.03, 0], [0.013, 0, 0], [0, 0.02, 0], [0, 0, 0.06]])
+    d = S.sdf_ref(S.SDF_ELLIPTIC_CYLINDER, size, np.eye(3), np.zeros(3), pts)
+    np.testing.assert_allclose(d, [0.0, 0.0, 0.002, -0.010, 0.010], atol=1e-12)
+
+
+def test_the_elliptic_cylinder_mesh_gets_its_distance_field():
+    from backends.sim import SimBackend
+
+    b = SimBackend("ellipse_on_table")
+    g = b.model.geom("ellipse").id
+    assert b.sensor._sdf_kind[g] == S.SDF_ELLIPTIC_CYLINDER
