@@ -97,6 +97,8 @@ def test_emergency_stop_freezes_the_pose_until_rearmed(loop):
     commands.apply(loop, {"op": "setpoint", "name": "f", "value": 10.0})  # something to pursue
     commands.apply(loop, {"op": "estop"})
     assert loop.safety.state == "estop" and "EMERGENCY STOP" in loop.safety.reason
+    # the pose setpoint is the measured pose of the moment: the impedance commands no wrench
+    np.testing.assert_allclose(loop.x_des.p, sensor_p(loop), atol=1e-9)
     loop.run(0.2)  # the impedance settles on the frozen setpoint
     p0, f0 = sensor_p(loop), loop.features.force
     loop.run(1.0)
@@ -130,6 +132,7 @@ def test_pause_holds_the_pose(loop):
     assert loop.phase == "approach"
     loop.set_paused(True)
     assert loop.holding
+    np.testing.assert_allclose(loop.x_des.p, sensor_p(loop), atol=1e-9)  # frozen where the arm is
     loop.run(0.2)
     p0 = sensor_p(loop)
     loop.run(1.0)  # unpaused, the approach would move 10 mm in this second
@@ -198,9 +201,11 @@ def test_backend_error_holds_then_releases(method):
     assert loop.safety.reason == f"backend: {method}: link lost"
     assert loop.backend_error == f"{method}: link lost" and loop.holding
     p_hold = loop.x_des.p.copy()
-    for _ in range(30):  # the rest of the failures, then the backend answers again
+    while b.fail[method]:  # the rest of the failures (each failing tick retries once)
         loop.tick()
-    assert b.fail[method] == 0 and b.raised == 20
+        assert loop.safety.state == "hold"
+    assert b.raised == 20
+    loop.tick()  # the backend answers again: the hold clears on this very tick
     assert loop.safety.state == "ok" and loop.safety.reason == "" and loop.backend_error == ""
     assert np.abs(loop.x_des.p - p_hold).max() < 1e-3  # held where the arm was
     loop.run(1.0)  # and servos on
