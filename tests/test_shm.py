@@ -1,15 +1,24 @@
 """Shared-memory transport: record round trip, seqlock under a concurrent writer process,
-command / refusal round trip, ring wrap."""
+ring wrap; and the real control process (``ControlProcess``, in this process, on the
+simulation) answering commands put into the command ring exactly as the console puts them:
+replies in the reply ring, effects in the published state record."""
 from __future__ import annotations
 
+import gc
 import multiprocessing as mp
+import os
+import threading
 import time
 
 import numpy as np
 import pytest
 
-from console import commands
-from console.shm import STATE_DTYPE, Channels, FeatureRing, SlotRing, StateBlock, put_text, text
+from console import control_process
+from console.cli import backend_factory
+from console.control_process import ControlProcess
+from console.jacobian import SHAT_NAMES, TWIST_NAMES
+from console.shm import (PHASE_CODES, SAFETY_CODES, STATE_DTYPE, Channels, FeatureRing, SlotRing, StateBlock,
+                         put_text, text)
 
 
 def test_record_round_trip():
@@ -116,44 +125,213 @@ def test_feature_ring_wrap():
         fr.close()
 
 
-class _Loop:
-    """Just enough of a ControlLoop for the command dispatch."""
+# -- the control process behind the rings --------------------------------------------------
+F = SHAT_NAMES.index("f")
+CLIENT = 7  # the browser (viser client id) the console tags each command with
+
+
+class Console:
+    """The console's side of the channels: commands tagged as ``panels.server.Console.submit``
+    tags them (a fresh ``id`` per command and the sending browser's ``client``); replies and the
+    state record read back from shared memory."""
 
     def __init__(self):
-        from console.jacobian import Projection
+        self.ch = Channels()  # the owner, as in panels.server.serve
+        self.next_id = 1
 
-        self.P = Projection.from_entries([("CoP_y", "y"), ("f", "z")])
-        self.s_des = np.array([np.nan, 0.0, 5.0, np.nan, np.nan, 0.2])
+    def send(self, op: str, **args) -> int:
+        cid = self.next_id
+        self.next_id += 1
+        assert self.ch.commands.put(dict({"op": op, **args}, id=cid, client=CLIENT))
+        return cid
 
-    def set_setpoint(self, name, value):
-        from console.presets import check_setpoint
+    def replies(self) -> dict[int, dict]:
+        return {r["id"]: r for r in self.ch.replies.drain()}
 
-        self.s_des[["CoP_x", "CoP_y", "f", "ZMP_x", "ZMP_y", "alpha_z"].index(name)] = check_setpoint(name, value)
+    def state(self):
+        rec = self.ch.state.read()
+        assert rec is not None, "nothing published"
+        return rec
 
-    def set_projection(self, feature, axis, on):
-        self.P.set(feature, axis, on)
+
+@pytest.fixture()
+def link():
+    con = Console()
+    # in this process, the "console" whose disappearance the watchdog checks is our parent
+    proc = ControlProcess(con.ch.names, "edge-servo", backend_factory("sim"), 0, parent_pid=os.getppid())
+    yield con, proc
+    proc.close()
+    con.ch.close()
 
 
-def test_command_refusal_round_trip():
-    """Console -> command ring -> dispatch -> reply ring -> console, accepted and refused."""
-    ch = Channels()
+def drain(proc) -> None:
+    """One command drain of the control process, as its loop does it every 10 ticks."""
+    for cmd in proc.ch.commands.drain(16):
+        proc.handle(cmd)
+    proc.publish()
+
+
+def ticks(proc, n: int) -> None:
+    for _ in range(n):
+        proc.loop.tick()
+        proc.ticks += 1
+    proc.publish()
+
+
+def until_servo(proc, limit_s: float = 3.0) -> None:
+    n = 0
+    while proc.loop.phase != "servo":
+        assert n < limit_s * 1000, "no contact"
+        ticks(proc, 50)
+        n += 50
+
+
+def test_setpoint_through_the_rings(link):
+    con, proc = link
+    proc.publish()
+    rec = con.state()
+    assert rec["s_des"][F] == 5.0 and text(rec["task"]) == "edge-servo" and text(rec["backend"]) == "sim"
+    v0 = int(rec["param_version"])
+    cid = con.send("setpoint", name="f", value=8.0)
+    assert con.replies() == {}  # nothing answered before the control process drains
+    drain(proc)
+    assert con.replies() == {cid: {"id": cid, "ok": True, "msg": "f setpoint = 8 N", "op": "setpoint",
+                                   "client": CLIENT}}
+    rec = con.state()
+    assert rec["s_des"][F] == 8.0 and proc.loop.s_des[F] == 8.0
+    assert int(rec["param_version"]) == v0 + 1 and int(rec["last_cmd_id"]) == cid
+    assert text(rec["message"]) == "f setpoint = 8 N"
+
+
+def test_refused_commands_come_back_with_the_loops_message(link):
+    con, proc = link
+    proc.publish()
+    before = con.state().copy()
+    bad_p = con.send("projection", feature="ZMP_y", axis="y", on=True)
+    bad_f = con.send("setpoint", name="f", value=99.0)
+    bad_op = con.send("frobnicate")
+    drain(proc)
+    got = con.replies()
+    assert set(got) == {bad_p, bad_f, bad_op}
+    assert not any(r["ok"] for r in got.values())
+    assert all(r["client"] == CLIENT for r in got.values())
+    assert "P[CoP_y,y] is already active" in got[bad_p]["msg"] and got[bad_p]["op"] == "projection"
+    assert "outside" in got[bad_f]["msg"]
+    assert "unknown command 'frobnicate'" in got[bad_op]["msg"]
+    rec = con.state()
+    np.testing.assert_array_equal(rec["P"], before["P"])  # nothing changed
+    np.testing.assert_array_equal(rec["s_des"], before["s_des"])
+    assert rec["P"][TWIST_NAMES.index("y"), SHAT_NAMES.index("CoP_y")] == 1
+    assert rec["P"][TWIST_NAMES.index("y"), SHAT_NAMES.index("ZMP_y")] == 0
+    assert rec["param_version"] == before["param_version"]
+    assert text(rec["message"]).startswith("refused: ") and "unknown command" in text(rec["message"])
+    assert int(rec["last_cmd_id"]) == bad_op
+
+
+def test_emergency_stop_and_rearm_through_the_rings(link):
+    con, proc = link
+    until_servo(proc)
+    ticks(proc, 300)
+    stop = con.send("estop")
+    drain(proc)
+    assert con.replies()[stop]["ok"]
+    ticks(proc, 200)
+    rec = con.state()
+    assert SAFETY_CODES[rec["safety"]] == "estop" and PHASE_CODES[rec["phase"]] == "hold"
+    assert text(rec["reason"]) == "operator EMERGENCY STOP"
+    p0 = rec["p_s"].copy()
+    ticks(proc, 1000)
+    moved = np.abs(con.state()["p_s"] - p0).max()
+    assert moved < 0.3e-3, f"sensor moved {moved * 1e3:.3f} mm during EMERGENCY STOP"
+    reset = con.send("reset")  # a reset never clears an emergency stop
+    drain(proc)
+    assert con.replies()[reset]["ok"] and SAFETY_CODES[con.state()["safety"]] == "estop"
+    arm = con.send("rearm")
+    drain(proc)
+    r = con.replies()[arm]
+    assert r["ok"] and r["msg"] == "re-armed"
+    rec = con.state()
+    assert SAFETY_CODES[rec["safety"]] == "ok" and text(rec["reason"]) == ""
+    assert PHASE_CODES[rec["phase"]] == "approach"  # the reset started the task again
+
+
+def test_task_commands(link):
+    con, proc = link
+    set8 = con.send("setpoint", name="f", value=8.0)
+    step = con.send("step")  # refused: the simulation runs
+    pause = con.send("pause", paused=True)
+    step2 = con.send("step")
+    bad_task = con.send("load_task", task="nope")
+    ping = con.send("ping")
+    drain(proc)
+    got = con.replies()
+    assert got[set8]["ok"] and con.state()["s_des"][F] == 8.0
+    assert not got[step]["ok"] and "only while paused" in got[step]["msg"]
+    assert got[pause]["ok"] and proc.sim_paused and con.state()["sim_paused"] == 1
+    assert got[step2]["ok"] and proc.step_budget == 10  # one tactile period
+    assert not got[bad_task]["ok"] and "unknown task 'nope'" in got[bad_task]["msg"]
+    assert got[ping]["ok"] and got[ping]["msg"] == "pong"
+    reset = con.send("reset")
+    drain(proc)
+    assert con.replies()[reset]["msg"] == "task edge-servo reset"
+    rec = con.state()
+    assert rec["s_des"][F] == 5.0  # the preset's setpoints again
+    assert PHASE_CODES[rec["phase"]] == "approach" and rec["t"] == 0.0
+
+
+def test_lost_heartbeat_stops_the_arm(link, monkeypatch):
+    con, proc = link
+    monkeypatch.setattr(control_process, "HEARTBEAT_TIMEOUT_S", 0.05)
+    con.ch.state.beat()
+    proc._watchdog()
+    assert proc.loop.safety.state == "ok"  # a fresh heartbeat
+    time.sleep(0.1)
+    proc._watchdog()
+    proc.publish()
+    rec = con.state()
+    assert SAFETY_CODES[rec["safety"]] == "estop" and text(rec["reason"]) == "console heartbeat lost"
+    assert not proc.stop  # the loop goes on holding until re-armed
+
+
+def test_console_gone_stops_the_loop(link):
+    con, proc = link
+    con.ch.state.beat()
+    proc._watchdog()
+    assert not proc.stop and proc.loop.safety.state == "ok"
+    proc.parent_pid = -1  # as if the console had died and this process been re-parented
+    proc._watchdog()
+    assert proc.stop and proc.loop.safety.state == "estop"
+    assert proc.loop.safety.reason == "console process gone"
+
+
+def test_paced_loop_drains_the_ring_and_quits(link):
+    """ControlProcess.run as in the spawned process (in a thread here): it publishes, drains
+    the command ring at 100 Hz, and stops on 'quit'."""
+    con, proc = link
+    con.ch.state.beat()
+    th = threading.Thread(target=proc.run, daemon=True)
+    th.start()
     try:
-        loop = _Loop()
-        ch.commands.put({"id": 1, "op": "setpoint", "name": "f", "value": 8.0})
-        ch.commands.put({"id": 2, "op": "projection", "feature": "ZMP_y", "axis": "y", "on": True})
-        ch.commands.put({"id": 3, "op": "setpoint", "name": "f", "value": 99.0})
-        peer = Channels(ch.names)  # the control process's view
-        for cmd in peer.commands.drain():
-            try:
-                reply = {"id": cmd["id"], "ok": True, "msg": commands.apply(loop, cmd)}
-            except ValueError as e:
-                reply = {"id": cmd["id"], "ok": False, "msg": str(e)}
-            assert peer.replies.put(reply)
-        got = {r["id"]: r for r in ch.replies.drain()}
-        assert got[1]["ok"] and loop.s_des[2] == 8.0
-        assert not got[2]["ok"] and "P[CoP_y,y] is already active" in got[2]["msg"]
-        assert not got[3]["ok"] and "outside" in got[3]["msg"]
-        assert loop.P.entries() == [("CoP_y", "y"), ("f", "z")]
-        peer.state.close(); peer.features.close(); peer.commands.close(); peer.replies.close()
+        t_end = time.monotonic() + 30
+        while con.ch.state.read() is None or int(con.state()["ticks"]) < 100:
+            assert time.monotonic() < t_end, "the loop does not publish"
+            time.sleep(0.01)
+        cid = con.send("setpoint", name="f", value=6.5)
+        got = {}
+        while cid not in got:
+            assert time.monotonic() < t_end, "no reply"
+            con.ch.state.beat()
+            got.update(con.replies())
+            time.sleep(0.01)
+        assert got[cid]["ok"] and got[cid]["msg"] == "f setpoint = 6.5 N"
+        while int(con.state()["last_cmd_id"]) != cid:  # the next record carries it
+            assert time.monotonic() < t_end, "not published"
+            time.sleep(0.01)
+        assert con.state()["s_des"][F] == 6.5
+        assert con.ch.commands.put({"id": 0, "op": "quit"})
+        th.join(10)
+        assert not th.is_alive(), "the loop did not stop on quit"
     finally:
-        ch.close()
+        proc.stop = True
+        th.join(10)
+        gc.unfreeze()  # run() froze this process's objects for its collector
