@@ -78,11 +78,12 @@ class ConsoleProcess:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def stop(self) -> int | None:
+    def stop(self, timeout_s: float = 30.0) -> int | None:
+        """SIGTERM, then the exit code (killed if it takes longer than ``timeout_s``)."""
         if self.proc.poll() is None:
             self.proc.terminate()
             try:
-                self.proc.wait(15)
+                self.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(5)

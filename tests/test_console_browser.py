@@ -6,35 +6,45 @@ and the measured force reaches 8 +- 0.5 N; a conflicting P entry is refused with
 naming the entry already active; EMERGENCY STOP holds the arm still. Also: a second browser
 is view-only and told so; closing the browsers leaves the loop running.
 State is read from the page as a person would (the status lines "f = 5.02 N (f_des ...)").
+
+Deterministic on a loaded 2-core machine (software WebGL renders the 3D view on the CPU):
+- every test starts its own console, so no attempt inherits another's state;
+- every check waits on the published state shown in the page (with generous deadlines), never
+  on a fixed delay; durations are measured in simulated time ("sim time" of the Task panel);
+- every input (typing, a click) is repeated until the page shows that the console received
+  it, because a software-rendered Chromium on a busy machine may drop input events.
 """
 from __future__ import annotations
 
 import re
 import time
+from typing import Callable
 
 import pytest
 
 pytest.importorskip("playwright.sync_api")
-from playwright.sync_api import sync_playwright  # noqa: E402
+from playwright.sync_api import Error as PlaywrightError  # noqa: E402
+from playwright.sync_api import expect, sync_playwright  # noqa: E402
 
 from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
 
-# One rerun: a software-rendered Chromium on 2 cores sometimes drops input events under load;
-# a second failure is a real one.
-pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.flaky(reruns=1, reruns_delay=2)]
+pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
 # Software WebGL (swiftshader) renders the 3D view on the CPU: at 1400 x 950 it starves the
 # page's input handling on a 2-core machine; a smaller window keeps the page responsive.
 VIEWPORT = {"width": 800, "height": 600}
+PAGE_TIMEOUT_MS = 60_000  # Playwright's own waits (clicks, key presses, visibility)
 F_RE = re.compile(r"f = (-?[\d.]+) N \(f_des (-?[\d.]+) N\)")
 POS_RE = re.compile(r"sensor at \((-?[\d.]+), (-?[\d.]+), (-?[\d.]+)\) mm")
+SIM_T_RE = re.compile(r"sim time (\d+\.\d+) s")
+TICKS_RE = re.compile(r"ticks\s+(\d+)")
 
 
 def body(page) -> str:
     return page.inner_text("body")
 
 
-def wait_text(page, pattern: str | re.Pattern, timeout_s: float = 20.0) -> re.Match:
+def wait_text(page, pattern: str | re.Pattern, timeout_s: float = 60.0) -> re.Match:
     rx = re.compile(pattern) if isinstance(pattern, str) else pattern
     t_end = time.monotonic() + timeout_s
     while True:
@@ -46,14 +56,57 @@ def wait_text(page, pattern: str | re.Pattern, timeout_s: float = 20.0) -> re.Ma
         page.wait_for_timeout(100)
 
 
+def until(page, done: Callable[[], bool], timeout_s: float, what: str, *, act: Callable[[], None] | None = None,
+          retry_s: float = 10.0) -> None:
+    """Poll ``done()`` until it holds. ``act`` (an input) runs first and again every ``retry_s``
+    while the page does not show its effect: a dropped input event is repeated, a slow page is
+    waited for."""
+    t_end = time.monotonic() + timeout_s
+    t_act = -1.0
+    while True:
+        if act is not None and time.monotonic() >= t_act:
+            try:
+                act()
+            except PlaywrightError as e:  # the page did not take the input in time: again later
+                print(f"input not taken ({what}): {str(e).splitlines()[0]}")
+            t_act = time.monotonic() + retry_s
+        if done():
+            return
+        if time.monotonic() > t_end:
+            raise AssertionError(f"{what} within {timeout_s} s; the page shows:\n{body(page)[:3000]}")
+        page.wait_for_timeout(100)
+
+
 def force(page) -> tuple[float, float]:
     m = wait_text(page, F_RE)
     return float(m.group(1)), float(m.group(2))
 
 
-def sensor_pos(page) -> tuple[float, float, float]:
-    m = wait_text(page, POS_RE)
-    return float(m.group(1)), float(m.group(2)), float(m.group(3))
+def f_des_is(page, value: float) -> bool:
+    m = F_RE.search(body(page))
+    return m is not None and float(m.group(2)) == pytest.approx(value)
+
+
+class Status:
+    """One reading of the page: simulated time (s), force and f_des (N), sensor position (mm)."""
+
+    def __init__(self, page):
+        while True:
+            text = body(page)
+            t, f, p = SIM_T_RE.search(text), F_RE.search(text), POS_RE.search(text)
+            if t and f and p:
+                break
+            page.wait_for_timeout(100)
+        self.t = float(t.group(1))
+        self.f, self.f_des = float(f.group(1)), float(f.group(2))
+        self.p = tuple(float(x) for x in p.groups())
+
+
+def wait_sim_time(page, t: float, timeout_s: float = 60.0) -> Status:
+    """Wait until the page shows a simulated time of at least ``t`` seconds; that reading."""
+    got: list[Status] = []
+    until(page, lambda: got.append(Status(page)) or got[-1].t >= t, timeout_s, f"sim time did not reach {t:.2f} s")
+    return got[-1]
 
 
 def heatmap_src(page) -> str:
@@ -103,8 +156,9 @@ def click(locator, timeout_ms: int = 2000) -> None:
             locator.dispatch_event("click")
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture()
 def console():
+    """A console of its own for every test (and every attempt): no state carried over."""
     import os
 
     if not os.path.exists(CHROMIUM):
@@ -115,82 +169,85 @@ def console():
     assert code == 0, f"console exit code {code}:\n{c.output()[-3000:]}"
 
 
+def open_page(browser, url: str):
+    page = browser.new_page(viewport=VIEWPORT)
+    page.set_default_timeout(PAGE_TIMEOUT_MS)
+    page.goto(url, timeout=120_000)
+    return page
+
+
 def test_console_scenario(console):
     with sync_playwright() as p:
         browser = launch(p)
-        page = browser.new_page(viewport=VIEWPORT)
-        page.goto(console.url)
-        wait_text(page, "You hold the control lock", 60)
+        page = open_page(browser, console.url)
+        wait_text(page, "You hold the control lock", 120)
 
         # first load, no clicks: 3D canvas, heatmap, six sliders, EMERGENCY STOP are visible
-        assert page.locator("canvas").first.is_visible()
-        assert page.get_by_role("button", name="EMERGENCY STOP").is_visible()
+        expect(page.locator("canvas").first).to_be_visible()
+        expect(page.get_by_role("button", name="EMERGENCY STOP")).to_be_visible()
         for name in ("CoP_x [mm]", "CoP_y [mm]", "f [N]", "ZMP_x [mm]", "ZMP_y [mm]", "alpha_z [rad]"):
-            lab = page.locator("label", has_text=name).first
-            assert lab.is_visible(), name
-            assert slider_number_input(page, name).is_visible(), name
-        wait_text(page, r"phase: servo", 60)
+            expect(page.locator("label", has_text=name).first).to_be_visible()
+            expect(slider_number_input(page, name)).to_be_visible()
+        wait_text(page, r"phase: servo", 120)
 
         # the heatmap changes
-        srcs = {heatmap_src(page)}
-        for _ in range(10):
-            page.wait_for_timeout(150)
-            srcs.add(heatmap_src(page))
-        assert len(srcs - {""}) >= 3, "heatmap image did not change"
+        srcs: set[str] = set()
+        until(page, lambda: srcs.add(heatmap_src(page)) or len(srcs - {""}) >= 3, 60,
+              "the heatmap image did not change")
 
-        # f_des 5 -> 8 N: the measured force reaches 8 +- 0.5 N (generous: 20 s of simulation)
-        f, f_des = force(page)
-        assert f_des == pytest.approx(5.0)
+        # f_des 5 -> 8 N: the measured force reaches 8 +- 0.5 N and stays there for 1 s
+        until(page, lambda: f_des_is(page, 5.0), 30, "the preset's f_des = 5 N is not shown")
         box = slider_number_input(page, "f [N]")
-        for attempt in range(2):  # a software-rendered page can drop the first keystrokes
-            type_number(box, "8")
-            try:
-                wait_text(page, r"f_des 8\.00 N", 15)
-                break
-            except AssertionError:
-                if attempt:
-                    raise
-        t_end = time.monotonic() + 20.0
-        inside = 0
-        history = []
-        while time.monotonic() < t_end and inside < 5:
-            f, _ = force(page)
-            history.append(f)
-            inside = inside + 1 if abs(f - 8.0) <= 0.5 else 0
-            page.wait_for_timeout(100)
-        assert inside >= 5, f"force did not settle at 8 +- 0.5 N; last readings {history[-20:]}"
+        until(page, lambda: f_des_is(page, 8.0), 120, "f_des 8 N was not published",
+              act=lambda: type_number(box, "8"))
+        readings: list[tuple[float, float]] = []  # (sim time, force), one per new reading
+
+        def settled() -> bool:
+            st = Status(page)
+            if not readings or st.t != readings[-1][0]:
+                readings.append((st.t, st.f))
+            inside = []
+            for t, f in reversed(readings):
+                if abs(f - 8.0) > 0.5:
+                    break
+                inside.append(t)
+            return len(inside) >= 5 and inside[0] - inside[-1] >= 1.0
+
+        until(page, settled, 90, f"the force did not settle at 8 +- 0.5 N; last readings {readings[-20:]}")
 
         # a conflicting P entry is refused, naming the entry already active in that row
         page.locator("label", has_text="P[ZMP_y,y]").first.scroll_into_view_if_needed()
         cb = labelled_input(page, "P[ZMP_y,y]")
-        assert not cb.is_checked()
-        click(cb)
-        wait_text(page, r"P\[CoP_y,y\] is already active", 5)
-        page.wait_for_timeout(1500)
-        assert not cb.is_checked(), "refused toggle did not return to the live P"
+        expect(cb).not_to_be_checked()
+        expect(labelled_input(page, "P[CoP_y,y]")).to_be_checked()
+        until(page, lambda: "P[CoP_y,y] is already active" in body(page), 60, "no refusal shown",
+              act=lambda: None if cb.is_checked() else click(cb))
+        expect(cb).not_to_be_checked(timeout=30_000)  # the refused toggle returns to the live P
+        expect(labelled_input(page, "P[CoP_y,y]")).to_be_checked()
 
         # a second browser sees the same state, view-only
-        page2 = browser.new_page(viewport=VIEWPORT)
-        page2.goto(console.url)
-        wait_text(page2, "View only", 60)
+        page2 = open_page(browser, console.url)
+        wait_text(page2, "View only", 120)
         assert "You hold the control lock" in body(page)
         box2 = slider_number_input(page2, "f [N]")
-        type_number(box2, "6")
-        wait_text(page2, "view-only", 5)
-        page.wait_for_timeout(800)
-        assert force(page)[1] == pytest.approx(8.0), "a view-only browser changed a setpoint"
+        until(page2, lambda: "view-only" in body(page2), 60, "the view-only browser was not told so",
+              act=lambda: type_number(box2, "6"))
+        # had the command gone out, the loop would have applied it within 10 ms of simulated time
+        st = wait_sim_time(page, Status(page).t + 1.0)
+        assert st.f_des == pytest.approx(8.0), "a view-only browser changed a setpoint"
+        assert f_des_is(page2, 8.0)
 
-        # EMERGENCY STOP: the arm holds still
-        click(page.get_by_role("button", name="EMERGENCY STOP"))
-        wait_text(page, "safety: EMERGENCY STOP", 5)
-        wait_text(page2, "safety: EMERGENCY STOP", 5)
-        page.wait_for_timeout(700)
-        p0 = sensor_pos(page)
-        page.wait_for_timeout(2000)
-        p1 = sensor_pos(page)
-        moved = max(abs(a - b) for a, b in zip(p0, p1))
-        assert moved < 0.3, f"arm moved {moved:.2f} mm during EMERGENCY STOP ({p0} -> {p1})"
-        assert page.get_by_role("button", name="Re-arm").is_visible()
+        # EMERGENCY STOP: the arm holds still (2 s of simulated time)
+        estop = page.get_by_role("button", name="EMERGENCY STOP")
+        until(page, lambda: "safety: EMERGENCY STOP" in body(page), 60, "EMERGENCY STOP not shown",
+              act=lambda: click(estop))
+        wait_text(page2, "safety: EMERGENCY STOP", 60)
+        st0 = wait_sim_time(page, Status(page).t + 0.7)  # the impedance settles on the frozen pose
+        st1 = wait_sim_time(page, st0.t + 2.0)
+        moved = max(abs(a - b) for a, b in zip(st0.p, st1.p))
+        assert moved < 0.3, f"arm moved {moved:.2f} mm in {st1.t - st0.t:.2f} s of EMERGENCY STOP ({st0.p} -> {st1.p})"
+        assert "safety: EMERGENCY STOP" in body(page)  # latched
+        expect(page.get_by_role("button", name="Re-arm")).to_be_visible()
 
         # closing the browsers leaves the loop running (still stopped, still ticking)
         page.close()
@@ -200,12 +257,10 @@ def test_console_scenario(console):
     assert console.alive()
     with sync_playwright() as p:
         browser = launch(p)
-        page = browser.new_page(viewport=VIEWPORT)
-        page.goto(console.url)
-        wait_text(page, "safety: EMERGENCY STOP", 60)
-        wait_text(page, "You hold the control lock", 10)  # the lock was freed when its holder left
-        t0 = int(wait_text(page, r"ticks\s+(\d+)").group(1))
-        page.wait_for_timeout(1500)
-        t1 = int(wait_text(page, r"ticks\s+(\d+)").group(1))
-        assert t1 > t0, "the control loop stopped ticking"
+        page = open_page(browser, console.url)
+        wait_text(page, "safety: EMERGENCY STOP", 120)
+        wait_text(page, "You hold the control lock", 60)  # the lock was freed when its holder left
+        t0 = int(wait_text(page, TICKS_RE).group(1))
+        until(page, lambda: int(wait_text(page, TICKS_RE).group(1)) > t0 + 500, 60,
+              "the control loop stopped ticking")
         browser.close()
