@@ -279,6 +279,36 @@ def test_task_commands(link):
     assert PHASE_CODES[rec["phase"]] == "approach" and rec["t"] == 0.0
 
 
+def test_gains_and_impedance_through_the_rings(link):
+    con, proc = link
+    proc.publish()
+    before = con.state().copy()
+    z = TWIST_NAMES.index("z")
+    kp = con.send("gains", axis="z", kp=0.4)
+    imp = con.send("impedance", k_trans=1500.0, zeta=0.8)
+    bad_step = con.send("gains", max_step_mm=10.0)
+    bad_k = con.send("impedance", k_trans=1e6)
+    bad_axis = con.send("gains", axis="q", kp=1.0)
+    drain(proc)
+    got = con.replies()
+    assert got[kp]["ok"] and got[kp]["msg"] == "gains set"
+    assert got[imp]["ok"] and got[imp]["msg"] == "impedance set"
+    assert not got[bad_step]["ok"] and "at most 5 mm" in got[bad_step]["msg"]
+    assert not got[bad_k]["ok"] and "k_trans must be within" in got[bad_k]["msg"]
+    assert not got[bad_axis]["ok"] and "unknown axis 'q'" in got[bad_axis]["msg"]
+    rec = con.state()
+    assert rec["kp"][z] == 0.4
+    np.testing.assert_array_equal(np.delete(rec["kp"], z), np.delete(before["kp"], z))
+    np.testing.assert_array_equal(rec["ki"], before["ki"])
+    assert rec["max_step_mm"] == before["max_step_mm"]
+    assert rec["k_trans"] == 1500.0 and rec["zeta"] == 0.8 and rec["k_rot"] == before["k_rot"]
+    reset = con.send("reset")  # a reset keeps the operator's tuning
+    drain(proc)
+    assert con.replies()[reset]["ok"]
+    rec = con.state()
+    assert rec["kp"][z] == 0.4 and rec["k_trans"] == 1500.0
+
+
 def test_lost_heartbeat_stops_the_arm(link, monkeypatch):
     con, proc = link
     monkeypatch.setattr(control_process, "HEARTBEAT_TIMEOUT_S", 0.05)
