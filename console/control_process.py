@@ -42,7 +42,9 @@ from console.states import ESTOP, OK
 PUBLISH_EVERY = 4  # ticks between state records (250 Hz)
 COMMAND_EVERY = 10  # ticks between command drains (100 Hz)
 STATS_EVERY = 1000  # ticks between rate / lateness statistics (1 Hz)
-HEARTBEAT_TIMEOUT_S = 2.0
+# The browser test on a loaded shared machine lengthens it (TACTILE_HEARTBEAT_TIMEOUT_S): a
+# console starved of the CPU for 2 s would otherwise stop the arm in the middle of a scenario.
+HEARTBEAT_TIMEOUT_S = float(os.environ.get("TACTILE_HEARTBEAT_TIMEOUT_S", "2.0"))
 
 
 def scene_description(backend) -> list[dict[str, Any]]:

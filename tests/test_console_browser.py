@@ -18,12 +18,14 @@ from __future__ import annotations
 
 import re
 import time
+from contextlib import contextmanager
 from typing import Callable
 
 import pytest
 
 pytest.importorskip("playwright.sync_api")
 from playwright.sync_api import Error as PlaywrightError  # noqa: E402
+from playwright.sync_api import TimeoutError as PlaywrightTimeoutError  # noqa: E402
 from playwright.sync_api import expect, sync_playwright  # noqa: E402
 
 from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
@@ -33,7 +35,10 @@ pytestmark = [pytest.mark.slow, pytest.mark.browser]
 # Software WebGL (swiftshader) renders the 3D view on the CPU: at 1400 x 950 it starves the
 # page's input handling on a 2-core machine; a smaller window keeps the page responsive.
 VIEWPORT = {"width": 800, "height": 600}
-PAGE_TIMEOUT_MS = 60_000  # Playwright's own waits (clicks, key presses, visibility)
+# Deadlines are generous: on 2 cores shared with other work a page can take minutes to build,
+# and a check only waits as long as the state takes to appear.
+WAIT_S = 180.0  # waits on what the page shows
+PAGE_TIMEOUT_MS = 120_000  # Playwright's own waits (clicks, key presses, visibility)
 F_RE = re.compile(r"f = (-?[\d.]+) N \(f_des (-?[\d.]+) N\)")
 POS_RE = re.compile(r"sensor at \((-?[\d.]+), (-?[\d.]+), (-?[\d.]+)\) mm")
 SIM_T_RE = re.compile(r"sim time (\d+\.\d+) s")
@@ -41,10 +46,15 @@ TICKS_RE = re.compile(r"ticks\s+(\d+)")
 
 
 def body(page) -> str:
-    return page.inner_text("body")
+    """The page's text; "" if the page did not answer in time (a starved renderer): every
+    check polls, so a missed reading only delays it."""
+    try:
+        return page.inner_text("body")
+    except PlaywrightTimeoutError:
+        return ""
 
 
-def wait_text(page, pattern: str | re.Pattern, timeout_s: float = 60.0) -> re.Match:
+def wait_text(page, pattern: str | re.Pattern, timeout_s: float = WAIT_S) -> re.Match:
     rx = re.compile(pattern) if isinstance(pattern, str) else pattern
     t_end = time.monotonic() + timeout_s
     while True:
@@ -52,7 +62,7 @@ def wait_text(page, pattern: str | re.Pattern, timeout_s: float = 60.0) -> re.Ma
         if m:
             return m
         if time.monotonic() > t_end:
-            raise AssertionError(f"{rx.pattern!r} not on the page within {timeout_s} s:\n{body(page)[:3000]}")
+            raise AssertionError(f"{rx.pattern!r} not on the page within {timeout_s} s")
         page.wait_for_timeout(100)
 
 
@@ -73,13 +83,8 @@ def until(page, done: Callable[[], bool], timeout_s: float, what: str, *, act: C
         if done():
             return
         if time.monotonic() > t_end:
-            raise AssertionError(f"{what} within {timeout_s} s; the page shows:\n{body(page)[:3000]}")
+            raise AssertionError(f"{what} within {timeout_s} s")
         page.wait_for_timeout(100)
-
-
-def force(page) -> tuple[float, float]:
-    m = wait_text(page, F_RE)
-    return float(m.group(1)), float(m.group(2))
 
 
 def f_des_is(page, value: float) -> bool:
@@ -90,23 +95,36 @@ def f_des_is(page, value: float) -> bool:
 class Status:
     """One reading of the page: simulated time (s), force and f_des (N), sensor position (mm)."""
 
-    def __init__(self, page):
+    def __init__(self, page, timeout_s: float = WAIT_S):
+        t_end = time.monotonic() + timeout_s
         while True:
             text = body(page)
             t, f, p = SIM_T_RE.search(text), F_RE.search(text), POS_RE.search(text)
             if t and f and p:
                 break
+            if time.monotonic() > t_end:
+                raise AssertionError(f"no sim time, force and sensor position on the page within {timeout_s} s")
             page.wait_for_timeout(100)
         self.t = float(t.group(1))
         self.f, self.f_des = float(f.group(1)), float(f.group(2))
         self.p = tuple(float(x) for x in p.groups())
 
 
-def wait_sim_time(page, t: float, timeout_s: float = 60.0) -> Status:
+def wait_sim_time(page, t: float, timeout_s: float = WAIT_S) -> Status:
     """Wait until the page shows a simulated time of at least ``t`` seconds; that reading."""
     got: list[Status] = []
     until(page, lambda: got.append(Status(page)) or got[-1].t >= t, timeout_s, f"sim time did not reach {t:.2f} s")
     return got[-1]
+
+
+def take_control(page) -> None:
+    """Press 'Take control' until this page holds the control lock (after a reconnect)."""
+    def act() -> None:
+        if "View only" in body(page):
+            click(page.get_by_role("button", name="Take control"))
+
+    until(page, lambda: "You hold the control lock" in body(page), WAIT_S, "could not take the control lock",
+          act=act)
 
 
 def heatmap_src(page) -> str:
@@ -163,43 +181,75 @@ def console():
 
     if not os.path.exists(CHROMIUM):
         pytest.skip(f"no Chromium at {CHROMIUM}")
-    c = ConsoleProcess()
+    # The console's heartbeat watchdog (2 s) is tested in test_shm; here a console starved of
+    # the CPU by other work on the machine must not stop the arm mid-scenario. A heartbeat that
+    # stopped altogether would still stop it (after 30 s) and fail the scenario.
+    c = ConsoleProcess(env={"TACTILE_HEARTBEAT_TIMEOUT_S": "30"})
     yield c
     code = c.stop()
     assert code == 0, f"console exit code {code}:\n{c.output()[-3000:]}"
 
 
-def open_page(browser, url: str):
-    page = browser.new_page(viewport=VIEWPORT)
-    page.set_default_timeout(PAGE_TIMEOUT_MS)
-    page.goto(url, timeout=120_000)
-    return page
+class Pages:
+    """The browser pages of a test, and what they show when a check fails."""
+
+    def __init__(self, console):
+        self.console = console
+        self.pages: list = []
+        self.sockets: list[int] = []  # websockets each page opened (more than 1: it reconnected)
+
+    def open(self, browser):
+        page = browser.new_page(viewport=VIEWPORT)
+        page.set_default_timeout(PAGE_TIMEOUT_MS)
+        i = len(self.pages)
+        self.pages.append(page)
+        self.sockets.append(0)
+        page.on("websocket", lambda ws: self.sockets.__setitem__(i, self.sockets[i] + 1))
+        page.goto(self.console.url, timeout=PAGE_TIMEOUT_MS)
+        return page
+
+    @contextmanager
+    def explained(self):
+        """Re-raise a failure with every page's text, its websocket count and the console's log."""
+        try:
+            yield
+        except Exception as e:
+            parts = [f"{type(e).__name__}: {e}"]
+            for i, page in enumerate(self.pages):
+                try:
+                    text = body(page)[:2500]
+                except Exception as e2:  # closed or hung
+                    text = f"(unreadable: {str(e2).splitlines()[0]})"
+                parts.append(f"--- page {i + 1} ({self.sockets[i]} websocket(s)) ---\n{text}")
+            parts.append(f"--- console log ---\n{self.console.output()[-3000:]}")
+            raise AssertionError("\n".join(parts)) from e
 
 
 def test_console_scenario(console):
-    with sync_playwright() as p:
+    pages = Pages(console)
+    with sync_playwright() as p, pages.explained():
         browser = launch(p)
-        page = open_page(browser, console.url)
-        wait_text(page, "You hold the control lock", 120)
+        page = pages.open(browser)
+        wait_text(page, "You hold the control lock")
 
         # first load, no clicks: 3D canvas, heatmap, six sliders, EMERGENCY STOP are visible
-        expect(page.locator("canvas").first).to_be_visible()
-        expect(page.get_by_role("button", name="EMERGENCY STOP")).to_be_visible()
+        expect(page.locator("canvas").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+        expect(page.get_by_role("button", name="EMERGENCY STOP")).to_be_visible(timeout=PAGE_TIMEOUT_MS)
         for name in ("CoP_x [mm]", "CoP_y [mm]", "f [N]", "ZMP_x [mm]", "ZMP_y [mm]", "alpha_z [rad]"):
-            expect(page.locator("label", has_text=name).first).to_be_visible()
-            expect(slider_number_input(page, name)).to_be_visible()
-        wait_text(page, r"phase: servo", 120)
+            expect(page.locator("label", has_text=name).first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+            expect(slider_number_input(page, name)).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+        wait_text(page, r"phase: servo")
 
         # the heatmap changes
         srcs: set[str] = set()
-        until(page, lambda: srcs.add(heatmap_src(page)) or len(srcs - {""}) >= 3, 60,
+        until(page, lambda: srcs.add(heatmap_src(page)) or len(srcs - {""}) >= 3, WAIT_S,
               "the heatmap image did not change")
 
         # f_des 5 -> 8 N: the measured force reaches 8 +- 0.5 N and stays there for 1 s
-        until(page, lambda: f_des_is(page, 5.0), 30, "the preset's f_des = 5 N is not shown")
-        box = slider_number_input(page, "f [N]")
-        until(page, lambda: f_des_is(page, 8.0), 120, "f_des 8 N was not published",
-              act=lambda: type_number(box, "8"))
+        until(page, lambda: f_des_is(page, 5.0), WAIT_S, "the preset's f_des = 5 N is not shown")
+        # (locators are resolved again for every attempt: a page that reconnected has new elements)
+        until(page, lambda: f_des_is(page, 8.0), WAIT_S, "f_des 8 N was not published",
+              act=lambda: type_number(slider_number_input(page, "f [N]"), "8"))
         readings: list[tuple[float, float]] = []  # (sim time, force), one per new reading
 
         def settled() -> bool:
@@ -213,54 +263,73 @@ def test_console_scenario(console):
                 inside.append(t)
             return len(inside) >= 5 and inside[0] - inside[-1] >= 1.0
 
-        until(page, settled, 90, f"the force did not settle at 8 +- 0.5 N; last readings {readings[-20:]}")
+        until(page, settled, WAIT_S, "the force did not settle at 8 +- 0.5 N")
 
         # a conflicting P entry is refused, naming the entry already active in that row
+        zmp_y = lambda: labelled_input(page, "P[ZMP_y,y]")  # noqa: E731
+        cop_y = lambda: labelled_input(page, "P[CoP_y,y]")  # noqa: E731
         page.locator("label", has_text="P[ZMP_y,y]").first.scroll_into_view_if_needed()
-        cb = labelled_input(page, "P[ZMP_y,y]")
-        expect(cb).not_to_be_checked()
-        expect(labelled_input(page, "P[CoP_y,y]")).to_be_checked()
-        until(page, lambda: "P[CoP_y,y] is already active" in body(page), 60, "no refusal shown",
-              act=lambda: None if cb.is_checked() else click(cb))
-        expect(cb).not_to_be_checked(timeout=30_000)  # the refused toggle returns to the live P
-        expect(labelled_input(page, "P[CoP_y,y]")).to_be_checked()
+        expect(zmp_y()).not_to_be_checked(timeout=PAGE_TIMEOUT_MS)
+        expect(cop_y()).to_be_checked(timeout=PAGE_TIMEOUT_MS)
+        until(page, lambda: "P[CoP_y,y] is already active" in body(page), WAIT_S, "no refusal shown",
+              act=lambda: None if zmp_y().is_checked() else click(zmp_y()))
+        expect(zmp_y()).not_to_be_checked(timeout=PAGE_TIMEOUT_MS)  # the refused toggle returns to the live P
+        expect(cop_y()).to_be_checked(timeout=PAGE_TIMEOUT_MS)
 
-        # a second browser sees the same state, view-only
-        page2 = open_page(browser, console.url)
-        wait_text(page2, "View only", 120)
-        assert "You hold the control lock" in body(page)
-        box2 = slider_number_input(page2, "f [N]")
-        until(page2, lambda: "view-only" in body(page2), 60, "the view-only browser was not told so",
-              act=lambda: type_number(box2, "6"))
-        # had the command gone out, the loop would have applied it within 10 ms of simulated time
-        st = wait_sim_time(page, Status(page).t + 1.0)
+        # a second browser sees the same state, view-only. A page whose websocket dropped under
+        # load reconnects as a new browser, and the lock goes to whoever connects first while it
+        # is free: if that happened during this step, it does not count, and is done again.
+        page2 = pages.open(browser)
+        for attempt in range(3):
+            sockets = list(pages.sockets)
+            if attempt:
+                take_control(page)
+                until(page, lambda: f_des_is(page, 8.0), WAIT_S, "f_des 8 N was not published",
+                      act=lambda: type_number(slider_number_input(page, "f [N]"), "8"))
+                sockets = list(pages.sockets)
+            try:
+                wait_text(page2, "View only")
+                wait_text(page, "You hold the control lock")  # the second browser did not take it
+                until(page2, lambda: "view-only" in body(page2), WAIT_S, "the view-only browser was not told so",
+                      act=lambda: type_number(slider_number_input(page2, "f [N]"), "6"))
+                # had the command gone out, the loop would have applied it within 10 ms (simulated)
+                st = wait_sim_time(page, Status(page).t + 1.0)
+            except AssertionError:
+                if pages.sockets == sockets:
+                    raise
+                continue
+            if pages.sockets == sockets:
+                break
+        else:
+            raise AssertionError(f"the pages kept reconnecting (websockets opened: {pages.sockets})")
         assert st.f_des == pytest.approx(8.0), "a view-only browser changed a setpoint"
-        assert f_des_is(page2, 8.0)
+        until(page2, lambda: f_des_is(page2, 8.0), WAIT_S, "the second browser does not show f_des 8 N")
 
         # EMERGENCY STOP: the arm holds still (2 s of simulated time)
-        estop = page.get_by_role("button", name="EMERGENCY STOP")
-        until(page, lambda: "safety: EMERGENCY STOP" in body(page), 60, "EMERGENCY STOP not shown",
-              act=lambda: click(estop))
-        wait_text(page2, "safety: EMERGENCY STOP", 60)
+        until(page, lambda: "safety: EMERGENCY STOP" in body(page), WAIT_S, "EMERGENCY STOP not shown",
+              act=lambda: click(page.get_by_role("button", name="EMERGENCY STOP")))
+        wait_text(page2, "safety: EMERGENCY STOP")
         st0 = wait_sim_time(page, Status(page).t + 0.7)  # the impedance settles on the frozen pose
         st1 = wait_sim_time(page, st0.t + 2.0)
         moved = max(abs(a - b) for a, b in zip(st0.p, st1.p))
         assert moved < 0.3, f"arm moved {moved:.2f} mm in {st1.t - st0.t:.2f} s of EMERGENCY STOP ({st0.p} -> {st1.p})"
         assert "safety: EMERGENCY STOP" in body(page)  # latched
-        expect(page.get_by_role("button", name="Re-arm")).to_be_visible()
+        expect(page.get_by_role("button", name="Re-arm")).to_be_visible(timeout=PAGE_TIMEOUT_MS)
 
         # closing the browsers leaves the loop running (still stopped, still ticking)
+        print(f"websockets opened per page: {pages.sockets}")
         page.close()
         page2.close()
         browser.close()
     time.sleep(2.0)
     assert console.alive()
-    with sync_playwright() as p:
+    pages = Pages(console)
+    with sync_playwright() as p, pages.explained():
         browser = launch(p)
-        page = open_page(browser, console.url)
-        wait_text(page, "safety: EMERGENCY STOP", 120)
-        wait_text(page, "You hold the control lock", 60)  # the lock was freed when its holder left
+        page = pages.open(browser)
+        wait_text(page, "safety: EMERGENCY STOP")
+        wait_text(page, "You hold the control lock")  # the lock was freed when its holder left
         t0 = int(wait_text(page, TICKS_RE).group(1))
-        until(page, lambda: int(wait_text(page, TICKS_RE).group(1)) > t0 + 500, 60,
+        until(page, lambda: int(wait_text(page, TICKS_RE).group(1)) > t0 + 500, WAIT_S,
               "the control loop stopped ticking")
         browser.close()
