@@ -1,0 +1,170 @@
+"""KUKA FRI (LWR 4+, KRC 2lr) datagrams as numpy structured dtypes (docs/method.md §8).
+
+Pure encoding and decoding, no sockets and no console: the host driver (``backends/lwr_fri.py``)
+and the emulated KRC (``backends/emulators/fri_emulator.py``) both use it.
+
+Everything is little-endian; floats are float32. Two datagrams, both starting with the same
+8-byte header (send sequence counter, reflected sequence counter, datagram size in bytes,
+datagram id) and the 132-byte KRL block (16 float, 16 int32, a u16 of bool flags, u16 filler):
+
+- measurement, robot -> host, one per cycle, ``MSR_SIZE`` = 916 bytes:
+  header 8 | KRL 132 | interface state 40 (timestamp u32, state u16, quality u16, measurement
+  and command sample times, safety limits, then statistics 20: answer rate, latency, jitter,
+  miss rate, miss counter u32) | robot state 36 (power, control mode, error, warning as u16;
+  7 motor temperatures) | robot data 700 = 175 float32 (measured joint positions 7, measured
+  Cartesian pose 3 x 4 row-major [R | p], commanded joint positions 7 and their FRI offsets 7,
+  commanded Cartesian pose 12 and its FRI offset 12, measured joint torques 7, estimated
+  external joint torques 7, estimated external TCP wrench 6, Jacobian 6 x 7, mass matrix 7 x 7,
+  gravity 7).
+- command, host -> robot, the answer to one measurement, ``CMD_SIZE`` = 376 bytes:
+  header 8 | KRL 132 | command block 236 (cmdFlags u32, then float32 jntPos 7, cartPos 12,
+  addJntTrq 7, addTcpFT 6, jntStiffness 7, jntDamping 7, cartStiffness 6, cartDamping 6).
+
+The host answers each measurement within its cycle with ``reflSeq`` = the measurement's
+``sendSeq``. ``cmdFlags`` says which command fields the robot reads; it must stay constant
+while the robot is in command mode.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+MSR_ID = 0x2006  # datagram id of a measurement (robot -> host)
+CMD_ID = 0x1005  # datagram id of a command (host -> robot)
+
+# interface states and link quality
+STATE_OFF, STATE_MON, STATE_CMD = 0, 1, 2
+STATE_NAMES = {STATE_OFF: "OFF", STATE_MON: "MON", STATE_CMD: "CMD"}
+QUALITY_BAD, QUALITY_UNACCEPTABLE, QUALITY_GOOD, QUALITY_PERFECT = 0, 1, 2, 3
+QUALITY_NAMES = {0: "BAD", 1: "UNACCEPTABLE", 2: "GOOD", 3: "PERFECT"}
+
+# robot control modes (tFriRobotState.control)
+MODE_POSITION, MODE_CART_IMP, MODE_JNT_IMP = 1, 2, 3
+MODE_NAMES = {0: "none", MODE_POSITION: "position", MODE_CART_IMP: "Cartesian impedance",
+              MODE_JNT_IMP: "joint impedance"}
+
+# cmdFlags bits
+FLAG_JNTPOS = 0x0001
+FLAG_JNTTRQ = 0x0004
+FLAG_JNTSTIFF = 0x0010
+FLAG_JNTDAMP = 0x0020
+FLAG_CARTPOS = 0x0100
+FLAG_TCPFT = 0x0400
+FLAG_CARTSTIFF = 0x1000
+FLAG_CARTDAMP = 0x2000
+FLAGS_JOINT_IMPEDANCE = FLAG_JNTPOS | FLAG_JNTTRQ | FLAG_JNTSTIFF | FLAG_JNTDAMP
+FLAGS_CART_IMPEDANCE = FLAG_CARTPOS | FLAG_TCPFT | FLAG_CARTSTIFF | FLAG_CARTDAMP
+
+# The project's KRL convention (docs/bringup.md): what the host writes into the KRL block of
+# its commands and what the KRL program on the KRC does with it.
+KRL_INT_REQUEST_CMD = 0  # intData[0] = 1: the host is ready, the KRL program may friStart()
+KRL_INT_MODE = 1  # intData[1]: the control mode the host wants (MODE_JNT_IMP or MODE_CART_IMP)
+
+N_JOINTS = 7
+LE = "<"
+
+HEADER_DTYPE = np.dtype([("sendSeq", "<u2"), ("reflSeq", "<u2"), ("packetSize", "<u2"), ("datagramId", "<u2")])
+KRL_DTYPE = np.dtype([("realData", "<f4", 16), ("intData", "<i4", 16), ("boolData", "<u2"), ("fill", "<u2")])
+STATS_DTYPE = np.dtype([("answerRate", "<f4"), ("latency", "<f4"), ("jitter", "<f4"), ("missRate", "<f4"),
+                        ("missCounter", "<u4")])
+INTF_DTYPE = np.dtype([("timestamp", "<u4"), ("state", "<u2"), ("quality", "<u2"),
+                       ("desiredMsrSampleTime", "<f4"), ("desiredCmdSampleTime", "<f4"),
+                       ("safetyLimits", "<f4"), ("stat", STATS_DTYPE)])
+ROBOT_DTYPE = np.dtype([("power", "<u2"), ("control", "<u2"), ("error", "<u2"), ("warning", "<u2"),
+                        ("temperature", "<f4", N_JOINTS)])
+DATA_DTYPE = np.dtype([("msrJntPos", "<f4", 7), ("msrCartPos", "<f4", 12), ("cmdJntPos", "<f4", 7),
+                       ("cmdJntPosFriOffset", "<f4", 7), ("cmdCartPos", "<f4", 12),
+                       ("cmdCartPosFriOffset", "<f4", 12), ("msrJntTrq", "<f4", 7),
+                       ("estExtJntTrq", "<f4", 7), ("estExtTcpFT", "<f4", 6), ("jacobian", "<f4", 42),
+                       ("massMatrix", "<f4", 49), ("gravity", "<f4", 7)])
+COMMAND_DTYPE = np.dtype([("cmdFlags", "<u4"), ("jntPos", "<f4", 7), ("cartPos", "<f4", 12),
+                          ("addJntTrq", "<f4", 7), ("addTcpFT", "<f4", 6), ("jntStiffness", "<f4", 7),
+                          ("jntDamping", "<f4", 7), ("cartStiffness", "<f4", 6), ("cartDamping", "<f4", 6)])
+
+MSR_DTYPE = np.dtype([("head", HEADER_DTYPE), ("krl", KRL_DTYPE), ("intf", INTF_DTYPE),
+                      ("robot", ROBOT_DTYPE), ("data", DATA_DTYPE)])
+CMD_DTYPE = np.dtype([("head", HEADER_DTYPE), ("krl", KRL_DTYPE), ("cmd", COMMAND_DTYPE)])
+
+MSR_SIZE = MSR_DTYPE.itemsize  # 916
+CMD_SIZE = CMD_DTYPE.itemsize  # 376
+assert (HEADER_DTYPE.itemsize, KRL_DTYPE.itemsize, INTF_DTYPE.itemsize, STATS_DTYPE.itemsize,
+        ROBOT_DTYPE.itemsize, DATA_DTYPE.itemsize, COMMAND_DTYPE.itemsize) == (8, 132, 40, 20, 36, 700, 236)
+assert (MSR_SIZE, CMD_SIZE) == (916, 376)
+
+
+class FriProtocolError(ValueError):
+    """A datagram that is not a well-formed FRI datagram of the expected kind."""
+
+
+def new_measurement() -> np.ndarray:
+    """A zeroed measurement record (0-d array of ``MSR_DTYPE``) with its header filled in."""
+    m = np.zeros((), MSR_DTYPE)
+    m["head"]["packetSize"] = MSR_SIZE
+    m["head"]["datagramId"] = MSR_ID
+    return m
+
+
+def new_command() -> np.ndarray:
+    """A zeroed command record (0-d array of ``CMD_DTYPE``) with its header filled in."""
+    c = np.zeros((), CMD_DTYPE)
+    c["head"]["packetSize"] = CMD_SIZE
+    c["head"]["datagramId"] = CMD_ID
+    return c
+
+
+def encode(record: np.ndarray) -> bytes:
+    """The bytes of a measurement or command record."""
+    return record.tobytes()
+
+
+def _decode(buf, dtype: np.dtype, size: int, dgram_id: int, what: str) -> np.ndarray:
+    n = len(buf)
+    if n != size:
+        raise FriProtocolError(f"{what} of {n} bytes, expected {size}")
+    rec = np.frombuffer(buf, dtype, count=1)[0]
+    h = rec["head"]
+    if int(h["datagramId"]) != dgram_id:
+        raise FriProtocolError(f"{what} with datagram id 0x{int(h['datagramId']):04x}, expected 0x{dgram_id:04x}")
+    if int(h["packetSize"]) != size:
+        raise FriProtocolError(f"{what} declares {int(h['packetSize'])} bytes, expected {size}")
+    return np.array(rec, dtype)  # a 0-d record that owns its bytes
+
+
+def decode_measurement(buf) -> np.ndarray:
+    """A measurement record from the bytes of one datagram; raises ``FriProtocolError``."""
+    return _decode(buf, MSR_DTYPE, MSR_SIZE, MSR_ID, "measurement")
+
+
+def decode_command(buf) -> np.ndarray:
+    """A command record from the bytes of one datagram; raises ``FriProtocolError``."""
+    return _decode(buf, CMD_DTYPE, CMD_SIZE, CMD_ID, "command")
+
+
+def check_measurement(buf: np.ndarray, n: int) -> str:
+    """'' if the first ``n`` bytes of a received ``MSR_DTYPE`` buffer are a measurement, else why
+    not (the driver's allocation-free check of a datagram received in place)."""
+    if n != MSR_SIZE:
+        return f"datagram of {n} bytes (a measurement has {MSR_SIZE})"
+    h = buf["head"]
+    if int(h["datagramId"]) != MSR_ID or int(h["packetSize"]) != MSR_SIZE:
+        return f"datagram id 0x{int(h['datagramId']):04x} size {int(h['packetSize'])} is not a measurement"
+    return ""
+
+
+def pose_to_frame(p: np.ndarray, R: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """A pose as FRI's 12 floats: the 3 x 4 matrix [R | p] row by row."""
+    out = np.empty(12, np.float32) if out is None else out
+    m = out.reshape(3, 4)
+    m[:, :3] = R
+    m[:, 3] = p
+    return out
+
+
+def frame_to_pose(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(p, R) from FRI's 12 floats (3 x 4 row-major [R | p])."""
+    m = np.asarray(f, float).reshape(3, 4)
+    return m[:, 3].copy(), m[:, :3].copy()
+
+
+def seq_delta(new: int, old: int) -> int:
+    """Packets between two u16 sequence counters (1 = consecutive), across the wrap."""
+    return (int(new) - int(old)) & 0xFFFF
