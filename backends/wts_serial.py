@@ -1,0 +1,475 @@
+"""The Weiss WTS-0614 over a serial port (pyserial), host side (docs/method.md §8, §9).
+
+``WtsSensor(WtsParams(device=...))`` opens the port, asks the sensor for its matrix info,
+type, system info, temperature, threshold and front-end gain, and starts periodic frames at
+``rate_hz``. A reader thread cuts the byte stream into frames (``backends/wts_protocol.py``),
+turns each tactile frame into newtons on the console's (6, 14) array and keeps the newest one;
+``poll()`` returns it once. Frame-level faults never reach the controller:
+
+- a corrupt (CRC) or truncated frame is dropped and counted (``diagnostics()``), the parser
+  resynchronises on the next preamble;
+- an unplugged port (read or write error, the device node gone) is reported (``poll`` raises
+  ``BackendError`` with the reason, so the control loop holds and the console says why) and
+  reopened every ``reopen_s`` until the sensor answers again; the frames then resume;
+- a sensor that stops streaming while connected is asked to start again after 0.5 s.
+
+Raw counts to newtons, per cell (``Calibration``): ``N = gain * max(raw - zero, 0)``, with
+``zero`` in counts and ``gain`` in N per count; the default gain maps full scale (4095) to the
+cell's saturation (2.9 N) and the default zero is 0. ``zero`` comes from the mean of unloaded
+frames, ``gain`` from a known load: a flat plate of F newtons over the whole pad loads every
+cell with F / 84, so ``gain = (F / 84) / mean(raw - zero)`` for each cell that responds (the
+others keep the mean gain). The calibration is a JSON file, loaded at start if it exists.
+
+Sensor commands from the console (``command``) never wait for the sensor: the reader thread
+sends them and reports the reply in ``diagnostics()["last_command"]``.
+
+The native-to-array mapping and the two framing choices (CRC start, cell byte order) are
+``WtsParams`` fields: documented, configurable choices until checked on a device (docs/bringup.md).
+"""
+from __future__ import annotations
+
+import json
+import os
+import queue
+import struct
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from backends import wts_protocol as wp
+from console.backend import BackendError, TactileFrame
+from console.robot import CELL_SATURATION_N, N_COLS, N_ROWS
+
+DEFAULT_GAIN = CELL_SATURATION_N / wp.FULL_SCALE  # N per count: full scale = saturation
+DEFAULT_CALIBRATION = os.path.join(os.environ.get("XDG_CONFIG_HOME", os.path.expanduser("~/.config")),
+                                   "tactile-console", "wts0614-calibration.json")
+
+
+@dataclass
+class WtsParams:
+    device: str
+    baud: int = 115200
+    rate_hz: float = 100.0
+    crc_preamble: bool = True  # CRC over preamble + id + size + payload (False: from the id byte)
+    big_endian_cells: bool = False
+    x_fastest: bool = True  # native cell order (CellMap)
+    flip_rows: bool = False
+    flip_cols: bool = False
+    threshold: int | None = None  # counts (0x34); None leaves the sensor's own
+    frontend_gain: int | None = None  # 0x36; None leaves the sensor's own
+    calibration: str | None = DEFAULT_CALIBRATION
+    reopen_s: float = 0.5
+    reply_timeout_s: float = 0.5
+    temperature_every_s: float = 2.0
+    restart_after_s: float = 0.5  # connected but silent: start the periodic frames again
+
+
+class Calibration:
+    """Per-cell zero (counts) and gain (N per count) on the (6, 14) array."""
+
+    def __init__(self, zero: np.ndarray | None = None, gain: np.ndarray | None = None, note: str = "default"):
+        self.zero = np.zeros((N_ROWS, N_COLS)) if zero is None else np.asarray(zero, float).reshape(N_ROWS, N_COLS)
+        self.gain = np.full((N_ROWS, N_COLS), DEFAULT_GAIN) if gain is None else np.asarray(gain, float).reshape(N_ROWS, N_COLS)
+        self.note = note
+
+    def to_newton(self, raw: np.ndarray) -> np.ndarray:
+        return np.maximum(raw - self.zero, 0.0) * self.gain
+
+    def to_dict(self) -> dict:
+        return {"sensor": "WTS-0614", "shape": [N_ROWS, N_COLS], "note": self.note,
+                "zero_counts": np.round(self.zero, 3).tolist(), "gain_n_per_count": self.gain.tolist(),
+                "saved": time.strftime("%Y-%m-%d %H:%M:%S")}
+
+    def save(self, path: str) -> None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        tmp = f"{path}.tmp"
+        with open(tmp, "w") as f:
+            json.dump(self.to_dict(), f, indent=1)
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: str) -> "Calibration":
+        with open(path) as f:
+            d = json.load(f)
+        zero, gain = np.asarray(d["zero_counts"], float), np.asarray(d["gain_n_per_count"], float)
+        if zero.shape != (N_ROWS, N_COLS) or gain.shape != (N_ROWS, N_COLS) or not (
+                np.isfinite(zero).all() and np.isfinite(gain).all() and (gain > 0).all()):
+            raise ValueError(f"{path}: not a (6, 14) calibration with finite zeros and positive gains")
+        return cls(zero, gain, f"loaded from {path} ({d.get('note', '')}, saved {d.get('saved', '?')})")
+
+
+class _Disconnected(Exception):
+    pass
+
+
+class WtsSensor:
+    """The sensor half of a hardware backend: ``poll()``, ``command()``, ``diagnostics()``."""
+
+    def __init__(self, params: WtsParams):
+        import serial  # pyserial: only the hardware backends need it
+
+        self._serial_mod = serial
+        self.p = params
+        self.fmt = wp.FrameFormat(params.crc_preamble, params.big_endian_cells)
+        self.parser = wp.FrameParser(self.fmt)
+        self.cellmap = wp.CellMap(6, 14, params.x_fastest, params.flip_rows, params.flip_cols)
+        self.cal = Calibration()
+        self.cal_error = ""
+        if params.calibration and os.path.exists(params.calibration):
+            try:
+                self.cal = Calibration.load(params.calibration)
+            except (OSError, ValueError, KeyError) as e:
+                self.cal_error = f"calibration file not used: {e}"
+        self.ser = None
+        self.connected = False
+        self.error = ""
+        self.info: wp.MatrixInfo | None = None
+        self.sensor_type = ""
+        self.system: dict = {}
+        self.temperature_c = float("nan")
+        self.threshold: int | None = None
+        self.frontend_gain: int | None = None
+        self.frames = 0
+        self.reconnects = 0
+        self.bad_frames = 0  # frames of the wrong size for the matrix
+        self.last_command = ""
+        self.last_raw = np.zeros((N_ROWS, N_COLS))
+        self._newest: TactileFrame | None = None
+        self._polled_seq = 0
+        self._last_frame_wall = 0.0
+        self._rate_n, self._rate_t, self.rate_hz = 0, time.monotonic(), 0.0
+        self._requests: queue.Queue = queue.Queue()
+        self._pending: dict[int, tuple[str, float]] = {}
+        self._collect: dict | None = None
+        self._stop = threading.Event()
+        self._sync_wait: dict[int, bytes] = {}
+        try:
+            self._open()
+        except (_Disconnected, OSError, self._serial_mod.SerialException) as e:
+            self._close_port()
+            raise BackendError(f"WTS: cannot open {params.device}: {e}") from None
+        self._thread = threading.Thread(target=self._reader, name="wts-reader", daemon=True)
+        self._thread.start()
+
+    # -- the port --------------------------------------------------------------------------
+    def _open(self) -> None:
+        s = self._serial_mod
+        self.ser = s.Serial(self.p.device, self.p.baud, timeout=0.005, write_timeout=0.2)
+        self.parser = wp.FrameParser(self.fmt) if self.parser is None else self.parser
+        self.parser.buf.clear()
+        self._write(*wp.cmd_stop_periodic())
+        time.sleep(0.02)
+        self.ser.reset_input_buffer()
+        st, rest = self._request_sync(*wp.cmd_matrix_info())
+        if st:
+            raise _Disconnected(f"matrix info refused: {wp.status_text(st)}")
+        info = wp.parse_matrix_info(rest)
+        cm = wp.CellMap(info.res_x, info.res_y, self.p.x_fastest, self.p.flip_rows, self.p.flip_cols)
+        if cm.shape != (N_ROWS, N_COLS):
+            raise BackendError(f"WTS: the sensor reports a {info.res_x} x {info.res_y} matrix, "
+                               f"not the WTS-0614's {N_ROWS} x {N_COLS}")
+        self.info, self.cellmap = info, cm
+        for cmd, fn in ((wp.cmd_sensor_type(), self._got_type), (wp.cmd_system_info(), self._got_sysinfo),
+                        (wp.cmd_temperature(), self._got_temperature)):
+            try:
+                st, rest = self._request_sync(*cmd)
+                if st == 0:
+                    fn(rest)
+            except (TimeoutError, wp.WtsProtocolError):
+                pass  # optional information
+        if self.p.threshold is not None:
+            self._request_sync(*wp.cmd_set_threshold(self.p.threshold))
+        if self.p.frontend_gain is not None:
+            self._request_sync(*wp.cmd_set_gain(self.p.frontend_gain))
+        for cmd, name in ((wp.cmd_get_threshold(), "threshold"), (wp.cmd_get_gain(), "frontend_gain")):
+            try:
+                st, rest = self._request_sync(*cmd)
+                if st == 0 and rest:
+                    setattr(self, name, struct.unpack_from("<H" if name == "threshold" else "<B", rest)[0])
+            except (TimeoutError, wp.WtsProtocolError, struct.error):
+                pass
+        st, _ = self._request_sync(*wp.cmd_start_periodic(max(1, round(1000.0 / self.p.rate_hz))))
+        if st:
+            raise _Disconnected(f"start of periodic frames refused: {wp.status_text(st)}")
+        self.connected, self.error = True, ""
+        self._last_frame_wall = time.monotonic()
+        self._t_temp = time.monotonic()
+
+    def _close_port(self) -> None:
+        if self.ser is not None:
+            try:
+                self.ser.close()
+            except Exception:
+                pass
+        self.ser = None
+
+    def _write(self, cmd_id: int, payload: bytes = b"") -> None:
+        if self.ser is None:
+            raise _Disconnected("port closed")
+        self.ser.write(wp.encode_frame(cmd_id, payload, self.fmt))
+
+    def _read_some(self) -> bytes:
+        ser = self.ser
+        if ser is None:
+            raise _Disconnected("port closed")
+        data = ser.read(max(1, ser.in_waiting))
+        if not data and not os.path.exists(self.p.device):
+            raise _Disconnected(f"{self.p.device} disappeared")
+        return data
+
+    def _request_sync(self, cmd_id: int, payload: bytes) -> tuple[int, bytes]:
+        """Send a command and read until its reply (frames meanwhile are processed as usual)."""
+        self._write(cmd_id, payload)
+        t_end = time.monotonic() + self.p.reply_timeout_s
+        while time.monotonic() < t_end:
+            for fid, pl in self.parser.feed(self._read_some()):
+                if fid == cmd_id and fid != wp.ID_READ_FRAME:
+                    return wp.split_status(pl)
+                self._dispatch(fid, pl)
+        raise TimeoutError(f"no reply to command 0x{cmd_id:02x} within {self.p.reply_timeout_s:.1f} s")
+
+    # -- the reader thread ---------------------------------------------------------------------
+    def _reader(self) -> None:
+        serial = self._serial_mod
+        while not self._stop.is_set():
+            if not self.connected:
+                self._stop.wait(self.p.reopen_s)
+                if self._stop.is_set():
+                    return
+                try:
+                    self._open()
+                    self.reconnects += 1
+                except (_Disconnected, OSError, TimeoutError, serial.SerialException, wp.WtsProtocolError) as e:
+                    self._close_port()
+                    self.error = f"unplugged ({e}); reopening every {self.p.reopen_s:g} s"
+                except BackendError as e:
+                    self._close_port()
+                    self.error = str(e)
+                continue
+            try:
+                self._service()
+            except (_Disconnected, OSError, serial.SerialException) as e:
+                self.connected = False
+                self._close_port()
+                self.error = f"unplugged ({e}); reopening every {self.p.reopen_s:g} s"
+
+    def _service(self) -> None:
+        data = self._read_some()
+        if data:
+            for fid, pl in self.parser.feed(data):
+                self._dispatch(fid, pl)
+        now = time.monotonic()
+        while True:
+            try:
+                name, cmd_id, payload = self._requests.get_nowait()
+            except queue.Empty:
+                break
+            self._write(cmd_id, payload)
+            self._pending[cmd_id] = (name, now)
+        for cid, (name, t) in list(self._pending.items()):
+            if now - t > self.p.reply_timeout_s:
+                del self._pending[cid]
+                self.last_command = f"{name}: no reply within {self.p.reply_timeout_s:.1f} s"
+        if now - self._t_temp > self.p.temperature_every_s:
+            self._t_temp = now
+            self._write(*wp.cmd_temperature())
+            self._pending.setdefault(wp.ID_TEMPERATURE, ("temperature", now))
+        if now - self._last_frame_wall > self.p.restart_after_s:
+            self._last_frame_wall = now
+            self._write(*wp.cmd_start_periodic(max(1, round(1000.0 / self.p.rate_hz))))
+
+    def _dispatch(self, fid: int, payload: bytes) -> None:
+        if fid in (wp.ID_FRAME, wp.ID_READ_FRAME):
+            self._on_frame(payload)
+            return
+        try:
+            st, rest = wp.split_status(payload)
+        except wp.WtsProtocolError:
+            return
+        name = self._pending.pop(fid, (f"0x{fid:02x}", 0.0))[0]
+        ok = st == 0
+        try:
+            if fid == wp.ID_TEMPERATURE and ok:
+                self._got_temperature(rest)
+                return
+            if fid == wp.ID_GET_THRESHOLD and ok:
+                self.threshold = struct.unpack_from("<H", rest)[0]
+            elif fid == wp.ID_GET_GAIN and ok:
+                self.frontend_gain = rest[0]
+            elif fid == wp.ID_MATRIX_INFO and ok:
+                self.info = wp.parse_matrix_info(rest)
+        except (struct.error, IndexError, wp.WtsProtocolError):
+            pass
+        if fid != wp.ID_START_PERIODIC or name != "0x21":
+            self.last_command = f"{name}: {wp.status_text(st)}"
+
+    def _on_frame(self, payload: bytes) -> None:
+        try:
+            _, _, values = wp.parse_frame_payload(payload, self.info.cells, self.fmt.big_endian_cells)
+        except wp.WtsProtocolError:
+            self.bad_frames += 1
+            return
+        raw = self.cellmap.to_array(values).astype(float)
+        self.last_raw = raw
+        c = self._collect
+        if c is not None:
+            c["sum"] += raw
+            c["n"] += 1
+            if c["n"] >= c["want"]:
+                self._collect = None
+                self._finish_calibration(c)
+        now = time.monotonic()
+        self.frames += 1
+        self._last_frame_wall = now
+        self._rate_n += 1
+        if now - self._rate_t >= 1.0:
+            self.rate_hz = self._rate_n / (now - self._rate_t)
+            self._rate_n, self._rate_t = 0, now
+        self._newest = TactileFrame(now, self.frames, self.cal.to_newton(raw))
+
+    def _got_type(self, rest: bytes) -> None:
+        self.sensor_type = rest.split(b"\0", 1)[0].decode("ascii", "replace")
+
+    def _got_sysinfo(self, rest: bytes) -> None:
+        self.system = wp.parse_system_info(rest)
+
+    def _got_temperature(self, rest: bytes) -> None:
+        self.temperature_c = wp.parse_temperature(rest)
+
+    # -- calibration ------------------------------------------------------------------------------
+    def _finish_calibration(self, c: dict) -> None:
+        mean = c["sum"] / c["n"]
+        if c["kind"] == "zero":
+            self.cal = Calibration(mean, self.cal.gain, f"zeroed on {c['n']} unloaded frames")
+            self.last_command = f"per-cell zero from {c['n']} frames: mean {mean.mean():.1f} counts"
+            return
+        load = c["load_n"]
+        resp = mean - self.cal.zero
+        ok = resp > 20.0  # counts: a cell the plate really loads
+        if ok.sum() < 0.5 * N_ROWS * N_COLS:
+            self.last_command = (f"gain calibration refused: only {int(ok.sum())} of {N_ROWS * N_COLS} cells respond "
+                                 f"to the {load:g} N load (place a flat plate over the whole pad)")
+            return
+        gain = np.where(ok, (load / (N_ROWS * N_COLS)) / np.where(ok, resp, 1.0), np.nan)
+        gain = np.where(ok, gain, np.nanmean(gain))
+        self.cal = Calibration(self.cal.zero, gain, f"gains from a {load:g} N plate over {c['n']} frames")
+        self.last_command = (f"per-cell gain from {load:g} N: {int(ok.sum())} cells, gain spread "
+                             f"{100 * gain.std() / gain.mean():.1f} %")
+
+    # -- the sensor half of a backend ----------------------------------------------------------------
+    def poll(self) -> TactileFrame | None:
+        if not self.connected:
+            raise BackendError(f"WTS {self.p.device} {self.error or 'not connected'}")
+        f = self._newest
+        if f is None or f.seq == self._polled_seq:
+            return None
+        self._polled_seq = f.seq
+        return f
+
+    def command(self, action: str, **args) -> str:
+        """Operator commands: tare, zero, calibrate (load_n), save, load, reset_calibration,
+        threshold (value), gain (value), single_frame, temperature. Never waits for the sensor."""
+        if action in ("tare", "threshold", "gain", "single_frame", "temperature", "matrix_info") and not self.connected:
+            raise ValueError(f"the sensor is not connected ({self.error})")
+        frames = int(args.get("frames") or 50)
+        if action == "tare":
+            self._requests.put(("tare", *wp.cmd_tare(True)))
+            return "tare sent to the sensor"
+        if action == "threshold":
+            self._requests.put(("threshold", *wp.cmd_set_threshold(int(_num(args.get("value"), "threshold")))))
+            self._requests.put(("threshold", *wp.cmd_get_threshold()))
+            return "threshold sent"
+        if action == "gain":
+            self._requests.put(("front-end gain", *wp.cmd_set_gain(int(_num(args.get("value"), "gain")))))
+            self._requests.put(("front-end gain", *wp.cmd_get_gain()))
+            return "front-end gain sent"
+        if action == "single_frame":
+            self._requests.put(("single frame", *wp.cmd_read_frame()))
+            return "single frame requested"
+        if action == "temperature":
+            self._requests.put(("temperature", *wp.cmd_temperature()))
+            return "temperature requested"
+        if action == "matrix_info":
+            self._requests.put(("matrix info", *wp.cmd_matrix_info()))
+            return "matrix info requested"
+        if action == "zero":
+            self._collect = {"kind": "zero", "want": frames, "n": 0, "sum": np.zeros((N_ROWS, N_COLS))}
+            self.last_command = f"zeroing: averaging {frames} unloaded frames"
+            return self.last_command
+        if action == "calibrate":
+            load = _num(args.get("load_n"), "known load")
+            if not 0.05 <= load <= 0.9 * CELL_SATURATION_N * N_ROWS * N_COLS:
+                raise ValueError(f"known load must be within 0.05-{0.9 * CELL_SATURATION_N * N_ROWS * N_COLS:.0f} N, got {load:g}")
+            self._collect = {"kind": "gain", "want": frames, "n": 0, "sum": np.zeros((N_ROWS, N_COLS)), "load_n": load}
+            self.last_command = f"gain calibration: averaging {frames} frames under {load:g} N"
+            return self.last_command
+        if action == "save":
+            path = args.get("path") or self.p.calibration
+            if not path:
+                raise ValueError("no calibration file given (--wts-calibration)")
+            try:
+                self.cal.save(path)
+            except OSError as e:
+                raise ValueError(f"cannot save the calibration to {path}: {e}") from None
+            self.last_command = f"calibration saved to {path}"
+            return self.last_command
+        if action == "load":
+            path = args.get("path") or self.p.calibration
+            try:
+                self.cal = Calibration.load(path)
+            except (OSError, ValueError, KeyError) as e:
+                raise ValueError(f"cannot load the calibration: {e}") from None
+            self.last_command = self.cal.note
+            return self.last_command
+        if action == "reset_calibration":
+            self.cal = Calibration()
+            self.last_command = "calibration reset to the default (zero 0, full scale = 2.9 N)"
+            return self.last_command
+        raise ValueError(f"unknown sensor command {action!r}")
+
+    def diagnostics(self) -> dict:
+        i = self.info
+        age = (time.monotonic() - self._last_frame_wall) * 1e3 if self.frames else None
+        return {
+            "device": self.p.device, "connected": self.connected,
+            "state": "streaming" if self.connected else (self.error or "not connected"),
+            "matrix": f"{i.res_x} x {i.res_y}, cells {i.cell_width_mm:.2f} x {i.cell_height_mm:.2f} mm, "
+                      f"full scale {i.full_scale}" if i else "?",
+            "type": self.sensor_type, "firmware": self.system.get("firmware", "?"),
+            "serial": self.system.get("serial", "?"),
+            "temperature_c": None if np.isnan(self.temperature_c) else round(self.temperature_c, 1),
+            "threshold": self.threshold, "frontend_gain": self.frontend_gain,
+            "frames": self.frames, "rate_hz": round(self.rate_hz, 1),
+            "frame_age_ms": None if age is None else round(age, 1),
+            "crc_errors": self.parser.crc_errors, "truncated": self.parser.truncated,
+            "dropped": self.parser.dropped + self.bad_frames, "reconnects": self.reconnects,
+            "calibration": self.cal.note + (f"; {self.cal_error}" if self.cal_error else ""),
+            "calibration_file": self.p.calibration or "",
+            "last_command": self.last_command,
+        }
+
+    def close(self) -> None:
+        self._stop.set()
+        t = getattr(self, "_thread", None)
+        if t is not None and t.is_alive() and t is not threading.current_thread():
+            t.join(1.0)
+        try:
+            if self.ser is not None and self.connected:
+                self._write(*wp.cmd_stop_periodic())
+        except Exception:
+            pass
+        self._close_port()
+        self.connected = False
+
+
+def _num(v, name: str) -> float:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {v!r}") from None
+    if not np.isfinite(x):
+        raise ValueError(f"{name} must be finite")
+    return x
