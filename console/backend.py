@@ -52,7 +52,13 @@ class BackendError(RuntimeError):
 
     Any method of a backend may raise it. The control loop catches it, holds the pose (the
     safety monitor's HOLD with the error's message as the reason) and keeps ticking, so a
-    console shows why; the operator re-arms once the cause is fixed."""
+    console shows why. A plain error's hold clears once the backend answers again; a
+    ``latched`` one (a hardware fault, docs/method.md §9) stays until the operator re-arms,
+    and re-arming asks the backend (``Backend.rearm``) whether its cause is gone."""
+
+    def __init__(self, message: str, latched: bool = False):
+        super().__init__(message)
+        self.latched = latched
 
 
 class Backend(ABC):
@@ -62,6 +68,11 @@ class Backend(ABC):
     is_simulation: bool = False
     dt: float = 0.001
     tactile_rate_hz: float = 100.0
+    has_arm: bool = True  # False: no arm (sensor-only); the loop never starts a task on it
+    has_tactile: bool = True  # False: no tactile sensor (arm-only): jog only
+    paced_by_device: bool = False  # step() blocks on the device's clock: never pace to the wall clock
+    compensates_gravity: bool = False  # the robot's controller adds g(q): eq. 1 must leave it out
+    wants_pose: bool = False  # the robot closes the impedance loop itself: send x_des (command_pose)
 
     @abstractmethod
     def reset(self, seed: int | None = None) -> None:
@@ -82,6 +93,22 @@ class Backend(ABC):
     @abstractmethod
     def step(self) -> None:
         """Advance one control period: a physics step in simulation, the next cycle on hardware."""
+
+    def command_pose(self, p: np.ndarray, R: np.ndarray, k_trans: float, k_rot: float, zeta: float) -> None:
+        """The setpoint x_des with its stiffness and damping ratio (backends with ``wants_pose``)."""
+
+    def rearm(self) -> tuple[bool, str]:
+        """The operator re-arms: (False, why) while a latched fault's cause persists."""
+        return True, ""
+
+    def diagnostics(self) -> dict:
+        """Device state for the console (link, packet statistics, sensor info); {} if none."""
+        return {}
+
+    def device_command(self, cmd: dict) -> str:
+        """An operator command for the device (``{"op": "device", "target": ..., "action": ...}``);
+        returns the reply, raises ValueError to refuse."""
+        raise ValueError(f"the {self.name} backend has no device commands")
 
     def scene_objects(self) -> list[SceneObject]:
         """Static and moving objects for the 3D view (empty if unknown, e.g. on hardware)."""

@@ -5,6 +5,10 @@
     tactile-console run --task edge-servo --duration 20 --metrics out.json [--realtime] [--seed N]
     tactile-console bench                per-stage costs and the headless real-time factor
     tactile-console tasks                list the task presets
+    tactile-console run|serve --backend hardware --fri-port 49938 --wts-device /dev/ttyACM0
+                                         the real arm (FRI) and sensor (serial); also sensor-only, arm-only
+    tactile-console emulate fri [--wts] | emulate wts
+                                         emulated devices for tests and rehearsal (docs/bringup.md)
 
 This module is the composition root: the only place in ``console/`` that names concrete
 backends (``make_backend``) and the browser console (``panels.server``). Everything else in
@@ -22,7 +26,8 @@ from typing import Any
 
 from console.presets import load_preset, preset_names
 
-BACKENDS = ("sim",)
+BACKENDS = ("sim", "hardware", "sensor-only", "arm-only")
+HARDWARE = BACKENDS[1:]
 
 
 def make_backend(name: str, scene: str, seed: int | None, **options: Any):
@@ -36,7 +41,101 @@ def make_backend(name: str, scene: str, seed: int | None, **options: Any):
 
         sensor = options.pop("sensor", None) or SensorParams(seed=seed)
         return SimBackend(scene, sensor, seed=seed, **options)
+    if name in HARDWARE:
+        return _make_hardware(name, scene, **options)
     raise ValueError(f"unknown backend {name!r}; valid: {', '.join(BACKENDS)}")
+
+
+def _make_hardware(name: str, scene: str, fri=None, wts=None):
+    """hardware / sensor-only / arm-only (``backends/hardware.py``): ``fri`` a ``FriParams``,
+    ``wts`` a ``WtsParams``; the sensor is opened first, so that a missing one fails fast."""
+    from backends.hardware import HardwareBackend
+
+    sensor = arm = None
+    if name in ("hardware", "sensor-only"):
+        from backends.wts_serial import WtsSensor
+
+        if wts is None:
+            raise ValueError(f"--backend {name} needs --wts-device PATH")
+        sensor = WtsSensor(wts)
+    if name in ("hardware", "arm-only"):
+        from backends.lwr_fri import FriArm, FriParams
+
+        try:
+            arm = FriArm(fri or FriParams(), lazy=True)
+        except Exception:
+            if sensor is not None:
+                sensor.close()
+            raise
+    return HardwareBackend(arm, sensor, scene)
+
+
+def add_hardware_args(p: argparse.ArgumentParser) -> None:
+    """The devices' options of run and serve (docs/bringup.md)."""
+    g = p.add_argument_group("hardware (--backend hardware, sensor-only, arm-only)")
+    g.add_argument("--fri-host", default="0.0.0.0", help="address the KRC sends its FRI packets to (default all)")
+    g.add_argument("--fri-port", type=_port, default=49938, help="this computer's FRI port (default 49938)")
+    g.add_argument("--fri-mode", default="joint", choices=("joint", "cartesian"),
+                   help="joint impedance with eq. 1 as added torque, or Cartesian impedance with x_des")
+    g.add_argument("--wts-device", default=None, help="the sensor's serial port, e.g. /dev/ttyACM0")
+    g.add_argument("--wts-calibration", default=None, help="per-cell calibration file (default ~/.config/tactile-console/)")
+    g.add_argument("--wts-crc-from-id", action="store_true", help="CRC from the id byte (default: over the preamble too)")
+    g.add_argument("--wts-big-endian", action="store_true", help="cell values big-endian (default little-endian)")
+    g.add_argument("--wts-y-fastest", action="store_true", help="native cells listed y fastest (default x fastest)")
+    g.add_argument("--wts-flip-rows", action="store_true", help="reverse the array's rows ({s}y)")
+    g.add_argument("--wts-flip-cols", action="store_true", help="reverse the array's columns ({s}x)")
+    g.add_argument("--wts-threshold", type=int, default=None, help="sensor threshold in counts (0-4095)")
+    g.add_argument("--wts-gain", type=int, default=None, help="sensor front-end gain (0-255)")
+
+
+def hardware_options(args: argparse.Namespace) -> dict[str, Any]:
+    """``backend_factory`` options from the parsed hardware flags ({} for the simulation)."""
+    if args.backend not in HARDWARE:
+        return {}
+    from backends.lwr_fri import FriParams
+    from backends.wts_serial import DEFAULT_CALIBRATION, WtsParams
+
+    opts: dict[str, Any] = {"fri": FriParams(host=args.fri_host, port=args.fri_port, mode=args.fri_mode)}
+    if args.backend != "arm-only":
+        if not args.wts_device:
+            raise ValueError(f"--backend {args.backend} needs --wts-device PATH (the sensor's serial port)")
+        if args.wts_threshold is not None and not 0 <= args.wts_threshold <= 4095:
+            raise ValueError(f"--wts-threshold must be within 0-4095, got {args.wts_threshold}")
+        if args.wts_gain is not None and not 0 <= args.wts_gain <= 255:
+            raise ValueError(f"--wts-gain must be within 0-255, got {args.wts_gain}")
+        opts["wts"] = WtsParams(device=args.wts_device, crc_preamble=not args.wts_crc_from_id,
+                                big_endian_cells=args.wts_big_endian, x_fastest=not args.wts_y_fastest,
+                                flip_rows=args.wts_flip_rows, flip_cols=args.wts_flip_cols,
+                                threshold=args.wts_threshold, frontend_gain=args.wts_gain,
+                                calibration=args.wts_calibration or DEFAULT_CALIBRATION)
+    return opts
+
+
+def _realtime_priority() -> None:
+    """A headless run on devices answers every 1 ms packet: SCHED_FIFO when allowed (as the
+    console's control process does), else nice -5; TACTILE_CONTROL_RT=0 disables it."""
+    import os
+
+    if os.environ.get("TACTILE_CONTROL_RT", "1") == "0":
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    except (OSError, AttributeError):
+        try:
+            os.nice(-5)
+        except OSError:
+            pass
+
+
+def cmd_emulate(args: argparse.Namespace) -> int:
+    if args.device == "fri":
+        from backends.emulators.fri_emulator import main as emulate
+    else:
+        from backends.emulators.wts_emulator import main as emulate
+    try:
+        return emulate(args.args)
+    except SystemExit as e:  # argparse of the emulator: its own status (2 for bad flags)
+        return int(e.code or 0)
 
 
 def backend_factory(name: str, **options: Any):
@@ -90,6 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
     r.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise (default 0)")
     r.add_argument("--backend", default="sim", choices=BACKENDS, help="plant (%(choices)s)")
+    add_hardware_args(r)
 
     s = sub.add_parser("serve", help="start the browser console")
     s.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
@@ -97,6 +197,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--task", default="edge-servo", choices=tasks, help="task preset (%(choices)s)")
     s.add_argument("--backend", default="sim", choices=BACKENDS, help="plant (%(choices)s)")
     s.add_argument("--seed", type=int, default=0)
+    add_hardware_args(s)
+
+    e = sub.add_parser("emulate", help="emulated devices: a KRC over FRI (fri) or a WTS-0614 on a pty (wts)",
+                       add_help=False)
+    e.add_argument("device", choices=("fri", "wts"), help="fri: the KRC on the MuJoCo plant; wts: the sensor alone")
+    e.add_argument("args", nargs=argparse.REMAINDER, help="the emulator's options (emulate fri --help)")
 
     b = sub.add_parser("bench", help="print per-stage costs and the headless real-time factor")
     b.add_argument("--duration", type=_positive_float, default=10.0)
@@ -122,10 +228,20 @@ def _summary(m: dict) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from console.backend import BackendError
     from console.runner import run_task
 
-    result = run_task(args.task, args.duration, backend_factory(args.backend), seed=args.seed,
-                      realtime=args.realtime)
+    if args.backend in ("sensor-only", "arm-only"):
+        raise ValueError(f"run needs the arm and the sensor; --backend {args.backend} is for the console "
+                         "(serve): sensor calibration, jog")
+    if args.backend in HARDWARE:
+        _realtime_priority()
+    try:
+        result = run_task(args.task, args.duration, backend_factory(args.backend, **hardware_options(args)),
+                          seed=args.seed, realtime=args.realtime)
+    except BackendError as e:
+        print(f"tactile-console: error: {e}", file=sys.stderr)
+        return 1
     m = result.metrics()
     print(_summary(m))
     if args.metrics:
@@ -166,7 +282,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     except ImportError as e:  # the console is not installed in this checkout
         print(f"tactile-console: the browser console is not available: {e}", file=sys.stderr)
         return 1
-    return serve(args.host, args.port, args.task, backend_factory(args.backend), args.backend, seed=args.seed)
+    return serve(args.host, args.port, args.task, backend_factory(args.backend, **hardware_options(args)),
+                 args.backend, seed=args.seed)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -178,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd is None:
         parser.print_help()
         return 2
-    handlers = {"run": cmd_run, "serve": cmd_serve, "bench": cmd_bench, "tasks": cmd_tasks}
+    handlers = {"run": cmd_run, "serve": cmd_serve, "bench": cmd_bench, "tasks": cmd_tasks, "emulate": cmd_emulate}
     try:
         return handlers[args.cmd](args)
     except ValueError as e:  # bad input that got past argparse: a message, no traceback

@@ -20,13 +20,20 @@ Operator commands (``set_setpoint``, ``set_projection``, ...) are validated here
 
 A backend that raises ``BackendError`` (lost link, device error) puts the loop on hold with the
 error as the reason; the tick goes on (the hold commands the measured pose) and the hold clears
-once the backend answers again. Section numbers (§) are those of docs/method.md.
+once the backend answers again, or, for a latched error (a hardware fault, §9), once the
+operator re-arms and the backend agrees (``Backend.rearm``).
+
+On hardware the loop runs unchanged: a backend whose robot compensates gravity
+(``compensates_gravity``) gets eq. 1 without g(q); one that closes the impedance loop itself
+(``wants_pose``) also gets x_des with the stiffness every tick (``command_pose``). While paused
+the operator may jog x_des in small Cartesian steps (``jog``), rate-limited and inside the
+workspace box (§9). Section numbers (§) are those of docs/method.md.
 """
 from __future__ import annotations
 
 import gc
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -42,8 +49,13 @@ from console.pacer import Pacer
 from console.presets import SETPOINT_RANGES, TaskPreset, check_setpoint
 from console.safety import SafetyLimits, SafetyMonitor
 from console.servo import Pose, ServoGains, TactileServo
+from console.so3 import exp3_ref as so3_exp
+from console.so3 import log3_ref as so3_log
 from console.states import ESTOP, FORMATION_MODES, HOLD, OK, PHASES
 LOST_FRAMES = 5  # consecutive no-contact frames (50 ms) while servoing that count as a lost contact
+JOG_AXES = ("x", "y", "z", "rx", "ry", "rz")  # in {g}
+JOG_MAX_STEP = (5.0, 0.05)  # mm, rad per jog command
+JOG_SPEED = (0.01, 0.1)  # m/s, rad/s: how fast x_des moves to a jog target
 
 
 @dataclass
@@ -135,6 +147,8 @@ class ControlLoop:
         self.backend = backend
         self.dt = backend.dt
         self.model = robot.controller_model()
+        if backend.compensates_gravity:  # the KRC adds g(q) itself: do not add it twice
+            impedance = replace(impedance or ImpedanceParams(), gravity=False)
         self.impedance = CartesianImpedance(
             self.model, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN,
             robot.Q_MAX, robot.Q_HOME, impedance)
@@ -150,6 +164,8 @@ class ControlLoop:
         self._s = np.zeros(6)
         self.features: TactileFeatures | None = None
         self.last_frame: np.ndarray | None = None
+        self._jog: tuple[np.ndarray, np.ndarray] | None = None
+        self._stepped = False
         self.load_preset(preset)
 
     # -- task state ----------------------------------------------------------------------
@@ -225,6 +241,9 @@ class ControlLoop:
         self._freeze()
 
     def rearm(self) -> tuple[bool, str]:
+        ok, why = self.backend.rearm()
+        if not ok:
+            return False, f"cannot re-arm: {why}"
         st = self.backend.read_state()
         kin = self.impedance.kinematics(st.q, st.qd)
         ok, msg = self.safety.rearm(st.q, kin.p, self.features.force if self.features else 0.0)
@@ -236,7 +255,54 @@ class ControlLoop:
                 self._start_approach(st.t, kin.p, kin.R)
         return ok, msg
 
+    def jog(self, axis: str, step: float) -> str:
+        """Move x_des by ``step`` (mm, or rad for rx/ry/rz) along/about an axis of {g}; only while
+        paused and not holding. The setpoint moves there at ``JOG_SPEED`` (rate limit)."""
+        if axis not in JOG_AXES:
+            raise ValueError(f"unknown jog axis {axis!r}; valid: {', '.join(JOG_AXES)}")
+        rot = axis.startswith("r")
+        lim = JOG_MAX_STEP[rot]
+        try:
+            v = float(step)
+        except (TypeError, ValueError):
+            raise ValueError(f"jog step must be a number, got {step!r}") from None
+        if not (np.isfinite(v) and 0 < abs(v) <= lim):
+            raise ValueError(f"jog step must be within +-{lim:g} {'rad' if rot else 'mm'} and not 0, got {step!r}")
+        if self.safety.state != OK:
+            raise ValueError(f"cannot jog while holding ({self.safety.reason}); re-arm first")
+        if not self.paused:
+            raise ValueError("jog only while paused: press Pause first")
+        p, R = (self._jog[0].copy(), self._jog[1].copy()) if self._jog else (self.x_des.p.copy(), self.x_des.R.copy())
+        k = JOG_AXES.index(axis) % 3
+        if rot:
+            w = np.zeros(3)
+            w[k] = v
+            R = so3_exp(w) @ R
+        else:
+            p[k] += v * 1e-3
+            lim_lo, lim_hi = self.safety.limits.workspace_min, self.safety.limits.workspace_max
+            if not np.all((lim_lo + 0.01 <= p) & (p <= lim_hi - 0.01)):
+                raise ValueError(f"jog target {np.round(p * 1e3, 1).tolist()} mm is outside the workspace box "
+                                 "(less 10 mm)")
+        self._jog = (p, R)
+        return f"jog {axis} {v:+g} {'rad' if rot else 'mm'}"
+
+    def _jog_step(self) -> None:
+        p_t, R_t = self._jog
+        d = p_t - self.x_des.p
+        n = float(np.linalg.norm(d))
+        vmax = JOG_SPEED[0] * self.dt
+        self.x_des.p[:] = p_t if n <= vmax else self.x_des.p + d * (vmax / n)
+        w = so3_log(R_t @ self.x_des.R.T)
+        a = float(np.linalg.norm(w))
+        amax = JOG_SPEED[1] * self.dt
+        if a > 1e-12:
+            self.x_des.R[:] = R_t if a <= amax else so3_exp(w * (amax / a)) @ self.x_des.R
+        if n <= vmax and a <= amax:
+            self._jog = None
+
     def set_paused(self, paused: bool) -> None:
+        self._jog = None
         if paused and not self.paused:
             self._freeze()
         if not paused and self.paused:
@@ -249,6 +315,7 @@ class ControlLoop:
         self.paused = paused
 
     def _freeze(self) -> None:
+        self._jog = None
         st = self.backend.read_state()
         kin = self.impedance.kinematics(st.q, st.qd)
         self.x_des.assign(kin.p, kin.R)
@@ -264,23 +331,35 @@ class ControlLoop:
     # -- the tick ---------------------------------------------------------------------------
     def tick(self) -> None:
         """One control period; a ``BackendError`` holds the pose and is reported, never raised."""
+        self._stepped = False
         try:
             self._tick()
         except BackendError as e:
-            self._backend_failed(str(e))
+            self._backend_failed(str(e), e.latched)
 
-    def _backend_failed(self, msg: str) -> None:
+    def _backend_failed(self, msg: str, latched: bool = False) -> None:
+        """Hold; answer the device with the hold torque, and step unless the failing call was
+        the tick's own step (a device-clocked step fails after its next cycle began: one tick
+        is still one cycle)."""
         self.backend_error = msg
-        self.safety.hold(f"backend: {msg}")
+        self._jog = None
+        self.safety.hold(f"backend: {msg}", latched=latched)
         try:  # hold where the arm is, if the state can still be read
             st = self.backend.read_state()
             kin = self.impedance.kinematics(st.q, st.qd)
             self.x_des.assign(kin.p, kin.R)
             self.servo.reset(kin.p, kin.R)
+            if self.backend.wants_pose:
+                self._command_pose()
             self.backend.command_torque(self.impedance.torque(st.q, st.qd, kin.p, kin.R))
-            self.backend.step()
+            if not self._stepped:
+                self.backend.step()
         except BackendError:
             pass
+
+    def _command_pose(self) -> None:
+        ip = self.impedance.params
+        self.backend.command_pose(self.x_des.p, self.x_des.R, ip.k_trans, ip.k_rot, ip.zeta)
 
     def _tick(self) -> None:
         b = self.backend
@@ -293,27 +372,35 @@ class ControlLoop:
         frame = b.poll_tactile()
         if frame is not None:
             self._on_frame(st.t, frame.pressure, kin.p, kin.R)
-        elif (self.phase == "servo" and self._last_frame_t is not None
+        elif (self.phase in ("servo", "approach") and not self.paused and self._last_frame_t is not None
               and st.t - self._last_frame_t > self.safety.limits.tactile_timeout_s):
             self.safety.hold(f"no tactile frame for {1e3 * (st.t - self._last_frame_t):.0f} ms")
         if self.safety.state == OK and not self.paused and self.phase == "approach":
             self._approach_step(st.t)
+        elif self._jog is not None and self.paused and self.safety.state == OK:
+            self._jog_step()
         force = self.features.force if self.features is not None else 0.0
         prev = self.safety.state
         if self.safety.check(st.q, kin.p, force, st.qd) == ESTOP and prev != ESTOP:
             self.x_des.assign(kin.p, kin.R)
             self.servo.reset(kin.p, kin.R)
         tau = self.impedance.torque(st.q, st.qd, self.x_des.p, self.x_des.R)
+        if b.wants_pose:
+            self._command_pose()
         b.command_torque(tau)
+        self._stepped = True
         b.step()
 
     def _approach_step(self, t: float) -> None:
+        """Advance the setpoint by one tick of approach speed (from where it is: a hold that
+        reset it to the measured pose never makes it jump)."""
         pre = self.preset
-        travel = pre.approach_speed_mm_s * 1e-3 * (t - self._approach_t0)
+        d = self._approach_dir
+        travel = float(np.dot(self.x_des.p - self._approach_p0, d))
         if travel > pre.approach_max_travel_mm * 1e-3:
             self.safety.hold(f"no contact within {pre.approach_max_travel_mm:.0f} mm of approach")
             return
-        self.x_des.p[:] = self._approach_p0 + travel * self._approach_dir
+        self.x_des.p += (pre.approach_speed_mm_s * 1e-3 * self.dt) * d
 
     def _on_frame(self, t: float, pressure: np.ndarray, p: np.ndarray, R: np.ndarray) -> None:
         self._last_frame_t = t
@@ -387,7 +474,7 @@ class ControlLoop:
         n = int(round(duration_s / self.dt))
         period = self.dt
         clock, tick, record = time.perf_counter, self.tick, self.timing.add
-        if not realtime:  # lockstep, as fast as possible
+        if not realtime and not self.backend.paced_by_device:  # lockstep, as fast as possible
             for _ in range(n):
                 start = clock()
                 tick()
@@ -395,6 +482,16 @@ class ControlLoop:
             return
         gc_was_on = gc.isenabled()
         gc.disable()  # a full collection can pause for milliseconds: young generation once a second
+        if not realtime:  # the device's packets set the clock: step() blocks on them
+            for i in range(n):
+                if i % 1000 == 500:
+                    gc.collect(0)
+                start = clock()
+                tick()
+                record(clock() - start, 0.0, period)
+            if gc_was_on:
+                gc.enable()
+            return
         pacer = Pacer(period)
         for i in range(n):
             if i % 1000 == 500:

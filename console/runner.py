@@ -78,6 +78,7 @@ class RunResult:
             "safety": {"state": loop.safety.state, "reason": loop.safety.reason, "trips": loop.safety.trips},
             "tactile_frames": loop.frames,
             "timing": loop.timing.summary(),
+            "backend_diagnostics": loop.backend.diagnostics(),
         }
 
 
@@ -115,8 +116,12 @@ def run_task(task: str | TaskPreset, duration_s: float, backend_factory: Backend
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration_s!r}")
     backend = backend_factory(preset.scene, seed)
-    loop = ControlLoop(backend, preset, gains=gains, impedance=impedance, history_s=duration_s + 1.0)
-    t0 = time.perf_counter()
-    loop.run(duration_s, realtime=realtime)
-    wall = time.perf_counter() - t0
+    try:
+        loop = ControlLoop(backend, preset, gains=gains, impedance=impedance, history_s=duration_s + 1.0)
+        t0 = time.perf_counter()
+        loop.run(duration_s, realtime=realtime and not backend.paced_by_device)
+        wall = time.perf_counter() - t0
+    finally:
+        if not backend.is_simulation:
+            backend.close()  # a device's last packet is answered and its link released
     return RunResult(preset, loop, seed, float(backend.read_state().t), wall, realtime)

@@ -9,6 +9,7 @@ Checked every 1 kHz tick (cheap comparisons) and on every tactile frame:
 - tactile watchdog: no new frame for ``tactile_timeout_s`` while servoing -> hold
 - bad frames: ``max_bad_frames`` consecutive invalid frames (NaN, inf, negative) -> hold
 - the operator's EMERGENCY STOP                                  -> emergency stop
+- a hardware fault (FRI link, docs/method.md §9)                  -> hold, latched until re-armed
 
 "hold" and "estop" both freeze the pose setpoint at the *measured* pose of the moment (the
 impedance law then commands no wrench) with the tactile command zeroed. A hold clears itself
@@ -44,6 +45,7 @@ class SafetyMonitor:
     reason: str = ""
     bad_frames: int = 0
     trips: int = 0
+    latched: bool = False  # a hold that only a re-arm clears (hardware faults)
 
     def __post_init__(self) -> None:
         self._q_lo = np.asarray(self.q_min, float).tolist()
@@ -56,12 +58,14 @@ class SafetyMonitor:
             self.trips += 1
         self.state, self.reason = ESTOP, reason
 
-    def hold(self, reason: str) -> None:
-        if self.state == OK:
+    def hold(self, reason: str, latched: bool = False) -> None:
+        """Hold; a ``latched`` hold (which also replaces a plain one) waits for ``rearm``."""
+        if self.state == OK or (latched and self.state == HOLD and not self.latched):
             self.state, self.reason = HOLD, reason
+            self.latched = latched
 
     def release_hold(self) -> None:
-        if self.state == HOLD:
+        if self.state == HOLD and not self.latched:
             self.state, self.reason = OK, ""
 
     def rearm(self, q: np.ndarray, p: np.ndarray, force: float) -> tuple[bool, str]:
@@ -69,7 +73,7 @@ class SafetyMonitor:
         why = self.violation(q, p, force)
         if why:
             return False, f"cannot re-arm: {why}"
-        self.state, self.reason, self.bad_frames = OK, "", 0
+        self.state, self.reason, self.bad_frames, self.latched = OK, "", 0, False
         return True, "re-armed"
 
     def violation(self, q: np.ndarray, p: np.ndarray, force: float, qd: np.ndarray | None = None) -> str:

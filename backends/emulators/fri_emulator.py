@@ -1,0 +1,484 @@
+"""An emulated KRC: KUKA FRI over UDP at 1 kHz, with the MuJoCo plant as the arm (docs/method.md §8).
+
+``tactile-console emulate fri [--port 49938] [--wts]`` rehearses a hardware run end to end: the
+"robot" sends one measurement datagram (``backends/fri_protocol.py``) per millisecond of wall
+clock to the host's FRI port, waits for the answer until 0.8 ms into the cycle, applies it to
+the plant (``backends/sim.py``) and steps it by 1 ms. With ``--wts`` the same process also
+serves the plant's simulated pad as an emulated WTS-0614 on a pseudo-terminal
+(``backends/emulators/wts_emulator.py``) and prints its device path, so one plant gives both
+the joint states and the tactile frames.
+
+The KRC model (docs/bringup.md, "the KRL side"):
+
+- interface state MON after start; CMD once the host asks for it in the KRL block of its
+  answers (intData[0] = 1, intData[1] = the control mode, 3 joint impedance or 2 Cartesian
+  impedance) while the link quality is at least GOOD for 50 cycles. Entering CMD initialises
+  the commanded joint positions and pose from the measured ones. After any drop to MON the host
+  must withdraw and renew its request (a rising edge of intData[0]).
+- quality from the host's answers over the last 100 cycles: PERFECT with none missed, GOOD up
+  to 5 % missed, UNACCEPTABLE up to 20 %, then BAD. An answer is missed if it does not arrive
+  within 0.8 ms of its measurement (or arrives for an older one). In CMD, quality below GOOD,
+  the robot's error flag, or the host withdrawing its request drop the KRC to MON.
+- MON holds the arm itself: a stiff joint PD at the posture where MON began, plus gravity.
+- CMD, joint impedance: tau = k_j (jntPos - q) - d_j qdot + addJntTrq + g(q), where d_j =
+  2 jntDamping sqrt(k_j M_jj) (jntDamping is a damping ratio); the KRC compensates gravity, so
+  the host must not add it (``ImpedanceParams.gravity = False``).
+- CMD, Cartesian impedance: eq. 1 of the controller's model about cartPos with the commanded
+  cartStiffness and damping ratio cartDamping, plus J^T addTcpFT and gravity.
+- commands that change cmdFlags while in CMD are refused (the last good command stays).
+
+Faults (``--fault KIND[@T][:ARG]`` or JSON lines on stdin, ``backends/emulators/faults.py``):
+loss, late, truncate, corrupt, disconnect, quality, error, stop.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import select
+import signal
+import socket
+import sys
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from backends import fri_protocol as fp
+from backends.emulators.faults import FRI_FAULTS, WTS_FAULTS, Fault, FaultSchedule, parse_fault
+from console import robot
+from console.impedance import CartesianImpedance, ImpedanceParams
+
+ANSWER_DEADLINE_S = 0.0008  # into the cycle: later answers are misses
+QUALITY_WINDOW = 100
+SWITCH_CYCLES = 50  # cycles of good quality with the host's request before CMD
+HOLD_K = 600.0  # Nm/rad, the KRC's own hold in MON
+HOLD_ZETA = 0.9
+
+
+def quality_of(missed: int, window: int) -> int:
+    r = missed / max(window, 1)
+    if missed == 0:
+        return fp.QUALITY_PERFECT
+    if r <= 0.05:
+        return fp.QUALITY_GOOD
+    if r <= 0.20:
+        return fp.QUALITY_UNACCEPTABLE
+    return fp.QUALITY_BAD
+
+
+class FriEmulator:
+    def __init__(self, host: str = "127.0.0.1", port: int = 49938, bind: str = "127.0.0.1", bind_port: int = 0,
+                 scene: str = "rod_on_table", seed: int = 0, wts=None, faults: list[Fault] | None = None,
+                 stdin: bool = False, cycle_s: float = 0.001, verbose: bool = True):
+        from backends.sim import SimBackend
+        from backends.sim_sensor import SensorParams
+
+        self.plant = SimBackend(scene, SensorParams(seed=seed), seed=seed)
+        self.dt = cycle_s
+        self.target = (host, port)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((bind, bind_port))
+        self.sock.setblocking(False)
+        self.address = self.sock.getsockname()
+        self.wts = wts
+        self.verbose = verbose
+        self.sched = FaultSchedule(faults or [], {**FRI_FAULTS, **({} if wts is None else
+                                                                    {f"wts-{k}": v for k, v in WTS_FAULTS.items()})},
+                                   stdin=stdin)
+        self.model = robot.controller_model()
+        self.data = self.model.createData()
+        self.fid = self.model.getFrameId(robot.SENSOR_FRAME)
+        self.cart = CartesianImpedance(self.model, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN, robot.Q_MAX,
+                                       robot.Q_HOME, ImpedanceParams(gravity=True))
+        self._cart_gains = (None, None, None)
+        self.msr = fp.new_measurement()
+        self.cmd: np.ndarray | None = None  # the last good command
+        self.cmd_flags_cmd = None  # cmdFlags when CMD began
+        self.rx = bytearray(fp.CMD_SIZE + 64)
+        self.k = 0  # cycles of the KRC's clock
+        self.seq = 1  # measurement packets (sendSeq); a stalled KRC sends none
+        self.state = fp.STATE_MON
+        self.mode = fp.MODE_POSITION
+        self.need_edge = False
+        self.request_cycles = 0
+        self.q_hold = self.plant.read_state().q.copy()
+        self.window: collections.deque = collections.deque(maxlen=QUALITY_WINDOW)
+        self.missed_in_window = 0
+        self.forced_quality: tuple[float, int] | None = None
+        self.error_until = 0.0
+        self.down_until = 0.0
+        self._loss = self._trunc = self._corrupt = 0
+        self._stall_s = 0.0
+        self.stats = collections.Counter()
+        self.latency = np.zeros(1 << 17)
+        self.n_lat = 0
+        self.events: list[str] = []
+        self.tau = np.zeros(7)
+        self.stop = False
+
+    # -- helpers ---------------------------------------------------------------------------
+    def log(self, msg: str) -> None:
+        self.events.append(f"{self.k * self.dt:.3f} s {msg}")
+        if self.verbose:
+            print(f"emulate fri: {self.k * self.dt:8.3f} s  {msg}", file=sys.stderr, flush=True)
+
+    def _quality(self, t: float) -> int:
+        q = quality_of(self.missed_in_window, len(self.window)) if self.window else fp.QUALITY_PERFECT
+        if self.forced_quality and t < self.forced_quality[0]:
+            q = min(q, self.forced_quality[1])
+        return q
+
+    def inject(self, f: Fault, t: float) -> None:
+        k = f.kind
+        if k.startswith("wts-"):
+            if self.wts is not None:
+                self.wts.inject(Fault(f.at_s, k[4:], f.args), time.monotonic())
+            return
+        if k == "loss":
+            self._loss += int(f.arg(0, 1))
+        elif k == "late":
+            self._stall_s = f.arg(0, 8.0) * 1e-3
+        elif k == "truncate":
+            self._trunc += int(f.arg(0, 1))
+        elif k == "corrupt":
+            self._corrupt += int(f.arg(0, 1))
+        elif k == "disconnect":
+            self.down_until = t + f.arg(0, 1.0)
+        elif k == "quality":
+            self.forced_quality = (t + f.arg(0, 0.5), int(f.arg(1, fp.QUALITY_UNACCEPTABLE)))
+        elif k == "error":
+            self.error_until = t + f.arg(0, 0.5)
+        elif k == "stop":
+            self._to_mon("KRL program stopped command mode (friStop)")
+        self.log(f"fault {k} {list(f.args)}")
+
+    def _to_mon(self, why: str) -> None:
+        if self.state == fp.STATE_CMD:
+            self.log(f"CMD -> MON: {why}")
+        self.state = fp.STATE_MON
+        self.need_edge = True
+        self.request_cycles = 0
+        self.q_hold = self.plant.read_state().q.copy()
+
+    def _kin(self, q: np.ndarray) -> None:
+        m, d = self.model, self.data
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacement(m, d, self.fid)
+        pin.crba(m, d, q)
+        pin.computeGeneralizedGravity(m, d, q)
+
+    # -- one cycle ---------------------------------------------------------------------------
+    def _fill(self, t: float) -> None:
+        st = self.plant.read_state()
+        q = st.q
+        self._kin(q)
+        m, d = self.msr, self.data
+        h = m["head"]
+        h["sendSeq"] = self.seq & 0xFFFF
+        h["reflSeq"] = int(self.cmd["head"]["sendSeq"]) if self.cmd is not None else 0
+        i = m["intf"]
+        i["timestamp"] = self.k & 0xFFFFFFFF
+        i["state"] = self.state
+        i["quality"] = self._quality(t)
+        i["desiredMsrSampleTime"] = self.dt
+        i["desiredCmdSampleTime"] = self.dt
+        n = max(len(self.window), 1)
+        s = i["stat"]
+        s["answerRate"] = 1.0 - self.missed_in_window / n
+        s["missRate"] = self.missed_in_window / n
+        s["missCounter"] = self.stats["missed"]
+        if self.n_lat:
+            lat = self.latency[max(0, self.n_lat - 100):self.n_lat]
+            s["latency"], s["jitter"] = float(lat.mean()), float(lat.std())
+        r = m["robot"]
+        r["power"] = 0x7F if self.state == fp.STATE_CMD else 0
+        r["control"] = self.mode
+        r["error"] = 1 if t < self.error_until else 0
+        r["temperature"] = 35.0
+        dd = m["data"]
+        dd["msrJntPos"] = q
+        H = d.oMf[self.fid]
+        fp.pose_to_frame(H.translation, H.rotation, dd["msrCartPos"])
+        if self.cmd is not None:
+            dd["cmdJntPos"] = self.cmd["cmd"]["jntPos"]
+            dd["cmdCartPos"] = self.cmd["cmd"]["cartPos"]
+        dd["msrJntTrq"] = self.tau
+        dd["estExtJntTrq"] = self.plant.data.qfrc_constraint[self.plant._dsl]
+        dd["jacobian"] = pin.getFrameJacobian(self.model, d, self.fid, pin.LOCAL_WORLD_ALIGNED).reshape(-1)
+        M = np.triu(d.M) + np.triu(d.M, 1).T
+        dd["massMatrix"] = M.reshape(-1)
+        dd["gravity"] = d.g
+
+    def _send(self, t: float) -> bool:
+        """Send this cycle's measurement (subject to faults); True if the host can answer it."""
+        self.stats["sent"] += 1
+        data = fp.encode(self.msr)
+        if t < self.down_until:
+            self.stats["lost_down"] += 1
+            return True  # sent into a dead link: the answer will be missing
+        if self._loss:
+            self._loss -= 1
+            self.stats["lost"] += 1
+            return True
+        if self._trunc:
+            self._trunc -= 1
+            data = data[:500]
+            self.stats["truncated"] += 1
+        elif self._corrupt:
+            self._corrupt -= 1
+            data = data[:6] + b"\x99\x99" + data[8:]
+            self.stats["corrupt"] += 1
+        try:
+            self.sock.sendto(data, self.target)
+        except OSError:
+            self.stats["send_errors"] += 1
+        return True
+
+    def _receive(self, seq: int, deadline: float, t: float) -> bool:
+        """Wait for the answer to ``seq`` until ``deadline`` (perf_counter); True if it came."""
+        clock = time.perf_counter
+        t_sent = clock()
+        while True:
+            left = deadline - clock()
+            if left <= 0 or not select.select([self.sock], [], [], left)[0]:
+                return False
+            got = False
+            while True:  # drain: the answer, and any late ones for older packets
+                try:
+                    n, _ = self.sock.recvfrom_into(self.rx)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:
+                    self.stats["recv_errors"] += 1
+                    break
+                if t < self.down_until:
+                    continue  # the cable is out both ways
+                try:
+                    c = fp.decode_command(bytes(self.rx[:n]))
+                except fp.FriProtocolError:
+                    self.stats["bad_commands"] += 1
+                    continue
+                if int(c["head"]["reflSeq"]) != seq:
+                    self.stats["late_answers"] += 1
+                    continue
+                if self.n_lat < self.latency.size:
+                    self.latency[self.n_lat] = clock() - t_sent
+                    self.n_lat += 1
+                self._accept(c)
+                got = True
+            if got:
+                return True
+
+    def _accept(self, c: np.ndarray) -> None:
+        flags = int(c["cmd"]["cmdFlags"])
+        if self.state == fp.STATE_CMD and self.cmd_flags_cmd is not None and flags != self.cmd_flags_cmd:
+            self.stats["flag_changes_refused"] += 1
+            if self.stats["flag_changes_refused"] == 1:
+                self.log(f"cmdFlags changed in CMD (0x{self.cmd_flags_cmd:04x} -> 0x{flags:04x}): command refused")
+            return
+        self.cmd = c
+        self.stats["answered"] += 1
+
+    def _state_machine(self, t: float) -> None:
+        quality = self._quality(t)
+        error = t < self.error_until
+        c = self.cmd
+        request = c is not None and int(c["krl"]["intData"][fp.KRL_INT_REQUEST_CMD]) == 1
+        if not request:
+            self.need_edge = False
+        if self.state == fp.STATE_CMD:
+            if quality < fp.QUALITY_GOOD:
+                self._to_mon(f"quality {fp.QUALITY_NAMES[quality]}")
+            elif error:
+                self._to_mon("robot error")
+            elif not request:
+                self._to_mon("the host withdrew its request")
+            return
+        if request and not self.need_edge and quality >= fp.QUALITY_GOOD and not error:
+            self.request_cycles += 1
+            if self.request_cycles >= SWITCH_CYCLES:
+                want = int(c["krl"]["intData"][fp.KRL_INT_MODE])
+                self.mode = want if want in (fp.MODE_CART_IMP, fp.MODE_JNT_IMP) else fp.MODE_JNT_IMP
+                self.state = fp.STATE_CMD
+                self.cmd_flags_cmd = int(c["cmd"]["cmdFlags"])
+                self.log(f"MON -> CMD ({fp.MODE_NAMES[self.mode]}, cmdFlags 0x{self.cmd_flags_cmd:04x})")
+        else:
+            self.request_cycles = 0
+
+    def _torque(self) -> np.ndarray:
+        st = self.plant.read_state()
+        q, qd = st.q, st.qd
+        d = self.data
+        g = d.g
+        Mjj = np.diag(d.M)
+        c = self.cmd
+        if self.state != fp.STATE_CMD or c is None:
+            d_hold = 2.0 * HOLD_ZETA * np.sqrt(HOLD_K * Mjj)
+            return HOLD_K * (self.q_hold - q) - d_hold * qd + g
+        cmd = c["cmd"]
+        if self.mode == fp.MODE_JNT_IMP:
+            k = np.asarray(cmd["jntStiffness"], float)
+            dmp = 2.0 * np.asarray(cmd["jntDamping"], float) * np.sqrt(np.maximum(k, 0.0) * Mjj)
+            return k * (np.asarray(cmd["jntPos"], float) - q) - dmp * qd + np.asarray(cmd["addJntTrq"], float) + g
+        ks, kd = np.asarray(cmd["cartStiffness"], float), np.asarray(cmd["cartDamping"], float)
+        gains = (float(np.clip(ks[:3].mean(), 50.0, 5000.0)), float(np.clip(ks[3:].mean(), 2.0, 300.0)),
+                 float(np.clip(kd.mean(), 0.1, 2.0)))
+        if gains != self._cart_gains:
+            self.cart.set_stiffness(*gains)
+            self._cart_gains = gains
+        p, R = fp.frame_to_pose(cmd["cartPos"])
+        tau = self.cart.compute(q, qd, p, R).copy()
+        return tau + self.cart.kin.J.T @ np.asarray(cmd["addTcpFT"], float)
+
+    def cycle(self, t_start: float) -> None:
+        t = self.k * self.dt
+        for f in self.sched.due(t) + [f for f in self.sched.read_stdin() if isinstance(f, Fault)]:
+            self.inject(f, t)
+        self._fill(t)
+        self._send(t)
+        # the deadline counts from the send: the emulator's own jitter is not the host's fault
+        on_time = self._receive(self.seq & 0xFFFF, time.perf_counter() + ANSWER_DEADLINE_S, t)
+        if not on_time:
+            self.stats["missed"] += 1
+        if len(self.window) == self.window.maxlen and not self.window[0]:
+            self.missed_in_window -= 1
+        self.window.append(on_time)
+        if not on_time:
+            self.missed_in_window += 1
+        self._state_machine(t)
+        self.tau = np.clip(self._torque(), -robot.TAU_MAX, robot.TAU_MAX)
+        self.plant.command_torque(self.tau)
+        self.plant.step()
+        if self.wts is not None:
+            f = self.plant.poll_tactile()
+            if f is not None:
+                self.wts.set_pressure(f.pressure)
+            self.wts.service()
+        self.k += 1
+        self.seq += 1
+
+    def run(self, duration_s: float | None = None, stats_path: str | None = None) -> dict:
+        from console.pacer import Pacer
+
+        pacer = Pacer(self.dt)
+        n_end = None if duration_s is None else int(round(duration_s / self.dt))
+        t_report = time.monotonic() + 5.0
+        try:
+            while not self.stop and (n_end is None or self.k < n_end):
+                pacer.wait()
+                start = time.perf_counter()
+                if self._stall_s > 0:  # the KRC's own cycle stalls: the plant runs on, nothing is sent
+                    stall, self._stall_s = self._stall_s, 0.0
+                    t_end = start + stall
+                    while time.perf_counter() < t_end:
+                        self.plant.step()
+                        self.k += 1
+                        if self.wts is not None:
+                            self.wts.service()
+                        time.sleep(self.dt)
+                    pacer.t_next = time.perf_counter()
+                    continue
+                self.cycle(start)
+                pacer.done()
+                if self.verbose and time.monotonic() > t_report:
+                    t_report += 5.0
+                    s = self.summary()
+                    print(f"emulate fri: {self.k * self.dt:8.1f} s  {fp.STATE_NAMES[self.state]} "
+                          f"quality {fp.QUALITY_NAMES[self._quality(self.k * self.dt)]}  sent {s['sent']} "
+                          f"answered {s['answered']} missed {s['missed']}  answer p99 {s['answer_p99_ms']} ms",
+                          file=sys.stderr, flush=True)
+        finally:
+            s = self.summary()
+            if stats_path:
+                with open(stats_path, "w") as f:
+                    json.dump(s, f, indent=1)
+        return s
+
+    def summary(self) -> dict:
+        lat = self.latency[:self.n_lat]
+        out = {k: int(v) for k, v in self.stats.items()}
+        for k in ("sent", "answered", "missed", "late_answers"):
+            out.setdefault(k, 0)
+        out.update(cycles=self.k, state=fp.STATE_NAMES[self.state], mode=fp.MODE_NAMES[self.mode],
+                   answer_p50_ms=round(float(np.percentile(lat, 50)) * 1e3, 4) if lat.size else None,
+                   answer_p99_ms=round(float(np.percentile(lat, 99)) * 1e3, 4) if lat.size else None,
+                   answer_max_ms=round(float(lat.max()) * 1e3, 4) if lat.size else None,
+                   events=self.events[-50:])
+        return out
+
+    def close(self) -> None:
+        self.sock.close()
+        if self.wts is not None:
+            self.wts.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    from backends.emulators import wts_emulator
+
+    p = argparse.ArgumentParser(prog="tactile-console emulate fri",
+                                description="An emulated KRC (FRI over UDP at 1 kHz) on the MuJoCo plant.")
+    p.add_argument("--host", default="127.0.0.1", help="the console's address the KRC sends to (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=49938, help="the console's FRI port (default 49938)")
+    p.add_argument("--bind", default="127.0.0.1", help="the KRC's own address (default 127.0.0.1)")
+    p.add_argument("--bind-port", type=int, default=0, help="the KRC's own port (default: any)")
+    p.add_argument("--scene", default="rod_on_table")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=float, default=None, help="stop after S seconds (default: until Ctrl-C)")
+    p.add_argument("--wts", action="store_true", help="also serve the plant's pad as a WTS-0614 on a pty")
+    p.add_argument("--wts-link", default=None, help="stable symlink to the pty (default /tmp/tactile-wts-<pid>)")
+    p.add_argument("--stats", default=None, help="write the KRC's statistics as JSON here at exit")
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--fault", action="append", default=[], metavar="KIND[@T][:ARG]",
+                   help="inject a fault (repeatable): " + "; ".join(f"{k}: {v}" for k, v in FRI_FAULTS.items())
+                   + "; wts-KIND for the sensor's faults with --wts")
+    wts_emulator.add_device_args(p)
+    a = p.parse_args(argv)
+    kinds = {**FRI_FAULTS, **{f"wts-{k}": v for k, v in WTS_FAULTS.items()}}
+    try:
+        faults = [parse_fault(f, kinds) for f in a.fault]
+    except ValueError as e:
+        p.error(str(e))
+    _realtime()
+    wts = None
+    if a.wts:
+        from backends import wts_protocol as wp
+
+        fmt = wp.FrameFormat(crc_preamble=not a.wts_crc_from_id, big_endian_cells=a.wts_big_endian)
+        wts = wts_emulator.EmulatedWts(a.wts_link or f"/tmp/tactile-wts-{os.getpid()}", fmt, seed=a.seed)
+    emu = FriEmulator(a.host, a.port, a.bind, a.bind_port, a.scene, a.seed, wts, faults, stdin=True,
+                      verbose=not a.quiet)
+
+    def _term(signum, frame):  # noqa: ARG001
+        emu.stop = True
+
+    signal.signal(signal.SIGTERM, _term)
+    signal.signal(signal.SIGINT, _term)
+    print(f"emulate fri: KRC on {emu.address[0]}:{emu.address[1]} sending to {a.host}:{a.port} at 1 kHz", flush=True)
+    if wts is not None:
+        print(f"emulate fri: WTS-0614 on {wts.device} (pty {wts.path})", flush=True)
+    try:
+        s = emu.run(a.duration, a.stats)
+    finally:
+        emu.close()
+    print(f"emulate fri: stopped after {s['cycles']} cycles: sent {s['sent']}, answered {s['answered']}, "
+          f"missed {s['missed']}, late answers {s['late_answers']}; answer p99 {s['answer_p99_ms']} ms", flush=True)
+    return 0
+
+
+def _realtime() -> None:
+    """SCHED_FIFO when allowed (as the console's control process), TACTILE_EMULATOR_RT=0 disables."""
+    if os.environ.get("TACTILE_EMULATOR_RT", "1") == "0":
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    except (OSError, AttributeError, PermissionError):
+        try:
+            os.nice(-5)
+        except OSError:
+            pass
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,504 @@
+"""The KUKA LWR 4+ over FRI, host side (docs/method.md §8, §9).
+
+``FriArm(FriParams(host, port, mode))`` listens on the host's FRI port for the KRC's
+measurement datagrams (``backends/fri_protocol.py``). The robot's packets set the clock: the
+control loop's ``step()`` blocks until the next measurement arrives, the tick computes the
+command, and ``command_torque`` answers that measurement at once (``reflSeq`` = its
+``sendSeq``), so the answer time is the tick's compute time. Every measurement is answered
+exactly once (``received`` = ``answered`` in ``diagnostics()``, also after faults).
+
+Modes (a choice, ``FriParams.mode``):
+- ``joint`` (joint impedance): the host's eq. 1 torque is sent as ``addJntTrq`` with
+  ``jntPos`` = the measured joint positions and joint stiffness/damping ``joint_stiffness`` /
+  ``joint_damping`` (0 by default: the torque alone acts). The KRC compensates gravity itself,
+  so the backend declares ``compensates_gravity`` and the loop leaves g(q) out of eq. 1.
+- ``cartesian`` (Cartesian impedance): the loop's x_des is sent as ``cartPos`` with its
+  stiffness and damping ratio as ``cartStiffness`` / ``cartDamping``; the KRC closes the loop.
+  The KRC's TCP must be the sensor frame {s} and its base the robot base (docs/bringup.md).
+
+``cmdFlags`` are fixed per mode and never change. Before command mode the commands carry the
+measured state (jntPos = q, cartPos = the measured pose, no added torque), so the switch is
+bumpless. The host asks the KRL program for command mode in the KRL block (intData[0] = 1,
+intData[1] = the control mode; the convention of docs/bringup.md) and waits for CMD.
+
+Faults, each latched until the operator re-arms (``rearm``): the link quality below GOOD,
+lost measurements (sequence gaps beyond ``max_lost``), no measurement for ``timeout_s``
+(5 ms), a state change out of CMD, the robot's error flag, a control mode other than asked.
+On a fault the driver holds: it withdraws its command-mode request (the KRC then holds the arm
+itself in MON) and, while the KRC is still in CMD, commands the posture of the moment with the
+hold stiffness and no added torque; ``step`` raises ``BackendError(latched=True)`` with the
+reason every cycle, so the loop holds and the console shows why. ``rearm`` is refused while
+the cause persists; after it the driver asks for CMD again and holds (not latched) until the
+KRC is there.
+
+Rate limits on what is sent: ``addJntTrq`` changes by at most ``max_torque_step`` Nm per cycle,
+``cartPos`` by at most ``max_cart_step_m`` / ``max_cart_step_rad`` per cycle.
+"""
+from __future__ import annotations
+
+import socket
+import struct
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from backends import fri_protocol as fp
+from console.backend import BackendError, RobotState
+
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+_TS = struct.Struct("@qq")  # struct timespec
+RING = 1 << 16
+
+
+@dataclass
+class FriParams:
+    host: str = "0.0.0.0"  # the host's address the KRC sends to (bind address)
+    port: int = 49938  # the host's FRI port
+    mode: str = "joint"  # "joint" (addJntTrq = eq. 1) or "cartesian" (cartPos = x_des)
+    timeout_s: float = 0.005  # no measurement for this long: hold (watchdog)
+    connect_timeout_s: float = 15.0  # first packet and command mode at start
+    cmd_timeout_s: float = 5.0  # command mode after a re-arm
+    max_lost: int = 0  # lost measurements tolerated in a row before holding
+    late_s: float = 0.0015  # a measurement later than this after the previous one counts as late
+    min_quality: int = fp.QUALITY_GOOD
+    joint_stiffness: float = 0.0  # Nm/rad while the host's torque commands (joint mode)
+    joint_damping: float = 0.0  # damping ratio (joint mode)
+    hold_stiffness: float = 600.0  # Nm/rad: the hold at the posture of a fault while still in CMD
+    hold_damping: float = 0.7
+    max_torque_step: float = 2.0  # Nm per cycle
+    max_cart_step_m: float = 0.0005  # per cycle (0.5 m/s)
+    max_cart_step_rad: float = 0.005  # per cycle (5 rad/s)
+    velocity_filter_hz: float = 0.0  # low-pass of the finite-difference joint velocity; 0 = none
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("joint", "cartesian"):
+            raise ValueError(f"FRI mode must be joint or cartesian, got {self.mode!r}")
+
+
+class FriArm:
+    """The arm half of a hardware backend."""
+
+    def __init__(self, params: FriParams, lazy: bool = False):
+        """``lazy``: bind now, wait for the KRC at the first ``read_state`` (after the control
+        loop's slow set-up, so the keeper thread answers while nothing else runs)."""
+        self.p = params
+        self.mode = fp.MODE_JNT_IMP if params.mode == "joint" else fp.MODE_CART_IMP
+        self.flags = fp.FLAGS_JOINT_IMPEDANCE if params.mode == "joint" else fp.FLAGS_CART_IMPEDANCE
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            self.sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+            self._kernel_ts = True
+        except OSError:
+            self._kernel_ts = False
+        try:
+            self.sock.bind((params.host, params.port))
+        except OSError as e:
+            raise BackendError(f"FRI: cannot listen on {params.host}:{params.port}: {e}") from None
+        self._rx = bytearray(fp.MSR_SIZE + 64)
+        self._msr = np.ndarray((), fp.MSR_DTYPE, buffer=self._rx)  # a view: parsed in place
+        self._cmd = fp.new_command()
+        self._cmd_bytes = self._cmd.reshape(1).view(np.uint8)
+        self.peer = None
+        self.state = RobotState()
+        self.q = np.zeros(7)
+        self._q_prev = None
+        self.pose = (np.zeros(3), np.eye(3))
+        self._pose_cmd = None  # x_des from the loop (Cartesian mode)
+        self._pose_sent = None
+        self._cart_gains = (1000.0, 50.0, 0.7)
+        self._tau_sent = np.zeros(7)
+        self._q_hold = np.zeros(7)
+        self._pose_hold = None
+        self.fri_state = fp.STATE_OFF
+        self.quality = fp.QUALITY_BAD
+        self.control = 0
+        self.error_flag = 0
+        self.krc_stats = np.zeros((), fp.STATS_DTYPE)
+        self.sample_time = 0.001
+        self.request = 0  # intData[0] of our answers
+        self.fault = ""  # latched reason, cleared by rearm()
+        self.waiting_since: float | None = None  # after a re-arm, until the KRC is in CMD
+        self.cmd_timeout_s = params.cmd_timeout_s
+        self.commanding = False  # in CMD in the mode we asked for, no fault
+        self.answered = True
+        self.received = 0
+        self.answers = 0
+        self.lost = 0
+        self.late = 0
+        self.bad = 0
+        self.foreign = 0
+        self.duplicates = 0
+        self.timeouts = 0
+        self.rate_limited = 0
+        self.faults = 0
+        self.last_seq: int | None = None
+        self.t_rx = 0.0  # time.time() of the newest measurement's arrival (kernel stamp)
+        self._t_rx_mono = 0.0
+        self._send_seq = 0
+        self._ticks = 0  # sample periods since the first measurement
+        self.answer_s = np.zeros(RING, np.float32)  # arrival (kernel) -> command sent
+        self.answer_user_s = np.zeros(RING, np.float32)  # recv returned -> command sent
+        self.n_answer = 0
+        self._alpha = 1.0
+        self._keeper: threading.Thread | None = None
+        self._keeper_stop = threading.Event()
+        self._connected = False
+        if not lazy:
+            self._connect()
+
+    # -- receiving ---------------------------------------------------------------------------
+    def _recv(self, timeout: float) -> bool:
+        """Receive the next measurement into ``self._msr``; False on timeout."""
+        sock = self.sock
+        t_end = time.perf_counter() + timeout
+        while True:
+            left = t_end - time.perf_counter()
+            if left <= 0:
+                return False
+            sock.settimeout(left)
+            try:
+                n, anc, _, addr = sock.recvmsg_into([self._rx], 64)
+            except socket.timeout:
+                return False
+            except OSError as e:
+                raise BackendError(f"FRI: socket error {e}") from None
+            t_user = time.perf_counter()
+            t_wall = time.time()
+            t_k = t_wall
+            for level, kind, data in anc:
+                if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= _TS.size:
+                    sec, ns = _TS.unpack_from(data)
+                    t_k = sec + ns * 1e-9
+            why = fp.check_measurement(self._msr, n)
+            if why:
+                self.bad += 1
+                continue
+            if self.peer is None:
+                self.peer = addr
+            elif addr != self.peer:
+                self.foreign += 1
+                continue
+            self._t_user = t_user
+            self.t_rx = min(t_k, t_wall)
+            return True
+
+    def _process(self) -> str:
+        """Take the new measurement into the state; returns a fault reason or ''."""
+        m = self._msr
+        seq = int(m["head"]["sendSeq"])
+        gap = 1
+        why = ""
+        if self.last_seq is not None:
+            gap = fp.seq_delta(seq, self.last_seq)
+            if gap == 0 or gap > 0x8000:
+                self.duplicates += 1
+                return "\0dup"
+            if gap > 1:
+                self.lost += gap - 1
+                if gap - 1 > self.p.max_lost:
+                    why = f"{gap - 1} FRI measurement(s) lost (sendSeq {self.last_seq} -> {seq})"
+        now = time.monotonic()
+        if self._t_rx_mono and now - self._t_rx_mono > self.p.late_s:
+            self.late += 1
+        self._t_rx_mono = now
+        self.last_seq = seq
+        self.received += 1
+        self.answered = False
+        intf, rob, data = m["intf"], m["robot"], m["data"]
+        ts = float(intf["desiredMsrSampleTime"])
+        if 1e-4 <= ts <= 0.1:
+            self.sample_time = ts
+        self._ticks += gap
+        st = self.state
+        st.t = self._ticks * self.sample_time
+        q = self.q
+        q[:] = data["msrJntPos"]
+        if self._q_prev is not None:
+            raw = (q - self._q_prev) / (gap * self.sample_time)
+            st.qd[:] = self._alpha * raw + (1.0 - self._alpha) * st.qd
+        self._q_prev = q.copy()
+        st.q[:] = q
+        st.tau[:] = data["msrJntTrq"]
+        prev_state = self.fri_state
+        self.fri_state = int(intf["state"])
+        self.quality = int(intf["quality"])
+        self.control = int(rob["control"])
+        self.error_flag = int(rob["error"])
+        self.krc_stats = intf["stat"].copy()
+        if not why and self.error_flag:
+            why = f"robot error flag 0x{self.error_flag:04x}"
+        if not why and self.commanding:
+            if self.fri_state != fp.STATE_CMD:
+                why = (f"FRI state changed {fp.STATE_NAMES.get(prev_state, prev_state)} -> "
+                       f"{fp.STATE_NAMES.get(self.fri_state, self.fri_state)}")
+            elif self.quality < self.p.min_quality:
+                why = f"FRI quality dropped to {fp.QUALITY_NAMES.get(self.quality, self.quality)}"
+            elif self.control != self.mode:
+                why = f"KRC in {fp.MODE_NAMES.get(self.control, self.control)} mode, expected {fp.MODE_NAMES[self.mode]}"
+        return why
+
+    def _latch(self, why: str) -> None:
+        if not self.fault:
+            self.faults += 1
+            self.fault = why
+            self._q_hold[:] = self.q
+            self._pose_hold = self._measured_pose()
+            self._tau_sent[:] = 0.0
+        self.commanding = False
+        self.waiting_since = None
+        self.request = 0
+
+    def _measured_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return fp.frame_to_pose(self._msr["data"]["msrCartPos"])
+
+    # -- answering -----------------------------------------------------------------------------
+    def _answer(self, tau: np.ndarray | None) -> None:
+        if self.answered or self.peer is None:
+            return
+        c = self._cmd
+        cmd = c["cmd"]
+        head = c["head"]
+        self._send_seq = (self._send_seq + 1) & 0xFFFF
+        head["sendSeq"] = self._send_seq
+        head["reflSeq"] = self._msr["head"]["sendSeq"]
+        krl = c["krl"]["intData"]
+        krl[fp.KRL_INT_REQUEST_CMD] = self.request
+        krl[fp.KRL_INT_MODE] = self.mode
+        cmd["cmdFlags"] = self.flags
+        data = self._msr["data"]
+        live = self.commanding and tau is not None
+        if self.mode == fp.MODE_JNT_IMP:
+            if self.fault:
+                cmd["jntPos"] = self._q_hold
+                cmd["jntStiffness"] = self.p.hold_stiffness
+                cmd["jntDamping"] = self.p.hold_damping
+                cmd["addJntTrq"] = 0.0
+            else:
+                cmd["jntPos"] = data["msrJntPos"]
+                cmd["jntStiffness"] = self.p.joint_stiffness
+                cmd["jntDamping"] = self.p.joint_damping
+                if live:
+                    step = np.clip(tau - self._tau_sent, -self.p.max_torque_step, self.p.max_torque_step)
+                    if not np.array_equal(step, tau - self._tau_sent):
+                        self.rate_limited += 1
+                    self._tau_sent += step
+                else:
+                    self._tau_sent[:] = 0.0
+                cmd["addJntTrq"] = self._tau_sent
+        else:
+            kt, kr, z = self._cart_gains
+            if self.fault and self._pose_hold is not None:
+                p, R = self._pose_hold
+            elif live and self._pose_cmd is not None:
+                p, R = self._limit_pose(*self._pose_cmd)
+            else:
+                p, R = self._measured_pose()
+            self._pose_sent = (p.copy(), R.copy())
+            fp.pose_to_frame(p, R, cmd["cartPos"])
+            cmd["cartStiffness"][:3], cmd["cartStiffness"][3:] = kt, kr
+            cmd["cartDamping"] = z
+            cmd["addTcpFT"] = 0.0
+        try:
+            self.sock.sendto(self._cmd_bytes, self.peer)
+        except OSError as e:
+            raise BackendError(f"FRI: cannot answer: {e}") from None
+        t_user = time.perf_counter()
+        t_wall = time.time()
+        i = self.n_answer & (RING - 1)
+        self.answer_s[i] = t_wall - self.t_rx
+        self.answer_user_s[i] = t_user - self._t_user
+        self.n_answer += 1
+        self.answered = True
+        self.answers += 1
+
+    def _limit_pose(self, p: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self._pose_sent is None:
+            return p, R
+        p0, R0 = self._pose_sent
+        d = p - p0
+        n = float(np.linalg.norm(d))
+        limited = False
+        if n > self.p.max_cart_step_m:
+            p = p0 + d * (self.p.max_cart_step_m / n)
+            limited = True
+        w = pin.log3(R0.T @ R)
+        a = float(np.linalg.norm(w))
+        if a > self.p.max_cart_step_rad:
+            R = R0 @ pin.exp3(w * (self.p.max_cart_step_rad / a))
+            limited = True
+        if limited:
+            self.rate_limited += 1
+        return p, R
+
+    # -- life cycle -----------------------------------------------------------------------------
+    def _connect(self) -> None:
+        """Wait for the KRC's first measurements, then answer them from a keeper thread with the
+        measured state (no command mode yet) until the control loop takes over (``_take_over``):
+        building the loop takes seconds, and every packet must be answered meanwhile."""
+        p = self.p
+        self._connected = True
+        t_end = time.monotonic() + p.connect_timeout_s
+        if p.velocity_filter_hz > 0:
+            self._alpha = float(1.0 - np.exp(-2 * np.pi * p.velocity_filter_hz * 0.001))
+        while time.monotonic() < t_end and self.received < 20:
+            if not self._recv(0.2):
+                continue
+            if self._process() == "\0dup":
+                continue
+            self._answer(None)
+        if self.received < 20:
+            self.sock.close()
+            raise BackendError(f"FRI: no measurements from the KRC on {p.host}:{p.port} within "
+                               f"{p.connect_timeout_s:.0f} s (is the KRL program running friOpen?)")
+        self._keeper = threading.Thread(target=self._keep, name="fri-keeper", daemon=True)
+        self._keeper.start()
+
+    def _keep(self) -> None:
+        while not self._keeper_stop.is_set():
+            try:
+                if not self._recv(0.002):
+                    continue
+                if self._process() == "\0dup":
+                    continue
+                self._answer(None)
+            except BackendError:
+                return
+
+    def _take_over(self) -> None:
+        """The control loop's first cycle: stop the keeper, ask for command mode and wait for it
+        (held, not latched) like after a re-arm."""
+        self._keeper_stop.set()
+        self._keeper.join()
+        self._keeper = None
+        self.request = 1
+        self.waiting_since = time.monotonic()
+        self.cmd_timeout_s = self.p.connect_timeout_s
+
+    def read_state(self) -> RobotState:
+        if not self._connected:
+            self._connect()
+        return self.state
+
+    def step(self) -> None:
+        """Answer the current measurement if the loop did not (hold), then wait for the next one."""
+        if not self._connected:
+            self._connect()
+        if self._keeper is not None:
+            self._take_over()
+        if not self.answered:
+            self._answer(None)
+        while True:
+            if not self._recv(self.p.timeout_s):
+                self.timeouts += 1
+                self._latch(f"no FRI measurement for {self.p.timeout_s * 1e3:.0f} ms")
+                raise BackendError(self.fault, latched=True)
+            why = self._process()
+            if why != "\0dup":
+                break
+        if why:
+            self._latch(why)
+        if self.fault:
+            raise BackendError(self.fault, latched=True)
+        if self.waiting_since is not None:
+            if self.fri_state == fp.STATE_CMD and self.control == self.mode:
+                self.waiting_since = None
+                self.commanding = True
+                self._tau_sent[:] = 0.0
+                self._pose_sent = None
+            elif time.monotonic() - self.waiting_since > self.cmd_timeout_s:
+                self._latch(f"the KRC did not enter command mode within {self.cmd_timeout_s:.0f} s "
+                            f"(state {fp.STATE_NAMES.get(self.fri_state)}, quality {fp.QUALITY_NAMES.get(self.quality)}, "
+                            f"control {fp.MODE_NAMES.get(self.control)}, error 0x{self.error_flag:04x})")
+                raise BackendError(self.fault, latched=True)
+            else:
+                raise BackendError(f"waiting for FRI command mode (state {fp.STATE_NAMES.get(self.fri_state)}, "
+                                   f"quality {fp.QUALITY_NAMES.get(self.quality)})")
+
+    def command_torque(self, tau: np.ndarray) -> None:
+        if self._keeper is None:
+            self._answer(tau)
+
+    def command_pose(self, p: np.ndarray, R: np.ndarray, k_trans: float, k_rot: float, zeta: float) -> None:
+        self._pose_cmd = (p, R)
+        self._cart_gains = (float(k_trans), float(k_rot), float(zeta))
+
+    def rearm(self) -> tuple[bool, str]:
+        """Clear a latched fault if its cause is gone; then ask for command mode again."""
+        if not self.fault:
+            return True, ""
+        age = time.monotonic() - self._t_rx_mono
+        if age > 0.05:
+            return False, f"no FRI measurement for {age * 1e3:.0f} ms"
+        if self.error_flag:
+            return False, f"the robot's error flag is set (0x{self.error_flag:04x})"
+        if self.quality < self.p.min_quality:
+            return False, f"FRI quality is {fp.QUALITY_NAMES.get(self.quality)} (needs {fp.QUALITY_NAMES[self.p.min_quality]})"
+        self.fault = ""
+        self.request = 1
+        self.waiting_since = time.monotonic()
+        self.cmd_timeout_s = self.p.cmd_timeout_s
+        return True, "FRI: command mode requested"
+
+    # -- reporting ---------------------------------------------------------------------------------
+    def answer_times(self, last: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(kernel arrival -> sent, recv returned -> sent) in seconds, oldest first."""
+        n = min(self.n_answer, RING)
+        if last is not None:
+            n = min(n, last)
+        idx = np.arange(self.n_answer - n, self.n_answer) & (RING - 1)
+        return self.answer_s[idx].astype(float), self.answer_user_s[idx].astype(float)
+
+    def diagnostics(self) -> dict:
+        a, u = self.answer_times(1000)
+        s = self.krc_stats
+        age = (time.monotonic() - self._t_rx_mono) * 1e3 if self._t_rx_mono else None
+        return {
+            "link": "no packets" if self.peer is None else (
+                "lost" if age is not None and age > 50 else "connected"),
+            "peer": f"{self.peer[0]}:{self.peer[1]}" if self.peer else "",
+            "listen": f"{self.p.host}:{self.p.port}",
+            "state": fp.STATE_NAMES.get(self.fri_state, str(self.fri_state)),
+            "quality": fp.QUALITY_NAMES.get(self.quality, str(self.quality)),
+            "control": fp.MODE_NAMES.get(self.control, str(self.control)),
+            "mode": self.p.mode, "commanding": self.commanding,
+            "fault": self.fault, "faults": self.faults,
+            "waiting": self.waiting_since is not None,
+            "received": self.received, "answered": self.answers, "lost": self.lost, "late": self.late,
+            "bad": self.bad, "timeouts": self.timeouts, "foreign": self.foreign, "duplicates": self.duplicates,
+            "rate_limited": self.rate_limited,
+            "answer_p50_ms": round(float(np.percentile(a, 50)) * 1e3, 4) if a.size else None,
+            "answer_p99_ms": round(float(np.percentile(a, 99)) * 1e3, 4) if a.size else None,
+            "answer_max_ms": round(float(a.max()) * 1e3, 4) if a.size else None,
+            "answer_user_p99_ms": round(float(np.percentile(u, 99)) * 1e3, 4) if u.size else None,
+            "packet_age_ms": None if age is None else round(age, 2),
+            "krc_answer_rate": round(float(s["answerRate"]), 4), "krc_miss_counter": int(s["missCounter"]),
+            "krc_latency_ms": round(float(s["latency"]) * 1e3, 4),
+        }
+
+    def close(self) -> None:
+        """Withdraw the command-mode request for a few cycles (the KRC holds in MON), then close."""
+        if self.sock.fileno() < 0:
+            return
+        if self._keeper is not None:
+            self._keeper_stop.set()
+            self._keeper.join()
+            self._keeper = None
+        self.request = 0
+        self.commanding = False
+        try:
+            if not self.answered:
+                self._answer(None)
+            t_end = time.monotonic() + 0.05
+            while time.monotonic() < t_end and self.fri_state == fp.STATE_CMD:
+                if not self._recv(0.005):
+                    break
+                if self._process() == "\0dup":
+                    continue
+                self._answer(None)
+        except BackendError:
+            pass
+        self.sock.close()
