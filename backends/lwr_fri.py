@@ -102,6 +102,21 @@ class FriArm:
         self._msr = np.ndarray((), fp.MSR_DTYPE, buffer=self._rx)  # a view: parsed in place
         self._cmd = fp.new_command()
         self._cmd_bytes = self._cmd.reshape(1).view(np.uint8)
+        # views on the fields used every cycle (a structured field lookup costs a microsecond)
+        m, c = self._msr, self._cmd
+        self._m_seq = m["head"]["sendSeq"]
+        self._m_state, self._m_quality = m["intf"]["state"], m["intf"]["quality"]
+        self._m_ts = m["intf"]["desiredMsrSampleTime"]
+        self._m_control, self._m_error = m["robot"]["control"], m["robot"]["error"]
+        self._m_q, self._m_tau = m["data"]["msrJntPos"], m["data"]["msrJntTrq"]
+        self._m_cart = m["data"]["msrCartPos"]
+        self._c_send, self._c_refl = c["head"]["sendSeq"], c["head"]["reflSeq"]
+        self._c_krl = c["krl"]["intData"]
+        cc = c["cmd"]
+        self._c_flags, self._c_jpos, self._c_trq = cc["cmdFlags"], cc["jntPos"], cc["addJntTrq"]
+        self._c_jstiff, self._c_jdamp = cc["jntStiffness"], cc["jntDamping"]
+        self._c_cart, self._c_cstiff, self._c_cdamp, self._c_ft = cc["cartPos"], cc["cartStiffness"], cc["cartDamping"], cc["addTcpFT"]
+        self._step = np.zeros(7)
         self.peer = None
         self.state = RobotState()
         self.q = np.zeros(7)
@@ -188,8 +203,7 @@ class FriArm:
 
     def _process(self) -> str:
         """Take the new measurement into the state; returns a fault reason or ''."""
-        m = self._msr
-        seq = int(m["head"]["sendSeq"])
+        seq = int(self._m_seq)
         gap = 1
         why = ""
         if self.last_seq is not None:
@@ -208,27 +222,31 @@ class FriArm:
         self.last_seq = seq
         self.received += 1
         self.answered = False
-        intf, rob, data = m["intf"], m["robot"], m["data"]
-        ts = float(intf["desiredMsrSampleTime"])
+        ts = float(self._m_ts)
         if 1e-4 <= ts <= 0.1:
             self.sample_time = ts
         self._ticks += gap
         st = self.state
         st.t = self._ticks * self.sample_time
         q = self.q
-        q[:] = data["msrJntPos"]
+        q[:] = self._m_q
         if self._q_prev is not None:
-            raw = (q - self._q_prev) / (gap * self.sample_time)
-            st.qd[:] = self._alpha * raw + (1.0 - self._alpha) * st.qd
-        self._q_prev = q.copy()
+            if self._alpha == 1.0:
+                np.subtract(q, self._q_prev, out=st.qd)
+                st.qd *= 1.0 / (gap * self.sample_time)
+            else:
+                raw = (q - self._q_prev) / (gap * self.sample_time)
+                st.qd[:] = self._alpha * raw + (1.0 - self._alpha) * st.qd
+            self._q_prev[:] = q
+        else:
+            self._q_prev = q.copy()
         st.q[:] = q
-        st.tau[:] = data["msrJntTrq"]
+        st.tau[:] = self._m_tau
         prev_state = self.fri_state
-        self.fri_state = int(intf["state"])
-        self.quality = int(intf["quality"])
-        self.control = int(rob["control"])
-        self.error_flag = int(rob["error"])
-        self.krc_stats = intf["stat"].copy()
+        self.fri_state = int(self._m_state)
+        self.quality = int(self._m_quality)
+        self.control = int(self._m_control)
+        self.error_flag = int(self._m_error)
         if not why and self.error_flag:
             why = f"robot error flag 0x{self.error_flag:04x}"
         if not why and self.commanding:
@@ -253,42 +271,40 @@ class FriArm:
         self.request = 0
 
     def _measured_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        return fp.frame_to_pose(self._msr["data"]["msrCartPos"])
+        return fp.frame_to_pose(self._m_cart)
 
     # -- answering -----------------------------------------------------------------------------
     def _answer(self, tau: np.ndarray | None) -> None:
         if self.answered or self.peer is None:
             return
-        c = self._cmd
-        cmd = c["cmd"]
-        head = c["head"]
         self._send_seq = (self._send_seq + 1) & 0xFFFF
-        head["sendSeq"] = self._send_seq
-        head["reflSeq"] = self._msr["head"]["sendSeq"]
-        krl = c["krl"]["intData"]
+        self._c_send[...] = self._send_seq
+        self._c_refl[...] = self._m_seq
+        krl = self._c_krl
         krl[fp.KRL_INT_REQUEST_CMD] = self.request
         krl[fp.KRL_INT_MODE] = self.mode
-        cmd["cmdFlags"] = self.flags
-        data = self._msr["data"]
+        self._c_flags[...] = self.flags
         live = self.commanding and tau is not None
         if self.mode == fp.MODE_JNT_IMP:
             if self.fault:
-                cmd["jntPos"] = self._q_hold
-                cmd["jntStiffness"] = self.p.hold_stiffness
-                cmd["jntDamping"] = self.p.hold_damping
-                cmd["addJntTrq"] = 0.0
+                self._c_jpos[:] = self._q_hold
+                self._c_jstiff[:] = self.p.hold_stiffness
+                self._c_jdamp[:] = self.p.hold_damping
+                self._c_trq[:] = 0.0
             else:
-                cmd["jntPos"] = data["msrJntPos"]
-                cmd["jntStiffness"] = self.p.joint_stiffness
-                cmd["jntDamping"] = self.p.joint_damping
+                self._c_jpos[:] = self._m_q
+                self._c_jstiff[:] = self.p.joint_stiffness
+                self._c_jdamp[:] = self.p.joint_damping
                 if live:
-                    step = np.clip(tau - self._tau_sent, -self.p.max_torque_step, self.p.max_torque_step)
-                    if not np.array_equal(step, tau - self._tau_sent):
+                    step, lim = self._step, self.p.max_torque_step
+                    np.subtract(tau, self._tau_sent, out=step)
+                    if float(np.abs(step).max()) > lim:
+                        np.clip(step, -lim, lim, out=step)
                         self.rate_limited += 1
                     self._tau_sent += step
                 else:
                     self._tau_sent[:] = 0.0
-                cmd["addJntTrq"] = self._tau_sent
+                self._c_trq[:] = self._tau_sent
         else:
             kt, kr, z = self._cart_gains
             if self.fault and self._pose_hold is not None:
@@ -298,10 +314,10 @@ class FriArm:
             else:
                 p, R = self._measured_pose()
             self._pose_sent = (p.copy(), R.copy())
-            fp.pose_to_frame(p, R, cmd["cartPos"])
-            cmd["cartStiffness"][:3], cmd["cartStiffness"][3:] = kt, kr
-            cmd["cartDamping"] = z
-            cmd["addTcpFT"] = 0.0
+            fp.pose_to_frame(p, R, self._c_cart)
+            self._c_cstiff[:3], self._c_cstiff[3:] = kt, kr
+            self._c_cdamp[:] = z
+            self._c_ft[:] = 0.0
         try:
             self.sock.sendto(self._cmd_bytes, self.peer)
         except OSError as e:
@@ -454,7 +470,7 @@ class FriArm:
 
     def diagnostics(self) -> dict:
         a, u = self.answer_times(1000)
-        s = self.krc_stats
+        s = self._msr["intf"]["stat"]
         age = (time.monotonic() - self._t_rx_mono) * 1e3 if self._t_rx_mono else None
         return {
             "link": "no packets" if self.peer is None else (

@@ -17,7 +17,7 @@ import numpy as np
 from console.jacobian import SHAT_NAMES, TWIST_NAMES, UNITS
 from console.servo import ServoGains
 
-LOOP_OPS = ("setpoint", "projection", "switches", "formation", "estop", "rearm", "gains", "impedance")
+LOOP_OPS = ("setpoint", "projection", "switches", "formation", "estop", "rearm", "gains", "impedance", "jog")
 
 
 def _num(v: Any, name: str) -> float:
@@ -101,6 +101,8 @@ def apply(loop, cmd: dict[str, Any]) -> str:
     if op == "gains":
         return set_gains(loop, kp=cmd.get("kp"), ki=cmd.get("ki"), max_step_mm=cmd.get("max_step_mm"),
                          max_step_rad=cmd.get("max_step_rad"), axis=cmd.get("axis"))
+    if op == "jog":
+        return loop.jog(cmd.get("axis"), cmd.get("step"))
     if op == "impedance":
         return set_impedance(loop, k_trans=cmd.get("k_trans"), k_rot=cmd.get("k_rot"), zeta=cmd.get("zeta"))
     raise ValueError(f"unknown command {op!r}")

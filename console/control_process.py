@@ -15,7 +15,11 @@ the watchdogs:
 Simulation pause freezes the plant and the controller together (no ticks: simulated time
 stops, the arm stays where it is); ``step`` then advances one tactile period (10 ticks).
 On hardware (a backend that is not a simulation), pause is ``ControlLoop.set_paused``: the
-loop keeps ticking and holds the pose.
+loop keeps ticking and holds the pose. A hardware task starts paused (the operator presses
+Start); a backend without an arm or without a sensor refuses to start a task (sensor-only:
+heatmap and calibration; arm-only: jog). A device-clocked backend (FRI) is not paced to the
+wall clock: its ``step`` blocks on the robot's packets. ``device`` commands go to the
+backend (``Backend.device_command``), and its ``diagnostics()`` are published as JSON.
 
 The backend is built by a factory the command line hands over (``backend_factory(scene, seed)``,
 a picklable callable): this module names no concrete backend.
@@ -65,6 +69,7 @@ class ControlProcess:
         self.preset = load_preset(task)
         self.backend = backend_factory(self.preset.scene, seed)
         self.loop = ControlLoop(self.backend, self.preset)
+        self._hold_on_hardware()
         self.rec = np.zeros((), STATE_DTYPE)
         self.sim_paused = False
         self.step_budget = 0
@@ -82,6 +87,19 @@ class ControlProcess:
         self._send_scene()
 
     # -- helpers -------------------------------------------------------------------------
+    def _hold_on_hardware(self) -> None:
+        """A real arm never moves on its own: hardware tasks start paused."""
+        b = self.backend
+        if b.is_simulation:
+            return
+        self.loop.set_paused(True)
+        if not b.has_arm:
+            self.message = f"{b.name}: no arm; sensor heatmap and calibration in Bring-up"
+        elif not b.has_tactile:
+            self.message = f"{b.name}: no tactile sensor; jog in Bring-up (Pause holds)"
+        else:
+            self.message = "hardware: paused, holding the pose; press Start to run the task"
+
     def _send_scene(self) -> None:
         if self.conn is not None:
             try:
@@ -106,6 +124,7 @@ class ControlProcess:
             self.backend.reset(self.seed)
         self.preset = preset
         self.loop = self._ControlLoop(self.backend, preset, gains=gains, impedance=imp)
+        self._hold_on_hardware()
         if estop:  # a reset never clears an emergency stop: re-arm explicitly
             self.loop.emergency_stop(reason)
         self._last_frames = -1
@@ -114,6 +133,9 @@ class ControlProcess:
         op = cmd.get("op")
         try:
             if op == "pause" and not self.backend.is_simulation:  # a real arm: hold the pose
+                b = self.backend
+                if not cmd.get("paused", True) and not (b.has_arm and b.has_tactile):
+                    raise ValueError(f"{b.name}: a task needs the arm and the tactile sensor")
                 self.loop.set_paused(bool(cmd.get("paused", True)))
                 msg = "paused (holding the pose)" if self.loop.paused else "running"
             elif op == "pause":
@@ -139,6 +161,8 @@ class ControlProcess:
                 msg = "control process stopping"
             elif op == "ping":
                 msg = "pong"
+            elif op == "device":
+                msg = self.backend.device_command(cmd)
             else:
                 msg = commands.apply(self.loop, cmd)
             ok = True
@@ -227,7 +251,26 @@ class ControlProcess:
         put_text(r, "backend", self.backend.name)
         put_text(r, "reason", L.safety.reason)
         put_text(r, "message", self.message)
+        r["latched"] = L.safety.latched
+        r["has_arm"], r["has_tactile"] = self.backend.has_arm, self.backend.has_tactile
+        if r["seq"] % 10 == 1:
+            self._publish_diag()
         self.ch.state.write(r)
+
+    def _publish_diag(self) -> None:
+        import json
+
+        try:
+            d = self.backend.diagnostics()
+        except Exception as e:  # a driver bug must not stop the loop
+            d = {"error": f"{type(e).__name__}: {e}"}
+        if not d:
+            self.rec["diag"] = b""
+            return
+        data = json.dumps(d, separators=(",", ":"), default=str).encode()
+        if len(data) > self.rec.dtype["diag"].itemsize:
+            data = json.dumps({"error": f"diagnostics of {len(data)} bytes do not fit"}).encode()
+        self.rec["diag"] = data
 
     # -- the paced loop --------------------------------------------------------------------
     def run(self) -> int:
@@ -238,6 +281,7 @@ class ControlProcess:
         n = 0
         frames_seen = 0
         pacer = Pacer(period)
+        paced = not self.backend.paced_by_device  # a device clock (FRI): step() blocks on it
         self.publish()
         # The tick allocates no reference cycles worth a collector pass: a full collection can
         # pause for milliseconds, so the automatic collector is off and the young generation
@@ -246,7 +290,7 @@ class ControlProcess:
         gc.freeze()
         gc.disable()
         while not self.stop:
-            late = pacer.wait()
+            late = pacer.wait() if paced else 0.0
             start = clock()
             L = self.loop
             if not self.sim_paused or self.step_budget > 0:
@@ -276,7 +320,8 @@ class ControlProcess:
             if late > period:
                 self.overruns += 1
             state.add_timing(late, end - start)
-            pacer.done()
+            if paced:
+                pacer.done()
         gc.enable()
         self.publish()
         return 0

@@ -32,6 +32,7 @@ from console.states import CONTACT_FORMATIONS, FORMATION_MODES, PHASES, SAFETY_S
 # codes of the enumerations carried in the record: the index into their one home, console/states.py
 PHASE_CODES, SAFETY_CODES, FORMATION_CODES, CONTACT_CODES = PHASES, SAFETY_STATES, FORMATION_MODES, CONTACT_FORMATIONS
 MSG_LEN = 120
+DIAG_LEN = 3072
 
 STATE_DTYPE = np.dtype([
     ("t", "f8"),  # simulated / backend time, s
@@ -59,6 +60,9 @@ STATE_DTYPE = np.dtype([
     ("task", "S32"), ("phase_name", "S32"), ("backend", "S16"),
     ("reason", f"S{MSG_LEN}"),  # safety reason
     ("message", f"S{MSG_LEN}"),  # last command reply / event
+    ("latched", "u1"),  # the hold waits for a re-arm (a hardware fault)
+    ("has_arm", "u1"), ("has_tactile", "u1"),  # what the backend can do (sensor-only, arm-only)
+    ("diag", f"S{DIAG_LEN}"),  # Backend.diagnostics() as JSON (the Bring-up panel), 25 Hz
 ])
 
 TIMING_CAPACITY = 1 << 16  # ticks (65 s at 1 kHz)

@@ -77,7 +77,7 @@ class ClientUI:
     """One browser: its panels and what it may do."""
 
     def __init__(self, console: "Console", client):
-        from panels import gains, heatmap, plots, projection, setpoints, status, task, view3d
+        from panels import bringup, gains, heatmap, plots, projection, setpoints, status, task, view3d
 
         self.console = console
         self.client = client
@@ -102,8 +102,11 @@ class ClientUI:
             self.status = status.StatusPanel(self)
         with gui.add_folder("View"):
             self.camera = view3d.CameraPanel(self)
+        on_devices = console.rec is not None and bool(bytes(console.rec["diag"]).strip(b"\0"))
+        with gui.add_folder("Bring-up", expand_by_default=on_devices):
+            self.bringup = bringup.BringupPanel(self)
         self.panels = [self.lockbar, self.estop, self.heatmap, self.setpoints, self.plots, self.projection,
-                       self.gains, self.task, self.status, self.camera]
+                       self.gains, self.task, self.status, self.camera, self.bringup]
         self._errors: set[str] = set()
         self._key = None
 
@@ -146,7 +149,7 @@ class ClientUI:
         for p in self.panels:
             if p is self.plots and not plots:
                 continue
-            if not texts and p in (self.estop, self.status, self.task):
+            if not texts and p in (self.estop, self.status, self.task, self.bringup):
                 continue
             try:
                 p.update(rec, now)

@@ -60,12 +60,15 @@ class EstopBar:
 
     def update(self, rec, now: float) -> None:
         safety = SAFETY_CODES[int(rec["safety"])]
-        if safety != self._safety:
-            self._safety = safety
-            self.rearm.visible = safety == "estop"
+        key = (safety, bool(rec["latched"]))
+        if key != self._safety:
+            self._safety = key
+            self.rearm.visible = safety == "estop" or bool(rec["latched"])
         s, d = rec["s_hat"], rec["s_des"]
         contact = CONTACT_CODES[int(rec["contact_kind"])] if rec["contact"] else "none"
         head = {"ok": "safety: ok", "hold": "safety: **HOLD**", "estop": "safety: **EMERGENCY STOP**"}[safety]
+        if safety == "hold" and rec["latched"]:
+            head += " (re-arm when fixed)"
         reason = text(rec["reason"])
         # fixed-width lines that never wrap differently: the panel below must not move
         t = (f"{head}{' (' + reason + ')' if reason else ''}  \n"

@@ -1,0 +1,231 @@
+"""The WTS-0614 driver against the emulated sensor on a pseudo-terminal: real bytes, every
+sensor fault with its safe reaction (docs/method.md §8, §9)."""
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from backends import wts_protocol as wp
+from backends.emulators.faults import Fault
+from backends.emulators.wts_emulator import EmulatedWts, pattern
+from backends.wts_serial import Calibration, WtsParams, WtsSensor
+from console.backend import BackendError
+
+
+class Device:
+    """The emulated sensor served by a thread (a pty needs nobody else)."""
+
+    def __init__(self, tmp_path, **kw):
+        self.dev = EmulatedWts(str(tmp_path / "ttyWTS"), **kw)
+        self.stop = threading.Event()
+        self.lock = threading.Lock()
+        self.t = threading.Thread(target=self._run, daemon=True)
+        self.t.start()
+
+    def _run(self):
+        while not self.stop.is_set():
+            with self.lock:
+                self.dev.service()
+            time.sleep(0.0005)
+
+    def fault(self, kind, *args):
+        with self.lock:
+            self.dev.inject(Fault(0.0, kind, args), time.monotonic())
+
+    def close(self):
+        self.stop.set()
+        self.t.join(1)
+        self.dev.close()
+
+
+def newest(sensor, wait_s=0.3):
+    t_end = time.monotonic() + wait_s
+    f = None
+    while time.monotonic() < t_end:
+        g = sensor.poll()
+        f = g or f
+        time.sleep(0.005)
+    return f
+
+
+@pytest.fixture
+def rig(tmp_path):
+    made = []
+
+    def make(dev_kw=None, **params):
+        d = Device(tmp_path, **(dev_kw or {}))
+        params.setdefault("calibration", str(tmp_path / "cal.json"))
+        s = WtsSensor(WtsParams(device=d.dev.device, **params))
+        made.append((d, s))
+        return d, s
+
+    yield make
+    for d, s in made:
+        s.close()
+        d.close()
+
+
+def test_info_and_frames_in_newtons(rig):
+    d, s = rig()
+    d.dev.set_pressure(pattern("plate", 2.0))
+    f = newest(s)
+    assert f is not None and f.pressure.shape == (6, 14)
+    assert f.pressure.sum() == pytest.approx(2.0, abs=0.05)
+    diag = s.diagnostics()
+    assert diag["matrix"].startswith("6 x 14") and diag["firmware"] == "1.5" and diag["serial"] == 614001
+    assert diag["temperature_c"] == pytest.approx(31.5, abs=0.5) and diag["connected"]
+    assert 80 < s.rate_hz <= 110 or s.frames > 20
+
+
+@pytest.mark.parametrize("crc_preamble,big", [(True, False), (False, True), (False, False), (True, True)])
+def test_asymmetric_pattern_through_the_wire(rig, crc_preamble, big):
+    """One lit native cell and an L-shaped load arrive where the documented mapping puts them,
+    for both CRC conventions and both cell byte orders (device and host configured alike)."""
+    fmt = wp.FrameFormat(crc_preamble, big)
+    d, s = rig({"fmt": fmt}, crc_preamble=crc_preamble, big_endian_cells=big)
+    load = np.zeros((6, 14))
+    load[0, :] = 0.5  # row 0 ({s}y = -8.5 mm) fully loaded
+    load[1:4, 0] = 1.0  # column 0 ({s}x = -22.1 mm), rows 1-3
+    load[5, 13] = 2.0  # the opposite corner
+    d.dev.set_pressure(load)
+    f = newest(s)
+    assert np.allclose(f.pressure, load, atol=0.002)
+    # on the wire, native cell k = 6 j + i (x fastest, res_x = 6): the corner is the last cell
+    native = d.dev.cellmap.to_native(d.dev.raw_counts())
+    assert native[83] == d.dev.raw_counts()[5, 13] and native[1] == d.dev.raw_counts()[1, 0]
+
+
+def test_mismatched_crc_convention_drops_everything(tmp_path):
+    d = Device(tmp_path, fmt=wp.FrameFormat(crc_preamble=False))
+    try:
+        with pytest.raises(BackendError, match="cannot open"):
+            WtsSensor(WtsParams(device=d.dev.device, calibration=None, reply_timeout_s=0.2))
+    finally:
+        d.close()
+
+
+@pytest.mark.parametrize("kind", ["corrupt", "truncate"])
+def test_corrupt_and_truncated_frames_dropped_and_counted(rig, kind):
+    d, s = rig()
+    d.dev.set_pressure(pattern("press", 2.0))
+    assert newest(s, 0.2) is not None
+    d.fault(kind, 4)
+    time.sleep(0.2)
+    f = newest(s, 0.2)
+    diag = s.diagnostics()
+    key = "crc_errors" if kind == "corrupt" else "truncated"
+    assert diag[key] >= 3 and diag["dropped"] >= 4  # a truncated frame is cut where its CRC would be
+    assert f is not None and np.isfinite(f.pressure).all()  # good frames keep flowing
+    assert diag["connected"]
+
+
+def test_lost_and_late_frames_leave_gaps_only(rig):
+    d, s = rig()
+    assert newest(s, 0.2) is not None
+    n0 = s.frames
+    d.fault("loss", 10)
+    time.sleep(0.3)
+    assert 10 <= s.frames - n0 + 10 <= 32  # 10 frames missing, the rest arrived
+    d.fault("late", 120)
+    time.sleep(0.06)
+    assert s.diagnostics()["frame_age_ms"] > 40  # the loop's 50 ms watchdog will see the gap
+    time.sleep(0.2)
+    assert s.diagnostics()["frame_age_ms"] < 30
+
+
+def test_unplug_is_reported_and_reopened(rig):
+    d, s = rig(reopen_s=0.1)
+    assert newest(s, 0.2) is not None
+    d.fault("disconnect", 0.5)
+    time.sleep(0.15)
+    with pytest.raises(BackendError, match="unplugged"):
+        s.poll()
+    assert not s.diagnostics()["connected"] and "unplugged" in s.diagnostics()["state"]
+    time.sleep(0.9)
+    f = newest(s, 0.3)
+    assert f is not None and s.diagnostics()["connected"] and s.reconnects == 1
+
+
+def test_commands_tare_threshold_gain(rig):
+    d, s = rig({"cell_offset_counts": 30.0})
+    time.sleep(0.1)
+    assert newest(s, 0.2).pressure.sum() > 0.5  # the offsets read as load
+    assert "tare" in s.command("tare")
+    time.sleep(0.1)
+    assert newest(s, 0.2).pressure.sum() < 0.01
+    assert s.diagnostics()["last_command"] == "tare: ok"
+    s.command("threshold", value=40)
+    s.command("gain", value=100)
+    time.sleep(0.15)
+    assert s.threshold == 40 and d.dev.threshold == 40 and s.frontend_gain == 100
+    with pytest.raises(ValueError, match="0-4095"):
+        s.command("threshold", value=9999)
+    with pytest.raises(ValueError, match="unknown sensor command"):
+        s.command("explode")
+
+
+def test_zero_and_gain_calibration_saved_and_loaded(rig, tmp_path):
+    d, s = rig({"cell_offset_counts": 40.0, "cell_gain_spread": 0.15, "seed": 3})
+    time.sleep(0.1)
+    s.command("zero", frames=20)
+    time.sleep(0.4)
+    assert "zero from 20 frames" in s.diagnostics()["last_command"]
+    assert newest(s, 0.1).pressure.sum() < 0.05
+    d.dev.set_pressure(pattern("plate", 3.0))
+    time.sleep(0.1)
+    before = newest(s, 0.1).pressure
+    assert before.std() > 0.003  # uneven cells before the gain calibration
+    s.command("calibrate", load_n=3.0, frames=20)
+    time.sleep(0.4)
+    after = newest(s, 0.1).pressure
+    assert after.sum() == pytest.approx(3.0, abs=0.03) and after.std() < 0.001
+    d.dev.set_pressure(pattern("press", 2.0))
+    time.sleep(0.1)
+    assert newest(s, 0.1).pressure.sum() == pytest.approx(2.0, rel=0.03)
+    s.command("save")
+    cal = Calibration.load(str(tmp_path / "cal.json"))
+    assert np.allclose(cal.gain, s.cal.gain) and np.allclose(cal.zero, s.cal.zero)
+    # loaded at start by the next driver on the same file
+    s.close()
+    s2 = WtsSensor(WtsParams(device=d.dev.device, calibration=str(tmp_path / "cal.json")))
+    try:
+        assert "loaded from" in s2.diagnostics()["calibration"]
+        assert newest(s2, 0.2).pressure.sum() == pytest.approx(2.0, rel=0.03)
+    finally:
+        s2.close()
+
+
+def test_gain_calibration_refused_without_a_plate(rig):
+    d, s = rig()
+    d.dev.set_pressure(pattern("press", 1.0))
+    time.sleep(0.1)
+    s.command("calibrate", load_n=1.0, frames=10)
+    time.sleep(0.3)
+    assert "refused" in s.diagnostics()["last_command"]
+    with pytest.raises(ValueError, match="known load"):
+        s.command("calibrate", load_n=-1)
+
+
+def test_sensor_only_backend_runs_the_loop_paused(rig):
+    """sensor-only: the same ControlLoop, no arm; frames reach the features, nothing moves."""
+    from backends.hardware import HardwareBackend
+    from console.loop import ControlLoop
+    from console.presets import load_preset
+
+    d, s = rig()
+    b = HardwareBackend(None, s)
+    assert b.name == "sensor-only" and not b.has_arm and b.paced_by_device
+    loop = ControlLoop(b, load_preset("edge-servo"))
+    loop.set_paused(True)
+    d.dev.set_pressure(pattern("press", 2.0))
+    loop.run(0.3)
+    assert loop.frames > 15 and loop.features.force == pytest.approx(2.0, abs=0.1)
+    assert loop.safety.state == "ok" and b.read_state().t == pytest.approx(0.3, abs=0.01)
+    assert "calibration" in b.diagnostics()["wts"]
+    assert "zeroing" in b.device_command({"op": "device", "target": "sensor", "action": "zero"})
+    d.fault("disconnect", 0.3)
+    loop.run(0.1)
+    assert loop.safety.state == "hold" and "unplugged" in loop.safety.reason and not loop.safety.latched
+    loop.run(0.8)
+    assert loop.safety.state == "ok"
