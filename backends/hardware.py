@@ -13,11 +13,16 @@ calibration).
 """
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from console import robot
 from console.backend import Backend, RobotState, TactileFrame
 from console.pacer import Pacer
+
+
+SWITCH_INTERVAL_S = 0.0002
 
 
 class HardwareBackend(Backend):
@@ -40,6 +45,10 @@ class HardwareBackend(Backend):
         self._static = RobotState(q=robot.Q_HOME.copy())
         self._pacer = Pacer(self.dt) if arm is None else None
         self._ticks = 0
+        if arm is not None and sensor is not None:
+            # The sensor's reader thread must never keep the FRI loop from its 1 ms answer: a
+            # thread waiting for the GIL gets it after this interval at the latest (default 5 ms).
+            sys.setswitchinterval(SWITCH_INTERVAL_S)
 
     def reset(self, seed: int | None = None) -> None:
         """Nothing to reset on a real rig (a latched fault stays until re-armed)."""

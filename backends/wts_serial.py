@@ -108,9 +108,11 @@ class _Disconnected(Exception):
 class WtsSensor:
     """The sensor half of a hardware backend: ``poll()``, ``command()``, ``diagnostics()``."""
 
-    def __init__(self, params: WtsParams):
+    def __init__(self, params: WtsParams, on_frame=None):
+        """``on_frame(frame)`` is called in the reader thread for every new frame."""
         import serial  # pyserial: only the hardware backends need it
 
+        self._on_frame_cb = on_frame
         self._serial_mod = serial
         self.p = params
         self.fmt = wp.FrameFormat(params.crc_preamble, params.big_endian_cells)
@@ -329,6 +331,8 @@ class WtsSensor:
             self.rate_hz = self._rate_n / (now - self._rate_t)
             self._rate_n, self._rate_t = 0, now
         self._newest = TactileFrame(now, self.frames, self.cal.to_newton(raw))
+        if self._on_frame_cb is not None:
+            self._on_frame_cb(self._newest)
 
     def _got_type(self, rest: bytes) -> None:
         self.sensor_type = rest.split(b"\0", 1)[0].decode("ascii", "replace")
@@ -473,3 +477,195 @@ def _num(v, name: str) -> float:
     if not np.isfinite(x):
         raise ValueError(f"{name} must be finite")
     return x
+
+
+# -- the sensor in its own process --------------------------------------------------------------
+_OFF_SEQ, _OFF_T, _OFF_CONN, _OFF_P, _OFF_ERR = 0, 8, 16, 64, 64 + 8 * N_ROWS * N_COLS
+_ERR_LEN = 400
+_SHM_SIZE = _OFF_ERR + _ERR_LEN + 8
+COMMANDS = ("tare", "zero", "calibrate", "save", "load", "reset_calibration", "threshold", "gain",
+            "single_frame", "temperature", "matrix_info")
+
+
+def check_command(action: str, args: dict) -> None:
+    """Refuse a bad sensor command at once (the sensor process runs it later)."""
+    if action not in COMMANDS:
+        raise ValueError(f"unknown sensor command {action!r}; valid: {', '.join(COMMANDS)}")
+    if action == "calibrate":
+        load = _num(args.get("load_n"), "known load")
+        top = 0.9 * CELL_SATURATION_N * N_ROWS * N_COLS
+        if not 0.05 <= load <= top:
+            raise ValueError(f"known load must be within 0.05-{top:.0f} N, got {load:g}")
+    if action == "threshold" and not 0 <= _num(args.get("value"), "threshold") <= wp.FULL_SCALE:
+        raise ValueError(f"threshold must be within 0-{wp.FULL_SCALE} counts, got {args.get('value')!r}")
+    if action == "gain" and not 0 <= _num(args.get("value"), "gain") <= 255:
+        raise ValueError(f"front-end gain must be within 0-255, got {args.get('value')!r}")
+
+
+class WtsProcess:
+    """``WtsSensor`` in a child process: the control loop's process keeps no serial thread.
+
+    A reader thread beside a 1 kHz loop shares its interpreter lock: measured on the 2-core
+    machine, the loop then missed FRI packets while the thread parsed or reopened the port, and
+    the thread itself waited up to 300 ms. Here the child reads the port, and the newest frame
+    crosses in shared memory under a sequence counter (odd while written); commands go through a
+    pipe (checked here at once, replies in ``diagnostics()["last_command"]``), and the child sends
+    its diagnostics ten times a second. The interface is ``WtsSensor``'s.
+    """
+
+    def __init__(self, params: WtsParams, start_timeout_s: float = 20.0):
+        import multiprocessing as mp
+        from multiprocessing import shared_memory
+
+        self.p = params
+        self._shm = shared_memory.SharedMemory(create=True, size=_SHM_SIZE)
+        self._shm.buf[:_SHM_SIZE] = bytes(_SHM_SIZE)
+        self._hdr = np.ndarray((3,), np.uint64, self._shm.buf, 0)
+        self._t = np.ndarray((1,), np.float64, self._shm.buf, _OFF_T)
+        self._p = np.ndarray((N_ROWS, N_COLS), np.float64, self._shm.buf, _OFF_P)
+        self._polled = 0
+        self._diag: dict = {}
+        ctx = mp.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_sensor_process, args=(params, self._shm.name, child),
+                                name="tactile-wts", daemon=True)
+        self.proc.start()
+        t_end = time.monotonic() + start_timeout_s
+        msg = None
+        while time.monotonic() < t_end and self.proc.is_alive():
+            if self._conn.poll(0.1):
+                msg = self._conn.recv()
+                break
+        if not msg or "error" in msg:
+            self.close()
+            raise BackendError((msg or {}).get("error") or f"WTS: the sensor process did not start within {start_timeout_s:.0f} s")
+        self._diag = msg.get("diag", {})
+
+    def poll(self) -> TactileFrame | None:
+        hdr = self._hdr
+        for _ in range(100):
+            s1 = int(hdr[0])
+            if s1 & 1:
+                continue
+            connected = bool(hdr[2])
+            if not connected:
+                err = bytes(self._shm.buf[_OFF_ERR:_OFF_ERR + _ERR_LEN]).split(b"\0", 1)[0].decode("utf-8", "replace")
+                raise BackendError(f"WTS {self.p.device} {err or 'not connected'}")
+            n = int(hdr[1])
+            if n == self._polled:
+                return None
+            p = self._p.copy()
+            t = float(self._t[0])
+            if int(hdr[0]) == s1:
+                self._polled = n
+                return TactileFrame(t, n, p)
+        return None
+
+    def command(self, action: str, **args) -> str:
+        check_command(action, args)
+        if not self.proc.is_alive():
+            raise ValueError("the sensor process is not running")
+        self._conn.send({"cmd": action, "args": args})
+        return f"sensor: {action} sent"
+
+    def diagnostics(self) -> dict:
+        try:
+            while self._conn.poll():
+                msg = self._conn.recv()
+                if "diag" in msg:
+                    self._diag = msg["diag"]
+        except (EOFError, OSError):
+            pass
+        d = dict(self._diag)
+        if not self.proc.is_alive():
+            d["state"], d["connected"] = "the sensor process stopped", False
+        return d
+
+    def close(self) -> None:
+        try:
+            if self.proc.is_alive():
+                self._conn.send({"cmd": "quit"})
+                self.proc.join(2.0)
+            if self.proc.is_alive():
+                self.proc.terminate()
+                self.proc.join(1.0)
+        except (OSError, ValueError, AssertionError):
+            pass
+        for a in ("_hdr", "_t", "_p"):
+            setattr(self, a, None)
+        try:
+            self._shm.close()
+            self._shm.unlink()
+        except (FileNotFoundError, BufferError):
+            pass
+
+    def __del__(self):  # pragma: no cover - best effort
+        pass
+
+
+def _sensor_process(params: WtsParams, shm_name: str, conn) -> None:
+    """The child: WtsSensor with its reader thread; frames into shared memory, commands from the pipe."""
+    import signal
+    from multiprocessing import shared_memory
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:  # as the control loop: a short burst per frame, never starved by ordinary processes
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    except (OSError, AttributeError):
+        pass
+    try:  # the parent owns and unlinks the block (a spawned child shares its resource tracker)
+        shm = shared_memory.SharedMemory(name=shm_name, track=False)  # type: ignore[call-arg]
+    except TypeError:
+        shm = shared_memory.SharedMemory(name=shm_name)
+    hdr = np.ndarray((3,), np.uint64, shm.buf, 0)
+    tbuf = np.ndarray((1,), np.float64, shm.buf, _OFF_T)
+    pbuf = np.ndarray((N_ROWS, N_COLS), np.float64, shm.buf, _OFF_P)
+    lock = threading.Lock()
+
+    def publish(frame: TactileFrame | None, connected: bool, error: str = "") -> None:
+        with lock:
+            s = int(hdr[0])
+            hdr[0] = s + 1
+            if frame is not None:
+                pbuf[:] = frame.pressure
+                tbuf[0] = frame.t
+                hdr[1] = frame.seq
+            hdr[2] = 1 if connected else 0
+            e = error.encode("utf-8", "replace")[:_ERR_LEN - 1]
+            shm.buf[_OFF_ERR:_OFF_ERR + _ERR_LEN] = e + bytes(_ERR_LEN - len(e))
+            hdr[0] = s + 2
+
+    try:
+        sensor = WtsSensor(params, on_frame=lambda f: publish(f, True))
+    except BackendError as e:
+        conn.send({"error": str(e)})
+        return
+    publish(None, True)
+    conn.send({"ready": True, "diag": sensor.diagnostics()})
+    was = True
+    import gc
+
+    gc.collect()
+    gc.freeze()
+    gc.disable()  # no collector pauses longer than a frame; the young generation every 0.1 s
+    try:
+        while True:
+            gc.collect(0)
+            if conn.poll(0.1):
+                msg = conn.recv()
+                if msg.get("cmd") == "quit":
+                    break
+                try:
+                    sensor.command(msg["cmd"], **msg.get("args", {}))
+                except ValueError as e:
+                    sensor.last_command = f"{msg['cmd']}: refused: {e}"
+            if sensor.connected != was or not sensor.connected:
+                was = sensor.connected
+                publish(None, sensor.connected, sensor.error)
+            conn.send({"diag": sensor.diagnostics()})
+    except (EOFError, OSError, KeyboardInterrupt):
+        pass
+    finally:
+        sensor.close()
+        del hdr, tbuf, pbuf
+        shm.close()

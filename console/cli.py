@@ -53,11 +53,11 @@ def _make_hardware(name: str, scene: str, fri=None, wts=None):
 
     sensor = arm = None
     if name in ("hardware", "sensor-only"):
-        from backends.wts_serial import WtsSensor
+        from backends.wts_serial import WtsProcess
 
         if wts is None:
             raise ValueError(f"--backend {name} needs --wts-device PATH")
-        sensor = WtsSensor(wts)
+        sensor = WtsProcess(wts)
     if name in ("hardware", "arm-only"):
         from backends.lwr_fri import FriArm, FriParams
 

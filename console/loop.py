@@ -343,7 +343,7 @@ class ControlLoop:
         is still one cycle)."""
         self.backend_error = msg
         self._jog = None
-        self.safety.hold(f"backend: {msg}", latched=latched)
+        self.safety.hold(f"backend: {msg}", latched=latched, replace=True)
         try:  # hold where the arm is, if the state can still be read
             st = self.backend.read_state()
             kin = self.impedance.kinematics(st.q, st.qd)

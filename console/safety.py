@@ -58,9 +58,10 @@ class SafetyMonitor:
             self.trips += 1
         self.state, self.reason = ESTOP, reason
 
-    def hold(self, reason: str, latched: bool = False) -> None:
-        """Hold; a ``latched`` hold (which also replaces a plain one) waits for ``rearm``."""
-        if self.state == OK or (latched and self.state == HOLD and not self.latched):
+    def hold(self, reason: str, latched: bool = False, replace: bool = False) -> None:
+        """Hold; a ``latched`` hold (which also replaces a plain one) waits for ``rearm``;
+        ``replace`` gives a plain hold a more specific reason (a device error behind a watchdog)."""
+        if self.state == OK or (self.state == HOLD and not self.latched and (latched or replace)):
             self.state, self.reason = HOLD, reason
             self.latched = latched
 

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import gc
 import json
 import os
 import select
@@ -116,6 +117,8 @@ class FriEmulator:
         self.n_lat = 0
         self.events: list[str] = []
         self.tau = np.zeros(7)
+        self.max_late_s = 0.0
+        self._debug = bool(os.environ.get("TACTILE_EMULATOR_DEBUG"))
         self.stop = False
 
     # -- helpers ---------------------------------------------------------------------------
@@ -303,6 +306,11 @@ class FriEmulator:
                 self.mode = want if want in (fp.MODE_CART_IMP, fp.MODE_JNT_IMP) else fp.MODE_JNT_IMP
                 self.state = fp.STATE_CMD
                 self.cmd_flags_cmd = int(c["cmd"]["cmdFlags"])
+                q = self.plant.read_state().q
+                jump = float(np.abs(np.asarray(c["cmd"]["jntPos"], float) - q).max())
+                if self.mode == fp.MODE_JNT_IMP and jump > 1e-3:  # not initialised from the measured state
+                    self.stats["bumpy_switches"] += 1
+                    self.log(f"commanded joint positions {jump:.4f} rad away from the measured ones at CMD")
                 self.log(f"MON -> CMD ({fp.MODE_NAMES[self.mode]}, cmdFlags 0x{self.cmd_flags_cmd:04x})")
         else:
             self.request_cycles = 0
@@ -336,12 +344,21 @@ class FriEmulator:
         t = self.k * self.dt
         for f in self.sched.due(t) + [f for f in self.sched.read_stdin() if isinstance(f, Fault)]:
             self.inject(f, t)
+        clock = time.perf_counter
+        c0 = clock()
         self._fill(t)
         self._send(t)
-        # the deadline counts from the send: the emulator's own jitter is not the host's fault
-        on_time = self._receive(self.seq & 0xFFFF, time.perf_counter() + ANSWER_DEADLINE_S, t)
+        c1 = clock()
+        # 0.8 ms into the cycle, and at least 0.3 ms after the send: the emulator's own lateness
+        # is not the host's fault, and a cycle never grows past its period waiting
+        on_time = self._receive(self.seq & 0xFFFF, max(t_start + ANSWER_DEADLINE_S, c1 + 0.0003), t)
+        c2 = clock()
         if not on_time:
             self.stats["missed"] += 1
+            if self.state == fp.STATE_CMD:
+                self.stats["missed_in_cmd"] += 1
+        if self.state == fp.STATE_CMD:
+            self.stats["cycles_in_cmd"] += 1
         if len(self.window) == self.window.maxlen and not self.window[0]:
             self.missed_in_window -= 1
         self.window.append(on_time)
@@ -356,6 +373,9 @@ class FriEmulator:
             if f is not None:
                 self.wts.set_pressure(f.pressure)
             self.wts.service()
+        c3 = clock()
+        if self._debug and (c1 - c0 > 0.002 or c3 - c2 > 0.002):
+            self.log(f"slow cycle: fill+send {1e3 * (c1 - c0):.1f} ms, after the answer {1e3 * (c3 - c2):.1f} ms")
         self.k += 1
         self.seq += 1
 
@@ -363,11 +383,21 @@ class FriEmulator:
         from console.pacer import Pacer
 
         pacer = Pacer(self.dt)
+        # A full garbage collection of this process (MuJoCo, Pinocchio) pauses for 100 ms:
+        # the collector is off and the young generation is collected once a second instead.
+        gc.collect()
+        gc.freeze()
+        gc.disable()
         n_end = None if duration_s is None else int(round(duration_s / self.dt))
         t_report = time.monotonic() + 5.0
         try:
             while not self.stop and (n_end is None or self.k < n_end):
-                pacer.wait()
+                late = pacer.wait()
+                if late > 0.002:  # the emulator itself was late (a loaded machine): say so
+                    self.stats["late_cycles"] += 1
+                    self.max_late_s = max(self.max_late_s, late)
+                    if late > 0.005 and os.environ.get("TACTILE_EMULATOR_DEBUG"):
+                        self.log(f"cycle {late * 1e3:.1f} ms late")
                 start = time.perf_counter()
                 if self._stall_s > 0:  # the KRC's own cycle stalls: the plant runs on, nothing is sent
                     stall, self._stall_s = self._stall_s, 0.0
@@ -381,6 +411,8 @@ class FriEmulator:
                     pacer.t_next = time.perf_counter()
                     continue
                 self.cycle(start)
+                if self.k % 1000 == 500:
+                    gc.collect(0)
                 pacer.done()
                 if self.verbose and time.monotonic() > t_report:
                     t_report += 5.0
@@ -399,9 +431,10 @@ class FriEmulator:
     def summary(self) -> dict:
         lat = self.latency[:self.n_lat]
         out = {k: int(v) for k, v in self.stats.items()}
-        for k in ("sent", "answered", "missed", "late_answers"):
+        for k in ("sent", "answered", "missed", "late_answers", "missed_in_cmd", "cycles_in_cmd", "bumpy_switches",
+                  "flag_changes_refused"):
             out.setdefault(k, 0)
-        out.update(cycles=self.k, state=fp.STATE_NAMES[self.state], mode=fp.MODE_NAMES[self.mode],
+        out.update(cycles=self.k, max_late_ms=round(self.max_late_s * 1e3, 3), state=fp.STATE_NAMES[self.state], mode=fp.MODE_NAMES[self.mode],
                    answer_p50_ms=round(float(np.percentile(lat, 50)) * 1e3, 4) if lat.size else None,
                    answer_p99_ms=round(float(np.percentile(lat, 99)) * 1e3, 4) if lat.size else None,
                    answer_max_ms=round(float(lat.max()) * 1e3, 4) if lat.size else None,
