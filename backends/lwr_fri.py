@@ -36,6 +36,7 @@ Rate limits on what is sent: ``addJntTrq`` changes by at most ``max_torque_step`
 """
 from __future__ import annotations
 
+import os
 import socket
 import struct
 import threading
@@ -518,3 +519,11 @@ class FriArm:
         except BackendError:
             pass
         self.sock.close()
+        out = os.environ.get("TACTILE_FRI_ANSWERS_OUT")  # the benchmark's answer times (bench/fri_bench.py)
+        if out:
+            a, u = self.answer_times()
+            try:
+                np.savez(out, kernel=a, user=u, received=self.received, answered=self.answers, lost=self.lost,
+                         late=self.late, faults=self.faults)
+            except OSError:
+                pass

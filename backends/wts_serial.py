@@ -514,7 +514,9 @@ class WtsProcess:
     """
 
     def __init__(self, params: WtsParams, start_timeout_s: float = 20.0):
-        import multiprocessing as mp
+        import dataclasses
+        import subprocess
+        import sys
         from multiprocessing import shared_memory
 
         self.p = params
@@ -524,15 +526,18 @@ class WtsProcess:
         self._t = np.ndarray((1,), np.float64, self._shm.buf, _OFF_T)
         self._p = np.ndarray((N_ROWS, N_COLS), np.float64, self._shm.buf, _OFF_P)
         self._polled = 0
+        self._polls = 0
         self._diag: dict = {}
-        ctx = mp.get_context("spawn")
-        self._conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_sensor_process, args=(params, self._shm.name, child),
-                                name="tactile-wts", daemon=True)
-        self.proc.start()
+        # a subprocess, not multiprocessing: the console's control process is daemonic
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])))
+        self.proc = subprocess.Popen([sys.executable, "-m", "backends.wts_serial", self._shm.name,
+                                      json.dumps(dataclasses.asdict(params))], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, env=env, cwd=root)
+        self._conn = _Lines(self.proc.stdout.fileno(), self.proc.stdin.fileno())
         t_end = time.monotonic() + start_timeout_s
         msg = None
-        while time.monotonic() < t_end and self.proc.is_alive():
+        while time.monotonic() < t_end and self.proc.poll() is None:
             if self._conn.poll(0.1):
                 msg = self._conn.recv()
                 break
@@ -542,6 +547,9 @@ class WtsProcess:
         self._diag = msg.get("diag", {})
 
     def poll(self) -> TactileFrame | None:
+        self._polls += 1
+        if self._polls % 100 == 0:  # keep the child's diagnostics pipe drained
+            self.diagnostics()
         hdr = self._hdr
         for _ in range(100):
             s1 = int(hdr[0])
@@ -563,7 +571,7 @@ class WtsProcess:
 
     def command(self, action: str, **args) -> str:
         check_command(action, args)
-        if not self.proc.is_alive():
+        if self.proc.poll() is not None:
             raise ValueError("the sensor process is not running")
         self._conn.send({"cmd": action, "args": args})
         return f"sensor: {action} sent"
@@ -577,20 +585,27 @@ class WtsProcess:
         except (EOFError, OSError):
             pass
         d = dict(self._diag)
-        if not self.proc.is_alive():
+        if self.proc.poll() is not None:
             d["state"], d["connected"] = "the sensor process stopped", False
         return d
 
     def close(self) -> None:
+        import subprocess
+
         try:
-            if self.proc.is_alive():
+            if self.proc.poll() is None:
                 self._conn.send({"cmd": "quit"})
-                self.proc.join(2.0)
-            if self.proc.is_alive():
-                self.proc.terminate()
-                self.proc.join(1.0)
-        except (OSError, ValueError, AssertionError):
+                self.proc.wait(2.0)
+        except (OSError, ValueError, subprocess.TimeoutExpired):
             pass
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(1.0)
+        for f in (self.proc.stdin, self.proc.stdout):
+            try:
+                f.close()
+            except OSError:
+                pass
         for a in ("_hdr", "_t", "_p"):
             setattr(self, a, None)
         try:
@@ -601,6 +616,54 @@ class WtsProcess:
 
     def __del__(self):  # pragma: no cover - best effort
         pass
+
+
+class _Lines:
+    """JSON messages, one per line, over a pair of pipe file descriptors (never blocks on read)."""
+
+    def __init__(self, rfd: int, wfd: int):
+        self.rfd, self.wfd = rfd, wfd
+        os.set_blocking(rfd, False)
+        self._buf = b""
+        self._msgs: list[dict] = []
+
+    def send(self, msg: dict) -> None:
+        data = (json.dumps(msg, default=str) + "\n").encode()
+        while data:
+            n = os.write(self.wfd, data)
+            data = data[n:]
+
+    def _fill(self) -> None:
+        while True:
+            try:
+                chunk = os.read(self.rfd, 65536)
+            except BlockingIOError:
+                break
+            if not chunk:
+                raise EOFError("pipe closed")
+            self._buf += chunk
+        while b"\n" in self._buf:
+            line, self._buf = self._buf.split(b"\n", 1)
+            if line.strip():
+                self._msgs.append(json.loads(line))
+
+    def poll(self, timeout: float = 0.0) -> bool:
+        import select
+
+        if not self._msgs:
+            try:
+                self._fill()
+            except EOFError:
+                if not self._msgs:
+                    raise
+            if not self._msgs and timeout > 0 and select.select([self.rfd], [], [], timeout)[0]:
+                self._fill()
+        return bool(self._msgs)
+
+    def recv(self) -> dict:
+        if not self.poll():
+            raise EOFError("no message")
+        return self._msgs.pop(0)
 
 
 def _sensor_process(params: WtsParams, shm_name: str, conn) -> None:
@@ -669,3 +732,11 @@ def _sensor_process(params: WtsParams, shm_name: str, conn) -> None:
         sensor.close()
         del hdr, tbuf, pbuf
         shm.close()
+
+
+if __name__ == "__main__":  # the sensor process (WtsProcess): shm name, parameters as JSON
+    import sys
+
+    _out = os.dup(1)
+    os.dup2(2, 1)  # stray prints go to stderr; the protocol owns the original stdout
+    _sensor_process(WtsParams(**json.loads(sys.argv[2])), sys.argv[1], _Lines(0, _out))

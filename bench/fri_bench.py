@@ -1,0 +1,131 @@
+"""Benchmark: the FRI answer time of the console on the emulated rig, with one browser connected.
+
+    python -m bench.fri_bench [--duration 60] [--no-browser] [--json out.json]
+
+Starts ``tactile-console emulate fri --wts`` (the KRC at 1 kHz on the MuJoCo plant, the pad as a
+WTS-0614 on a pty), the console on it (``serve --backend hardware``), a headless Chromium on the
+console (bench/browser.py), presses Start (a hardware task starts paused) and lets the
+edge-servo task run for DURATION seconds. Then it stops everything and prints, over the newest
+DURATION s of packets:
+
+- answer time, packet in to command out, as the host sees it: from the kernel's receive
+  timestamp of a measurement datagram (SO_TIMESTAMPNS) to the return of the ``sendto`` of its
+  command (p50, p99, p99.9, max; target p99 <= 0.3 ms), and the same from the return of
+  ``recvmsg`` (the part spent in Python);
+- the KRC's view (the emulator's statistics): send to answer received (a round trip through
+  both kernels), answers missed (not within 0.8 ms), late answers;
+- packets received and answered by the host (every one must be answered).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bench.browser import ROOT, ConsoleProcess, launch
+
+
+def _udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--no-browser", action="store_true", help="no browser connected (the console alone)")
+    ap.add_argument("--json", type=Path)
+    a = ap.parse_args(argv)
+
+    tmp = Path(tempfile.mkdtemp(prefix="fri-bench-"))
+    port, link = _udp_port(), str(tmp / "ttyWTS")
+    answers = tmp / "answers.npz"
+    krc_stats = tmp / "krc.json"
+    emu_log = open(tmp / "emulator.log", "w")
+    emu = subprocess.Popen([sys.executable, "-m", "console", "emulate", "fri", "--port", str(port), "--wts",
+                            "--wts-link", link, "--stats", str(krc_stats), "--quiet"], cwd=ROOT,
+                           stdout=subprocess.PIPE, stderr=emu_log, text=True)
+    while "WTS-0614 on" not in (emu.stdout.readline() or "WTS-0614 on"):
+        pass
+    os.environ["TACTILE_FRI_ANSWERS_OUT"] = str(answers)
+    con = ConsoleProcess(args=("--backend", "hardware", "--fri-host", "127.0.0.1", "--fri-port", str(port),
+                               "--wts-device", link, "--wts-calibration", str(tmp / "cal.json")))
+    res: dict = {"duration_s": a.duration, "browser": not a.no_browser}
+    try:
+        if a.no_browser:
+            _start_without_browser(con)
+            time.sleep(a.duration + 10)
+        else:
+            from playwright.sync_api import sync_playwright
+
+            with sync_playwright() as p:
+                browser = launch(p)
+                page = browser.new_page(viewport={"width": 1400, "height": 950})
+                page.goto(con.url)
+                page.get_by_text("You hold the control lock").wait_for(timeout=240000)
+                start = page.get_by_role("button", name="Start", exact=True).first
+                start.wait_for(timeout=240000)
+                try:
+                    start.click(timeout=20000)
+                except Exception:  # covered by a notification, or the page still moving
+                    start.dispatch_event("click")
+                page.get_by_text(re.compile("phase: servo")).first.wait_for(timeout=240000)
+                page.set_viewport_size({"width": 800, "height": 600})
+                page.wait_for_timeout((a.duration + 2) * 1000)
+                res["bringup_shown"] = page.get_by_text("packets received / answered").count() > 0
+                browser.close()
+    finally:
+        code = con.stop()
+        emu.terminate()
+        emu.wait(10)
+        emu_log.close()
+    res["console_exit_code"] = code
+    if answers.exists():
+        z = np.load(answers)
+        n = int(a.duration * 1000)
+        k, u = z["kernel"][-n:] * 1e3, z["user"][-n:] * 1e3
+        res["host"] = {"packets": int(k.size), "received": int(z["received"]), "answered": int(z["answered"]),
+                       "lost": int(z["lost"]), "late": int(z["late"]), "faults": int(z["faults"]),
+                       "answer_ms": {q: round(float(np.percentile(k, v)), 4) for q, v in
+                                     (("p50", 50), ("p99", 99), ("p99.9", 99.9))} | {"max": round(float(k.max()), 3)},
+                       "python_ms": {"p50": round(float(np.percentile(u, 50)), 4), "p99": round(float(np.percentile(u, 99)), 4)},
+                       "over_0.3ms_share": float((k > 0.3).mean())}
+    if krc_stats.exists():
+        s = json.loads(krc_stats.read_text())
+        res["krc"] = {k: s.get(k) for k in ("sent", "answered", "missed", "missed_in_cmd", "cycles_in_cmd", "late_answers",
+                                            "answer_p50_ms", "answer_p99_ms", "answer_max_ms", "late_cycles")}
+    h, kr = res.get("host", {}), res.get("krc", {})
+    if h:
+        q = h["answer_ms"]
+        print(f"FRI answer time over {h['packets']} packets ({a.duration:.0f} s at 1 kHz, "
+              f"{'one headless Chromium connected' if not a.no_browser else 'no browser'}):")
+        print(f"  packet in (kernel) -> command out   p50 {q['p50']:.3f} ms, p99 {q['p99']:.3f} ms, "
+              f"p99.9 {q['p99.9']:.3f} ms, max {q['max']:.2f} ms   (target p99 <= 0.3 ms)")
+        print(f"  of it in Python (recv -> sendto)   p50 {h['python_ms']['p50']:.3f} ms, p99 {h['python_ms']['p99']:.3f} ms")
+        print(f"  host: received {h['received']}, answered {h['answered']}, lost {h['lost']}, late {h['late']}, "
+              f"faults {h['faults']}")
+    if kr:
+        print(f"  KRC (emulator): round trip p50 {kr['answer_p50_ms']} ms, p99 {kr['answer_p99_ms']} ms; "
+              f"missed in CMD {kr['missed_in_cmd']} of {kr['cycles_in_cmd']}, late answers {kr['late_answers']}")
+    if a.json:
+        a.json.write_text(json.dumps(res, indent=2))
+    return 0 if code == 0 and h else 1
+
+
+def _start_without_browser(con: ConsoleProcess) -> None:
+    """Press Start through a websocket-less path: a viser client is needed for commands, so the
+    browserless figure is the paused (holding) console; it still answers every packet."""
+
+
+if __name__ == "__main__":
+    sys.exit(main())
