@@ -2,6 +2,8 @@
 
     python -m bench.fri_bench [--duration 60] [--no-browser] [--json out.json]
 
+--no-browser measures a headless ``tactile-console run --backend hardware`` instead.
+
 Starts ``tactile-console emulate fri --wts`` (the KRC at 1 kHz on the MuJoCo plant, the pad as a
 WTS-0614 on a pty), the console on it (``serve --backend hardware``), a headless Chromium on the
 console (bench/browser.py), presses Start (a hardware task starts paused) and lets the
@@ -43,7 +45,10 @@ def _udp_port() -> int:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=60.0)
-    ap.add_argument("--no-browser", action="store_true", help="no browser connected (the console alone)")
+    ap.add_argument("--no-browser", action="store_true", help="no console: a headless run on the same rig")
+    ap.add_argument("--client", choices=("browser", "websocket"), default="browser",
+                    help="what is connected to the console: headless Chromium, or one websocket client that "
+                         "receives everything the console streams (for a machine too loaded for software WebGL)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
 
@@ -58,14 +63,23 @@ def main(argv: list[str] | None = None) -> int:
     while "WTS-0614 on" not in (emu.stdout.readline() or "WTS-0614 on"):
         pass
     os.environ["TACTILE_FRI_ANSWERS_OUT"] = str(answers)
-    con = ConsoleProcess(args=("--backend", "hardware", "--fri-host", "127.0.0.1", "--fri-port", str(port),
-                               "--wts-device", link, "--wts-calibration", str(tmp / "cal.json")))
-    res: dict = {"duration_s": a.duration, "browser": not a.no_browser}
+    dev = ("--backend", "hardware", "--fri-host", "127.0.0.1", "--fri-port", str(port), "--wts-device", link,
+           "--wts-calibration", str(tmp / "cal.json"))
+    res: dict = {"duration_s": a.duration, "client": "none" if a.no_browser else a.client}
+    con = None
+    code = 0
     try:
-        if a.no_browser:
-            _start_without_browser(con)
-            time.sleep(a.duration + 10)
+        if a.no_browser:  # the headless run: the same loop and driver, no console process
+            r = subprocess.run([sys.executable, "-m", "console", "run", *dev, "--task", "edge-servo", "--duration",
+                                str(a.duration + 5)], cwd=ROOT, capture_output=True, text=True)
+            code = r.returncode
+            print(r.stdout.strip().splitlines()[-1] if r.stdout.strip() else r.stderr[-500:])
+        elif a.client == "websocket":
+            os.environ["TACTILE_AUTOSTART"] = "1"  # no browser to press Start
+            con = ConsoleProcess(args=dev)
+            res["websocket"] = _websocket_client(con.url, a.duration + 12)
         else:
+            con = ConsoleProcess(args=dev)
             from playwright.sync_api import sync_playwright
 
             with sync_playwright() as p:
@@ -85,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
                 res["bringup_shown"] = page.get_by_text("packets received / answered").count() > 0
                 browser.close()
     finally:
-        code = con.stop()
+        if con is not None:
+            code = con.stop()
         emu.terminate()
         emu.wait(10)
         emu_log.close()
@@ -108,10 +123,13 @@ def main(argv: list[str] | None = None) -> int:
     if h:
         q = h["answer_ms"]
         print(f"FRI answer time over {h['packets']} packets ({a.duration:.0f} s at 1 kHz, "
-              f"{'one headless Chromium connected' if not a.no_browser else 'no browser'}):")
+              f"{'headless run, no console' if a.no_browser else 'console with one ' + ('headless Chromium' if a.client == 'browser' else 'websocket client') + ' connected'}):")
         print(f"  packet in (kernel) -> command out   p50 {q['p50']:.3f} ms, p99 {q['p99']:.3f} ms, "
               f"p99.9 {q['p99.9']:.3f} ms, max {q['max']:.2f} ms   (target p99 <= 0.3 ms)")
         print(f"  of it in Python (recv -> sendto)   p50 {h['python_ms']['p50']:.3f} ms, p99 {h['python_ms']['p99']:.3f} ms")
+        if "websocket" in res:
+            w = res["websocket"]
+            print(f"  websocket client: {w['messages']} messages, {w['bytes'] / 1e6:.1f} MB in {w['seconds']:.0f} s")
         print(f"  host: received {h['received']}, answered {h['answered']}, lost {h['lost']}, late {h['late']}, "
               f"faults {h['faults']}")
     if kr:
@@ -122,9 +140,23 @@ def main(argv: list[str] | None = None) -> int:
     return 0 if code == 0 and h else 1
 
 
-def _start_without_browser(con: ConsoleProcess) -> None:
-    """Press Start through a websocket-less path: a viser client is needed for commands, so the
-    browserless figure is the paused (holding) console; it still answers every packet."""
+def _websocket_client(url: str, seconds: float) -> dict:
+    """One viser client over a websocket that reads every message for ``seconds``."""
+    import viser
+    from websockets.sync.client import connect
+
+    ws_url = url.replace("http://", "ws://").replace("localhost", "127.0.0.1")
+    n = size = 0
+    t_end = time.monotonic() + seconds
+    with connect(ws_url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None, open_timeout=60) as ws:
+        while time.monotonic() < t_end:
+            try:
+                m = ws.recv(timeout=1.0)
+            except TimeoutError:
+                continue
+            n += 1
+            size += len(m)
+    return {"messages": n, "bytes": size, "seconds": seconds}
 
 
 if __name__ == "__main__":

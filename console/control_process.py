@@ -92,6 +92,9 @@ class ControlProcess:
         b = self.backend
         if b.is_simulation:
             return
+        if os.environ.get("TACTILE_AUTOSTART") == "1" and b.has_arm and b.has_tactile:
+            self.message = "hardware: task started at once (TACTILE_AUTOSTART=1, rehearsal and benchmarks)"
+            return
         self.loop.set_paused(True)
         if not b.has_arm:
             self.message = f"{b.name}: no arm; sensor heatmap and calibration in Bring-up"

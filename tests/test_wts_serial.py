@@ -229,3 +229,34 @@ def test_sensor_only_backend_runs_the_loop_paused(rig):
     assert loop.safety.state == "hold" and "unplugged" in loop.safety.reason and not loop.safety.latched
     loop.run(0.8)
     assert loop.safety.state == "ok"
+
+
+def test_sensor_process_relays_frames_commands_and_unplug(tmp_path):
+    """WtsProcess: the same sensor read in a child process (as the hardware backends use it)."""
+    from backends.wts_serial import WtsProcess
+
+    d = Device(tmp_path)
+    s = None
+    try:
+        d.dev.set_pressure(pattern("plate", 1.5))
+        s = WtsProcess(WtsParams(device=d.dev.device, calibration=str(tmp_path / "cal.json"), reopen_s=0.1))
+        f = newest(s, 0.5)
+        assert f is not None and f.pressure.sum() == pytest.approx(1.5, abs=0.05)
+        assert "sent" in s.command("zero", frames=10)
+        with pytest.raises(ValueError, match="known load"):
+            s.command("calibrate", load_n=0.0)
+        with pytest.raises(ValueError, match="unknown sensor command"):
+            s.command("explode")
+        time.sleep(0.5)
+        assert "zero from 10 frames" in s.diagnostics()["last_command"]
+        d.fault("disconnect", 0.4)
+        time.sleep(0.2)
+        with pytest.raises(BackendError, match="unplugged"):
+            s.poll()
+        time.sleep(1.0)
+        assert newest(s, 0.3) is not None and s.diagnostics()["reconnects"] == 1
+    finally:
+        if s is not None:
+            s.close()
+        d.close()
+    assert s.proc.poll() is not None  # the child is gone

@@ -169,7 +169,8 @@ class FriEmulator:
         m, d = self.model, self.data
         pin.computeJointJacobians(m, d, q)
         pin.updateFramePlacement(m, d, self.fid)
-        pin.crba(m, d, q)
+        if self.k % 10 == 0:  # the mass matrix changes slowly: 100 Hz is plenty for its uses here
+            pin.crba(m, d, q)
         pin.computeGeneralizedGravity(m, d, q)
 
     # -- one cycle ---------------------------------------------------------------------------
@@ -380,9 +381,12 @@ class FriEmulator:
         self.seq += 1
 
     def run(self, duration_s: float | None = None, stats_path: str | None = None) -> dict:
-        from console.pacer import Pacer
+        from console import pacer as pacer_mod
 
-        pacer = Pacer(self.dt)
+        pacer = pacer_mod.Pacer(self.dt)
+        # Sleep, never spin: the emulator shares 2 cores with the console it serves, and a real
+        # KRC's send times jitter too (the host counts packets later than 1.5 ms as late).
+        pacer_mod.SPIN_S = 0.0
         # A full garbage collection of this process (MuJoCo, Pinocchio) pauses for 100 ms:
         # the collector is off and the young generation is collected once a second instead.
         gc.collect()
