@@ -148,7 +148,13 @@ def _websocket_client(url: str, seconds: float) -> dict:
     ws_url = url.replace("http://", "ws://").replace("localhost", "127.0.0.1")
     n = size = 0
     t_end = time.monotonic() + seconds
+    import msgspec
+
+    camera = {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [1.5, 0.0, 0.8], "fov": 0.9,
+              "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800, "look_at": [0.5, 0.0, 0.1],
+              "up_direction": [0.0, 0.0, 1.0]}
     with connect(ws_url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None, open_timeout=60) as ws:
+        ws.send(msgspec.msgpack.encode(camera))  # viser counts a client as connected after its first camera
         while time.monotonic() < t_end:
             try:
                 m = ws.recv(timeout=1.0)

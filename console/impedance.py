@@ -173,6 +173,8 @@ class CartesianImpedance:
         self._tau0 = np.zeros(nv)
         self._zero_g = np.zeros(nv)
         self._tick = 0
+        self.defer_slow = False  # refresh D and N^T in after_command (one tick later), not in torque
+        self._slow_due = False
         self.set_stiffness(self.params.k_trans, self.params.k_rot)
 
     def set_stiffness(self, k_trans: float, k_rot: float, zeta: float | None = None) -> None:
@@ -215,7 +217,10 @@ class CartesianImpedance:
         """
         prm, k = self.params, self.kin
         if self._tick % prm.slow_every == 0:
-            self._refresh_slow(q)
+            if self.defer_slow:
+                self._slow_due = True
+            else:
+                self._refresh_slow(q)
         self._tick += 1
         g = pin.computeGeneralizedGravity(self.model, self.data, q) if prm.gravity else self._zero_g
         impedance_torque(p_des, R_des, k.p, k.R, k.J, k.xdot, self.K, self.D, self.Nt,
@@ -223,6 +228,13 @@ class CartesianImpedance:
                          self._near_limits, self._q_lo, self._q_hi, prm.k_limit,
                          self.tau_max, self._err, self.wrench, self._tau0, self.tau)
         return self.tau
+
+    def after_command(self, q: np.ndarray) -> None:
+        """With ``defer_slow``: the due refresh of damping and projector, run once the torque
+        has gone out (on a device clock, out of the time between packet in and command out)."""
+        if self._slow_due:
+            self._slow_due = False
+            self._refresh_slow(q)
 
     def compute(self, q: np.ndarray, qd: np.ndarray, p_des: np.ndarray, R_des: np.ndarray) -> np.ndarray:
         """Kinematics and torque in one call (tests, tools)."""

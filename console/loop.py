@@ -166,6 +166,10 @@ class ControlLoop:
         self.last_frame: np.ndarray | None = None
         self._jog: tuple[np.ndarray, np.ndarray] | None = None
         self._stepped = False
+        # On a device clock the 50 Hz refresh of damping and null space runs after the command
+        # went out, so that it never lengthens the answer to a packet (§8).
+        self._defer = backend.paced_by_device
+        self.impedance.defer_slow = self._defer
         self.load_preset(preset)
 
     # -- task state ----------------------------------------------------------------------
@@ -388,6 +392,8 @@ class ControlLoop:
         if b.wants_pose:
             self._command_pose()
         b.command_torque(tau)
+        if self._defer:
+            self.impedance.after_command(st.q)
         self._stepped = True
         b.step()
 
