@@ -91,9 +91,15 @@ class FriEmulator:
         self.model = robot.controller_model()
         self.data = self.model.createData()
         self.fid = self.model.getFrameId(robot.SENSOR_FRAME)
+        from console import impedance as impedance_mod
+
+        impedance_mod.warm_up()  # the compiled eq. 1 of Cartesian mode, loaded now, not at the switch to CMD
         self.cart = CartesianImpedance(self.model, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN, robot.Q_MAX,
                                        robot.Q_HOME, ImpedanceParams(gravity=True))
         self._cart_gains = (None, None, None)
+        q0 = self.plant.read_state().q.copy()
+        k0 = self.cart.kinematics(q0, np.zeros(7))
+        self.cart.compute(q0, np.zeros(7), k0.p.copy(), k0.R.copy())  # first calls (LAPACK, Pinocchio) now
         self.msr = fp.new_measurement()
         self.cmd: np.ndarray | None = None  # the last good command
         self.cmd_flags_cmd = None  # cmdFlags when CMD began
@@ -350,8 +356,8 @@ class FriEmulator:
         self._fill(t)
         self._send(t)
         c1 = clock()
-        # 0.8 ms into the cycle, and at least 0.3 ms after the send: the emulator's own lateness
-        # is not the host's fault, and a cycle never grows past its period waiting
+        # 0.8 ms into the cycle as scheduled, and at least 0.3 ms after the send: the emulator's
+        # own lateness is not the host's fault, and a late cycle does not wait its whole period
         on_time = self._receive(self.seq & 0xFFFF, max(t_start + ANSWER_DEADLINE_S, c1 + 0.0003), t)
         c2 = clock()
         if not on_time:
@@ -396,6 +402,7 @@ class FriEmulator:
         t_report = time.monotonic() + 5.0
         try:
             while not self.stop and (n_end is None or self.k < n_end):
+                scheduled = pacer.t_next
                 late = pacer.wait()
                 if late > 0.002:  # the emulator itself was late (a loaded machine): say so
                     self.stats["late_cycles"] += 1
@@ -414,7 +421,7 @@ class FriEmulator:
                         time.sleep(self.dt)
                     pacer.t_next = time.perf_counter()
                     continue
-                self.cycle(start)
+                self.cycle(scheduled)
                 if self.k % 1000 == 500:
                     gc.collect(0)
                 pacer.done()
