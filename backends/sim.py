@@ -4,8 +4,20 @@ The controller only sees what the real robot would give it (``Backend``): joint 
 1 ms and a tactile frame at the sensor rate. Physics runs in lockstep with the controller:
 one ``step`` is one ``mj_step`` of ``dt`` = 1 ms, so a simulated result never depends on
 wall-clock timing.
+
+Model mismatch (``SimBackend(mismatch=...)``): by default the plant has exactly the
+controller's inertial parameters (both models come from one table, static/build_models.py),
+which no real arm does. A ``PlantMismatch`` (or the name of one in ``MISMATCH_PRESETS``)
+changes the arm links' inertial parameters in the loaded MjModel (``body_mass``,
+``body_inertia``, ``body_ipos`` of ``lwr_link_1..7``; then ``mj_setConst``), so that gravity
+compensation, the Cartesian inertia behind the damping and the null-space term are computed
+on a model that is not the plant's, as on hardware. The pad (weighed with the sensor), the
+base and the scene keep theirs. The changes are deterministic: the per-link factors and
+directions come from ``numpy.random.default_rng(seed)`` drawn in link order.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -25,16 +37,102 @@ _KINDS = {
 }
 
 
+MISMATCH_BODIES = tuple(f"lwr_link_{i}" for i in range(1, 8))
+
+
+@dataclass(frozen=True)
+class PlantMismatch:
+    """Inertial parameters of the plant's arm links other than the controller's.
+
+    Link i (in order 1..7) gets, from one ``numpy.random.default_rng(seed)``:
+      mass      m_i * mass_scale * (1 + mass_spread * u_i), u_i ~ U(-1, 1)
+      inertia   I_i * (its mass factor) * (1 + inertia_spread * v_i), v_i ~ U(-1, 1)
+                (the principal moments scaled alike, so they stay a valid inertia)
+      CoM       c_i + com_shift_m * n_i, n_i a uniform random unit vector (link frame)
+    """
+
+    mass_scale: float = 1.0
+    mass_spread: float = 0.0
+    inertia_spread: float = 0.0
+    com_shift_m: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("mass_scale", "mass_spread", "inertia_spread", "com_shift_m"):
+            v = getattr(self, name)
+            if not np.isfinite(v) or v < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        if not (self.mass_scale > 0 and self.mass_spread < 1 and self.inertia_spread < 1):
+            raise ValueError("mass_scale must be > 0 and the spreads below 1")
+
+    def apply(self, model: mujoco.MjModel) -> list[dict]:
+        """Change ``model``'s arm links in place; returns per link the old and new values."""
+        rng = np.random.default_rng(self.seed)
+        table = []
+        for name in MISMATCH_BODIES:
+            b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+            if b < 0:
+                raise ValueError(f"model has no body {name}")
+            u, v = rng.uniform(-1.0, 1.0, size=2)
+            n = rng.normal(size=3)
+            n /= np.linalg.norm(n)
+            k_mass = self.mass_scale * (1.0 + self.mass_spread * u)
+            k_inertia = k_mass * (1.0 + self.inertia_spread * v)
+            row = {"body": name, "mass": float(model.body_mass[b]), "com": model.body_ipos[b].tolist(),
+                   "inertia": model.body_inertia[b].tolist()}
+            model.body_mass[b] *= k_mass
+            model.body_inertia[b] *= k_inertia
+            model.body_ipos[b] += self.com_shift_m * n
+            row.update(plant_mass=float(model.body_mass[b]), plant_com=model.body_ipos[b].tolist(),
+                       plant_inertia=model.body_inertia[b].tolist())
+            table.append(row)
+        return table
+
+
+MISMATCH_PRESETS: dict[str, PlantMismatch] = {
+    # a CAD model against the real arm: every link's mass within +-10 %, its inertia within
+    # a further +-25 %, its centre of mass 15 mm away (identified LWR models differ from the
+    # CAD values by about this much)
+    "cad": PlantMismatch(mass_spread=0.10, inertia_spread=0.25, com_shift_m=0.015, seed=0),
+    # the same with the whole arm 10 % heavier / lighter than the controller believes
+    "cad+10": PlantMismatch(mass_scale=1.10, mass_spread=0.10, inertia_spread=0.25, com_shift_m=0.015, seed=0),
+    "cad-10": PlantMismatch(mass_scale=0.90, mass_spread=0.10, inertia_spread=0.25, com_shift_m=0.015, seed=0),
+}
+
+
+def mismatch_names() -> list[str]:
+    return list(MISMATCH_PRESETS)
+
+
+def resolve_mismatch(mismatch: "str | PlantMismatch | None") -> PlantMismatch | None:
+    """None, a preset name, or a ``PlantMismatch`` -> ``PlantMismatch`` or None."""
+    if mismatch is None or isinstance(mismatch, PlantMismatch):
+        return mismatch
+    if isinstance(mismatch, str) and mismatch in MISMATCH_PRESETS:
+        return MISMATCH_PRESETS[mismatch]
+    raise ValueError(f"unknown plant mismatch {mismatch!r}; valid: {', '.join(mismatch_names())} "
+                     "(or a PlantMismatch, or None)")
+
+
 class SimBackend(Backend):
     name = "sim"
     is_simulation = True
 
     def __init__(self, scene: str = "rod_on_table", sensor: SensorParams | None = None,
-                 q0: np.ndarray | None = None, seed: int | None = None):
+                 q0: np.ndarray | None = None, seed: int | None = None,
+                 scene_options: dict[str, float] | None = None,
+                 mismatch: "str | PlantMismatch | None" = None):
         self.scene = scene
+        self.mismatch = resolve_mismatch(mismatch)
         self.model = mujoco.MjModel.from_xml_path(scene_path(scene))  # raises for unknown scenes
+        self.scene_options = dict(scene_options or {})
+        apply_scene_options(self.model, self.scene_options)
         sim_sensor.warm_up()
         self.data = mujoco.MjData(self.model)
+        self.mismatch_table: list[dict] = []
+        if self.mismatch is not None:  # the plant's inertial parameters, not the controller's
+            self.mismatch_table = self.mismatch.apply(self.model)
+            mujoco.mj_setConst(self.model, self.data)
         self.dt = float(self.model.opt.timestep)
         self.sensor_params = sensor or SensorParams()
         self.sensor = SimTactileSensor(self.model, self.sensor_params)
@@ -102,6 +200,22 @@ class SimBackend(Backend):
         self._seq += 1
         self._pending = TactileFrame(float(self.data.time), self._seq, p)
 
+    def ground_truth(self, what: str, **query):
+        """``"body_pose"`` (body=name) -> (position, rotation matrix) now; ``"stiffness"``
+        (points = (n, 3) contact points in {g}, force_n) -> N/mm under a rigid probe at each
+        point (``backends/sim_truth.py``); ``"scene"`` -> the scene's plant parameters."""
+        from backends import sim_truth
+
+        if what == "body_pose":
+            b = self.model.body(query["body"]).id
+            return self.data.xpos[b].copy(), self.data.xmat[b].reshape(3, 3).copy()
+        if what == "stiffness":
+            return sim_truth.probe_stiffness(self.scene, np.asarray(query["points"], float),
+                                             float(query.get("force_n", 5.0)), self.scene_options)
+        if what == "scene":
+            return sim_truth.scene_facts(self.scene)
+        return None
+
     # -- benchmark -------------------------------------------------------------------------
     def stage_costs(self, n: int = 3000) -> dict[str, float]:
         """Microseconds per call of the plant's own stages, on copies of the current state
@@ -123,8 +237,12 @@ class SimBackend(Backend):
 
     # -- views -----------------------------------------------------------------------------
     def truth(self) -> dict[str, float]:
-        """The force pressing the pad at the last tactile frame (before sensor effects)."""
-        return {"contact_force_n": self.sensor.last_force_n}
+        """The force pressing the pad at the last tactile frame (before sensor effects) and
+        its centre of pressure in {s} (the contact forces' and that of their elastic part)."""
+        s = self.sensor
+        return {"contact_force_n": s.last_force_n,
+                "contact_cop_x_mm": 1e3 * float(s.last_cop_m[0]), "contact_cop_y_mm": 1e3 * float(s.last_cop_m[1]),
+                "elastic_cop_x_mm": 1e3 * float(s.elastic_cop_m[0]), "elastic_cop_y_mm": 1e3 * float(s.elastic_cop_m[1])}
 
     def scene_objects(self) -> list[SceneObject]:
         """Geoms of the scene that are not part of the robot (table, rod, ...)."""
@@ -150,6 +268,42 @@ class SimBackend(Backend):
                                    tuple(float(v) for v in _mat_to_quat(self.data.geom_xmat[g])),
                                    tuple(float(v) for v in m.geom_rgba[g]), body))
         return out
+
+
+def apply_scene_options(model: mujoco.MjModel, options: dict[str, float]) -> None:
+    """Change a scene before a run: ``"<body>.x_mm"``, ``.y_mm``, ``.z_mm`` (added to the
+    body's position in its parent) and ``"<body>.yaw_deg"`` (turned about the parent's z); a
+    body with a free joint moves through its initial joint position instead.
+    ``"<joint prefix>*.stiffness_scale"`` scales the stiffness of the joints whose names start
+    with the prefix, and their armature alike (the same natural frequency, so the same step
+    stays stable): e.g. ``rod_hinge_*.stiffness_scale = 30`` makes the cantilever nearly rigid."""
+    for key, value in options.items():
+        body, _, what = key.partition(".")
+        if body.endswith("*") and what == "stiffness_scale":
+            js = [j for j in range(model.njnt) if model.joint(j).name.startswith(body[:-1])]
+            if not js or not float(value) > 0:
+                raise ValueError(f"scene option {key!r}: no joint named {body} or a scale that is not positive")
+            for j in js:
+                model.jnt_stiffness[j] *= float(value)
+                model.dof_armature[model.jnt_dofadr[j]] *= float(value)
+            continue
+        try:
+            b = model.body(body).id
+        except KeyError:
+            raise ValueError(f"scene option {key!r}: the scene has no body {body!r}") from None
+        jnt = model.body_jntadr[b]
+        free = jnt >= 0 and model.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_FREE
+        pos = model.qpos0[model.jnt_qposadr[jnt]:][:3] if free else model.body_pos[b]
+        quat = model.qpos0[model.jnt_qposadr[jnt] + 3:][:4] if free else model.body_quat[b]
+        if what in ("x_mm", "y_mm", "z_mm"):
+            pos["xyz".index(what[0])] += 1e-3 * float(value)
+        elif what == "yaw_deg":
+            h = 0.5 * np.radians(float(value))
+            q = np.zeros(4)
+            mujoco.mju_mulQuat(q, np.array([np.cos(h), 0.0, 0.0, np.sin(h)]), np.array(quat))
+            quat[:] = q
+        else:
+            raise ValueError(f"scene option {key!r}: valid are <body>.x_mm, .y_mm, .z_mm, .yaw_deg")
 
 
 def _as_slice(idx: np.ndarray) -> slice | np.ndarray:

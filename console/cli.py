@@ -3,8 +3,11 @@
     tactile-console                      start the browser console on the simulation
     tactile-console serve [...]          the same, with options
     tactile-console run --task edge-servo --duration 20 --metrics out.json [--realtime] [--seed N]
+                        [--set NAME=VALUE ...] [--params FILE.toml]
     tactile-console bench                per-stage costs and the headless real-time factor
-    tactile-console tasks                list the task presets
+    tactile-console tasks [--params]     list the task presets (and their parameters)
+    tactile-console results [--tasks ...] run every task and regenerate docs/results.md
+    tactile-console calibrate            measure the pad's compliance (static/calibration/)
     tactile-console run|serve --backend hardware --fri-port 49938 --wts-device /dev/ttyACM0
                                          the real arm (FRI) and sensor (serial); also sensor-only, arm-only
     tactile-console emulate fri [--wts] | emulate wts
@@ -24,7 +27,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from console.presets import load_preset, preset_names
+from console.presets import load_params_toml, load_preset, parse_assignments, preset_names
 
 BACKENDS = ("sim", "hardware", "sensor-only", "arm-only")
 HARDWARE = BACKENDS[1:]
@@ -34,7 +37,7 @@ def make_backend(name: str, scene: str, seed: int | None, **options: Any):
     """Build the backend ``name`` for ``scene`` (the factory every run and the console use).
 
     sim: the MuJoCo plant (``backends/sim.py``); ``options`` go to ``SimBackend`` (``sensor``:
-    ``SensorParams``; ``q0``: start posture)."""
+    ``SensorParams``; ``q0``: start posture; ``scene_options``: the task's scene changes)."""
     if name == "sim":
         from backends.sim import SimBackend
         from backends.sim_sensor import SensorParams
@@ -46,9 +49,10 @@ def make_backend(name: str, scene: str, seed: int | None, **options: Any):
     raise ValueError(f"unknown backend {name!r}; valid: {', '.join(BACKENDS)}")
 
 
-def _make_hardware(name: str, scene: str, fri=None, wts=None):
+def _make_hardware(name: str, scene: str, fri=None, wts=None, scene_options=None):
     """hardware / sensor-only / arm-only (``backends/hardware.py``): ``fri`` a ``FriParams``,
-    ``wts`` a ``WtsParams``; the sensor is opened first, so that a missing one fails fast."""
+    ``wts`` a ``WtsParams``; the sensor is opened first, so that a missing one fails fast. A task's
+    ``scene_options`` change the simulated scene only: the real world is what it is."""
     from backends.hardware import HardwareBackend
 
     sensor = arm = None
@@ -145,8 +149,11 @@ def backend_factory(name: str, **options: Any):
     return functools.partial(_build, name, options)
 
 
-def _build(name: str, options: dict, scene: str, seed: int | None):
-    return make_backend(name, scene, seed, **dict(options))
+def _build(name: str, options: dict, scene: str, seed: int | None, scene_options: dict | None = None):
+    opts = dict(options)
+    if scene_options:
+        opts["scene_options"] = dict(scene_options)
+    return make_backend(name, scene, seed, **opts)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -189,6 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
     r.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise (default 0)")
     r.add_argument("--backend", default="sim", choices=BACKENDS, help="plant (%(choices)s)")
+    _task_value_args(r)
     add_hardware_args(r)
 
     s = sub.add_parser("serve", help="start the browser console")
@@ -197,6 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--task", default="edge-servo", choices=tasks, help="task preset (%(choices)s)")
     s.add_argument("--backend", default="sim", choices=BACKENDS, help="plant (%(choices)s)")
     s.add_argument("--seed", type=int, default=0)
+    _task_value_args(s)
     add_hardware_args(s)
 
     e = sub.add_parser("emulate", help="emulated devices: a KRC over FRI (fri) or a WTS-0614 on a pty (wts)",
@@ -207,8 +216,32 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="print per-stage costs and the headless real-time factor")
     b.add_argument("--duration", type=_positive_float, default=10.0)
 
-    sub.add_parser("tasks", help="list the task presets")
+    t = sub.add_parser("tasks", help="list the task presets")
+    t.add_argument("--params", action="store_true", help="also list each task's parameters")
+
+    res = sub.add_parser("results", help="run every task and regenerate docs/results.md with plots")
+    res.add_argument("--tasks", nargs="*", help="only these tasks (default: all with a results entry)")
+    res.add_argument("--out", type=Path, default=Path("docs"), help="where results.md and the plots go")
+
+    sub.add_parser("calibrate", help="measure the pad's compliance on the stiffened rod (static/calibration/)")
     return p
+
+
+def _task_value_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a task parameter (repeatable; `tactile-console tasks --params` lists them)")
+    p.add_argument("--params", type=Path, metavar="FILE.toml", help="task parameters from a TOML file ([task] table)")
+
+
+def task_values(args: argparse.Namespace) -> dict:
+    """Task parameter values from ``--params FILE.toml`` then ``--set NAME=VALUE`` (which wins),
+    checked against the task's declared names and ranges (``ValueError`` names the one at fault)."""
+    values: dict = {}
+    if getattr(args, "params", None):
+        values.update(load_params_toml(args.params))
+    values.update(parse_assignments(getattr(args, "set", None)))
+    load_preset(args.task, values)  # validates every name and value
+    return values
 
 
 def _summary(m: dict) -> str:
@@ -234,10 +267,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.backend in ("sensor-only", "arm-only"):
         raise ValueError(f"run needs the arm and the sensor; --backend {args.backend} is for the console "
                          "(serve): sensor calibration, jog")
+    preset = load_preset(args.task, task_values(args))
     if args.backend in HARDWARE:
         _realtime_priority()
     try:
-        result = run_task(args.task, args.duration, backend_factory(args.backend, **hardware_options(args)),
+        result = run_task(preset, args.duration, backend_factory(args.backend, **hardware_options(args)),
                           seed=args.seed, realtime=args.realtime)
     except BackendError as e:
         print(f"tactile-console: error: {e}", file=sys.stderr)
@@ -247,12 +281,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.metrics:
         try:
             args.metrics.parent.mkdir(parents=True, exist_ok=True)
-            args.metrics.write_text(json.dumps(m, indent=2, allow_nan=False, default=_json_default))
+            args.metrics.write_text(json.dumps(_finite(m), indent=2, allow_nan=False, default=_json_default))
         except OSError as e:
             print(f"tactile-console: cannot write metrics to {args.metrics}: {e}", file=sys.stderr)
             return 1
         print(f"metrics written to {args.metrics}")
     return 0
+
+
+def _finite(o):
+    """NaN and inf become null: the metrics file is strict JSON."""
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    return o
 
 
 def _json_default(o):
@@ -263,10 +308,31 @@ def _json_default(o):
     raise TypeError(f"cannot serialise {type(o).__name__}")
 
 
-def cmd_tasks(_: argparse.Namespace) -> int:
+def cmd_tasks(args: argparse.Namespace) -> int:
     for name in preset_names():
         pre = load_preset(name)
-        print(f"{name:16s} {pre.title}  (scene {pre.scene})")
+        print(f"{name:22s} {pre.title}  (scene {pre.scene})")
+        if getattr(args, "params", False):
+            for p in pre.params.values():
+                print(f"    --set {p.name}={p.default!r:<8}  {p.range_text():24s} {p.help}")
+    return 0
+
+
+def cmd_results(args: argparse.Namespace) -> int:
+    from console.results import main as results_main
+
+    return results_main(backend_factory("sim"), args.out, args.tasks)
+
+
+def cmd_calibrate(_: argparse.Namespace) -> int:
+    from console.calibration import calibrate_pad_compliance
+    from console.estimators import CALIBRATION_DIR
+
+    pc = calibrate_pad_compliance(backend_factory("sim"))
+    path = CALIBRATION_DIR / "pad_compliance.json"
+    pc.save(path)
+    print(f"pad compliance: {len(pc.force_n)} points, sink {1e3 * pc.sink_m[-1]:.3f} mm at "
+          f"{pc.force_n[-1]:.1f} N; written to {path}")
     return 0
 
 
@@ -283,7 +349,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         print(f"tactile-console: the browser console is not available: {e}", file=sys.stderr)
         return 1
     return serve(args.host, args.port, args.task, backend_factory(args.backend, **hardware_options(args)),
-                 args.backend, seed=args.seed)
+                 args.backend, seed=args.seed, task_values=task_values(args))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -295,7 +361,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd is None:
         parser.print_help()
         return 2
-    handlers = {"run": cmd_run, "serve": cmd_serve, "bench": cmd_bench, "tasks": cmd_tasks, "emulate": cmd_emulate}
+    handlers = {"run": cmd_run, "serve": cmd_serve, "bench": cmd_bench, "tasks": cmd_tasks,
+                "results": cmd_results, "calibrate": cmd_calibrate, "emulate": cmd_emulate}
     try:
         return handlers[args.cmd](args)
     except ValueError as e:  # bad input that got past argparse: a message, no traceback

@@ -20,6 +20,7 @@ from console.loop import ControlLoop
 from console.presets import TaskPreset, load_preset
 from console.servo import ServoGains
 from console.states import PHASES
+from console.task_metrics import task_metrics
 
 FINAL_WINDOW_S = 0.5  # "final" values are means over the last half second
 SETTLE_SMOOTH_FRAMES = 10  # settle time is judged on 100 ms moving means, not single noisy frames
@@ -78,6 +79,8 @@ class RunResult:
             "safety": {"state": loop.safety.state, "reason": loop.safety.reason, "trips": loop.safety.trips},
             "tactile_frames": loop.frames,
             "timing": loop.timing.summary(),
+            "params": dict(self.preset.values),
+            **task_metrics(self),
             "backend_diagnostics": loop.backend.diagnostics(),
         }
 
@@ -115,7 +118,7 @@ def run_task(task: str | TaskPreset, duration_s: float, backend_factory: Backend
     preset = load_preset(task) if isinstance(task, str) else task
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration_s!r}")
-    backend = backend_factory(preset.scene, seed)
+    backend = backend_factory(preset.scene, seed, preset.scene_options or None)
     try:
         loop = ControlLoop(backend, preset, gains=gains, impedance=impedance, history_s=duration_s + 1.0)
         t0 = time.perf_counter()

@@ -46,6 +46,7 @@ class SafetyMonitor:
     bad_frames: int = 0
     trips: int = 0
     latched: bool = False  # a hold that only a re-arm clears (hardware faults)
+    _frames_clear: bool = False
 
     def __post_init__(self) -> None:
         self._q_lo = np.asarray(self.q_min, float).tolist()
@@ -58,20 +59,25 @@ class SafetyMonitor:
             self.trips += 1
         self.state, self.reason = ESTOP, reason
 
-    def hold(self, reason: str, latched: bool = False, replace: bool = False) -> None:
-        """Hold; a ``latched`` hold (which also replaces a plain one) waits for ``rearm``;
+    def hold(self, reason: str, clears_with_frames: bool = False, latched: bool = False,
+             replace: bool = False) -> None:
+        """Hold the pose. ``clears_with_frames``: the hold ends by itself when valid tactile
+        frames flow again (watchdog, bad frames); any other hold stays until ``rearm`` or until
+        its source releases it (``release_hold``). A ``latched`` hold (a hardware fault, which
+        also replaces a plain hold) ignores ``release_hold`` and waits for ``rearm``;
         ``replace`` gives a plain hold a more specific reason (a device error behind a watchdog)."""
         if self.state == OK or (self.state == HOLD and not self.latched and (latched or replace)):
             self.state, self.reason = HOLD, reason
+            self._frames_clear = clears_with_frames and not latched
             self.latched = latched
 
     def release_hold(self) -> None:
         if self.state == HOLD and not self.latched:
             self.state, self.reason = OK, ""
 
-    def rearm(self, q: np.ndarray, p: np.ndarray, force: float) -> tuple[bool, str]:
-        """Operator re-arm: allowed only if no limit is violated now."""
-        why = self.violation(q, p, force)
+    def rearm(self, q: np.ndarray, p: np.ndarray, force: float, qd: np.ndarray | None = None) -> tuple[bool, str]:
+        """Operator re-arm: allowed only if no limit (joint speed included) is violated now."""
+        why = self.violation(q, p, force, qd)
         if why:
             return False, f"cannot re-arm: {why}"
         self.state, self.reason, self.bad_frames, self.latched = OK, "", 0, False
@@ -130,10 +136,10 @@ class SafetyMonitor:
 
     def frame_ok(self) -> None:
         self.bad_frames = 0
-        if self.state == HOLD:
+        if self.state == HOLD and self._frames_clear:
             self.release_hold()
 
     def frame_bad(self, why: str) -> None:
         self.bad_frames += 1
         if self.bad_frames >= self.limits.max_bad_frames:
-            self.hold(f"{self.bad_frames} bad tactile frames in a row ({why})")
+            self.hold(f"{self.bad_frames} bad tactile frames in a row ({why})", clears_with_frames=True)

@@ -14,14 +14,18 @@ geometry and confirmed by the closed-loop tests, not copied from the papers (doc
 - alpha_z -> w_z: turning {s} by +t about its normal turns the edge by -t in {s}: G = -1.
 - ZMP_x -> w_y: more pressure at the +x end makes ZMP_x negative; +w_y lifts the +x end: G = +1.
 - ZMP_y -> w_x: more pressure at the +y end makes ZMP_y negative; +w_x presses the +y end: G = -1.
-- CoP -> rotation (point contact, a1/a2 = 0): the same sign as the ZMP entry of that row,
-  because with a1 = 0 the ZMP_x column *is* CoP_x and both switch mechanisms must move alike.
+- CoP_x -> w_y: pressure at the -x end (CoP_x < 0) needs the +x end lowered, -w_y: G = -1.
+- CoP_y -> w_x: pressure at the +y end (CoP_y > 0) needs that end lifted, -w_x: G = +1.
+  The CoP and ZMP entries of a rotation row have opposite signs, because for the same shift of
+  pressure CoP and ZMP = CoC - CoP move in opposite directions.
+- ZMP_x -> x, ZMP_y -> y: with a1 (a2) = 0 the ZMP column is -CoP (docs/method.md §4): G = +1,
+  the CoP entry's motion; with a1 = 1 a translation moves CoC and CoP alike and leaves ZMP be.
 
 Decisions:
 
 - ``x`` in eq. 7 is the *measured* pose (forward kinematics at the servo tick). With the
   impedance spring in between, a pure P law would settle at f = f_des K K_P / (1 + K K_P);
-  the integral term of the ZMP seed carries the spring offset that presses f_des.
+  the integral term of the ZMP paper carries the spring offset that presses f_des.
 - Twist rows that P leaves inactive hold the pose they had (artificial constraint): their
   offset is the error to the latched reference, so friction cannot drag them away.
 - Every servo tick the setpoint may move at most ``max_step_mm`` / ``max_step_rad`` from the
@@ -42,11 +46,11 @@ from console import so3
 from console.jacobian import ALLOWED_ENTRIES, ALPHA, SHAT_NAMES, TWIST_NAMES, Projection, wrap_angle_error
 
 ENTRY_SIGN: dict[tuple[str, str], float] = {
-    ("CoP_x", "x"): -1.0, ("ZMP_x", "x"): -1.0,
-    ("CoP_y", "y"): -1.0, ("ZMP_y", "y"): -1.0,
+    ("CoP_x", "x"): -1.0, ("ZMP_x", "x"): 1.0,
+    ("CoP_y", "y"): -1.0, ("ZMP_y", "y"): 1.0,
     ("f", "z"): 1.0,
-    ("CoP_y", "w_x"): -1.0, ("ZMP_y", "w_x"): -1.0,
-    ("CoP_x", "w_y"): 1.0, ("ZMP_x", "w_y"): 1.0,
+    ("CoP_y", "w_x"): 1.0, ("ZMP_y", "w_x"): -1.0,
+    ("CoP_x", "w_y"): -1.0, ("ZMP_x", "w_y"): 1.0,
     ("alpha_z", "w_z"): -1.0,
 }
 assert set(ENTRY_SIGN) == set(ALLOWED_ENTRIES)
@@ -101,13 +105,15 @@ def _limit_pose(p_des, R_des, p0, R0, max_m, max_rad):
 
 
 @njit(cache=True)
-def servo_step(d, Pm, Sg, active, kp, ki, dt, to_si, p, R, ref_p, ref_R, integral, bumpless,
+def servo_step(d, Pm, Sg, active, accumulate, kp, ki, dt, to_si, p, R, ref_p, ref_R, integral, bumpless,
                max_step_m, max_step_rad, max_off_m, max_off_rad, max_off_mm, e_s, u_s):
     """One tick of the servo law (docs/method.md §5), compiled; updating the setpoint (ref_p, ref_R) in place.
 
     d = s_des - s_hat on the columns P reads (0 elsewhere); e_s = P d (eq. 6); the signed
     error G o e_s drives a PI per active twist row (eq. 8, in {s}, mm/rad -> m/rad); inactive
-    rows hold the latched setpoint; x_des = x + Ad_{g<-s} u (eq. 7, Ad at the {s} origin);
+    rows hold the latched setpoint; ``accumulate`` rows add K_P G e_s to the latched setpoint
+    (x_des += u: a constant error becomes a constant speed, the papers' sliding);
+    x_des = x + Ad_{g<-s} u (eq. 7, Ad at the {s} origin);
     then the per-tick step limit (from the previous setpoint) and the offset limit (from the
     measured pose). ``bumpless`` loads the integral with the offset already commanded.
     """
@@ -131,6 +137,9 @@ def servo_step(d, Pm, Sg, active, kp, ki, dt, to_si, p, R, ref_p, ref_R, integra
     for i in range(6):
         if not active[i]:
             u_s[i] = hold[i]
+            continue
+        if accumulate[i]:
+            u_s[i] = hold[i] + kp[i] * signed[i] * to_si[i]
             continue
         if bumpless:
             offset = hold[i] / to_si[i]  # mm or rad
@@ -167,7 +176,7 @@ class ServoGains:
     kp: np.ndarray = field(default_factory=lambda: np.array([0.3, 0.3, 0.6, 0.004, 0.004, 0.2]))
     ki: np.ndarray = field(default_factory=lambda: np.array([0.5, 0.5, 6.0, 0.01, 0.01, 0.5]))
     max_step_mm: float = 0.5  # per servo tick (0.5 mm at 100 Hz = 50 mm/s)
-    max_step_rad: float = 0.002  # per servo tick (0.2 rad/s at 100 Hz; see below)
+    max_step_rad: float = 0.01  # per servo tick (1 rad/s at 100 Hz): a safety bound, not a shaping limit
     max_offset_mm: float = 15.0  # |x_des - x|, bounds the commanded force to K * 15 mm
     max_offset_rad: float = 0.2
 
@@ -224,6 +233,7 @@ class TactileServo:
         self.e_s = np.zeros(6)  # last e_s = P (s_des - s_hat), per twist row
         self.u_s = np.zeros(6)  # last offset in {s} (m, rad)
         self._active = np.zeros(6, dtype=bool)
+        self.accumulate = np.zeros(6, dtype=bool)  # twist rows whose setpoint integrates u (sliding)
         self._err = np.zeros(6)
         self._to_si = np.array([1e-3, 1e-3, 1e-3, 1.0, 1.0, 1.0])  # mm -> m on translation rows
         self._cache: _PCache | None = None
@@ -278,7 +288,7 @@ class TactileServo:
         if (active != self._active).any():  # a row that became (in)active starts from zero
             self.integral[active != self._active] = 0.0
             self._active[:] = active
-        servo_step(d, P.matrix, c.signed, active, g.kp, g.ki, self.dt, self._to_si,
+        servo_step(d, P.matrix, c.signed, active, self.accumulate, g.kp, g.ki, self.dt, self._to_si,
                            p, R, self.ref.p, self.ref.R, self.integral, self._bumpless,
                            g.max_step_mm * 1e-3, g.max_step_rad, g.max_offset_mm * 1e-3,
                            g.max_offset_rad, g.max_offset_mm, self.e_s, self.u_s)
@@ -290,6 +300,7 @@ def warm_up() -> None:
     """Load the compiled kernels before a paced loop starts."""
     so3.warm_up()
     z3, z6 = np.zeros(3), np.zeros(6)
-    servo_step(z6, np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6, dtype=bool), z6, z6, 0.01, np.ones(6),
+    servo_step(z6, np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6, dtype=bool), np.zeros(6, dtype=bool), z6, z6,
+               0.01, np.ones(6),
                z3, np.eye(3), np.zeros(3), np.eye(3), np.zeros(6), False, 1e-3, 1e-2, 1e-2, 0.1, 10.0,
                np.zeros(6), np.zeros(6))

@@ -182,7 +182,6 @@ class Console:
         self.scene3d = Scene3D(server, scene)
         self.rec = None
         self.cycles = 0
-        self.publish_s = 0.0
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(self._on_disconnect)
         self.threads = [threading.Thread(target=f, name=n, daemon=True) for f, n in
@@ -264,7 +263,6 @@ class Console:
         next_t = time.monotonic()
         last_frames = -1
         while not self.stop.is_set():
-            t0 = time.monotonic()
             try:
                 rec = self.ch.state.read()
             except TimeoutError:
@@ -300,7 +298,6 @@ class Console:
                     except Exception:
                         traceback.print_exc()
                 self.cycles += 1
-            self.publish_s += time.monotonic() - t0
             next_t += period
             delay = next_t - time.monotonic()
             if delay < -0.5:
@@ -337,7 +334,7 @@ def _dump_timing(ch: Channels) -> None:
 
 
 def serve(host: str, port: int, task: str, backend_factory: BackendFactory, backend_name: str,
-          seed: int | None = 0) -> int:
+          seed: int | None = 0, task_values: dict | None = None) -> int:
     """Run the console until Ctrl-C / SIGTERM; returns the exit code.
 
     ``backend_factory(scene, seed)`` builds the plant in the control process (picklable: the
@@ -345,7 +342,7 @@ def serve(host: str, port: int, task: str, backend_factory: BackendFactory, back
     from console.presets import load_preset
 
     try:
-        load_preset(task)
+        preset = load_preset(task, task_values)
     except ValueError as e:
         print(f"tactile-console: error: {e}", file=sys.stderr)
         return 2
@@ -362,7 +359,7 @@ def serve(host: str, port: int, task: str, backend_factory: BackendFactory, back
     ctx = mp.get_context("spawn")
     parent_conn, child_conn = ctx.Pipe()
     proc = ctx.Process(target=control_process.main, name="tactile-control",
-                       args=(ch.names, task, backend_factory, seed, os.getpid(), child_conn), daemon=True)
+                       args=(ch.names, preset, backend_factory, seed, os.getpid(), child_conn), daemon=True)
     beating = threading.Event()
 
     def _heartbeat() -> None:  # from before the child starts until the console closes
