@@ -100,6 +100,8 @@ def apply(loop, cmd: dict[str, Any]) -> str:
     if op == "gains":
         return set_gains(loop, kp=cmd.get("kp"), ki=cmd.get("ki"), max_step_mm=cmd.get("max_step_mm"),
                          max_step_rad=cmd.get("max_step_rad"), axis=cmd.get("axis"))
+    if op == "jog":
+        return loop.jog(cmd.get("axis"), cmd.get("step"))
     if op == "impedance":
         return set_impedance(loop, k_trans=cmd.get("k_trans"), k_rot=cmd.get("k_rot"), zeta=cmd.get("zeta"))
     raise ValueError(f"unknown command {op!r}")

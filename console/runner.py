@@ -81,6 +81,7 @@ class RunResult:
             "timing": loop.timing.summary(),
             "params": dict(self.preset.values),
             **task_metrics(self),
+            "backend_diagnostics": loop.backend.diagnostics(),
         }
 
 
@@ -118,8 +119,12 @@ def run_task(task: str | TaskPreset, duration_s: float, backend_factory: Backend
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration_s!r}")
     backend = backend_factory(preset.scene, seed, preset.scene_options or None)
-    loop = ControlLoop(backend, preset, gains=gains, impedance=impedance, history_s=duration_s + 1.0)
-    t0 = time.perf_counter()
-    loop.run(duration_s, realtime=realtime)
-    wall = time.perf_counter() - t0
+    try:
+        loop = ControlLoop(backend, preset, gains=gains, impedance=impedance, history_s=duration_s + 1.0)
+        t0 = time.perf_counter()
+        loop.run(duration_s, realtime=realtime and not backend.paced_by_device)
+        wall = time.perf_counter() - t0
+    finally:
+        if not backend.is_simulation:
+            backend.close()  # a device's last packet is answered and its link released
     return RunResult(preset, loop, seed, float(backend.read_state().t), wall, realtime)

@@ -9,6 +9,7 @@ Checked every 1 kHz tick (cheap comparisons) and on every tactile frame:
 - tactile watchdog: no new frame for ``tactile_timeout_s`` while servoing -> hold
 - bad frames: ``max_bad_frames`` consecutive invalid frames (NaN, inf, negative) -> hold
 - the operator's EMERGENCY STOP                                  -> emergency stop
+- a hardware fault (FRI link, docs/method.md §9)                  -> hold, latched until re-armed
 
 "hold" and "estop" both freeze the pose setpoint at the *measured* pose of the moment (the
 impedance law then commands no wrench) with the tactile command zeroed. A hold clears itself
@@ -44,6 +45,7 @@ class SafetyMonitor:
     reason: str = ""
     bad_frames: int = 0
     trips: int = 0
+    latched: bool = False  # a hold that only a re-arm clears (hardware faults)
     _frames_clear: bool = False
 
     def __post_init__(self) -> None:
@@ -57,16 +59,20 @@ class SafetyMonitor:
             self.trips += 1
         self.state, self.reason = ESTOP, reason
 
-    def hold(self, reason: str, clears_with_frames: bool = False) -> None:
+    def hold(self, reason: str, clears_with_frames: bool = False, latched: bool = False,
+             replace: bool = False) -> None:
         """Hold the pose. ``clears_with_frames``: the hold ends by itself when valid tactile
         frames flow again (watchdog, bad frames); any other hold stays until ``rearm`` or until
-        its source releases it (``release_hold``)."""
-        if self.state == OK:
+        its source releases it (``release_hold``). A ``latched`` hold (a hardware fault, which
+        also replaces a plain hold) ignores ``release_hold`` and waits for ``rearm``;
+        ``replace`` gives a plain hold a more specific reason (a device error behind a watchdog)."""
+        if self.state == OK or (self.state == HOLD and not self.latched and (latched or replace)):
             self.state, self.reason = HOLD, reason
-            self._frames_clear = clears_with_frames
+            self._frames_clear = clears_with_frames and not latched
+            self.latched = latched
 
     def release_hold(self) -> None:
-        if self.state == HOLD:
+        if self.state == HOLD and not self.latched:
             self.state, self.reason = OK, ""
 
     def rearm(self, q: np.ndarray, p: np.ndarray, force: float, qd: np.ndarray | None = None) -> tuple[bool, str]:
@@ -74,7 +80,7 @@ class SafetyMonitor:
         why = self.violation(q, p, force, qd)
         if why:
             return False, f"cannot re-arm: {why}"
-        self.state, self.reason, self.bad_frames = OK, "", 0
+        self.state, self.reason, self.bad_frames, self.latched = OK, "", 0, False
         return True, "re-armed"
 
     def violation(self, q: np.ndarray, p: np.ndarray, force: float, qd: np.ndarray | None = None) -> str:
