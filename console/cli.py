@@ -5,6 +5,7 @@
     tactile-console run --task edge-servo --duration 20 --metrics out.json [--realtime] [--seed N]
     tactile-console bench                per-stage costs and the headless real-time factor
     tactile-console tasks                list the task presets
+    tactile-console export run.mcap --csv out.csv [--from S] [--to S] [--signals ...]
 
 This module is the composition root: the only place in ``console/`` that names concrete
 backends (``make_backend``) and the browser console (``panels.server``). Everything else in
@@ -90,6 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
     r.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise (default 0)")
     r.add_argument("--backend", default="sim", choices=BACKENDS, help="plant (%(choices)s)")
+    r.add_argument("--record", type=Path, metavar="RUN.mcap", help="record the run to this MCAP file")
 
     s = sub.add_parser("serve", help="start the browser console")
     s.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
@@ -102,7 +104,27 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--duration", type=_positive_float, default=10.0)
 
     sub.add_parser("tasks", help="list the task presets")
+
+    e = sub.add_parser("export", help="export a recording as CSV")
+    e.add_argument("recording", type=Path, help="an MCAP file written by --record")
+    e.add_argument("--csv", type=Path, required=True, metavar="OUT.csv", help="the CSV file to write")
+    e.add_argument("--from", dest="t_from", type=_nonneg_float, metavar="S",
+                   help="first second (from the start of the recording)")
+    e.add_argument("--to", dest="t_to", type=_nonneg_float, metavar="S", help="last second")
+    e.add_argument("--signals", nargs="+", metavar="NAME",
+                   help="signals (comma- or space-separated; default: s_hat, s_des, force, contact); "
+                        "--signals list prints them")
     return p
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a number of seconds >= 0")
+    return v
 
 
 def _summary(m: dict) -> str:
@@ -125,9 +147,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     from console.runner import run_task
 
     result = run_task(args.task, args.duration, backend_factory(args.backend), seed=args.seed,
-                      realtime=args.realtime)
+                      realtime=args.realtime, record=args.record)
     m = result.metrics()
     print(_summary(m))
+    rec = m.get("recording")
+    status = 0
+    if rec:
+        if rec.get("error"):
+            print(f"recording FAILED: {rec['error']}", file=sys.stderr)
+            status = 1
+        else:
+            print(f"recorded {rec.get('duration_s', 0):.2f} s, {rec.get('messages', 0)} messages, "
+                  f"{rec.get('bytes', 0) / 1e6:.2f} MB to {rec['path']}"
+                  + (f" ({rec['lost_records']} records lost)" if rec.get("lost_records") else ""))
     if args.metrics:
         try:
             args.metrics.parent.mkdir(parents=True, exist_ok=True)
@@ -136,7 +168,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(f"tactile-console: cannot write metrics to {args.metrics}: {e}", file=sys.stderr)
             return 1
         print(f"metrics written to {args.metrics}")
-    return 0
+    return status
 
 
 def _json_default(o):
@@ -160,6 +192,36 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return bench_main(backend_factory("sim"), args.duration)
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from console.export import check_signals, export_csv, signal_list
+    from console.playback import RecordingError
+
+    names = None
+    if args.signals:
+        names = [n for part in args.signals for n in part.split(",") if n.strip()]
+        if names == ["list"]:
+            print(signal_list())
+            return 0
+        try:
+            names = check_signals(names)
+        except ValueError as e:
+            print(f"tactile-console export: error: {e}", file=sys.stderr)
+            return 2
+    try:
+        n = export_csv(args.recording, args.csv, names, args.t_from, args.t_to)
+    except RecordingError as e:
+        print(f"tactile-console export: error: {e}", file=sys.stderr)
+        return 1
+    except ValueError as e:
+        print(f"tactile-console export: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"tactile-console export: error: cannot write {args.csv}: {e.strerror or e}", file=sys.stderr)
+        return 1
+    print(f"{n} rows written to {args.csv}")
+    return 0
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     try:
         from panels.server import serve
@@ -178,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd is None:
         parser.print_help()
         return 2
-    handlers = {"run": cmd_run, "serve": cmd_serve, "bench": cmd_bench, "tasks": cmd_tasks}
+    handlers = {"run": cmd_run, "serve": cmd_serve, "bench": cmd_bench, "tasks": cmd_tasks, "export": cmd_export}
     try:
         return handlers[args.cmd](args)
     except ValueError as e:  # bad input that got past argparse: a message, no traceback

@@ -17,7 +17,7 @@ import numpy as np
 from console.jacobian import SHAT_NAMES, TWIST_NAMES, UNITS
 from console.servo import ServoGains
 
-LOOP_OPS = ("setpoint", "projection", "switches", "formation", "estop", "rearm", "gains", "impedance")
+LOOP_OPS = ("setpoint", "projection", "switches", "formation", "estop", "rearm", "gains", "impedance", "params")
 
 
 def _num(v: Any, name: str) -> float:
@@ -30,8 +30,8 @@ def _num(v: Any, name: str) -> float:
     return x
 
 
-def set_gains(loop, *, kp=None, ki=None, max_step_mm=None, max_step_rad=None, axis=None) -> str:
-    """Change servo gains. ``kp``/``ki`` are 6-vectors, or scalars for one ``axis``."""
+def check_gains(loop, *, kp=None, ki=None, max_step_mm=None, max_step_rad=None, axis=None) -> ServoGains:
+    """The gains ``set_gains`` would set, validated (raises ValueError with the limits)."""
     g = loop.servo.gains
     new_kp, new_ki = g.kp.copy(), g.ki.copy()
     if axis is not None:
@@ -55,21 +55,33 @@ def set_gains(loop, *, kp=None, ki=None, max_step_mm=None, max_step_rad=None, ax
     if cand.max_step_mm > 5.0 or cand.max_step_rad > 0.1:
         raise ValueError(f"step limits must be at most 5 mm and 0.1 rad per servo tick, got "
                          f"{cand.max_step_mm:g} mm and {cand.max_step_rad:g} rad")
+    return cand
+
+
+def set_gains(loop, *, kp=None, ki=None, max_step_mm=None, max_step_rad=None, axis=None) -> str:
+    """Change servo gains. ``kp``/``ki`` are 6-vectors, or scalars for one ``axis``."""
+    cand = check_gains(loop, kp=kp, ki=ki, max_step_mm=max_step_mm, max_step_rad=max_step_rad, axis=axis)
+    g = loop.servo.gains
     g.kp[:] = cand.kp
     g.ki[:] = cand.ki
     g.max_step_mm, g.max_step_rad = cand.max_step_mm, cand.max_step_rad
     return "gains set"
 
 
-def set_impedance(loop, *, k_trans=None, k_rot=None, zeta=None) -> str:
-    """Change the Cartesian stiffness (N/m, Nm/rad) and damping ratio; validated before use."""
-    imp = loop.impedance
-    p = imp.params
+def check_impedance(loop, *, k_trans=None, k_rot=None, zeta=None):
+    """The impedance parameters ``set_impedance`` would set, validated."""
+    p = loop.impedance.params
     cand = replace(p, k_trans=p.k_trans if k_trans is None else _num(k_trans, "k_trans"),
                    k_rot=p.k_rot if k_rot is None else _num(k_rot, "k_rot"),
                    zeta=p.zeta if zeta is None else _num(zeta, "zeta"))
     cand.validate()  # raises with the allowed range
-    imp.set_stiffness(cand.k_trans, cand.k_rot, cand.zeta)
+    return cand
+
+
+def set_impedance(loop, *, k_trans=None, k_rot=None, zeta=None) -> str:
+    """Change the Cartesian stiffness (N/m, Nm/rad) and damping ratio; validated before use."""
+    cand = check_impedance(loop, k_trans=k_trans, k_rot=k_rot, zeta=zeta)
+    loop.impedance.set_stiffness(cand.k_trans, cand.k_rot, cand.zeta)
     return "impedance set"
 
 
@@ -103,7 +115,15 @@ def apply(loop, cmd: dict[str, Any]) -> str:
                          max_step_rad=cmd.get("max_step_rad"), axis=cmd.get("axis"))
     if op == "impedance":
         return set_impedance(loop, k_trans=cmd.get("k_trans"), k_rot=cmd.get("k_rot"), zeta=cmd.get("zeta"))
+    if op == "params":  # tables of a parameter file (console.params_file), applied together or not at all
+        from console.params_file import apply_params
+
+        tables = {k: cmd[k] for k in ("setpoints", "projection", "gains", "impedance") if k in cmd}
+        if not tables:
+            raise ValueError("params: no setpoints, projection, gains or impedance table")
+        apply_params(loop, tables)
+        return f"parameters set ({', '.join(tables)})" + (f" from {cmd['source']}" if cmd.get("source") else "")
     raise ValueError(f"unknown command {op!r}")
 
 
-__all__ = ["apply", "set_gains", "set_impedance", "LOOP_OPS", "SHAT_NAMES"]
+__all__ = ["apply", "set_gains", "set_impedance", "check_gains", "check_impedance", "LOOP_OPS", "SHAT_NAMES"]

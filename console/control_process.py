@@ -35,9 +35,9 @@ import numpy as np
 from console import commands
 from console.backend import BackendFactory
 from console.pacer import Pacer
-from console.shm import (CONTACT_CODES, FORMATION_CODES, PHASE_CODES, SAFETY_CODES, STATE_DTYPE,
-                         Channels, put_text)
-from console.states import ESTOP, OK
+from console.shm import STATE_DTYPE, Channels, put_text
+from console.snapshot import fill_state
+from console.states import ESTOP
 
 PUBLISH_EVERY = 4  # ticks between state records (250 Hz)
 COMMAND_EVERY = 10  # ticks between command drains (100 Hz)
@@ -180,52 +180,17 @@ class ControlProcess:
             r["late_max_ms"] = float(late.max()) * 1e3
 
     def publish(self) -> None:
-        L, r = self.loop, self.rec
-        st = self.backend.read_state()
-        kin = L.impedance.kin
-        r["t"] = st.t
+        r = self.rec
+        self._last_frames = fill_state(r, self.loop, self.backend, self._last_frames)
         r["wall"] = time.monotonic()
         r["epoch"] = time.time()
         r["seq"] += 1
         r["ticks"] = self.ticks
-        r["frames"] = L.frames
-        r["q"] = st.q
-        r["p_s"] = kin.p
-        r["R_s"] = kin.R
-        r["p_des"] = L.x_des.p
-        r["R_des"] = L.x_des.R
-        if L.frames != self._last_frames and L.last_frame is not None:
-            self._last_frames = L.frames
-            r["pressure"] = L.last_frame
-            f = L.features
-            if f is not None:
-                r["cop"], r["coc"], r["alpha"], r["force"] = f.cop, f.coc, f.alpha, f.force
-                r["contact"] = f.in_contact
-                r["contact_kind"] = CONTACT_CODES.index(f.formation) if f.formation in CONTACT_CODES else 0
-            if self.backend.is_simulation:
-                r["true_force"] = self.backend.truth().get("contact_force_n", 0.0)
-        r["s_hat"] = L.s_hat
-        r["s_des"] = L.s_des
-        r["P"] = L.P.matrix
-        r["a1"], r["a2"] = L.a1, L.a2
-        r["formation_mode"] = FORMATION_CODES.index(L.formation_mode)
-        safety = L.safety.state
-        r["safety"] = SAFETY_CODES.index(safety)
-        r["phase"] = PHASE_CODES.index("hold" if safety != OK else ("paused" if L.paused else L.phase))
         r["sim_paused"] = self.sim_paused
         r["overruns"] = self.overruns
-        g = L.servo.gains
-        r["kp"], r["ki"] = g.kp, g.ki
-        r["max_step_mm"], r["max_step_rad"] = g.max_step_mm, g.max_step_rad
-        ip = L.impedance.params
-        r["k_trans"], r["k_rot"], r["zeta"] = ip.k_trans, ip.k_rot, ip.zeta
         r["param_version"] = self.param_version
         r["last_cmd_id"] = self.last_cmd_id
         r["scene_version"] = self.scene_version
-        put_text(r, "task", self.preset.name)
-        put_text(r, "phase_name", L.phase_name)
-        put_text(r, "backend", self.backend.name)
-        put_text(r, "reason", L.safety.reason)
         put_text(r, "message", self.message)
         self.ch.state.write(r)
 

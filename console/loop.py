@@ -382,16 +382,27 @@ class ControlLoop:
         return feats.formation if self.formation_mode == "auto" else self.formation_mode
 
     # -- running ------------------------------------------------------------------------------
-    def run(self, duration_s: float, realtime: bool = False) -> None:
-        """Run ``duration_s`` of backend time, as fast as possible or paced to the wall clock."""
+    def run(self, duration_s: float, realtime: bool = False, hook=None, hook_every: int = 4) -> None:
+        """Run ``duration_s`` of backend time, as fast as possible or paced to the wall clock.
+
+        ``hook()``, if given, is called after every ``hook_every``-th tick, outside the timed
+        tick (a recorder copying the state, ``console.record.LoopPublisher``)."""
         n = int(round(duration_s / self.dt))
         period = self.dt
         clock, tick, record = time.perf_counter, self.tick, self.timing.add
-        if not realtime:  # lockstep, as fast as possible
+        if not realtime and hook is None:  # lockstep, as fast as possible
             for _ in range(n):
                 start = clock()
                 tick()
                 record(clock() - start, 0.0, period)
+            return
+        if not realtime:
+            for i in range(n):
+                start = clock()
+                tick()
+                record(clock() - start, 0.0, period)
+                if i % hook_every == 0:
+                    hook()
             return
         gc_was_on = gc.isenabled()
         gc.disable()  # a full collection can pause for milliseconds: young generation once a second
@@ -403,6 +414,8 @@ class ControlLoop:
             start = clock()
             tick()
             record(clock() - start, late, period)
+            if hook is not None and i % hook_every == 0:
+                hook()
             pacer.done()
         if gc_was_on:
             gc.enable()

@@ -3,13 +3,16 @@
 ``run_task`` builds the backend (with the factory the command line hands over) and the loop,
 runs for a duration (as fast as possible or paced to the wall clock), and returns a
 ``RunResult`` whose ``metrics()`` is the JSON the CLI writes
-(``tactile-console run --metrics out.json``).
+(``tactile-console run --metrics out.json``). With ``record=path`` the run is recorded to MCAP
+(``console.record``: a hook copies one state record every 4 ticks, a thread writes them).
 """
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -33,6 +36,7 @@ class RunResult:
     sim_time_s: float
     wall_time_s: float
     realtime: bool
+    record: dict[str, Any] = field(default_factory=dict)  # path, messages, bytes, lost, error
 
     def settle_time_s(self) -> float | None:
         """Time from the start of servoing until every active feature stays in its band."""
@@ -78,6 +82,7 @@ class RunResult:
             "safety": {"state": loop.safety.state, "reason": loop.safety.reason, "trips": loop.safety.trips},
             "tactile_frames": loop.frames,
             "timing": loop.timing.summary(),
+            **({"recording": self.record} if self.record else {}),
         }
 
 
@@ -109,14 +114,49 @@ def settle_time(loop: ControlLoop, bands: dict[str, float]) -> float | None:
 
 def run_task(task: str | TaskPreset, duration_s: float, backend_factory: BackendFactory, *,
              seed: int | None = 0, realtime: bool = False,
-             gains: ServoGains | None = None, impedance: ImpedanceParams | None = None) -> RunResult:
-    """Run ``task`` for ``duration_s`` of backend time on ``backend_factory(scene, seed)``."""
+             gains: ServoGains | None = None, impedance: ImpedanceParams | None = None,
+             params: dict | None = None, record: str | Path | None = None) -> RunResult:
+    """Run ``task`` for ``duration_s`` of backend time on ``backend_factory(scene, seed)``.
+
+    ``params``: a parameter file's content (``console.params_file.load_params_file``) applied
+    before the run. ``record``: an MCAP file to record the run to; a recording that fails
+    (unwritable path, full disk) is reported on stderr at once and in ``RunResult.record``,
+    and the run goes on."""
     preset = load_preset(task) if isinstance(task, str) else task
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration_s!r}")
     backend = backend_factory(preset.scene, seed)
     loop = ControlLoop(backend, preset, gains=gains, impedance=impedance, history_s=duration_s + 1.0)
+    applied = None
+    if params:
+        from console.params_file import apply_params
+
+        applied = apply_params(loop, params)
+    recorder, info = None, {}
+    if record is not None:  # the recorder process reports its errors on stderr as they happen
+        recorder = _start_recording(loop, preset, seed, realtime, Path(record), applied)
     t0 = time.perf_counter()
-    loop.run(duration_s, realtime=realtime)
-    wall = time.perf_counter() - t0
-    return RunResult(preset, loop, seed, float(backend.read_state().t), wall, realtime)
+    try:
+        hook = recorder.publisher if recorder is not None and not recorder.error else None
+        loop.run(duration_s, realtime=realtime, hook=hook)
+        wall = time.perf_counter() - t0
+    finally:
+        if recorder is not None:
+            info = recorder.stop()
+            info.pop("started", None)
+    return RunResult(preset, loop, seed, float(backend.read_state().t), wall, realtime, info)
+
+
+def _start_recording(loop, preset, seed, realtime, path: Path, applied):
+    from console.control_process import scene_description
+    from console.record import HeadlessRecorder
+
+    backend = loop.backend
+    session = {"source": "headless run", "task": preset.name, "backend": backend.name,
+               "seed": "" if seed is None else str(seed), "realtime": str(bool(realtime)).lower(),
+               "scene": scene_description(backend)}
+    events = [{"kind": "recording", "text": f"recording to {path}"}]
+    if applied:
+        events.append({"kind": "params", "text": f"parameters loaded from {applied.get('source', 'a file')}",
+                       "args": applied})
+    return HeadlessRecorder(loop, path, realtime, session, events)

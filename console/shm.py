@@ -7,7 +7,10 @@ Three kinds of block, all fixed size and lock-free for the control process:
   retries if the counter was odd or changed meanwhile. A reader never blocks the writer.
   The block also carries a per-tick timing ring (lateness and compute time of the newest
   ``TIMING_CAPACITY`` ticks) for the console's statistics and the benchmark, and the console's
-  heartbeat (a ``time.monotonic()`` stamp, one float64 the console writes).
+  heartbeat (a ``time.monotonic()`` stamp, one float64 the console writes). Every record
+  written also goes into a ring of the newest ``RECORD_CAPACITY`` records (``RecordRing``), so
+  a reader that wants every record (the recorder, the Foxglove bridge) misses none however
+  late it is scheduled, up to 4 s.
 - ``FeatureRing``: per tactile frame (t, s_hat, s_des), ``capacity`` slots; the writer fills a
   slot, then advances the counter; readers copy the newest ``n`` samples (60 s at 100 Hz fit).
 - ``SlotRing``: a single-producer single-consumer ring of fixed-size byte messages (JSON),
@@ -59,9 +62,13 @@ STATE_DTYPE = np.dtype([
     ("task", "S32"), ("phase_name", "S32"), ("backend", "S16"),
     ("reason", f"S{MSG_LEN}"),  # safety reason
     ("message", f"S{MSG_LEN}"),  # last command reply / event
+    ("qd", "f8", 7),  # measured joint velocities, rad/s
+    ("tau", "f8", 7),  # the commanded joint torques applied during the last period, Nm
+    ("frame_t", "f8"),  # backend time of the newest tactile frame the loop processed, s
 ])
 
 TIMING_CAPACITY = 1 << 16  # ticks (65 s at 1 kHz)
+RECORD_CAPACITY = 1024  # state records kept in the record ring (4 s at 250 Hz)
 
 _HDR = 64  # bytes of header in every block (counters, cache-line aligned)
 
@@ -88,7 +95,7 @@ class _Block:
 
     def close(self) -> None:
         for attr in list(vars(self)):
-            if isinstance(getattr(self, attr), np.ndarray):
+            if isinstance(getattr(self, attr), (np.ndarray, RecordRing)):
                 setattr(self, attr, None)  # release the exported buffer first
         try:
             self.shm.close()
@@ -101,14 +108,66 @@ class _Block:
                 pass
 
 
+class RecordRing:
+    """Every state record written, newest ``capacity`` kept, over any writable buffer.
+
+    One writer (``append``: copy the record into slot ``n % capacity``, then advance the
+    counter; never waits); readers take every record after the last one they saw
+    (``read_since``) and are told how many they lost because the writer lapped them. The
+    console's ring lives in the shared state block; a headless run keeps one in a bytearray."""
+
+    def __init__(self, buf, offset: int = 0, capacity: int = RECORD_CAPACITY):
+        self.capacity = capacity
+        self._n = np.ndarray((1,), np.uint64, buf, offset)
+        rec = STATE_DTYPE.itemsize
+        self._raw = np.ndarray((capacity, rec), np.uint8, buf, offset + _HDR)
+        self._recs = np.ndarray((capacity,), STATE_DTYPE, buf, offset + _HDR)
+
+    @staticmethod
+    def nbytes(capacity: int = RECORD_CAPACITY) -> int:
+        return _HDR + capacity * STATE_DTYPE.itemsize
+
+    @classmethod
+    def local(cls, capacity: int = RECORD_CAPACITY) -> "RecordRing":
+        """A ring in this process's memory (headless runs)."""
+        return cls(bytearray(cls.nbytes(capacity)), 0, capacity)
+
+    def append(self, record: np.ndarray) -> None:
+        n = int(self._n[0])
+        self._raw[n % self.capacity] = record.reshape(1).view(np.uint8)
+        self._n[0] = n + 1
+
+    @property
+    def count(self) -> int:
+        return int(self._n[0])
+
+    def read_since(self, seen: int, limit: int | None = None) -> tuple[np.ndarray, int, int]:
+        """(records written after the first ``seen``, oldest first; the new ``seen``; records
+        lost to a lapping writer). At most ``limit`` records are returned (the oldest ones)."""
+        total = int(self._n[0])
+        if seen > total:  # a new writer started over: read from its oldest kept record
+            seen = 0
+        start = max(seen, total - self.capacity + 1)  # slot total % capacity may be being written
+        end = total if limit is None else min(total, start + limit)
+        lost = start - seen
+        idx = np.arange(start, end) % self.capacity
+        out = self._recs[idx].copy()
+        overwritten = int(self._n[0]) - self.capacity + 1 - start  # lapped while copying
+        if overwritten > 0:
+            out = out[overwritten:]
+            lost += min(overwritten, end - start)
+        return out, end, lost
+
+
 class StateBlock(_Block):
-    """The seqlocked state record, the timing ring and the console heartbeat."""
+    """The seqlocked state record, the record ring, the timing ring and the console heartbeat."""
 
     def __init__(self, name: str | None = None, create: bool = False):
         rec = STATE_DTYPE.itemsize
         self._rec_off = _HDR
         self._tim_off = _HDR + ((rec + 63) // 64) * 64
-        size = self._tim_off + 2 * 4 * TIMING_CAPACITY
+        self._ring_off = self._tim_off + 2 * 4 * TIMING_CAPACITY
+        size = self._ring_off + RecordRing.nbytes()
         super().__init__(size, name, create)
         buf = self.shm.buf
         hdr = np.ndarray((8,), np.uint64, buf, 0)
@@ -119,6 +178,7 @@ class StateBlock(_Block):
         self._rec = np.ndarray((), STATE_DTYPE, buf, self._rec_off)
         self.late = np.ndarray((TIMING_CAPACITY,), np.float32, buf, self._tim_off)
         self.compute = np.ndarray((TIMING_CAPACITY,), np.float32, buf, self._tim_off + 4 * TIMING_CAPACITY)
+        self.records = RecordRing(buf, self._ring_off)
 
     # -- writer (control process) --------------------------------------------------------
     def write(self, record: np.ndarray) -> None:
@@ -129,6 +189,7 @@ class StateBlock(_Block):
         self._seq[0] = s + 1
         self._raw[:] = record.reshape(1).view(np.uint8)
         self._seq[0] = s + 2
+        self.records.append(record)
 
     def add_timing(self, late_s: float, compute_s: float) -> None:
         n = int(self._timing_n[0])
@@ -215,6 +276,17 @@ class FeatureRing(_Block):
     def count(self) -> int:
         return int(self._n[0])
 
+    def refill(self, t: np.ndarray, s_hat: np.ndarray, s_des: np.ndarray) -> None:
+        """Replace the contents by these samples (oldest first; a replay that jumped in time)."""
+        k = min(len(t), self.capacity - 1)
+        n = int(self._n[0]) + self.capacity  # readers see a lap: they drop what they copied
+        idx = np.arange(n, n + k) % self.capacity
+        d = self._data
+        d[idx, 0] = t[len(t) - k:]
+        d[idx, 1:7] = s_hat[len(t) - k:]
+        d[idx, 7:13] = s_des[len(t) - k:]
+        self._n[0] = n + k
+
     def latest(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The newest ``n`` samples (t, s_hat (n, 6), s_des (n, 6)), oldest first."""
         total = int(self._n[0])
@@ -276,6 +348,24 @@ class SlotRing(_Block):
                 break
             out.append(m)
         return out
+
+
+class RecordRingBlock(_Block):
+    """A ``RecordRing`` in its own shared block, with the consumer's side of a headless
+    recording: ``consumed`` (records the recorder process has read: the producer waits on it),
+    ``done`` (the producer has finished) and ``failed`` (the recorder gave up)."""
+
+    def __init__(self, name: str | None = None, create: bool = False, capacity: int = RECORD_CAPACITY):
+        super().__init__(_HDR + RecordRing.nbytes(capacity), name, create)
+        buf = self.shm.buf
+        self._hdr = np.ndarray((8,), np.uint64, buf, 0)
+        if create:
+            self._hdr[3] = capacity
+        self.ring = RecordRing(buf, _HDR, int(self._hdr[3]))
+
+    consumed = property(lambda self: int(self._hdr[0]), lambda self, v: self._hdr.__setitem__(0, v))
+    done = property(lambda self: bool(self._hdr[1]), lambda self, v: self._hdr.__setitem__(1, int(v)))
+    failed = property(lambda self: bool(self._hdr[2]), lambda self, v: self._hdr.__setitem__(2, int(v)))
 
 
 class Channels:
