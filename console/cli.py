@@ -1,8 +1,10 @@
 """Command line: ``tactile-console`` (and ``python -m console``).
 
     tactile-console                      start the browser console on the simulation
-    tactile-console serve [...]          the same, with options
+    tactile-console serve [...]          the same, with options (--record DIR, --replay run.mcap,
+                                         --foxglove [PORT], --params FILE.toml)
     tactile-console run --task edge-servo --duration 20 --metrics out.json [--realtime] [--seed N]
+                         [--record run.mcap] [--params FILE.toml]
     tactile-console bench                per-stage costs and the headless real-time factor
     tactile-console tasks                list the task presets
     tactile-console export run.mcap --csv out.csv [--from S] [--to S] [--signals ...]
@@ -92,6 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise (default 0)")
     r.add_argument("--backend", default="sim", choices=BACKENDS, help="plant (%(choices)s)")
     r.add_argument("--record", type=Path, metavar="RUN.mcap", help="record the run to this MCAP file")
+    _add_params_option(r)
 
     s = sub.add_parser("serve", help="start the browser console")
     s.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
@@ -99,6 +102,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--task", default="edge-servo", choices=tasks, help="task preset (%(choices)s)")
     s.add_argument("--backend", default="sim", choices=BACKENDS, help="plant (%(choices)s)")
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--record", type=Path, metavar="DIR",
+                   help="record the session to MCAP files in DIR from the start (the Record button toggles)")
+    s.add_argument("--replay", type=Path, metavar="RUN.mcap",
+                   help="show this recording instead of a live loop (no control process, no physics)")
+    s.add_argument("--foxglove", type=_port, nargs="?", const=8765, metavar="PORT",
+                   help="stream live to the Foxglove app over its WebSocket protocol (default port 8765)")
+    s.add_argument("--foxglove-host", default="127.0.0.1", metavar="HOST",
+                   help="bind address of the Foxglove bridge (default 127.0.0.1)")
+    _add_params_option(s)
 
     b = sub.add_parser("bench", help="print per-stage costs and the headless real-time factor")
     b.add_argument("--duration", type=_positive_float, default=10.0)
@@ -127,6 +139,25 @@ def _nonneg_float(text: str) -> float:
     return v
 
 
+def _add_params_option(p: argparse.ArgumentParser) -> None:
+    """``--params FILE.toml``: setpoints, P and switches, gains, impedance (console/params_file.py);
+    its [task] table is for the task's own parameters."""
+    if not any("--params" in a.option_strings for a in p._actions):
+        p.add_argument("--params", type=Path, metavar="FILE.toml",
+                       help="parameter file: [setpoints] [projection] [gains] [impedance] (and [task])")
+
+
+def _load_params(args: argparse.Namespace) -> dict | None:
+    """The validated ``--params`` file, or None; a bad file raises ValueError (exit 2) with the
+    line and field at fault."""
+    path = getattr(args, "params", None)
+    if path is None:
+        return None
+    from console.params_file import load_params_file
+
+    return load_params_file(path)
+
+
 def _summary(m: dict) -> str:
     lines = [f"task {m['task']}  backend {m['backend']}  seed {m['seed']}",
              f"simulated {m['sim_time_s']:.2f} s in {m['wall_time_s']:.2f} s wall  ({m['realtime_factor']:.1f}x real time)"]
@@ -146,8 +177,9 @@ def _summary(m: dict) -> str:
 def cmd_run(args: argparse.Namespace) -> int:
     from console.runner import run_task
 
+    params = _load_params(args)
     result = run_task(args.task, args.duration, backend_factory(args.backend), seed=args.seed,
-                      realtime=args.realtime, record=args.record)
+                      realtime=args.realtime, record=args.record, params=params)
     m = result.metrics()
     print(_summary(m))
     rec = m.get("recording")
@@ -228,7 +260,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
     except ImportError as e:  # the console is not installed in this checkout
         print(f"tactile-console: the browser console is not available: {e}", file=sys.stderr)
         return 1
-    return serve(args.host, args.port, args.task, backend_factory(args.backend), args.backend, seed=args.seed)
+    params = _load_params(args)
+    return serve(args.host, args.port, args.task, backend_factory(args.backend), args.backend, seed=args.seed,
+                 record_dir=args.record, record=args.record is not None, foxglove_port=args.foxglove,
+                 foxglove_host=args.foxglove_host, params=params, replay=args.replay)
 
 
 def main(argv: list[str] | None = None) -> int:

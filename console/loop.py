@@ -46,6 +46,29 @@ from console.states import ESTOP, FORMATION_MODES, HOLD, OK, PHASES
 LOST_FRAMES = 5  # consecutive no-contact frames (50 ms) while servoing that count as a lost contact
 
 
+def formation_of(feats: TactileFeatures, mode: str) -> str:
+    """The contact formation the loop acts on: the features' own ("auto") or the operator's."""
+    if not feats.in_contact:
+        return "none"
+    return feats.formation if mode == "auto" else mode
+
+
+def features_to_shat(feats: TactileFeatures, mode: str, a1: int, a2: int, s_des: np.ndarray,
+                     s: np.ndarray, out: np.ndarray) -> bool:
+    """s = (CoP, f, CoC, alpha) of one frame, then s_hat = J_inv s into ``out`` (docs/method.md
+    §4); returns whether the frame counts as an edge. Also used by the replay to recompute
+    s_hat from recorded frames."""
+    s[0], s[1], s[2] = feats.cop[0], feats.cop[1], feats.force
+    s[3], s[4], s[5] = feats.coc[0], feats.coc[1], feats.alpha
+    edge = formation_of(feats, mode) == "edge"
+    # J_inv switches: the phase's a1/a2 apply once an edge is seen (ZMP seed: a1 = 0 until
+    # the edge is long enough to measure); forced by the operator's formation mode.
+    transform_features(s, a1 if edge else 0, a2 if edge else 0, out=out)
+    if not edge:  # alpha_z is defined only for an elongated contact: no error from it
+        out[5] = s_des[5] if np.isfinite(s_des[5]) else 0.0
+    return edge
+
+
 @dataclass
 class TimingStats:
     """Compute time of each tick (and lateness when paced to the wall clock), bounded ring."""
@@ -333,16 +356,7 @@ class ControlLoop:
         if tf is not None:
             self.max_true_force = max(self.max_true_force, tf)
 
-        s = self._s
-        s[0], s[1], s[2] = feats.cop[0], feats.cop[1], feats.force
-        s[3], s[4], s[5] = feats.coc[0], feats.coc[1], feats.alpha
-        edge = self._formation(feats) == "edge"
-        # J_inv switches: the phase's a1/a2 apply once an edge is seen (ZMP seed: a1 = 0 until
-        # the edge is long enough to measure); forced by the operator's formation mode.
-        a1, a2 = (self.a1, self.a2) if edge else (0, 0)
-        transform_features(s, a1, a2, out=self.s_hat)
-        if not edge:  # alpha_z is defined only for an elongated contact: no error from it
-            self.s_hat[5] = self.s_des[5] if np.isfinite(self.s_des[5]) else 0.0
+        edge = features_to_shat(feats, self.formation_mode, self.a1, self.a2, self.s_des, self._s, self.s_hat)
 
         if not self.holding:
             self._advance(t, feats, edge, p, R)
@@ -377,9 +391,7 @@ class ControlLoop:
         self.x_des.assign(x.p, x.R)
 
     def _formation(self, feats: TactileFeatures) -> str:
-        if not feats.in_contact:
-            return "none"
-        return feats.formation if self.formation_mode == "auto" else self.formation_mode
+        return formation_of(feats, self.formation_mode)
 
     # -- running ------------------------------------------------------------------------------
     def run(self, duration_s: float, realtime: bool = False, hook=None, hook_every: int = 4) -> None:

@@ -658,6 +658,10 @@ class RingSource:
         self.lost += lost
         return recs
 
+    def skip(self) -> None:
+        """Forget what is in the ring (nothing is recording)."""
+        self.seen = self.ring.count
+
     def timing(self) -> dict[str, float] | None:
         return self._timing() if self._timing else None
 
@@ -723,6 +727,13 @@ class Tap:
     def cycle(self, limit: int | None = None, flush: bool = False) -> int:
         """One pass: convert what the source has, write it to every sink. Returns records read."""
         t0 = time.perf_counter()
+        with self.lock:
+            idle = not self.sinks
+        if idle:  # nobody listens: stay current, convert nothing
+            self.source.skip()
+            self.events.clear()
+            self.cycles += 1
+            return 0
         recs = self.source.poll(limit)
         msgs: list[Message] = []
         conv = self.conv
@@ -793,7 +804,7 @@ class LoopPublisher:
     STATS_EVERY = 1000  # ticks
 
     def __init__(self, loop, block, realtime: bool, alive: Callable[[], bool] = lambda: True,
-                 max_backlog: int = 50, epoch0: float | None = None):
+                 max_backlog: int = 50):
         self.loop = loop
         self.backend = loop.backend
         self.block = block
@@ -804,8 +815,7 @@ class LoopPublisher:
         self.rec = np.zeros((), STATE_DTYPE)
         self.rec["scene_version"] = 1
         self._frames = -1
-        t0 = float(self.backend.read_state().t)
-        self.epoch0 = (time.time() if epoch0 is None else epoch0) - t0  # epoch of backend time 0
+        self.epoch0: float | None = None  # epoch of backend time 0, taken at the first record
         self._stats_wall = time.perf_counter()
         self._stats_ticks = 0
         self._stats_frames = 0
@@ -816,6 +826,9 @@ class LoopPublisher:
         self._frames = fill_state(r, L, self.backend, self._frames)
         ticks = L.timing.n
         r["wall"] = time.monotonic()
+        if self.epoch0 is None:
+            self.epoch0 = time.time() - float(r["t"])
+            self._stats_wall = time.perf_counter()
         r["epoch"] = self.epoch0 + float(r["t"])
         r["seq"] += 1
         r["ticks"] = ticks
@@ -871,9 +884,6 @@ class HeadlessRecorder:
 
         self.path = Path(path)
         self.block = RecordRingBlock(create=True)
-        epoch = time.time()  # the run's start: records are stamped epoch + simulated time
-        for ev in events or []:
-            ev.setdefault("epoch", epoch)
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe(duplex=False)
         self.proc = ctx.Process(target=recorder_main, name="tactile-recorder", daemon=False,
@@ -881,7 +891,7 @@ class HeadlessRecorder:
                                       os.getpid(), child))
         self.proc.start()
         child.close()
-        self.publisher = LoopPublisher(loop, self.block, realtime, alive=self.proc.is_alive, epoch0=epoch)
+        self.publisher = LoopPublisher(loop, self.block, realtime, alive=self.proc.is_alive)
         self.status: dict[str, Any] = {}
         self._wait_started()
 
@@ -949,14 +959,17 @@ def recorder_main(block_name: str, path: str, session: dict[str, Any], events: l
         return
     conn.send({"started": True})
     tap.add_sink(sink)
-    for ev in events:
-        tap.event(ev.get("kind", "event"), ev.get("text", ""), **{k: v for k, v in ev.items() if k not in ("kind", "text")})
     poll = POLL_S if realtime else 0.002
     gone = False
     while True:
         done = block.done
         tap.cycle()
         block.consumed = src.seen
+        if events and tap.conv.last_ns:  # the run's own events, at the time of its first record
+            for ev in events:
+                tap.event(ev.get("kind", "event"), ev.get("text", ""), epoch=tap.conv.last_ns * 1e-9,
+                          **{k: v for k, v in ev.items() if k not in ("kind", "text", "epoch")})
+            events = []
         if done and src.seen >= block.ring.count:
             break
         if os.getppid() != parent_pid:  # the run was killed: write what is there, finish the file

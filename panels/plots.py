@@ -1,5 +1,6 @@
 """Feature plots: CoP_x, CoP_y, f, ZMP_x, ZMP_y, alpha_z against time, each with its setpoint
-dashed; rolling window 5 / 10 / 30 / 60 s; pause (freeze) per browser.
+dashed; rolling window 5 / 10 / 30 / 60 s; pause (freeze) per browser; the visible window
+downloads as CSV (``console.export.window_csv``).
 
 The data come from the feature ring in shared memory (one sample per tactile frame, 100 Hz).
 ``PlotData`` builds each window once per publish for all browsers, decimated to at most
@@ -145,8 +146,30 @@ class PlotsPanel:
         self.freeze = gui.add_checkbox("Pause plots (freeze)", initial_value=False)
         self.handle = gui.add_image(data.strip.img, label="CoP_x, CoP_y, f, DZMP_x, DZMP_y, alpha_z (setpoints dashed)",
                                     format="jpeg", jpeg_quality=85)
+        self.download = gui.add_button("Download the visible window (CSV)", icon=None,
+                                       hint="t, the six features and their setpoints of the window shown")
+        self.download.on_click(lambda e: self._download())
         self._version = -1
         self.updates = 0
+
+    def window_csv(self) -> tuple[str, bytes]:
+        """File name and CSV of the samples the plots show (the selected window of the ring)."""
+        from console.export import window_csv
+
+        w = float(self.window.value)
+        t, s, d = self.data.ring.latest(int(w * self.data.rate) + 10)
+        if t.size:
+            i0 = int(np.searchsorted(t, t[-1] - w))
+            t, s, d = t[i0:], s[i0:], d[i0:]
+        t_end = f"{t[-1]:.1f}" if t.size else "0"
+        return f"features-{self.window.value}s-until-{t_end}s.csv", window_csv(t, s, d)
+
+    def _download(self) -> None:
+        name, data = self.window_csv()
+        try:
+            self.ctx.client.send_file_download(name, data)
+        except Exception as e:
+            self.ctx.notify("Download failed", str(e))
 
     def wanted(self) -> str | None:
         return None if self.freeze.value else self.window.value

@@ -26,6 +26,7 @@ import sys
 import threading
 import time
 import traceback
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -77,7 +78,7 @@ class ClientUI:
     """One browser: its panels and what it may do."""
 
     def __init__(self, console: "Console", client):
-        from panels import gains, heatmap, plots, projection, setpoints, status, task, view3d
+        from panels import gains, heatmap, plots, projection, recording, setpoints, status, task, view3d
 
         self.console = console
         self.client = client
@@ -86,6 +87,13 @@ class ClientUI:
         gui = self.gui
         self.lockbar = status.LockBar(self)
         self.estop = status.EstopBar(self)
+        extra = []
+        if console.replay is not None:
+            from panels.replay import ReplayPanel
+
+            with gui.add_folder("Replay"):
+                self.replay = ReplayPanel(self, console.replay)
+            extra.append(self.replay)
         self.heatmap = heatmap.HeatmapPanel(self, console.heatmap)
         self.setpoints = setpoints.SetpointsPanel(self)
         # Folders, not a tab group: viser's dock tabs are drag handles that a busy page may not
@@ -100,10 +108,13 @@ class ClientUI:
             self.task = task.TaskPanel(self)
         with gui.add_folder("Status"):
             self.status = status.StatusPanel(self)
+        with gui.add_folder("Recording and parameter files", expand_by_default=False):
+            self.recording = recording.RecordingPanel(self)
+            self.params = recording.ParamsPanel(self)
         with gui.add_folder("View"):
             self.camera = view3d.CameraPanel(self)
-        self.panels = [self.lockbar, self.estop, self.heatmap, self.setpoints, self.plots, self.projection,
-                       self.gains, self.task, self.status, self.camera]
+        self.panels = [self.lockbar, self.estop, *extra, self.heatmap, self.setpoints, self.plots, self.projection,
+                       self.gains, self.task, self.status, self.recording, self.params, self.camera]
         self._errors: set[str] = set()
         self._key = None
 
@@ -138,6 +149,7 @@ class ClientUI:
     def show_reply(self, reply: dict) -> None:
         self.projection.show_reply(reply)
         self.gains.show_reply(reply)
+        self.params.show_reply(reply)
         if not reply.get("ok"):
             self.notify("Refused", str(reply.get("msg")))
 
@@ -158,7 +170,14 @@ class ClientUI:
 
 
 class Console:
-    def __init__(self, server, ch: Channels, proc, conn, scene: list[dict]):
+    """The console process's state: browsers and the control lock, the publisher, the recorder
+    tap (``console.record.Tap``: recording to MCAP and the Foxglove bridge, fed from the shared
+    record ring), the replay (``console.replay.Replay``) when one is shown instead of a live loop."""
+
+    def __init__(self, server, ch: Channels, proc, conn, scene: list[dict], *, task: str = "",
+                 record_dir: str | os.PathLike | None = None, bridge=None, replay=None,
+                 session: dict | None = None):
+        from console.record import RingSource, Tap, ring_timing
         from panels.heatmap import HeatmapRenderer
         from panels.plots import PlotData
         from panels.view3d import Scene3D
@@ -167,6 +186,18 @@ class Console:
         self.ch = ch
         self.proc = proc
         self.conn = conn
+        self.scene = scene
+        self.task = task
+        self.replay = replay
+        self.session = dict(session or {})
+        self.record_dir = Path(record_dir) if record_dir else Path("recordings")
+        self.can_record = replay is None
+        self.sink = None  # the MCAP file being written
+        self.last_record: dict = {}  # status of the last file, once stopped
+        self.record_error: str | None = None
+        self.task_params: dict | None = None  # the [task] table of the last parameter file
+        self.pending_cmd: dict[int, dict] = {}
+        self.bridge = bridge
         self.lock = threading.RLock()
         self.send_lock = threading.Lock()
         self.clients: dict[int, ClientUI] = {}
@@ -180,12 +211,129 @@ class Console:
         self.rec = None
         self.cycles = 0
         self.publish_s = 0.0
+        src = RingSource(ch.state.records, timing=lambda: ring_timing(*ch.state.timing(1000)[:2]),
+                         scene=lambda: self.scene)
+        self.tap = Tap(src, on_error=self._sink_failed)
+        if bridge is not None:
+            self.tap.add_sink(bridge)
+        self.tap.start()
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(self._on_disconnect)
         self.threads = [threading.Thread(target=f, name=n, daemon=True) for f, n in
                         ((self._publisher, "publisher"), (self._replies, "replies"), (self._pipe, "pipe"))]
         for t in self.threads:
             t.start()
+
+    # -- recording (console.record) --------------------------------------------------------
+    def task_name(self) -> str:
+        from console.shm import text
+
+        return (text(self.rec["task"]) if self.rec is not None else "") or self.task or "session"
+
+    def recording_active(self) -> bool:
+        return self.sink is not None
+
+    def start_recording(self, origin: str = "console", path: str | os.PathLike | None = None) -> str | None:
+        """Start recording to a new file in ``record_dir`` (or ``path``); returns an error or None."""
+        from console.record import McapSink, RecordError, default_record_name
+
+        if not self.can_record:
+            return "recording is off while replaying a recording"
+        with self.lock:
+            if self.sink is not None:
+                return None
+            try:
+                target = Path(path) if path else default_record_name(self.record_dir, self.task_name())
+                sink = McapSink(target, session=dict(self.session, source="console", task=self.task_name(),
+                                                     scene=self.scene, started_by=origin))
+            except (RecordError, OSError) as e:
+                self.record_error = str(e)
+                print(f"tactile-console: error: {e}; control goes on", file=sys.stderr, flush=True)
+                return str(e)
+            self.record_error = None
+            self.sink = sink
+            self.tap.add_sink(sink)
+        self.tap.event("recording", f"recording started by {origin} to {target}", client=origin)
+        print(f"tactile-console: recording to {target}", flush=True)
+        return None
+
+    def stop_recording(self, origin: str = "console") -> None:
+        with self.lock:
+            sink = self.sink
+        if sink is None:
+            return
+        self.tap.event("recording", f"recording stopped by {origin}", client=origin)
+        time.sleep(1.5 * self.tap.poll_s)  # let the tap write the event
+        self.tap.remove_sink(sink)
+        with self.lock:
+            self.sink = None
+        try:
+            sink.close()
+        except Exception as e:
+            self.record_error = str(e)
+            print(f"tactile-console: error: {e}", file=sys.stderr, flush=True)
+        self.last_record = {"path": str(sink.path), "bytes": sink.size_bytes, "duration_s": sink.duration_s,
+                            "messages": sink.messages}
+        print(f"tactile-console: recorded {sink.duration_s:.1f} s to {sink.path}", flush=True)
+
+    def _sink_failed(self, sink, msg: str) -> None:
+        """A sink failed in the tap's thread (full disk...): say so everywhere; control goes on."""
+        print(f"tactile-console: error: {msg}; control goes on", file=sys.stderr, flush=True)
+        if sink is not None and sink is self.sink:
+            with self.lock:
+                self.sink = None
+                self.record_error = msg
+            self.last_record = {"path": str(sink.path), "bytes": sink.size_bytes, "duration_s": sink.duration_s,
+                                "messages": sink.messages}
+        with self.lock:
+            clients = list(self.clients.values())
+        for c in clients:
+            c.notify("Recording stopped", msg)
+
+    def record_status(self) -> dict:
+        sink = self.sink
+        base = {"dir": str(self.record_dir), "error": self.record_error}
+        if sink is not None:
+            return dict(base, active=True, path=str(sink.path), bytes=sink.size_bytes, duration_s=sink.duration_s,
+                        messages=sink.messages)
+        return dict(base, active=False, **self.last_record)
+
+    # -- parameter files (console.params_file) ----------------------------------------------------
+    def apply_params(self, p: dict, ui: "ClientUI | None" = None) -> tuple[bool, str]:
+        """Send a validated parameter file's tables to the control process (``op: params``),
+        setpoints with P first; ``ui`` None = the command line (``--params``)."""
+        if self.replay is not None:
+            return False, "replaying a recording: load the parameters into a live console"
+        if ui is not None and not ui.has_control():
+            return False, "view only: loading parameters needs the control lock"
+        if "task" in p:
+            self.task_params = p["task"]
+        src = str(p.get("source", ""))[-80:]
+        groups = [("setpoints", "projection"), ("gains",), ("impedance",)]
+        cmds = []
+        for g in groups:
+            cmd = {k: p[k] for k in g if k in p}
+            if cmd:
+                cmds.append(dict(cmd, op="params", source=src))
+        if not cmds:
+            return False, "the file has no setpoints, projection, gains or impedance table"
+        for cmd in cmds:
+            ok = self.submit(ui, cmd) if ui is not None else self._submit_internal(cmd, "command line")
+            if not ok:
+                return False, "the command queue refused the parameters"
+        return True, f"{len(cmds)} table group(s) sent"
+
+    def _submit_internal(self, cmd: dict, origin: str) -> bool:
+        with self.send_lock:
+            cid = self.next_id
+            self.next_id += 1
+            msg = dict(cmd, id=cid, client=origin)
+            self.pending_cmd[cid] = msg
+            try:
+                return self.ch.commands.put(msg)
+            except ValueError as e:
+                print(f"tactile-console: error: {e}", file=sys.stderr)
+                return False
 
     # -- clients and the control lock ------------------------------------------------------
     def _on_connect(self, client) -> None:
@@ -194,10 +342,14 @@ class Console:
             self.clients[client.client_id] = ui
             if self.lock_owner is None:
                 self.lock_owner = client.client_id
+        self.tap.event("client", f"browser #{client.client_id} connected"
+                       + (" (holds the control lock)" if self.lock_owner == client.client_id else ""),
+                       client=client.client_id)
         if self.rec is not None:
             ui.update(self.rec, time.monotonic(), True)
 
     def _on_disconnect(self, client) -> None:
+        self.tap.event("client", f"browser #{client.client_id} disconnected", client=client.client_id)
         with self.lock:
             self.clients.pop(client.client_id, None)
             if self.lock_owner == client.client_id:
@@ -208,6 +360,7 @@ class Console:
             prev = self.lock_owner
             self.lock_owner = ui.client_id
             others = [c for cid, c in self.clients.items() if cid == prev and cid != ui.client_id]
+        self.tap.event("client", f"browser #{ui.client_id} took the control lock", client=ui.client_id)
         for c in others:
             c.notify("Control taken", f"browser #{ui.client_id} took the control lock; you are view-only now",
                      color="yellow")
@@ -222,6 +375,7 @@ class Console:
             self.next_id += 1
             self.pending[cid] = ui.client_id
             msg = dict(cmd, id=cid, client=ui.client_id)
+            self.pending_cmd[cid] = msg
             try:
                 ok = self.ch.commands.put(msg)
             except ValueError as e:
@@ -233,11 +387,12 @@ class Console:
 
     # -- threads -------------------------------------------------------------------------
     def _pipe(self) -> None:
-        while not self.stop.is_set():
+        while not self.stop.is_set() and self.conn is not None:
             try:
                 if self.conn.poll(0.2):
                     msg = self.conn.recv()
                     if "scene" in msg:
+                        self.scene = msg["scene"]
                         self.scene3d.set_scene(msg["scene"])
             except (EOFError, OSError):
                 return
@@ -249,12 +404,29 @@ class Console:
                 with self.lock:
                     cid = self.pending.pop(int(r.get("id") or 0), None)
                     ui = self.clients.get(cid) if cid is not None else None
+                    cmd = self.pending_cmd.pop(int(r.get("id") or 0), None)
+                self._log_command(r, cmd)
                 if ui is not None:
                     try:
                         ui.show_reply(r)
                     except Exception:
                         traceback.print_exc()
             self.stop.wait(0.005)
+
+    def _log_command(self, reply: dict, cmd: dict | None) -> None:
+        """Every operator command into the event log: what, from which browser, the outcome."""
+        op = reply.get("op") or (cmd or {}).get("op")
+        if op in ("ping", "quit"):
+            return
+        client = reply.get("client", (cmd or {}).get("client"))
+        who = f"browser #{client}" if isinstance(client, int) else str(client or "?")
+        args = {k: v for k, v in (cmd or {}).items() if k not in ("op", "id", "client")}
+        ok = bool(reply.get("ok"))
+        name = "EMERGENCY STOP" if op == "estop" else str(op)
+        self.tap.event("command", f"{name} by {who}: {'' if ok else 'refused: '}{reply.get('msg', '')}",
+                       op=str(op), args=args, client=client, ok=ok)
+        if not ok and client == "command line":
+            print(f"tactile-console: error: --params refused: {reply.get('msg')}", file=sys.stderr, flush=True)
 
     def _publisher(self) -> None:
         period = 1.0 / PUBLISH_HZ
@@ -305,9 +477,15 @@ class Console:
             self.stop.wait(max(delay, 0.001))
 
     def close(self) -> None:
+        if self.sink is not None:
+            self.stop_recording("console stopping")
         self.stop.set()
         for t in self.threads:
             t.join(1.0)
+        for err in self.tap.close():
+            print(f"tactile-console: error: {err}", file=sys.stderr)
+        if self.replay is not None:
+            self.replay.close()
 
 
 def _dump_timing(ch: Channels) -> None:
@@ -333,29 +511,8 @@ def _dump_timing(ch: Channels) -> None:
         print(f"tactile-console: cannot write timing to {path}: {e}", file=sys.stderr)
 
 
-def serve(host: str, port: int, task: str, backend_factory: BackendFactory, backend_name: str,
-          seed: int | None = 0) -> int:
-    """Run the console until Ctrl-C / SIGTERM; returns the exit code.
-
-    ``backend_factory(scene, seed)`` builds the plant in the control process (picklable: the
-    command line passes a ``functools.partial`` of its own module-level factory)."""
-    from console.presets import load_preset
-
-    try:
-        load_preset(task)
-    except ValueError as e:
-        print(f"tactile-console: error: {e}", file=sys.stderr)
-        return 2
-    if not _is_loopback(host):
-        print(f"tactile-console: WARNING: binding {host}: anyone who can reach this address and port "
-              "can move the arm.", file=sys.stderr, flush=True)
-    try:
-        port = pick_port(host, port)
-    except OSError as e:
-        print(f"tactile-console: error: {e}", file=sys.stderr)
-        return 1
-
-    ch = Channels()
+def _start_control(ch: Channels, task: str, backend_factory: BackendFactory, seed: int | None):
+    """Spawn the control process and wait for its scene; (proc, pipe, scene, stop_heartbeat) or None."""
     ctx = mp.get_context("spawn")
     parent_conn, child_conn = ctx.Pipe()
     proc = ctx.Process(target=control_process.main, name="tactile-control",
@@ -392,9 +549,78 @@ def serve(host: str, port: int, task: str, backend_factory: BackendFactory, back
         beating.set()
         proc.terminate()
         proc.join(2)
-        ch.close()
         print("tactile-console: error: the control process did not start", file=sys.stderr)
+        return None
+    return proc, parent_conn, scene, beating
+
+
+def serve(host: str, port: int, task: str, backend_factory: BackendFactory | None, backend_name: str,
+          seed: int | None = 0, *, record_dir: str | os.PathLike | None = None, record: bool = False,
+          foxglove_port: int | None = None, foxglove_host: str = "127.0.0.1", params: dict | None = None,
+          replay: str | os.PathLike | None = None) -> int:
+    """Run the console until Ctrl-C / SIGTERM; returns the exit code.
+
+    ``backend_factory(scene, seed)`` builds the plant in the control process (picklable: the
+    command line passes a ``functools.partial`` of its own module-level factory).
+    ``record``: start recording to ``record_dir`` at once (the Record button toggles it);
+    ``foxglove_port``: stream live to the Foxglove app (``console.record.FoxgloveBridge``);
+    ``params``: a parameter file (``console.params_file``) applied once the loop runs;
+    ``replay``: show this recording instead of a live loop (no control process, no physics)."""
+    from console.presets import load_preset
+
+    rec = None
+    if replay is not None:
+        from console.playback import RecordingError, load_recording
+
+        try:
+            rec = load_recording(replay)
+        except RecordingError as e:
+            print(f"tactile-console: error: {e}", file=sys.stderr)
+            return 1
+        task = str(rec.session.get("task") or task)
+        backend_name = f"replay of {Path(replay).name}"
+    else:
+        try:
+            load_preset(task)
+        except ValueError as e:
+            print(f"tactile-console: error: {e}", file=sys.stderr)
+            return 2
+    if not _is_loopback(host):
+        print(f"tactile-console: WARNING: binding {host}: anyone who can reach this address and port "
+              "can move the arm.", file=sys.stderr, flush=True)
+    try:
+        port = pick_port(host, port)
+    except OSError as e:
+        print(f"tactile-console: error: {e}", file=sys.stderr)
         return 1
+
+    ch = Channels()
+    proc = parent_conn = beating = player = bridge = None
+    if rec is not None:
+        from console.replay import Replay
+
+        scene = rec.scene()
+        player = Replay(rec, ch).start()
+    else:
+        started = _start_control(ch, task, backend_factory, seed)
+        if started is None:
+            ch.close()
+            return 1
+        proc, parent_conn, scene, beating = started
+    if foxglove_port is not None:
+        from console.record import FoxgloveBridge, RecordError
+
+        if not _is_loopback(foxglove_host):
+            print(f"tactile-console: WARNING: the Foxglove bridge binds {foxglove_host}: anyone who can reach it "
+                  "sees the live data.", file=sys.stderr, flush=True)
+        try:
+            bridge = FoxgloveBridge(foxglove_host, foxglove_port)
+        except RecordError as e:
+            print(f"tactile-console: error: {e}", file=sys.stderr)
+            bridge = None
+            _stop_control(ch, proc, beating, player)
+            ch.close()
+            return 1
 
     import viser
 
@@ -409,12 +635,22 @@ def serve(host: str, port: int, task: str, backend_factory: BackendFactory, back
     try:
         server = viser.ViserServer(host=host, port=port, label="Tactile servoing console", verbose=False)
         server.gui.configure_theme(control_width="large", show_share_button=False, show_logo=False)
-        console = Console(server, ch, proc, parent_conn, scene)
+        console = Console(server, ch, proc, parent_conn, scene, task=task, record_dir=record_dir, bridge=bridge,
+                          replay=player, session={"backend": backend_name, "seed": "" if seed is None else str(seed)})
         shown = "localhost" if host in ("127.0.0.1", "localhost") else host
-        print(f"tactile-console: task {task} on backend {backend_name}; open http://{shown}:{server.get_port()}",
-              flush=True)
+        what = f"replay of {replay}" if rec is not None else f"task {task} on backend {backend_name}"
+        print(f"tactile-console: {what}; open http://{shown}:{server.get_port()}", flush=True)
+        if bridge is not None:
+            print(f"tactile-console: Foxglove bridge on {bridge.url} (Foxglove app: open connection, "
+                  "Foxglove WebSocket)", flush=True)
+        if record and rec is None:
+            console.start_recording(origin="--record")
+        if params and rec is None:
+            ok, msg = console.apply_params(params)
+            print(f"tactile-console: parameters from {params.get('source', '--params')}: {msg}",
+                  file=sys.stdout if ok else sys.stderr, flush=True)
         while not stop.is_set():
-            if not proc.is_alive():
+            if proc is not None and not proc.is_alive():
                 print("tactile-console: error: the control process stopped", file=sys.stderr)
                 return 1
             stop.wait(0.2)
@@ -423,19 +659,32 @@ def serve(host: str, port: int, task: str, backend_factory: BackendFactory, back
         return 0
     finally:
         signal.signal(signal.SIGTERM, prev)
-        try:
-            ch.commands.put({"id": 0, "op": "quit"})
-        except Exception:
-            pass
-        proc.join(3.0)
-        beating.set()
-        if proc.is_alive():
-            proc.terminate()
-            proc.join(2.0)
+        if console is not None and console.sink is not None:
+            console.stop_recording("console stopping")
+        _stop_control(ch, proc, beating, player)
         if console is not None:
             console.close()
+        elif bridge is not None:
+            bridge.close()
         if server is not None:
             server.stop()
-        _dump_timing(ch)
+        if proc is not None:
+            _dump_timing(ch)
         ch.close()
         print("tactile-console: stopped", flush=True)
+
+
+def _stop_control(ch: Channels, proc, beating, player) -> None:
+    if player is not None:
+        player.close()
+    if proc is None:
+        return
+    try:
+        ch.commands.put({"id": 0, "op": "quit"})
+    except Exception:
+        pass
+    proc.join(3.0)
+    beating.set()
+    if proc.is_alive():
+        proc.terminate()
+        proc.join(2.0)
