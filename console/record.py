@@ -471,10 +471,18 @@ class _File:
             raise
 
     def seek(self, off: int, whence: int = 0) -> int:
-        return self.f.seek(off, whence)
+        try:  # a buffered seek writes the buffer out first
+            return self.f.seek(off, whence)
+        except OSError as e:
+            self.error = self.error or e
+            raise
 
     def tell(self) -> int:
-        return self.f.tell()
+        try:
+            return self.f.tell()
+        except OSError as e:
+            self.error = self.error or e
+            raise
 
     def close(self) -> None:
         try:
