@@ -51,13 +51,14 @@ def free_port() -> int:
 class ConsoleProcess:
     """``python -m console serve --port N`` as a subprocess; ``url`` once it printed it."""
 
-    def __init__(self, port: int | None = None, task: str = "edge-servo", timeout_s: float = 120.0):
+    def __init__(self, port: int | None = None, task: str = "edge-servo", timeout_s: float = 120.0,
+                 args: tuple[str, ...] = (), env: dict | None = None):
         self.port = port or free_port()
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        env = dict(os.environ if env is None else env, PYTHONUNBUFFERED="1")
         self.log_path = Path(os.environ.get("TMPDIR", "/tmp")) / f"tactile-console-{self.port}.log"
         self.log = open(self.log_path, "w+")
         self.proc = subprocess.Popen([sys.executable, "-m", "console", "serve", "--port", str(self.port),
-                                      "--task", task], cwd=ROOT, env=env, stdout=self.log,
+                                      "--task", task, *args], cwd=ROOT, env=env, stdout=self.log,
                                      stderr=subprocess.STDOUT, text=True)
         self.url = self._wait_url(timeout_s)
 

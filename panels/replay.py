@@ -34,9 +34,9 @@ class ReplayPanel:
         self.head = gui.add_markdown(
             f"**Replay** `{rec.path.name}`: {rec.duration_s:.2f} s, {rec.messages} messages"
             + (f", recorded {started}" if started else "") + (" (cut off: the writer was killed)" if rec.truncated else ""))
-        self.play = gui.add_button("Play", color="green", icon=None)
+        self.play = gui.add_button("Play replay", color="green", icon=None)
         self.play.on_click(lambda e: self._do(replay.play))
-        self.pause = gui.add_button("Pause", icon=None)
+        self.pause = gui.add_button("Pause replay", icon=None)
         self.pause.on_click(lambda e: self._do(replay.pause))
         dur = max(round(rec.duration_s, 2), 0.01)
         self.slider = Bound(gui.add_slider("Replay time [s]", min=0.0, max=dur, step=0.01, initial_value=0.0),
