@@ -435,3 +435,77 @@ def test_foxglove_bridge_advertises_and_streams():
     assert feat["s_des"]["CoP_x"] is None and feat["s_des"]["f"] == 5.0
     assert abs(ns * 1e-9 - 1.7e9) < 1.0
     assert len(got["/robot/joint_state"][0][1]["position"]) == 7
+
+
+@pytest.mark.slow
+def test_console_records_from_the_shared_ring_and_logs_commands(tmp_path):
+    """The console's recorder: Console.start_recording over a live control process (viser
+    server in this process, no browser); every record of the ring, commands in the event log
+    with who sent them, EMERGENCY STOP among them."""
+    import viser
+
+    from console.playback import load_recording
+    from console.shm import Channels
+    from panels.server import Console, _start_control, _stop_control
+
+    ch = Channels()
+    started = _start_control(ch, "edge-servo", _factory(), 0)
+    assert started is not None
+    proc, conn, scene, beating = started
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    con = Console(server, ch, proc, conn, scene, task="edge-servo", record_dir=tmp_path)
+    try:
+        assert con.start_recording(origin="test") is None
+        time.sleep(2.0)
+        assert con._submit_internal({"op": "setpoint", "name": "f", "value": 6.0}, "test client")
+        assert con._submit_internal({"op": "estop"}, "test client")
+        time.sleep(1.5)
+        st = con.record_status()
+        assert st["active"] and st["messages"] > 0 and st["bytes"] > 0
+        con.stop_recording(origin="test")
+        assert con.tap.source.lost == 0
+    finally:
+        con.close()
+        server.stop()
+        _stop_control(ch, proc, beating, None)
+        ch.close()
+    rec = load_recording(st["path"])
+    assert not rec.truncated
+    js = rec.arrays("/robot/joint_state")
+    ticks = js["ticks"]
+    assert np.all(np.diff(ticks) == 4), "a record of the ring was missed"  # every record, 250 Hz
+    events = [m["text"] for m in rec.get("/events").msgs]
+    assert any(e.startswith("recording started by test") for e in events), events
+    assert any(e.startswith("setpoint by test client: f setpoint = 6") for e in events), events
+    assert any(e.startswith("EMERGENCY STOP by test client") for e in events), events
+    assert any(e.startswith("EMERGENCY STOP: operator EMERGENCY STOP") for e in events), events  # the safety change
+    assert rec.latest("/control/setpoints", rec.duration_s)["s_des"]["f"] == 6.0
+    assert rec.latest("/task/phase", rec.duration_s)["safety"] == "estop"
+
+
+@pytest.mark.slow
+def test_recording_console_killed_keeps_all_but_the_last_second(tmp_path):
+    from bench.browser import ConsoleProcess
+    from console.playback import load_recording
+
+    c = ConsoleProcess(args=("--record", str(tmp_path)))
+    try:
+        m = None
+        t_end = time.monotonic() + 30
+        while m is None and time.monotonic() < t_end:
+            import re
+
+            m = re.search(r"recording to (\S+\.mcap)", c.output())
+            time.sleep(0.2)
+        assert m, c.output()
+        path = Path(m.group(1))
+        time.sleep(5.0)
+        t_kill = time.time()
+        c.proc.kill()  # SIGKILL
+        c.proc.wait(10)
+    finally:
+        c.stop()
+    rec = load_recording(path)
+    t_last = rec.t1_ns * 1e-9  # log times are wall-clock epochs in the console
+    assert t_kill - t_last <= 1.0, f"the recording ends {t_kill - t_last:.2f} s before the kill"
+    assert len(rec.get("/robot/joint_state")) > 250 * 3

@@ -1,0 +1,143 @@
+"""Benchmark: what recording at full rate costs the 1 kHz control process (docs/performance.md).
+
+    python -m bench.record_bench [--duration 120] [--window 10] [--foxglove] [--json out.json]
+
+This process is the console process (viser server, the ``Console`` with its publisher and
+recorder tap, ``panels/server.py``) over a real control process (spawned as ``serve`` does).
+After a warm-up it alternates windows of ``--window`` seconds with recording off and on
+(``Console.start_recording`` / ``stop_recording``: every record at 250 Hz, every tactile frame,
+to MCAP), in the same run, and takes each window's per-tick lateness from the control
+process's timing ring. Prints the lateness p99 (and p99.9, max, ticks over 1 ms late) pooled
+over the off windows and over the on windows, the per-window p99s, the console process's CPU
+share in each condition and the recording's data rate. ``--foxglove`` also streams to the
+Foxglove bridge (no client connected) in the on windows.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_s() -> float:
+    f = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(f[11]) + int(f[12])) / TICK
+
+
+def _stats(late: np.ndarray) -> dict:
+    if late.size == 0:
+        return {}
+    return {"ticks": int(late.size), "late_p99_ms": float(np.percentile(late, 99) * 1e3),
+            "late_p999_ms": float(np.percentile(late, 99.9) * 1e3), "late_max_ms": float(late.max() * 1e3),
+            "over_1ms": int((late > 1e-3).sum())}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--duration", type=float, default=120.0, help="measured seconds (off + on windows alternating)")
+    ap.add_argument("--window", type=float, default=5.0, help="seconds per window (short: background load drifts alike over both)")
+    ap.add_argument("--warmup", type=float, default=8.0, help="seconds before the first window")
+    ap.add_argument("--foxglove", action="store_true", help="also stream to the Foxglove bridge while recording")
+    ap.add_argument("--json", type=Path)
+    a = ap.parse_args(argv)
+
+    import viser
+
+    from console.cli import backend_factory
+    from console.record import FoxgloveBridge
+    from console.shm import TIMING_CAPACITY, Channels
+    from panels.server import Console, _start_control, _stop_control, pick_port
+
+    if a.window * 1000 > TIMING_CAPACITY:
+        print(f"--window must be at most {TIMING_CAPACITY / 1000:.0f} s (the timing ring)", file=sys.stderr)
+        return 2
+    ch = Channels()
+    started = _start_control(ch, "edge-servo", backend_factory("sim"), 0)
+    if started is None:
+        return 1
+    proc, conn, scene, beating = started
+    out_dir = Path(tempfile.mkdtemp(prefix="record-bench-"))
+    server = viser.ViserServer(host="127.0.0.1", port=pick_port("127.0.0.1", 8099), verbose=False)
+    console = Console(server, ch, proc, conn, scene, task="edge-servo", record_dir=out_dir)
+    bridge = FoxgloveBridge("127.0.0.1", 0) if a.foxglove else None
+    windows: list[dict] = []
+    late = {"off": [], "on": []}
+    cpu = {"off": [0.0, 0.0], "on": [0.0, 0.0]}  # CPU s, wall s
+    rec_bytes, rec_s = 0, 0.0
+    try:
+        time.sleep(a.warmup)
+        n_win = max(2, int(round(a.duration / a.window)))
+        for k in range(n_win):
+            on = k % 2 == 1
+            if on:
+                console.start_recording(origin="bench")
+                if bridge is not None:
+                    console.tap.add_sink(bridge)
+            _, _, n0 = ch.state.timing(1)
+            c0, w0 = _cpu_s(), time.monotonic()
+            time.sleep(a.window)
+            _, _, n1 = ch.state.timing(1)
+            c1, w1 = _cpu_s(), time.monotonic()
+            lt, _, _ = ch.state.timing(n1 - n0)
+            if on:
+                st = console.record_status()
+                if bridge is not None:
+                    console.tap.remove_sink(bridge)
+                console.stop_recording(origin="bench")
+                st = console.record_status()
+                rec_bytes += st.get("bytes", 0)
+                rec_s += st.get("duration_s", 0.0)
+                if st.get("error"):
+                    print(f"recording failed: {st['error']}", file=sys.stderr)
+            key = "on" if on else "off"
+            late[key].append(lt)
+            cpu[key][0] += c1 - c0
+            cpu[key][1] += w1 - w0
+            s = _stats(lt)
+            windows.append(dict(s, recording=on))
+            print(f"window {k + 1:2d}/{n_win} recording {'on ' if on else 'off'}: p99 {s['late_p99_ms']:.4f} ms, "
+                  f"max {s['late_max_ms']:.3f} ms, {s['over_1ms']} ticks over 1 ms", flush=True)
+    finally:
+        console.close()
+        server.stop()
+        if bridge is not None:
+            bridge.close()
+        _stop_control(ch, proc, beating, None)
+        ch.close()
+    res = {"window_s": a.window, "foxglove": a.foxglove, "windows": windows}
+    for key in ("off", "on"):
+        res[key] = dict(_stats(np.concatenate(late[key])), console_cpu_share=cpu[key][0] / max(cpu[key][1], 1e-9),
+                        window_p99_ms=[float(np.percentile(x, 99) * 1e3) for x in late[key]])
+    res["recording_kB_per_s"] = rec_bytes / max(rec_s, 1e-9) / 1e3
+    off, on = res["off"], res["on"]
+    ratio = on["late_p99_ms"] / off["late_p99_ms"] if off["late_p99_ms"] > 0 else float("nan")
+    res["p99_ratio_on_off"] = ratio
+    pairs = [b / a for a, b in zip(off["window_p99_ms"], on["window_p99_ms"]) if a > 0]
+    res["paired_window_p99_ratio_median"] = float(np.median(pairs)) if pairs else float("nan")
+    print(f"\n1 kHz lateness with recording off / on ({len(late['off'])} + {len(late['on'])} windows of {a.window:g} s, "
+          f"same run{', Foxglove bridge on too' if a.foxglove else ''}):")
+    for key, d in (("off", off), ("on ", on)):
+        print(f"  recording {key}: p99 {d['late_p99_ms']:.4f} ms, p99.9 {d['late_p999_ms']:.4f} ms, max "
+              f"{d['late_max_ms']:.3f} ms, {d['over_1ms']} of {d['ticks']} ticks over 1 ms; console CPU "
+              f"{100 * d['console_cpu_share']:.0f} % of a core; window p99s "
+              + " ".join(f"{x:.4f}" for x in d["window_p99_ms"]))
+    print(f"  p99 on / off = {ratio:.3f} pooled, {res['paired_window_p99_ratio_median']:.3f} median of adjacent "
+          f"window pairs  (target: within 10 %)\n  recording {res['recording_kB_per_s']:.0f} kB/s")
+    if a.json:
+        a.json.write_text(json.dumps(res, indent=2))
+    for f in out_dir.glob("*.mcap"):
+        f.unlink()
+    out_dir.rmdir()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
