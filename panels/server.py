@@ -1,6 +1,7 @@
 """The browser console: a viser server over the control process (README: architecture).
 
-    serve(host, port, task, backend_factory, backend_name, seed) -> exit code
+    serve(host, port, task, backend_factory, backend_name, seed, *, record_dir, record,
+          foxglove_port, foxglove_host, params, replay) -> exit code
 
 - starts the control process ('spawn') with its shared-memory channels (``console.shm``) and
   waits for the scene description it sends over a pipe;
@@ -10,7 +11,12 @@
 - a publisher thread (``PUBLISH_HZ``) reads the state record, renders the heatmap once per
   tactile frame, updates the 3D scene (shared by all browsers) and each browser's panels;
 - a reply thread delivers accepted / refused messages to the browser that sent the command;
-- a heartbeat thread stamps the shared heartbeat the control process watches.
+- a heartbeat thread stamps the shared heartbeat the control process watches;
+- a recorder tap thread (``console.record.Tap``) reads every state record from the shared
+  record ring and feeds the MCAP file while recording (Record button, ``--record DIR``) and
+  the Foxglove bridge (``--foxglove``), with every operator command in the event log;
+- with ``--replay run.mcap`` there is no control process: ``console.replay.Replay`` writes
+  the recorded state into the same shared memory, and the Replay panel drives it.
 
 Nothing here can stall the control loop: commands go into a shared-memory ring that the
 control process drains at 100 Hz without waiting; the console only reads the state.

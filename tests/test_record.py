@@ -507,5 +507,37 @@ def test_recording_console_killed_keeps_all_but_the_last_second(tmp_path):
         c.stop()
     rec = load_recording(path)
     t_last = rec.t1_ns * 1e-9  # log times are wall-clock epochs in the console
+    print(f"console SIGKILLed; its recording ends {t_kill - t_last:.3f} s before the kill")
     assert t_kill - t_last <= 1.0, f"the recording ends {t_kill - t_last:.2f} s before the kill"
     assert len(rec.get("/robot/joint_state")) > 250 * 3
+
+
+def test_record_ring_every_record_once_and_laps_counted():
+    from console.shm import STATE_DTYPE, FeatureRing, RecordRing
+
+    ring = RecordRing.local(capacity=16)
+    r = np.zeros((), STATE_DTYPE)
+    seen, got = 0, []
+    for i in range(40):
+        r["seq"] = i
+        ring.append(r)
+        if i % 5 == 4:
+            recs, seen, lost = ring.read_since(seen)
+            assert lost == 0
+            got += [int(x["seq"]) for x in recs]
+    assert got == list(range(40))
+    for i in range(40, 80):  # the reader falls behind by more than the ring
+        r["seq"] = i
+        ring.append(r)
+    recs, seen, lost = ring.read_since(seen)
+    assert [int(x["seq"]) for x in recs] == list(range(65, 80)) and lost == 25 and seen == 80
+
+    fr = FeatureRing(create=True, capacity=64)
+    try:
+        t = np.arange(100) * 0.01
+        fr.refill(t, np.tile(t[:, None], 6), np.zeros((100, 6)))
+        tt, s, _ = fr.latest(200)
+        np.testing.assert_array_equal(tt, t[-63:])
+        np.testing.assert_array_equal(s[:, 2], t[-63:])
+    finally:
+        fr.close()
