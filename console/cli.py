@@ -104,6 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--record", type=Path, metavar="DIR",
                    help="record the session to MCAP files in DIR from the start (the Record button toggles)")
+    s.add_argument("--record-dir", type=Path, metavar="DIR",
+                   help="where the Record button writes (default ./recordings, or the --record DIR)")
     s.add_argument("--replay", type=Path, metavar="RUN.mcap",
                    help="show this recording instead of a live loop (no control process, no physics)")
     s.add_argument("--foxglove", type=_port, nargs="?", const=8765, metavar="PORT",
@@ -262,7 +264,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
         return 1
     params = _load_params(args)
     return serve(args.host, args.port, args.task, backend_factory(args.backend), args.backend, seed=args.seed,
-                 record_dir=args.record, record=args.record is not None, foxglove_port=args.foxglove,
+                 record_dir=args.record or args.record_dir, record=args.record is not None,
+                 foxglove_port=args.foxglove,
                  foxglove_host=args.foxglove_host, params=params, replay=args.replay)
 
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import fields
 
+import numpy as np
+
 from console.features import FeatureParams
 from console.jacobian import SHAT_NAMES, UNITS
 from console.replay import SPEEDS
@@ -110,7 +112,6 @@ class ReplayPanel:
         if rc is None:
             return
         fe = r.rec.arrays("/tactile/features")
-        import numpy as np
 
         i = int(np.searchsorted(fe["time_s"], r.time_s, side="right")) - 1
         sm = rc.summary

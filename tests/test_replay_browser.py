@@ -20,7 +20,7 @@ pytest.importorskip("playwright.sync_api")
 from playwright.sync_api import sync_playwright  # noqa: E402
 
 from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
-from tests.test_console_browser import (VIEWPORT, body, click, heatmap_src, labelled_input,  # noqa: E402
+from tests.test_console_browser import (VIEWPORT, click, heatmap_src, labelled_input,  # noqa: E402
                                         slider_number_input, type_number, wait_text)
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.flaky(reruns=1, reruns_delay=2)]
