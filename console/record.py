@@ -182,20 +182,20 @@ def _fin(x: float) -> float | None:
 
 def _quat_xyzw(R: np.ndarray) -> dict[str, float]:
     """Unit quaternion of a rotation matrix (Shepperd's method), as Foxglove's {x, y, z, w}."""
-    m = np.asarray(R, dtype=float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    (a, b, c), (d, e, f), (g, h, i) = np.asarray(R, dtype=float).tolist()
+    tr = a + e + i
     if tr > 0.0:
         s = 2.0 * math.sqrt(tr + 1.0)
-        w, x, y, z = 0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        w, x, y, z = (m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        w, x, y, z = (m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s
+        w, x, y, z = 0.25 * s, (h - f) / s, (c - g) / s, (d - b) / s
+    elif a > e and a > i:
+        s = 2.0 * math.sqrt(1.0 + a - e - i)
+        w, x, y, z = (h - f) / s, 0.25 * s, (b + d) / s, (c + g) / s
+    elif e > i:
+        s = 2.0 * math.sqrt(1.0 + e - a - i)
+        w, x, y, z = (c - g) / s, (b + d) / s, 0.25 * s, (f + h) / s
     else:
-        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        w, x, y, z = (m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s
+        s = 2.0 * math.sqrt(1.0 + i - a - e)
+        w, x, y, z = (d - b) / s, (c + g) / s, (f + h) / s, 0.25 * s
     return {"x": x, "y": y, "z": z, "w": w}
 
 
@@ -221,8 +221,53 @@ def projection_entries(P: np.ndarray) -> list[list[str]]:
     return [[SHAT_NAMES[j], TWIST_NAMES[i]] for i in range(6) for j in range(6) if P[i, j] > 0.5]
 
 
+try:  # msgspec (a viser dependency) encodes JSON about 6x faster than json, floats round-trip alike
+    import msgspec as _msgspec
+
+    def _enc_hook(o: Any) -> Any:
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        raise TypeError(f"cannot encode {type(o).__name__} as JSON")
+
+    _ENCODE = _msgspec.json.Encoder(enc_hook=_enc_hook).encode  # NaN and inf -> null
+except ImportError:  # pragma: no cover
+    _ENCODE = None
+
+
 def _dumps(d: dict[str, Any]) -> bytes:
-    return json.dumps(d, separators=(",", ":"), allow_nan=False).encode()
+    if _ENCODE is not None:
+        return _ENCODE(d)
+    return json.dumps(_jsonable(d), separators=(",", ":"), allow_nan=False).encode()
+
+
+def _span(*names: str) -> slice:
+    """Bytes of consecutive fields of a state record (change detection on raw bytes)."""
+    f = STATE_DTYPE.fields
+    lo = min(f[n][1] for n in names)
+    hi = max(f[n][1] + f[n][0].itemsize for n in names)
+    return slice(lo, hi)
+
+
+def _spans(*names: str) -> tuple[slice, ...]:
+    return tuple(_span(n) for n in names)
+
+
+_K_SETPOINTS = _spans("s_des")
+_K_PROJECTION = _spans("P", "a1", "a2", "formation_mode")
+_K_GAINS = _spans("kp", "ki", "max_step_mm", "max_step_rad", "k_trans", "k_rot", "zeta")
+_K_PHASE = _spans("task", "phase", "phase_name", "safety", "reason", "sim_paused", "backend")
+_K_SAFETY = _spans("safety", "reason")
+_K_PHASE_EVENT = _spans("task", "phase", "phase_name")
+
+
+def _key(raw: bytes, spans: tuple[slice, ...]) -> bytes:
+    return b"".join([raw[s] for s in spans])
+
+
+_LATCHED_BYTES = np.concatenate([np.arange(s.start, s.stop) for s in
+                                 _K_SETPOINTS + _K_PROJECTION + _K_GAINS + _K_PHASE + (_span("scene_version"),)])
 
 
 Message = tuple[str, int, bytes]  # (topic, log time ns, JSON)
@@ -245,6 +290,7 @@ class Converter:
         self._phase: tuple | None = None
         self._timing: tuple | None = None
         self._scene_version = -1
+        self._all_key = b""
         self.last_ns = 0
         self.last_t = 0.0
 
@@ -252,6 +298,7 @@ class Converter:
         """The next record re-sends every latched channel (a sink was added)."""
         self._latched.clear()
         self._scene_version = -1
+        self._all_key = b""
 
     def record(self, r: np.ndarray) -> list[Message]:
         out: list[Message] = []
@@ -280,8 +327,15 @@ class Converter:
         if frames != self._frames:
             self._frames = frames
             out.extend(self._frame(r, ns, t, frames))
-        out.extend(self._latched_msgs(r, ns, t))
-        out.extend(self._state_events(r, ns, t))
+        # latched channels and state events: look closer only when one of their bytes changed
+        # (or a second passed); parameters change rarely, records come at 250 Hz
+        raw = r.reshape(1).view(np.uint8)
+        key = raw[_LATCHED_BYTES].tobytes()
+        if key != self._all_key or ns - self._latch_ns >= LATCH_S * 1e9:
+            self._all_key = key
+            b = raw.tobytes()
+            out.extend(self._latched_msgs(r, ns, t, b))
+            out.extend(self._state_events(r, ns, t, b))
         tim = (float(r["rate_1k"]), float(r["late_p99_ms"]), float(r["late_max_ms"]), int(r["overruns"]))
         if tim != self._timing and float(r["rate_1k"]) > 0:
             self._timing = tim
@@ -311,69 +365,67 @@ class Converter:
                                            "data": base64.b64encode(img.tobytes()).decode()})),
             ("/tactile/features", ns, _dumps({
                 "t": t, "frame": frames, "frame_t": ft,
-                "s_hat": {n: float(v) for n, v in zip(SHAT_NAMES, r["s_hat"])},
-                "s_des": {n: _fin(v) for n, v in zip(SHAT_NAMES, s_des)},
+                "s_hat": dict(zip(SHAT_NAMES, r["s_hat"].tolist())),
+                "s_des": dict(zip(SHAT_NAMES, s_des.tolist())),
                 "cop": r["cop"].tolist(), "coc": r["coc"].tolist(), "alpha": float(r["alpha"]),
                 "force": float(r["force"]), "true_force": _fin(r["true_force"]),
                 "contact": bool(r["contact"]), "formation": kind})),
         ]
 
-    def _latched_msgs(self, r: np.ndarray, ns: int, t: float) -> list[Message]:
+    def _latched_msgs(self, r: np.ndarray, ns: int, t: float, raw: bytes) -> list[Message]:
         out = []
         again = ns - self._latch_ns >= LATCH_S * 1e9
         if again:
             self._latch_ns = ns
-        s_des = tuple(_fin(v) for v in r["s_des"])
-        P = np.asarray(r["P"], dtype=float)
-        proj = (P.tobytes(), int(r["a1"]), int(r["a2"]), int(r["formation_mode"]))
-        gains = (r["kp"].tobytes(), r["ki"].tobytes(), float(r["max_step_mm"]), float(r["max_step_rad"]),
-                 float(r["k_trans"]), float(r["k_rot"]), float(r["zeta"]))
-        phase = (text(r["task"]), int(r["phase"]), text(r["phase_name"]), int(r["safety"]), text(r["reason"]),
-                 bool(r["sim_paused"]), text(r["backend"]))
         L = self._latched
-        if again or L.get("s") != s_des:
-            L["s"] = s_des
-            out.append(("/control/setpoints", ns, _dumps({"t": t, "s_des": dict(zip(SHAT_NAMES, s_des))})))
-        if again or L.get("p") != proj:
-            L["p"] = proj
+        k = _key(raw, _K_SETPOINTS)
+        if again or L.get("s") != k:
+            L["s"] = k
+            out.append(("/control/setpoints", ns, _dumps({"t": t, "s_des": dict(zip(SHAT_NAMES, r["s_des"].tolist()))})))
+        k = _key(raw, _K_PROJECTION)
+        if again or L.get("p") != k:
+            L["p"] = k
+            P = np.asarray(r["P"], dtype=float)
             out.append(("/control/projection", ns, _dumps({
-                "t": t, "entries": projection_entries(P), "P": P.tolist(), "a1": proj[1], "a2": proj[2],
-                "formation_mode": FORMATION_CODES[proj[3]]})))
-        if again or L.get("g") != gains:
-            L["g"] = gains
+                "t": t, "entries": projection_entries(P), "P": P.tolist(), "a1": int(r["a1"]), "a2": int(r["a2"]),
+                "formation_mode": FORMATION_CODES[int(r["formation_mode"])]})))
+        k = _key(raw, _K_GAINS)
+        if again or L.get("g") != k:
+            L["g"] = k
             out.append(("/control/gains", ns, _dumps({
                 "t": t, "kp": dict(zip(TWIST_NAMES, r["kp"].tolist())), "ki": dict(zip(TWIST_NAMES, r["ki"].tolist())),
-                "max_step_mm": gains[2], "max_step_rad": gains[3], "k_trans": gains[4], "k_rot": gains[5],
-                "zeta": gains[6]})))
-        if again or L.get("ph") != phase:
-            L["ph"] = phase
+                "max_step_mm": float(r["max_step_mm"]), "max_step_rad": float(r["max_step_rad"]),
+                "k_trans": float(r["k_trans"]), "k_rot": float(r["k_rot"]), "zeta": float(r["zeta"])})))
+        k = _key(raw, _K_PHASE)
+        if again or L.get("ph") != k:
+            L["ph"] = k
             out.append(("/task/phase", ns, _dumps({
-                "t": t, "task": phase[0], "phase": PHASE_CODES[phase[1]], "phase_name": phase[2],
-                "safety": SAFETY_CODES[phase[3]], "reason": phase[4], "sim_paused": phase[5], "backend": phase[6]})))
+                "t": t, "task": text(r["task"]), "phase": PHASE_CODES[int(r["phase"])],
+                "phase_name": text(r["phase_name"]), "safety": SAFETY_CODES[int(r["safety"])],
+                "reason": text(r["reason"]), "sim_paused": bool(r["sim_paused"]), "backend": text(r["backend"])})))
         sv = int(r["scene_version"])
         if sv != self._scene_version:
             self._scene_version = sv
-            out.append(("/scene", ns, _dumps({"t": t, "version": sv, "objects": self.scene()})))
+            out.append(("/scene", ns, _dumps({"t": t, "version": sv, "objects": _jsonable(self.scene())})))
         return out
 
-    def _state_events(self, r: np.ndarray, ns: int, t: float) -> list[Message]:
+    def _state_events(self, r: np.ndarray, ns: int, t: float, raw: bytes) -> list[Message]:
         out = []
-        safety = (int(r["safety"]), text(r["reason"]))
-        if safety != self._safety:
-            if self._safety is not None or safety[0] != 0:
-                name = {"ok": "safety ok", "hold": "HOLD", "estop": "EMERGENCY STOP"}[SAFETY_CODES[safety[0]]]
+        k = _key(raw, _K_SAFETY)
+        if k != self._safety:
+            state, reason = SAFETY_CODES[int(r["safety"])], text(r["reason"])
+            if self._safety is not None or state != "ok":
+                name = {"ok": "safety ok", "hold": "HOLD", "estop": "EMERGENCY STOP"}[state]
                 out.append(("/events", ns, _dumps({"t": t, "kind": "safety", "text": name + (
-                    f": {safety[1]}" if safety[1] else ""), "args": {"state": SAFETY_CODES[safety[0]],
-                                                                    "reason": safety[1]}})))
-            self._safety = safety
-        phase = (text(r["task"]), int(r["phase"]), text(r["phase_name"]))
-        if phase != self._phase:
+                    f": {reason}" if reason else ""), "args": {"state": state, "reason": reason}})))
+            self._safety = k
+        k = _key(raw, _K_PHASE_EVENT)
+        if k != self._phase:
             if self._phase is not None:
-                out.append(("/events", ns, _dumps({"t": t, "kind": "phase", "text": f"task {phase[0]}: phase "
-                                                   f"{PHASE_CODES[phase[1]]} ({phase[2]})",
-                                                   "args": {"task": phase[0], "phase": PHASE_CODES[phase[1]],
-                                                            "phase_name": phase[2]}})))
-            self._phase = phase
+                task, phase, name = text(r["task"]), PHASE_CODES[int(r["phase"])], text(r["phase_name"])
+                out.append(("/events", ns, _dumps({"t": t, "kind": "phase", "text": f"task {task}: phase {phase} ({name})",
+                                                   "args": {"task": task, "phase": phase, "phase_name": name}})))
+            self._phase = k
         return out
 
     def event(self, ev: dict[str, Any]) -> Message:
