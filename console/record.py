@@ -561,6 +561,10 @@ class McapSink:
         self._flushed_ns: int | None = None
         self._flushed_wall = time.monotonic()
         self._closed = False
+        # foxglove-sdk's writer holds its own lock while it calls back into Python (our file
+        # object) and does not release the GIL while waiting for it: two threads in the writer at
+        # once deadlock. The tap writes, another thread closes: one at a time.
+        self._lock = threading.Lock()
         try:
             if not self.path.parent.exists():
                 self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -594,6 +598,10 @@ class McapSink:
         raise RecordError(self.error) from None
 
     def write(self, msgs: Iterable[Message]) -> None:
+        with self._lock:
+            self._write(msgs)
+
+    def _write(self, msgs: Iterable[Message]) -> None:
         if self._closed:
             return
         ch = self._ch
@@ -616,6 +624,10 @@ class McapSink:
 
     def maybe_flush(self, force: bool = False) -> None:
         """Close the open chunk if half a second (wall or recorded) passed since the last flush."""
+        with self._lock:
+            self._maybe_flush(force)
+
+    def _maybe_flush(self, force: bool) -> None:
         if self._closed:
             return
         now = time.monotonic()
@@ -645,6 +657,10 @@ class McapSink:
             return 0
 
     def close(self) -> None:
+        with self._lock:
+            self._close()
+
+    def _close(self) -> None:
         if self._closed:
             return
         self._closed = True
@@ -678,27 +694,33 @@ class FoxgloveBridge:
             raise RecordError(f"cannot start the Foxglove bridge on {host}:{port}: {e}") from None
         self.port = self.server.port
         self.messages = 0
+        self._lock = threading.Lock()  # as McapSink: one thread in foxglove-sdk at a time
 
     @property
     def url(self) -> str:
         return f"ws://{self.host}:{self.port}"
 
     def write(self, msgs: Iterable[Message]) -> None:
-        ch = self._ch
-        for topic, ns, data in msgs:
-            c = ch.get(topic)
-            if c is not None:
-                c.log(data, log_time=ns)
-                self.messages += 1
+        with self._lock:
+            ch = self._ch
+            if ch is None:
+                return
+            for topic, ns, data in msgs:
+                c = ch.get(topic)
+                if c is not None:
+                    c.log(data, log_time=ns)
+                    self.messages += 1
 
     def maybe_flush(self, force: bool = False) -> None:
         """Nothing to flush: messages leave at once."""
 
     def close(self) -> None:
-        try:
-            self.server.stop()
-        except Exception:
-            pass
+        with self._lock:
+            self._ch = None
+            try:
+                self.server.stop()
+            except Exception:
+                pass
 
 
 # -- sources and the tap ------------------------------------------------------------------------

@@ -541,3 +541,46 @@ def test_record_ring_every_record_once_and_laps_counted():
         np.testing.assert_array_equal(s[:, 2], t[-63:])
     finally:
         fr.close()
+
+
+def test_sinks_come_and_go_while_the_tap_writes(tmp_path):
+    """Recording started and stopped while the tap writes, with the bridge on: no deadlock
+    (foxglove-sdk's writer calls back into Python under its own lock; one thread at a time)."""
+    import faulthandler
+    import threading
+
+    import console.record as R
+    from console.shm import RecordRing
+
+    ring = RecordRing.local()
+    recs = _records(250)
+    stop = threading.Event()
+
+    def feed():
+        i = 0
+        while not stop.is_set():
+            r = recs[i % 250]
+            r["ticks"], r["frames"], r["epoch"] = 4 * i, i // 2, 1.7e9 + 0.004 * i
+            ring.append(r)
+            i += 1
+            time.sleep(0.002)
+
+    faulthandler.dump_traceback_later(120, exit=True)  # a deadlock fails loudly instead of hanging
+    try:
+        feeder = threading.Thread(target=feed, daemon=True)
+        feeder.start()
+        tap = R.Tap(R.RingSource(ring), poll_s=0.005).start()
+        bridge = R.FoxgloveBridge("127.0.0.1", 0)
+        tap.add_sink(bridge)
+        for k in range(60):
+            s = R.McapSink(tmp_path / f"{k % 3}.mcap")
+            tap.add_sink(s)
+            time.sleep(0.03)
+            tap.remove_sink(s)
+            s.close()
+        stop.set()
+        feeder.join(2)
+        assert tap.close() == []
+        assert bridge.messages > 0
+    finally:
+        faulthandler.cancel_dump_traceback_later()
