@@ -4,10 +4,11 @@
 
 This process is the console process (viser server, the ``Console`` with its publisher and
 recorder tap, ``panels/server.py``) over a real control process (spawned as ``serve`` does).
-After a warm-up it alternates windows of ``--window`` seconds with recording off and on
-(``Console.start_recording`` / ``stop_recording``: every record at 250 Hz, every tactile frame,
-to MCAP), in the same run, and takes each window's per-tick lateness from the control
-process's timing ring. Prints the lateness p99 (and p99.9, max, ticks over 1 ms late) pooled
+After a warm-up it alternates windows of ``--window`` seconds (default 1 s, so that the
+background load of a shared machine falls alike on both) with recording off and on: one MCAP
+file (``Console.start_recording``: every record at 250 Hz, every tactile frame) whose sink is
+attached to the recorder tap in the on windows and detached in the off windows, in the same
+run; each window's per-tick lateness comes from the control process's timing ring. Prints the lateness p99 (and p99.9, max, ticks over 1 ms late) pooled
 over the off windows and over the on windows, the per-window p99s, the console process's CPU
 share in each condition and the recording's data rate. ``--foxglove`` also streams to the
 Foxglove bridge (no client connected) in the on windows.
@@ -42,8 +43,8 @@ def _stats(late: np.ndarray) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--duration", type=float, default=120.0, help="measured seconds (off + on windows alternating)")
-    ap.add_argument("--window", type=float, default=5.0, help="seconds per window (short: background load drifts alike over both)")
+    ap.add_argument("--duration", type=float, default=240.0, help="measured seconds (off + on windows alternating)")
+    ap.add_argument("--window", type=float, default=1.0, help="seconds per window (short: background load falls alike on both)")
     ap.add_argument("--warmup", type=float, default=8.0, help="seconds before the first window")
     ap.add_argument("--foxglove", action="store_true", help="also stream to the Foxglove bridge while recording")
     ap.add_argument("--json", type=Path)
@@ -71,14 +72,19 @@ def main(argv: list[str] | None = None) -> int:
     windows: list[dict] = []
     late = {"off": [], "on": []}
     cpu = {"off": [0.0, 0.0], "on": [0.0, 0.0]}  # CPU s, wall s
-    rec_bytes, rec_s = 0, 0.0
+    rec_bytes, rec_s = 0, 0.0  # file size, seconds recorded (the on windows)
     try:
         time.sleep(a.warmup)
+        if console.start_recording(origin="bench"):
+            return 1
+        sink = console.sink
+        console.tap.remove_sink(sink)
         n_win = max(2, int(round(a.duration / a.window)))
+        quiet = n_win > 40
         for k in range(n_win):
             on = k % 2 == 1
             if on:
-                console.start_recording(origin="bench")
+                console.tap.add_sink(sink)
                 if bridge is not None:
                     console.tap.add_sink(bridge)
             _, _, n0 = ch.state.timing(1)
@@ -88,23 +94,24 @@ def main(argv: list[str] | None = None) -> int:
             c1, w1 = _cpu_s(), time.monotonic()
             lt, _, _ = ch.state.timing(n1 - n0)
             if on:
-                st = console.record_status()
+                console.tap.remove_sink(sink)
                 if bridge is not None:
                     console.tap.remove_sink(bridge)
-                console.stop_recording(origin="bench")
-                st = console.record_status()
-                rec_bytes += st.get("bytes", 0)
-                rec_s += st.get("duration_s", 0.0)
-                if st.get("error"):
-                    print(f"recording failed: {st['error']}", file=sys.stderr)
             key = "on" if on else "off"
             late[key].append(lt)
             cpu[key][0] += c1 - c0
             cpu[key][1] += w1 - w0
             s = _stats(lt)
             windows.append(dict(s, recording=on))
-            print(f"window {k + 1:2d}/{n_win} recording {'on ' if on else 'off'}: p99 {s['late_p99_ms']:.4f} ms, "
-                  f"max {s['late_max_ms']:.3f} ms, {s['over_1ms']} ticks over 1 ms", flush=True)
+            if not quiet or k % 20 == 19:
+                print(f"window {k + 1:3d}/{n_win} recording {'on ' if on else 'off'}: p99 {s['late_p99_ms']:.4f} ms, "
+                      f"max {s['late_max_ms']:.3f} ms, {s['over_1ms']} ticks over 1 ms", flush=True)
+        console.tap.add_sink(sink)  # stop_recording detaches and closes it
+        console.stop_recording(origin="bench")
+        last = console.last_record
+        rec_bytes, rec_s = last.get("bytes", 0), cpu["on"][1]
+        if console.record_error:
+            print(f"recording failed: {console.record_error}", file=sys.stderr)
     finally:
         console.close()
         server.stop()
@@ -128,7 +135,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  recording {key}: p99 {d['late_p99_ms']:.4f} ms, p99.9 {d['late_p999_ms']:.4f} ms, max "
               f"{d['late_max_ms']:.3f} ms, {d['over_1ms']} of {d['ticks']} ticks over 1 ms; console CPU "
               f"{100 * d['console_cpu_share']:.0f} % of a core; window p99s "
-              + " ".join(f"{x:.4f}" for x in d["window_p99_ms"]))
+              + (" ".join(f"{x:.4f}" for x in d["window_p99_ms"]) if len(d["window_p99_ms"]) <= 12 else
+                 f"median {np.median(d['window_p99_ms']):.4f} ms"))
     print(f"  p99 on / off = {ratio:.3f} pooled, {res['paired_window_p99_ratio_median']:.3f} median of adjacent "
           f"window pairs  (target: within 10 %)\n  recording {res['recording_kB_per_s']:.0f} kB/s")
     if a.json:
