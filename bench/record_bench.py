@@ -1,6 +1,7 @@
 """Benchmark: what recording at full rate costs the 1 kHz control process (docs/performance.md).
 
-    python -m bench.record_bench [--duration 120] [--window 10] [--foxglove] [--json out.json]
+    python -m bench.record_bench [--duration 240] [--window 1] [--foxglove] [--json out.json]
+    python -m bench.record_bench --micro      # per-record costs: headless hook, tick, conversion
 
 This process is the console process (viser server, the ``Console`` with its publisher and
 recorder tap, ``panels/server.py``) over a real control process (spawned as ``serve`` does).
@@ -41,6 +42,46 @@ def _stats(late: np.ndarray) -> dict:
             "over_1ms": int((late > 1e-3).sum())}
 
 
+def micro(reps: int = 15) -> int:
+    """The per-record costs, best of ``reps``: the headless hook, a tick, the conversion."""
+    from console.cli import backend_factory
+    from console.loop import ControlLoop
+    from console.presets import load_preset
+    from console.record import Converter, LoopPublisher
+    from console.shm import RecordRing
+
+    class Block:  # a ring nobody drains
+        def __init__(self):
+            self.ring, self.failed, self.consumed = RecordRing.local(capacity=4096), False, 0
+
+    pre = load_preset("edge-servo")
+    loop = ControlLoop(backend_factory("sim")(pre.scene, 0), pre, history_s=12)
+    blk = Block()
+    pub = LoopPublisher(loop, blk, realtime=True)
+    loop.run(6.0, hook=pub)  # a state pressing the rod
+    recs, _, _ = blk.ring.read_since(0)
+    sub = recs[-500:]
+    hooks, ticks, convs = [], [], []
+    n = 0
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        for _ in range(200):
+            pub()
+        hooks.append((time.perf_counter() - t0) / 200 * 1e6)
+        t0 = time.perf_counter()
+        for _ in range(200):
+            loop.tick()
+        ticks.append((time.perf_counter() - t0) / 200 * 1e6)
+        conv, n = Converter(), 0
+        t0 = time.perf_counter()
+        for r in sub:
+            n += len(conv.record(r))
+        convs.append((time.perf_counter() - t0) / len(sub) * 1e6)
+    print(f"best of {reps}: headless hook {min(hooks):.1f} us per call (every 4 ticks), tick {min(ticks):.1f} us, "
+          f"record -> messages {min(convs):.1f} us per record ({n / len(sub):.2f} messages)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=240.0, help="measured seconds (off + on windows alternating)")
@@ -48,7 +89,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", type=float, default=8.0, help="seconds before the first window")
     ap.add_argument("--foxglove", action="store_true", help="also stream to the Foxglove bridge while recording")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--micro", action="store_true", help="only the per-record costs (hook, tick, conversion)")
     a = ap.parse_args(argv)
+    if a.micro:
+        return micro()
 
     import viser
 
