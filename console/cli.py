@@ -1,9 +1,10 @@
 """Command line: ``tactile-console`` (and ``python -m console``).
 
     tactile-console                      start the browser console on the simulation
-    tactile-console serve [...]          the same, with options
+    tactile-console serve [...]          the same, with options (--record DIR, --replay run.mcap,
+                                         --foxglove [PORT], --params FILE.toml)
     tactile-console run --task edge-servo --duration 20 --metrics out.json [--realtime] [--seed N]
-                        [--set NAME=VALUE ...] [--params FILE.toml]
+                        [--set NAME=VALUE ...] [--params FILE.toml] [--record run.mcap]
     tactile-console bench                per-stage costs and the headless real-time factor
     tactile-console tasks [--params]     list the task presets (and their parameters)
     tactile-console results [--tasks ...] run every task and regenerate docs/results.md
@@ -12,6 +13,7 @@
                                          the real arm (FRI) and sensor (serial); also sensor-only, arm-only
     tactile-console emulate fri [--wts] | emulate wts
                                          emulated devices for tests and rehearsal (docs/bringup.md)
+    tactile-console export run.mcap --csv out.csv [--from S] [--to S] [--signals ...]
 
 This module is the composition root: the only place in ``console/`` that names concrete
 backends (``make_backend``) and the browser console (``panels.server``). Everything else in
@@ -198,6 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--backend", default="sim", choices=BACKENDS, help="plant (%(choices)s)")
     _task_value_args(r)
     add_hardware_args(r)
+    r.add_argument("--record", type=Path, metavar="RUN.mcap", help="record the run to this MCAP file")
+    _add_params_option(r)
 
     s = sub.add_parser("serve", help="start the browser console")
     s.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
@@ -212,6 +216,17 @@ def build_parser() -> argparse.ArgumentParser:
                        add_help=False)
     e.add_argument("device", choices=("fri", "wts"), help="fri: the KRC on the MuJoCo plant; wts: the sensor alone")
     e.add_argument("args", nargs=argparse.REMAINDER, help="the emulator's options (emulate fri --help)")
+    s.add_argument("--record", type=Path, metavar="DIR",
+                   help="record the session to MCAP files in DIR from the start (the Record button toggles)")
+    s.add_argument("--record-dir", type=Path, metavar="DIR",
+                   help="where the Record button writes (default ./recordings, or the --record DIR)")
+    s.add_argument("--replay", type=Path, metavar="RUN.mcap",
+                   help="show this recording instead of a live loop (no control process, no physics)")
+    s.add_argument("--foxglove", type=_port, nargs="?", const=8765, metavar="PORT",
+                   help="stream live to the Foxglove app over its WebSocket protocol (default port 8765)")
+    s.add_argument("--foxglove-host", default="127.0.0.1", metavar="HOST",
+                   help="bind address of the Foxglove bridge (default 127.0.0.1)")
+    _add_params_option(s)
 
     b = sub.add_parser("bench", help="print per-stage costs and the headless real-time factor")
     b.add_argument("--duration", type=_positive_float, default=10.0)
@@ -224,13 +239,22 @@ def build_parser() -> argparse.ArgumentParser:
     res.add_argument("--out", type=Path, default=Path("docs"), help="where results.md and the plots go")
 
     sub.add_parser("calibrate", help="measure the pad's compliance on the stiffened rod (static/calibration/)")
+
+    x = sub.add_parser("export", help="export a recording as CSV")
+    x.add_argument("recording", type=Path, help="an MCAP file written by --record")
+    x.add_argument("--csv", type=Path, required=True, metavar="OUT.csv", help="the CSV file to write")
+    x.add_argument("--from", dest="t_from", type=_nonneg_float, metavar="S",
+                   help="first second (from the start of the recording)")
+    x.add_argument("--to", dest="t_to", type=_nonneg_float, metavar="S", help="last second")
+    x.add_argument("--signals", nargs="+", metavar="NAME",
+                   help="signals (comma- or space-separated; default: s_hat, s_des, force, contact); "
+                        "--signals list prints them")
     return p
 
 
 def _task_value_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="set a task parameter (repeatable; `tactile-console tasks --params` lists them)")
-    p.add_argument("--params", type=Path, metavar="FILE.toml", help="task parameters from a TOML file ([task] table)")
 
 
 def task_values(args: argparse.Namespace) -> dict:
@@ -242,6 +266,35 @@ def task_values(args: argparse.Namespace) -> dict:
     values.update(parse_assignments(getattr(args, "set", None)))
     load_preset(args.task, values)  # validates every name and value
     return values
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a number of seconds >= 0")
+    return v
+
+
+def _add_params_option(p: argparse.ArgumentParser) -> None:
+    """``--params FILE.toml``: setpoints, P and switches, gains, impedance (console/params_file.py);
+    its [task] table is for the task's own parameters."""
+    if not any("--params" in a.option_strings for a in p._actions):
+        p.add_argument("--params", type=Path, metavar="FILE.toml",
+                       help="parameter file: [setpoints] [projection] [gains] [impedance] (and [task])")
+
+
+def _load_params(args: argparse.Namespace) -> dict | None:
+    """The validated ``--params`` file, or None; a bad file raises ValueError (exit 2) with the
+    line and field at fault."""
+    path = getattr(args, "params", None)
+    if path is None:
+        return None
+    from console.params_file import load_params_file
+
+    return load_params_file(path)
 
 
 def _summary(m: dict) -> str:
@@ -267,17 +320,28 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.backend in ("sensor-only", "arm-only"):
         raise ValueError(f"run needs the arm and the sensor; --backend {args.backend} is for the console "
                          "(serve): sensor calibration, jog")
+    params = _load_params(args)  # the console's parameters first: a bad file names its line
     preset = load_preset(args.task, task_values(args))
     if args.backend in HARDWARE:
         _realtime_priority()
     try:
         result = run_task(preset, args.duration, backend_factory(args.backend, **hardware_options(args)),
-                          seed=args.seed, realtime=args.realtime)
+                          seed=args.seed, realtime=args.realtime, record=args.record, params=params)
     except BackendError as e:
         print(f"tactile-console: error: {e}", file=sys.stderr)
         return 1
     m = result.metrics()
     print(_summary(m))
+    rec = m.get("recording")
+    status = 0
+    if rec:
+        if rec.get("error"):
+            print(f"recording FAILED: {rec['error']}", file=sys.stderr)
+            status = 1
+        else:
+            print(f"recorded {rec.get('duration_s', 0):.2f} s, {rec.get('messages', 0)} messages, "
+                  f"{rec.get('bytes', 0) / 1e6:.2f} MB to {rec['path']}"
+                  + (f" ({rec['lost_records']} records lost)" if rec.get("lost_records") else ""))
     if args.metrics:
         try:
             args.metrics.parent.mkdir(parents=True, exist_ok=True)
@@ -286,7 +350,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(f"tactile-console: cannot write metrics to {args.metrics}: {e}", file=sys.stderr)
             return 1
         print(f"metrics written to {args.metrics}")
-    return 0
+    return status
 
 
 def _finite(o):
@@ -342,14 +406,47 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return bench_main(backend_factory("sim"), args.duration)
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from console.export import check_signals, export_csv, signal_list
+    from console.playback import RecordingError
+
+    names = None
+    if args.signals:
+        names = [n for part in args.signals for n in part.split(",") if n.strip()]
+        if names == ["list"]:
+            print(signal_list())
+            return 0
+        try:
+            names = check_signals(names)
+        except ValueError as e:
+            print(f"tactile-console export: error: {e}", file=sys.stderr)
+            return 2
+    try:
+        n = export_csv(args.recording, args.csv, names, args.t_from, args.t_to)
+    except RecordingError as e:
+        print(f"tactile-console export: error: {e}", file=sys.stderr)
+        return 1
+    except ValueError as e:
+        print(f"tactile-console export: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"tactile-console export: error: cannot write {args.csv}: {e.strerror or e}", file=sys.stderr)
+        return 1
+    print(f"{n} rows written to {args.csv}")
+    return 0
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     try:
         from panels.server import serve
     except ImportError as e:  # the console is not installed in this checkout
         print(f"tactile-console: the browser console is not available: {e}", file=sys.stderr)
         return 1
+    params = _load_params(args)
     return serve(args.host, args.port, args.task, backend_factory(args.backend, **hardware_options(args)),
-                 args.backend, seed=args.seed, task_values=task_values(args))
+                 args.backend, seed=args.seed, record_dir=args.record or args.record_dir,
+                 record=args.record is not None, foxglove_port=args.foxglove, foxglove_host=args.foxglove_host,
+                 params=params, replay=args.replay, task_values=task_values(args))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -362,7 +459,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     handlers = {"run": cmd_run, "serve": cmd_serve, "bench": cmd_bench, "tasks": cmd_tasks,
-                "results": cmd_results, "calibrate": cmd_calibrate, "emulate": cmd_emulate}
+                "results": cmd_results, "calibrate": cmd_calibrate, "emulate": cmd_emulate, "export": cmd_export}
     try:
         return handlers[args.cmd](args)
     except ValueError as e:  # bad input that got past argparse: a message, no traceback

@@ -59,6 +59,29 @@ JOG_MAX_STEP = (5.0, 0.05)  # mm, rad per jog command
 JOG_SPEED = (0.01, 0.1)  # m/s, rad/s: how fast x_des moves to a jog target
 
 
+def formation_of(feats: TactileFeatures, mode: str) -> str:
+    """The contact formation the loop acts on: the features' own ("auto") or the operator's."""
+    if not feats.in_contact:
+        return "none"
+    return feats.formation if mode == "auto" else mode
+
+
+def features_to_shat(feats: TactileFeatures, mode: str, a1: int, a2: int, s_des: np.ndarray,
+                     s: np.ndarray, out: np.ndarray) -> bool:
+    """s = (CoP, f, CoC, alpha) of one frame, then s_hat = J_inv s into ``out`` (docs/method.md
+    §4); returns whether the frame counts as an edge. Also used by the replay to recompute
+    s_hat from recorded frames."""
+    s[0], s[1], s[2] = feats.cop[0], feats.cop[1], feats.force
+    s[3], s[4], s[5] = feats.coc[0], feats.coc[1], feats.alpha
+    edge = formation_of(feats, mode) == "edge"
+    # J_inv switches: the phase's a1/a2 apply once an edge is seen (ZMP paper: a1 = 0 until
+    # the edge is long enough to measure); forced by the operator's formation mode.
+    transform_features(s, a1 if edge else 0, a2 if edge else 0, out=out)
+    if not edge:  # alpha_z is defined only for an elongated contact: no error from it
+        out[5] = s_des[5] if np.isfinite(s_des[5]) else 0.0
+    return edge
+
+
 @dataclass
 class TimingStats:
     """Compute time of each tick (and lateness when paced to the wall clock), bounded ring."""
@@ -516,22 +539,13 @@ class ControlLoop:
         if tf is not None:
             self.max_true_force = max(self.max_true_force, tf)
 
-        s = self._s
-        s[0], s[1], s[2] = feats.cop[0], feats.cop[1], feats.force
-        s[3], s[4], s[5] = feats.coc[0], feats.coc[1], feats.alpha
-        edge = self._formation(feats) == "edge"
-        # J_inv switches: the phase's a1/a2 apply once an edge is seen (ZMP paper: a1 = 0 until
-        # the edge is long enough to measure); forced by the operator's formation mode.
-        a1, a2 = (self.a1, self.a2) if edge else (0, 0)
-        transform_features(s, a1, a2, out=self.s_hat)
-        if not edge:  # alpha_z is defined only for an elongated contact: no error from it
-            self.s_hat[5] = self.s_des[5] if np.isfinite(self.s_des[5]) else 0.0
+        edge = features_to_shat(feats, self.formation_mode, self.a1, self.a2, self.s_des, self._s, self.s_hat)
 
         if not self.holding:
             self._advance(t, feats, edge, p, R)
         phase_code = PHASES.index("hold" if self.safety.state != OK else ("paused" if self.paused else self.phase))
         self.history.add(t, self.s_hat, self.s_des, self.P.matrix.any(axis=0), phase_code, self.phase_index,
-                         feats.in_contact, p, R, s)
+                         feats.in_contact, p, R, self._s)
 
     def _advance(self, t: float, feats: TactileFeatures, edge: bool, p: np.ndarray, R: np.ndarray) -> None:
         """Phase logic and the servo law for one frame (not while holding)."""
@@ -599,17 +613,18 @@ class ControlLoop:
         return float(np.linalg.norm(p - self._phase_p0)) * 1e3 >= u["travel_mm"]
 
     def _formation(self, feats: TactileFeatures) -> str:
-        if not feats.in_contact:
-            return "none"
-        return feats.formation if self.formation_mode == "auto" else self.formation_mode
+        return formation_of(feats, self.formation_mode)
 
     # -- running ------------------------------------------------------------------------------
-    def run(self, duration_s: float, realtime: bool = False) -> None:
-        """Run ``duration_s`` of backend time, as fast as possible or paced to the wall clock."""
+    def run(self, duration_s: float, realtime: bool = False, hook=None, hook_every: int = 4) -> None:
+        """Run ``duration_s`` of backend time, as fast as possible or paced to the wall clock.
+
+        ``hook()``, if given, is called after every ``hook_every``-th tick, outside the timed
+        tick (a recorder copying the state, ``console.record.LoopPublisher``)."""
         n = int(round(duration_s / self.dt))
         period = self.dt
         clock, tick, record = time.perf_counter, self.tick, self.timing.add
-        if not realtime and not self.backend.paced_by_device:  # lockstep, as fast as possible
+        if not realtime and hook is None and not self.backend.paced_by_device:  # lockstep, as fast as possible
             for _ in range(n):
                 start = clock()
                 tick()
@@ -617,13 +632,15 @@ class ControlLoop:
             return
         gc_was_on = gc.isenabled()
         gc.disable()  # a full collection can pause for milliseconds: young generation once a second
-        if not realtime:  # the device's packets set the clock: step() blocks on them
+        if not realtime:  # as fast as possible with a hook, or the device's packets set the clock
             for i in range(n):
                 if i % 1000 == 500:
                     gc.collect(0)
                 start = clock()
                 tick()
                 record(clock() - start, 0.0, period)
+                if hook is not None and i % hook_every == 0:
+                    hook()
             if gc_was_on:
                 gc.enable()
             return
@@ -635,6 +652,8 @@ class ControlLoop:
             start = clock()
             tick()
             record(clock() - start, late, period)
+            if hook is not None and i % hook_every == 0:
+                hook()
             pacer.done()
         if gc_was_on:
             gc.enable()

@@ -140,7 +140,7 @@ def parse_assignments(items: list[str] | None) -> dict[str, str]:
 
 
 def load_params_toml(path: str | Path) -> dict[str, Any]:
-    """Task parameters from a TOML file: the ``[task]`` table (or top-level scalar keys).
+    """Task parameters from a TOML file: its ``[task]`` table (``name`` there names the task).
 
     ``ValueError`` with the file and line for a malformed file."""
     import tomllib
@@ -154,9 +154,7 @@ def load_params_toml(path: str | Path) -> dict[str, Any]:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ValueError(f"{p}: {e}") from None
-    table = data.get("task", None)
-    if table is None:
-        table = {k: v for k, v in data.items() if not isinstance(v, dict)}
+    table = data.get("task", {})  # the other tables are the console's parameters (console/params_file.py)
     if not isinstance(table, dict):
         raise ValueError(f"{p}: [task] must be a table of NAME = VALUE")
     return {k: v for k, v in table.items() if k != "name"}
