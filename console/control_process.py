@@ -45,6 +45,8 @@ if TYPE_CHECKING:
 PUBLISH_EVERY = 4  # ticks between state records (250 Hz)
 COMMAND_EVERY = 10  # ticks between command drains (100 Hz)
 STATS_EVERY = 1000  # ticks between rate / lateness statistics (1 Hz)
+ESTIMATES_EVERY = 500  # ticks between estimate messages over the pipe (2 Hz)
+ESTIMATES_MAX_ROWS = 200  # frames per message at most (decimated; 50 at 100 Hz)
 HEARTBEAT_TIMEOUT_S = 2.0
 
 
@@ -79,6 +81,10 @@ class ControlProcess:
         self.overruns = 0
         self.stop = False
         self._last_frames = -1
+        self.loop_id = 1  # bumped whenever a task is (re)loaded: the console restarts its estimates
+        self._est_t = -np.inf  # time of the newest frame sent with the estimates
+        self._est_facts = self._scene_facts()
+        self._est_error = ""
         self._stats_wall = time.perf_counter()
         self._stats_ticks = 0
         self._stats_frames = 0
@@ -93,6 +99,45 @@ class ControlProcess:
             except (OSError, EOFError):
                 pass
 
+    def _scene_facts(self) -> dict | None:
+        try:
+            facts = self.backend.ground_truth("scene") if hasattr(self.backend, "ground_truth") else None
+            return {k: (list(v) if isinstance(v, (tuple, list, np.ndarray)) else v) for k, v in (facts or {}).items()
+                    if isinstance(v, (int, float, str, tuple, list, np.ndarray))}
+        except Exception:
+            return None
+
+    def send_estimates(self) -> None:
+        """The frames recorded since the last message, as compact columns (t, preset step,
+        contact, {s} origin p in {g}, f, CoP in {g}), for the console's estimators
+        (``panels/estimates.py``): the estimators themselves run there, never in the tick.
+        A few tens of microseconds every ``ESTIMATES_EVERY`` ticks; an error is reported once."""
+        if self.conn is None:
+            return
+        try:
+            h = self.loop.history
+            n = h.n
+            i0 = int(np.searchsorted(h.t[:n], self._est_t, side="right")) if n else 0
+            if i0 >= n:
+                return
+            sel = np.arange(i0, n)
+            if sel.size > ESTIMATES_MAX_ROWS:
+                sel = sel[np.linspace(0, sel.size - 1, ESTIMATES_MAX_ROWS).astype(int)]
+            self._est_t = float(h.t[n - 1])
+            msg = {"estimates": {"loop": self.loop_id, "task": self.preset.name, "cfg": self.preset.task,
+                                 "facts": self._est_facts, "t": h.t[sel].copy(), "step": h.step[sel].copy(),
+                                 "contact": h.contact[sel].copy(), "p": h.p[sel].copy(), "f": h.s[sel, 2].copy(),
+                                 "cop_g": h.cop_g[sel].copy()},
+                   "version": self.scene_version}
+            self.conn.send(msg)
+        except (OSError, EOFError, BrokenPipeError):
+            pass
+        except Exception as e:  # never into the loop
+            key = f"{type(e).__name__}: {e}"
+            if key != self._est_error:
+                self._est_error = key
+                print(f"tactile-control: estimates not sent: {key}", file=sys.stderr, flush=True)
+
     def _rebuild(self, preset) -> None:
         """Restart ``preset`` from the plant's start state, keeping the operator's tuning."""
         old = self.loop
@@ -105,6 +150,7 @@ class ControlProcess:
             self.backend = self.make_backend(preset.scene, self.seed, preset.scene_options or None)
             self.scene_version += 1
             self._send_scene()
+            self._est_facts = self._scene_facts()
         else:
             self.backend.reset(self.seed)
         self.preset = preset
@@ -112,6 +158,8 @@ class ControlProcess:
         if estop:  # a reset never clears an emergency stop: re-arm explicitly
             self.loop.emergency_stop(reason)
         self._last_frames = -1
+        self.loop_id += 1
+        self._est_t = -np.inf
 
     def handle(self, cmd: dict[str, Any]) -> tuple[bool, str]:
         op = cmd.get("op")
@@ -269,6 +317,8 @@ class ControlProcess:
                         frames_seen = 0
             elif k == 5:
                 self._watchdog()
+            elif k == 3 and n % ESTIMATES_EVERY == 3:
+                self.send_estimates()
             if n % PUBLISH_EVERY == 1:
                 self.publish()
             if n % STATS_EVERY == 0:

@@ -77,7 +77,7 @@ class ClientUI:
     """One browser: its panels and what it may do."""
 
     def __init__(self, console: "Console", client):
-        from panels import gains, heatmap, plots, projection, setpoints, status, task, view3d
+        from panels import estimates, gains, heatmap, plots, projection, setpoints, status, task, view3d
 
         self.console = console
         self.client = client
@@ -98,12 +98,14 @@ class ClientUI:
             self.gains = gains.GainsPanel(self)
         with gui.add_folder("Task"):
             self.task = task.TaskPanel(self)
+        with gui.add_folder("Estimates"):
+            self.estimates = estimates.EstimatesPanel(self, console.estimates, console.scene3d.scene_info)
         with gui.add_folder("Status"):
             self.status = status.StatusPanel(self)
         with gui.add_folder("View"):
             self.camera = view3d.CameraPanel(self)
         self.panels = [self.lockbar, self.estop, self.heatmap, self.setpoints, self.plots, self.projection,
-                       self.gains, self.task, self.status, self.camera]
+                       self.gains, self.task, self.estimates, self.status, self.camera]
         self._errors: set[str] = set()
         self._key = None
 
@@ -146,7 +148,7 @@ class ClientUI:
         for p in self.panels:
             if p is self.plots and not plots:
                 continue
-            if not texts and p in (self.estop, self.status, self.task):
+            if not texts and p in (self.estop, self.status, self.task, self.estimates):
                 continue
             try:
                 p.update(rec, now)
@@ -159,6 +161,7 @@ class ClientUI:
 
 class Console:
     def __init__(self, server, ch: Channels, proc, conn, scene: list[dict]):
+        from panels.estimates import EstimateData
         from panels.heatmap import HeatmapRenderer
         from panels.plots import PlotData
         from panels.view3d import Scene3D
@@ -177,6 +180,10 @@ class Console:
         self.heatmap = HeatmapRenderer()
         self.plot_data = PlotData(ch.features)
         self.scene3d = Scene3D(server, scene)
+        self.estimates = EstimateData()
+        self._cloud_version = -1
+        self._cloud_at = 0.0
+        self._ellipse_shown = None
         self.rec = None
         self.cycles = 0
         server.on_client_connect(self._on_connect)
@@ -237,9 +244,13 @@ class Console:
                 if self.conn.poll(0.2):
                     msg = self.conn.recv()
                     if "scene" in msg:
-                        self.scene3d.set_scene(msg["scene"])
+                        self.scene3d.set_scene(msg["scene"], msg.get("version", 0))
+                    elif "estimates" in msg:
+                        self.estimates.add(msg["estimates"], msg.get("version", 0))
             except (EOFError, OSError):
                 return
+            except Exception:  # a bad message must not end the pipe reader
+                traceback.print_exc()
 
     def _replies(self) -> None:
         while not self.stop.is_set():
@@ -291,7 +302,13 @@ class Console:
                     try:
                         self.server.flush()
                         self.scene3d.update(rec)
+                        self._update_estimates_3d()
                         self.server.flush()
+                    except Exception:
+                        traceback.print_exc()
+                if self.cycles % SCENE_EVERY == 0:
+                    try:
+                        self.estimates.refresh(now)
                     except Exception:
                         traceback.print_exc()
                 self.cycles += 1
@@ -300,6 +317,19 @@ class Console:
             if delay < -0.5:
                 next_t = time.monotonic()
             self.stop.wait(max(delay, 0.001))
+
+    def _update_estimates_3d(self) -> None:
+        """The contact point cloud (at most every scene update, 2.5 Hz, when new frames came)
+        and the reconstructed ellipse section, shared by every browser."""
+        est = self.estimates
+        now = time.monotonic()
+        if est.version != self._cloud_version and now - self._cloud_at >= 0.5:  # at most 2 Hz
+            self._cloud_version, self._cloud_at = est.version, now
+            self.scene3d.set_cloud(est.cloud())
+        ell = est.ellipse
+        if ell is not self._ellipse_shown:
+            self._ellipse_shown = ell
+            self.scene3d.set_ellipse(ell)
 
     def close(self) -> None:
         self.stop.set()

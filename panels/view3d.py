@@ -60,6 +60,10 @@ class Scene3D:
         sc.add_label("/s/label", "{s}", position=(0.0, 0.0, -0.03))
         self.o = sc.add_frame("/o", axes_length=0.035, axes_radius=0.0015, visible=False)
         self.objects = []
+        self.scene_names: list[str] = []
+        self.scene_version = 0
+        self.cloud_handle = None
+        self.ellipse_handle = None
         self.set_scene(scene)
         self.arrow = None
         self.trail = deque(maxlen=TRAIL_LEN)
@@ -69,11 +73,56 @@ class Scene3D:
         self._sent: dict = {}  # what the browsers show: node -> last value sent
         self.updates = 0
 
-    def set_scene(self, scene: list[dict]) -> None:
+    def scene_info(self) -> str:
+        """What the 3D scene holds (shown in the Estimates panel; the browser test reads it)."""
+        names = self.scene_names
+        shown = ", ".join(names[:6]) + (", ..." if len(names) > 6 else "")
+        return f"3D scene v{self.scene_version}: {len(names)} objects: {shown}"
+
+    def set_cloud(self, pts: np.ndarray) -> None:
+        """The contact point cloud in {g} (m); empty hides it."""
+        sc = self.server.scene
+        if len(pts) == 0:
+            if self.cloud_handle is not None:
+                self.cloud_handle.remove()
+                self.cloud_handle = None
+            return
+        pts = np.asarray(pts, np.float32)
+        if self.cloud_handle is None:
+            self.cloud_handle = sc.add_point_cloud("/estimates/cloud", points=pts, colors=(250, 140, 20),
+                                                   point_size=0.002, point_shape="circle", precision="float32")
+        else:
+            self.cloud_handle.points = pts
+
+    def set_ellipse(self, ell: dict | None) -> None:
+        """The reconstructed section (full axes major x minor, mm) as a line loop about the roll
+        axis, at the mean contact position, resting on the table; None hides it."""
+        if self.ellipse_handle is not None:
+            self.ellipse_handle.remove()
+            self.ellipse_handle = None
+        if not ell or ell.get("centre_g") is None:
+            return
+        a, b = 0.5e-3 * ell["ellipse_axes_mm"][0], 0.5e-3 * ell["ellipse_axes_mm"][1]
+        c = np.asarray(ell["centre_g"], float)
+        table = ell.get("table_top_z")
+        cz = (float(table) + b) if table is not None else c[2] - b
+        u = np.asarray(ell.get("roll_axis_g", [0.0, 1.0, 0.0]), float)
+        u = u / (np.linalg.norm(u) or 1.0)
+        th = np.linspace(0.0, 2 * np.pi, 65)
+        ring = np.array([c[0], c[1], cz]) + np.outer(a * np.cos(th), u) + np.outer(b * np.sin(th), [0.0, 0.0, 1.0])
+        seg = np.stack([ring[:-1], ring[1:]], axis=1).astype(np.float32)
+        self.ellipse_handle = self.server.scene.add_line_segments("/estimates/ellipse", seg, (20, 180, 60),
+                                                                  thickness=0.0015)
+
+    def set_scene(self, scene: list[dict], version: int | None = None) -> None:
         sc = self.server.scene
         for h in self.objects:
             h.remove()
         self.objects = []
+        self.scene_names = [o["name"] for o in scene]
+        self.scene_version = self.scene_version + 1 if version is None else int(version)
+        self.set_cloud(np.zeros((0, 3)))
+        self.set_ellipse(None)
         for i, o in enumerate(scene):
             name = f"/objects/{o['name']}"
             rgba = o["rgba"]
