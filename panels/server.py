@@ -84,7 +84,8 @@ class ClientUI:
     """One browser: its panels and what it may do."""
 
     def __init__(self, console: "Console", client):
-        from panels import bringup, gains, heatmap, plots, projection, recording, setpoints, status, task, view3d
+        from panels import (bringup, estimates, gains, heatmap, plots, projection, recording, setpoints, status,
+                            task, view3d)
 
         self.console = console
         self.client = client
@@ -112,6 +113,8 @@ class ClientUI:
             self.gains = gains.GainsPanel(self)
         with gui.add_folder("Task"):
             self.task = task.TaskPanel(self)
+        with gui.add_folder("Estimates"):
+            self.estimates = estimates.EstimatesPanel(self, console.estimates, console.scene3d.scene_info)
         with gui.add_folder("Status"):
             self.status = status.StatusPanel(self)
         with gui.add_folder("Recording and parameter files", expand_by_default=False):
@@ -123,7 +126,7 @@ class ClientUI:
         with gui.add_folder("Bring-up", expand_by_default=on_devices):
             self.bringup = bringup.BringupPanel(self)
         self.panels = [self.lockbar, self.estop, *extra, self.heatmap, self.setpoints, self.plots, self.projection,
-                       self.gains, self.task, self.status, self.recording, self.params, self.camera, self.bringup]
+                       self.gains, self.task, self.estimates, self.status, self.recording, self.params, self.camera, self.bringup]
         self._errors: set[str] = set()
         self._key = None
 
@@ -167,7 +170,7 @@ class ClientUI:
         for p in self.panels:
             if p is self.plots and not plots:
                 continue
-            if not texts and p in (self.estop, self.status, self.task, self.bringup):
+            if not texts and p in (self.estop, self.status, self.task, self.bringup, self.estimates):
                 continue
             try:
                 p.update(rec, now)
@@ -187,6 +190,7 @@ class Console:
                  record_dir: str | os.PathLike | None = None, bridge=None, replay=None,
                  session: dict | None = None):
         from console.record import RingSource, Tap, ring_timing
+        from panels.estimates import EstimateData
         from panels.heatmap import HeatmapRenderer
         from panels.plots import PlotData
         from panels.view3d import Scene3D
@@ -217,6 +221,10 @@ class Console:
         self.heatmap = HeatmapRenderer()
         self.plot_data = PlotData(ch.features)
         self.scene3d = Scene3D(server, scene)
+        self.estimates = EstimateData()
+        self._cloud_version = -1
+        self._cloud_at = 0.0
+        self._ellipse_shown = None
         self.rec = None
         self.cycles = 0
         self.publish_s = 0.0
@@ -402,9 +410,13 @@ class Console:
                     msg = self.conn.recv()
                     if "scene" in msg:
                         self.scene = msg["scene"]
-                        self.scene3d.set_scene(msg["scene"])
+                        self.scene3d.set_scene(msg["scene"], msg.get("version", 0))
+                    elif "estimates" in msg:
+                        self.estimates.add(msg["estimates"], msg.get("version", 0))
             except (EOFError, OSError):
                 return
+            except Exception:  # a bad message must not end the pipe reader
+                traceback.print_exc()
 
     def _replies(self) -> None:
         while not self.stop.is_set():
@@ -474,7 +486,13 @@ class Console:
                     try:
                         self.server.flush()
                         self.scene3d.update(rec)
+                        self._update_estimates_3d()
                         self.server.flush()
+                    except Exception:
+                        traceback.print_exc()
+                if self.cycles % SCENE_EVERY == 0:
+                    try:
+                        self.estimates.refresh(now)
                     except Exception:
                         traceback.print_exc()
                 self.cycles += 1
@@ -484,6 +502,19 @@ class Console:
             if delay < -0.5:
                 next_t = time.monotonic()
             self.stop.wait(max(delay, 0.001))
+
+    def _update_estimates_3d(self) -> None:
+        """The contact point cloud (at most every scene update, 2.5 Hz, when new frames came)
+        and the reconstructed ellipse section, shared by every browser."""
+        est = self.estimates
+        now = time.monotonic()
+        if est.version != self._cloud_version and now - self._cloud_at >= 0.5:  # at most 2 Hz
+            self._cloud_version, self._cloud_at = est.version, now
+            self.scene3d.set_cloud(est.cloud())
+        ell = est.ellipse
+        if ell is not self._ellipse_shown:
+            self._ellipse_shown = ell
+            self.scene3d.set_ellipse(ell)
 
     def close(self) -> None:
         if self.sink is not None:
