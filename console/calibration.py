@@ -26,6 +26,11 @@ def calibrate_pad_compliance(backend_factory: BackendFactory, seed: int = 0) -> 
         raise ValueError("pad calibration: no servo frames")
     sel = s["contact"] & (s["phase"] == 1) & (s["t"] >= s["t"][servo[0]] + 3.0)  # past the landing transient
     f, sink = s["s"][sel, 2], z0 - s["p"][sel, 2]
+    # The image's sum against the force that presses: the impedance's spring force at rest
+    # (the ramp is slow), which needs no force sensor; the ratio carries the sensor's own losses.
+    f_all = s["s"][:, 2]
+    ok = sel & (f_all > 1.0)
+    scale = float(np.median(s["f_imp"][ok] / f_all[ok])) if ok.any() else 1.0
     grid = np.arange(0.5, 8.01, 0.25)
     out_f, out_s = [0.0], [0.0]
     for lo, hi in zip(grid[:-1], grid[1:]):
@@ -33,4 +38,4 @@ def calibrate_pad_compliance(backend_factory: BackendFactory, seed: int = 0) -> 
         if m.sum() >= 3:
             out_f.append(float(np.median(f[m])))
             out_s.append(float(np.median(sink[m])))
-    return PadCompliance(tuple(out_f), tuple(out_s))
+    return PadCompliance(tuple(out_f), tuple(out_s), scale)

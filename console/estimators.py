@@ -38,6 +38,7 @@ class PadCompliance:
 
     force_n: tuple[float, ...]
     sink_m: tuple[float, ...]
+    force_scale: float = 1.0  # newtons pressing per newton the image sums (hysteresis, border cells, threshold)
 
     def sink(self, f: np.ndarray) -> np.ndarray:
         return np.interp(f, self.force_n, self.sink_m)
@@ -45,6 +46,7 @@ class PadCompliance:
     def save(self, path: str | Path) -> None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         Path(path).write_text(json.dumps({"force_n": list(self.force_n), "sink_m": list(self.sink_m),
+                                          "force_scale": self.force_scale,
                                           "about": "pad face sink into a rigid rod (5 mm radius, along the pad) "
                                                    "from the first touch; tactile-console calibrate"}, indent=1))
 
@@ -59,7 +61,7 @@ class PadCompliance:
                              "run `tactile-console calibrate`") from None
         if len(f) < 2 or len(f) != len(s) or any(b <= a for a, b in zip(f, f[1:])):
             raise ValueError(f"pad compliance calibration {p}: force_n must increase and match sink_m")
-        return cls(f, s)
+        return cls(f, s, float(d.get("force_scale", 1.0)))
 
 
 def _phase_mean(series: dict[str, np.ndarray], step: int, tail_s: float = 1.0) -> tuple[float, float]:
@@ -91,9 +93,9 @@ def stiffness_profile(series: dict[str, np.ndarray], probe_steps: tuple[int, int
     f2, z2 = _phase_mean(series, probe_steps[1])
     if not f2 > f1 + 0.5:
         raise ValueError(f"the force step before the slide is too small ({f1:.2f} -> {f2:.2f} N)")
-    comp0 = (z1 - z2) / (f2 - f1) - float(compliance.sink(f2) - compliance.sink(f1)) / (f2 - f1)
+    comp0 = ((z1 - z2) - float(compliance.sink(f2) - compliance.sink(f1))) / ((f2 - f1) * compliance.force_scale)
     k0 = 1.0 / max(comp0, 1e-9)
-    z0 = z2 + f2 / k0
+    z0 = z2 + compliance.force_scale * f2 / k0
     sel = series["contact"] & (series["step"] == slide_step)
     if not sel.any():
         raise ValueError(f"no contact frames in phase {slide_step}")
@@ -101,7 +103,7 @@ def stiffness_profile(series: dict[str, np.ndarray], probe_steps: tuple[int, int
     f = series["s"][sel, 2]
     travel = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))]) * 1e3
     defl = z0 - p[:, 2] - (compliance.sink(f) - compliance.sink(f2))
-    k = f / np.maximum(defl, 1e-6) * 1e-3  # N/mm
+    k = compliance.force_scale * f / np.maximum(defl, 1e-6) * 1e-3  # N/mm, with the pressing force
     edges = np.arange(0.0, travel[-1] + bin_mm, bin_mm)
     pos, est, pts = [], [], []
     for lo, hi in zip(edges[:-1], edges[1:]):

@@ -136,6 +136,7 @@ class History:
     R: np.ndarray = field(init=False)  # measured {s} axes in {g} (columns x, y, z)
     cop_g: np.ndarray = field(init=False)  # the CoP as a point in {g}, m (NaN without contact)
     s: np.ndarray = field(init=False)  # the raw features s = (CoP_x, CoP_y, f, CoC_x, CoC_y, alpha_z)
+    f_imp: np.ndarray = field(init=False)  # the impedance's spring force pressing along {s}z, N
     n: int = 0
 
     def __post_init__(self) -> None:
@@ -151,13 +152,15 @@ class History:
         self.R = np.zeros((c, 3, 3))
         self.cop_g = np.full((c, 3), np.nan)
         self.s = np.zeros((c, 6))
+        self.f_imp = np.zeros(c)
 
     def _arrays(self) -> tuple[np.ndarray, ...]:
         return (self.t, self.s_hat, self.s_des, self.active, self.phase, self.step, self.contact,
-                self.p, self.R, self.cop_g, self.s)
+                self.p, self.R, self.cop_g, self.s, self.f_imp)
 
     def add(self, t: float, s_hat: np.ndarray, s_des: np.ndarray, active: np.ndarray,
-            phase: int, step: int, contact: bool, p: np.ndarray, R: np.ndarray, s: np.ndarray) -> None:
+            phase: int, step: int, contact: bool, p: np.ndarray, R: np.ndarray, s: np.ndarray,
+            f_imp: float = 0.0) -> None:
         if self.n >= self.capacity:  # keep the newest: shift by half (rare, bounded memory)
             h = self.capacity // 2
             for a in self._arrays():
@@ -174,6 +177,7 @@ class History:
         self.p[i] = p
         self.R[i] = R
         self.s[i] = s
+        self.f_imp[i] = f_imp
         if contact:  # CoP in {g}: p + R (CoP_x, CoP_y, 0) mm
             for k in range(3):
                 self.cop_g[i, k] = p[k] + 1e-3 * (R[k, 0] * s[0] + R[k, 1] * s[1])
@@ -187,7 +191,7 @@ class History:
         return {"t": self.t[:n].copy(), "s_hat": self.s_hat[:n].copy(), "s_des": self.s_des[:n].copy(),
                 "active": self.active[:n].copy(), "phase": self.phase[:n].copy(), "step": self.step[:n].copy(),
                 "contact": self.contact[:n].copy(), "p": self.p[:n].copy(), "R": self.R[:n].copy(),
-                "cop_g": self.cop_g[:n].copy(), "s": self.s[:n].copy()}
+                "cop_g": self.cop_g[:n].copy(), "s": self.s[:n].copy(), "f_imp": self.f_imp[:n].copy()}
 
 
 LIFT_CLEARANCE_M = 0.015  # a move to the start pose passes this far above the higher of its ends
@@ -545,7 +549,7 @@ class ControlLoop:
             self._advance(t, feats, edge, p, R)
         phase_code = PHASES.index("hold" if self.safety.state != OK else ("paused" if self.paused else self.phase))
         self.history.add(t, self.s_hat, self.s_des, self.P.matrix.any(axis=0), phase_code, self.phase_index,
-                         feats.in_contact, p, R, self._s)
+                         feats.in_contact, p, R, self._s, self._spring_force(R))
 
     def _advance(self, t: float, feats: TactileFeatures, edge: bool, p: np.ndarray, R: np.ndarray) -> None:
         """Phase logic and the servo law for one frame (not while holding)."""
@@ -596,6 +600,12 @@ class ControlLoop:
         lo, hi = SETPOINT_RANGES[sl["feature"]]
         self.s_des[c] = float(np.clip(self.s_hat[c] + e, lo, hi))
         self._slide_pending = False
+
+    def _spring_force(self, R: np.ndarray) -> float:
+        """The impedance's commanded force along {s}z (N): at rest, the force pressing the object
+        (docs/method.md §5, eq. 1), a force reference that needs no sensor."""
+        w = self.impedance.wrench
+        return float(w[0] * R[0, 2] + w[1] * R[1, 2] + w[2] * R[2, 2])
 
     def _phase_done(self, ph, t: float, edge: bool, p: np.ndarray) -> bool:
         """The phase's ``until`` condition (docs/method.md §6)."""
