@@ -1,0 +1,114 @@
+"""The edge-contact paper's experiments A-C as tasks, measured against ground truth (docs/method.md §6),
+and the task parameters' validation on the command line."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from console.cli import backend_factory
+from console.estimators import ellipse_from_rolling, rolling_contact_curve, step_response
+from console.presets import load_preset, task_params
+from console.runner import run_task
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _cli(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "console", *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+# -- task parameters ------------------------------------------------------------------------------------
+def test_parameters_are_declared_with_ranges():
+    p = task_params("align-edge")["initial_misalignment_deg"]
+    assert p.lo == 0.0 and p.hi >= 30.0 and p.unit == "deg"
+    pre = load_preset("align-edge", {"initial_misalignment_deg": "30"})
+    assert pre.start.rot_deg[1] == 30.0 and pre.values["initial_misalignment_deg"] == 30.0
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--set", "initial_misalignment_deg=50"], "initial_misalignment_deg = '50' is not valid; valid: [0, 35] deg"),
+    (["--set", "initial_misalignment_deg=abc"], "initial_misalignment_deg = 'abc' is not valid"),
+    (["--set", "no_such=1"], "unknown task parameter 'no_such' for task align-edge; valid: force_n"),
+    (["--set", "novalue"], "--set takes NAME=VALUE"),
+])
+def test_bad_set_is_refused_naming_the_parameter(args, message):
+    p = _cli("run", "--task", "align-edge", "--duration", "1", *args)
+    assert p.returncode == 2, p.stderr
+    assert message in p.stderr and "Traceback" not in p.stderr
+    assert "simulated" not in p.stdout
+
+
+def test_params_file_task_table(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[task]\ninitial_misalignment_deg = 99\n")
+    p = _cli("run", "--task", "align-edge", "--duration", "1", "--params", str(bad))
+    assert p.returncode == 2 and "initial_misalignment_deg = 99 is not valid; valid: [0, 35] deg" in p.stderr
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[task]\ninitial_misalignment_deg = = 3\n")
+    p = _cli("run", "--task", "align-edge", "--duration", "1", "--params", str(broken))
+    assert p.returncode == 2 and "broken.toml" in p.stderr and "Traceback" not in p.stderr
+
+
+# -- estimators on synthetic data ---------------------------------------------------------------------
+def test_ellipse_from_its_rolling_curve():
+    phi = np.linspace(-0.15, 0.15, 301)
+    x, z = rolling_contact_curve(0.030, 0.011, phi)
+    rng = np.random.default_rng(0)
+    est = ellipse_from_rolling(x + rng.normal(0, 2e-5, x.size), z + rng.normal(0, 1e-5, z.size))
+    assert est["major_mm"] == pytest.approx(60.0, rel=0.01)
+    assert est["minor_mm"] == pytest.approx(22.0, rel=0.005)
+    with pytest.raises(ValueError, match="did not lift"):
+        ellipse_from_rolling(np.linspace(-1e-3, 1e-3, 50), np.full(50, 0.022))
+
+
+def test_step_response_of_a_second_order_system():
+    t = np.linspace(0, 5, 5001)
+    w, z = 4.0, 0.5
+    wd = w * np.sqrt(1 - z * z)
+    y = 1 - np.exp(-z * w * t) * (np.cos(wd * t) + z / np.sqrt(1 - z * z) * np.sin(wd * t))
+    m = step_response(t, y, 0.0, 0.0, 1.0)
+    assert m["overshoot_pct"] == pytest.approx(100 * np.exp(-np.pi * z / np.sqrt(1 - z * z)), abs=0.2)
+    assert 0.2 < m["rise_time_s"] < 0.5 and m["steady_state_error"] == pytest.approx(0.0, abs=1e-3)
+
+
+# -- the experiments ------------------------------------------------------------------------------------------
+@pytest.mark.slow
+@pytest.mark.parametrize("angle", [10.0, 20.0, 30.0])
+def test_align_edge_aligns_where_the_baseline_does_not(angle):
+    sim = backend_factory("sim")
+    prop = run_task(load_preset("align-edge", {"initial_misalignment_deg": angle}), 25.0, sim).metrics()
+    base = run_task(load_preset("align-edge-baseline", {"initial_misalignment_deg": angle}), 25.0, sim).metrics()
+    assert prop["aligned"] and abs(prop["final_zmp_x_mm"]) < 0.5 and prop["final_misalignment_deg"] < 3.0
+    assert not prop["contact_lost"] and prop["safety"]["state"] == "ok"
+    assert not base["aligned"] and base["final_misalignment_deg"] > 5.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("speed, duration", [(2.7, 170.0), (10.0, 50.0)])
+def test_rod_explore_estimates_the_stiffness_along_300_mm(speed, duration):
+    r = run_task(load_preset("rod-explore", {"slide_speed_mm_s": speed}), duration, backend_factory("sim"))
+    m = r.metrics()
+    prof = m["stiffness_profile"]
+    assert m["explored_mm"] >= 295.0 and not m["contact_lost"]
+    assert m["stiffness_within_10pct_share"] >= 0.9, list(zip(prof["estimate_n_per_mm"], prof["truth_n_per_mm"]))
+    assert prof["truth_n_per_mm"][0] > 10.0 and prof["truth_n_per_mm"][-1] < 0.25  # about 15 -> 0.15 N/mm
+    s = r.loop.history.series()
+    sel = (s["step"] == 2) & s["contact"]
+    assert np.abs(s["s_hat"][sel, 2] - s["s_des"][sel, 2]).max() <= 1.0
+    json.dumps(m["stiffness_profile"])  # the metrics JSON keys as the issue names them
+
+
+@pytest.mark.slow
+def test_roll_ellipse_reconstructs_both_axes_within_2_percent():
+    r = run_task("roll-ellipse", 50.0, backend_factory("sim"))
+    m = r.metrics()
+    assert not m["contact_lost"]
+    assert max(m["ellipse_axes_error_pct"]) <= 2.0, m["ellipse_axes_mm"]
+    s = r.loop.history.series()
+    sel = (s["step"] == 1) & s["contact"]
+    e = s["s_hat"][sel, 2] - s["s_des"][sel, 2]
+    assert np.abs(np.convolve(e, np.ones(10) / 10, mode="valid")).max() <= 1.0  # 100 ms means
