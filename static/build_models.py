@@ -361,7 +361,7 @@ def scene_ellipse_text():
     </body>"""
     return scene_text("ellipse_on_table", f"An elliptic cylinder (full axes {S.ELLIPSE_AXES_M[0]} and "
                       f"{S.ELLIPSE_AXES_M[1]} m, length {S.ELLIPSE_LENGTH_M} m along world x) free to roll on the table.",
-                      bodies, assets, option_attrs=' noslip_iterations="4"',
+                      bodies, assets, option_attrs=' noslip_iterations="2"',
                       table_geom_attrs=' contype="2" conaffinity="2"')
 
 

@@ -2,7 +2,7 @@
 <!-- An elliptic cylinder (full axes 0.06 and 0.022 m, length 0.1 m along world x) free to roll on the table. -->
 <mujoco model="ellipse_on_table">
   <include file="../lwr4plus.xml"/>
-  <option timestep="0.001" integrator="implicitfast" cone="pyramidal" noslip_iterations="4"></option>
+  <option timestep="0.001" integrator="implicitfast" cone="pyramidal" noslip_iterations="2"></option>
   <size nuser_geom="4"/>
   <visual><global offwidth="640" offheight="480"/></visual>
   <asset>
