@@ -16,7 +16,7 @@ import threading
 import cv2
 import numpy as np
 
-from console.jacobian import SHAT_NAMES, UNITS
+from console.jacobian import ALPHA, SHAT_NAMES, UNITS, wrap_angle_error
 from panels.common import set_jpeg
 
 WINDOWS = ("5", "10", "30", "60")
@@ -33,6 +33,15 @@ def _decimate(t: np.ndarray, y: np.ndarray, d: np.ndarray, n: int):
     start = t.size - k
     sel = np.arange(start, t.size, step)
     return t[sel], y[sel], d[sel]
+
+
+def plotted_features(s: np.ndarray, s_des: np.ndarray) -> np.ndarray:
+    """The samples as plotted: alpha_z on the setpoint's side of +-pi/2 (an edge has no
+    direction, docs/method.md §3), so an edge near pi/2 is a line, not a jump of pi."""
+    out = s.copy()
+    ref = np.where(np.isfinite(s_des[:, ALPHA]), s_des[:, ALPHA], s[:, ALPHA])
+    out[:, ALPHA] = ref + wrap_angle_error(s[:, ALPHA] - ref)
+    return out
 
 
 # y-range never narrower than this (units of SHAT_NAMES), so noise is not blown up to full height
@@ -108,6 +117,7 @@ class PlotData:
         self.lock = threading.Lock()
 
     def refresh(self, wanted: set[str]) -> None:
+        """Redraw the windows in ``wanted`` from the newest samples of the feature ring."""
         n = self.ring.count
         if n == self.count and all(w in self.cache for w in wanted):
             return
@@ -117,6 +127,7 @@ class PlotData:
             return
         longest = max(int(w) for w in wanted)
         t, s, d = self.ring.latest(int(longest * self.rate) + 10)
+        s = plotted_features(s, d)
         for w in wanted:
             if t.size:
                 i0 = int(np.searchsorted(t, t[-1] - float(w)))

@@ -101,3 +101,28 @@ def test_gain_validation():
         ServoGains(max_step_mm=0.0)
     with pytest.raises(ValueError, match="ki"):
         ServoGains(ki=np.full(6, np.nan))
+
+
+@pytest.mark.parametrize("des, meas, want", [(1.50, -1.55, -0.0916), (-1.50, 1.55, 0.0916), (0.2, 0.1, 0.1),
+                                              (1.5707, -1.5707, -0.0002), (-1.2, 1.3, 0.6416)])
+def test_edge_angle_error_wraps_modulo_pi(des, meas, want):
+    from console.jacobian import feature_difference, wrap_angle_error
+
+    assert float(wrap_angle_error(des - meas)) == pytest.approx(want, abs=1e-3)
+    servo = TactileServo()
+    P = Projection.from_entries([("alpha_z", "w_z")])
+    s_des, s_hat = np.full(6, np.nan), np.zeros(6)
+    s_des[5], s_hat[5] = des, meas
+    assert servo.feature_error(s_hat, s_des, P)[5] == pytest.approx(want, abs=1e-3)
+    assert feature_difference(s_des, s_hat)[5] == pytest.approx(want, abs=1e-3)
+
+
+def test_settle_bands_and_plots_see_the_wrapped_angle():
+    from panels.plots import plotted_features
+
+    s = np.zeros((4, 6))
+    s[:, 5] = [1.55, -1.56, 1.57, -1.55]
+    d = np.full((4, 6), np.nan)
+    d[:, 5] = 1.5
+    out = plotted_features(s, d)
+    np.testing.assert_allclose(out[:, 5], [1.55, np.pi - 1.56, 1.57, np.pi - 1.55], atol=1e-9)
