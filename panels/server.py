@@ -227,7 +227,6 @@ class Console:
         self._ellipse_shown = None
         self.rec = None
         self.cycles = 0
-        self.publish_s = 0.0
         src = RingSource(ch.state.records, timing=lambda: ring_timing(*ch.state.timing(1000)[:2]),
                          scene=lambda: self.scene)
         self.tap = Tap(src, on_error=self._sink_failed)
@@ -454,7 +453,6 @@ class Console:
         next_t = time.monotonic()
         last_frames = -1
         while not self.stop.is_set():
-            t0 = time.monotonic()
             try:
                 rec = self.ch.state.read()
             except TimeoutError:
@@ -496,7 +494,6 @@ class Console:
                     except Exception:
                         traceback.print_exc()
                 self.cycles += 1
-            self.publish_s += time.monotonic() - t0
             next_t += period
             delay = next_t - time.monotonic()
             if delay < -0.5:
