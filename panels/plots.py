@@ -167,7 +167,7 @@ class PlotsPanel:
     def _download(self) -> None:
         name, data = self.window_csv()
         try:
-            self.ctx.client.send_file_download(name, data)
+            self.ctx.client.send_file_download(name, data, save_immediately=True)
         except Exception as e:
             self.ctx.notify("Download failed", str(e))
 

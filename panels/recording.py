@@ -1,6 +1,6 @@
 """Recording and parameter files (docs/recording.md).
 
-- Record: a button that starts / stops recording the session to MCAP (``console.record``) in
+- Record: buttons that start / stop recording the session to MCAP (``console.record``) in
   the console's recording directory (``serve --record DIR``; default ``./recordings``), and
   a status line: file, size, duration, messages, or the error that stopped it (full disk,
   unwritable directory). Recording runs in the console process from the shared-memory
@@ -26,23 +26,24 @@ class RecordingPanel:
         self.ctx = ctx
         gui = ctx.gui
         con = ctx.console
-        self.button = gui.add_button("Start recording", color="red", icon=None,
-                                     disabled=not con.can_record,
-                                     hint=f"record this session to MCAP in {con.record_dir}")
-        self.button.on_click(lambda e: self._toggle())
+        self.start = gui.add_button("Start recording", color="red", icon=None, disabled=not con.can_record,
+                                    hint=f"record this session to MCAP in {con.record_dir}")
+        self.start.on_click(lambda e: self._toggle(True))
+        self.stop = gui.add_button("Stop recording", icon=None, visible=False)
+        self.stop.on_click(lambda e: self._toggle(False))
         self.info = gui.add_markdown("")
         self._text = ""
         self._active = None
         self._last = 0.0
 
-    def _toggle(self) -> None:
+    def _toggle(self, on: bool) -> None:
         con = self.ctx.console
         if not self.ctx.has_control():
             self.ctx.notify("View only", "Recording needs the control lock: press 'Take control'.", color="yellow")
             return
-        if con.recording_active():
+        if not on:
             con.stop_recording(origin=f"browser #{self.ctx.client_id}")
-        else:
+        elif not con.recording_active():
             err = con.start_recording(origin=f"browser #{self.ctx.client_id}")
             if err:
                 self.ctx.notify("Recording failed", err)
@@ -56,7 +57,8 @@ class RecordingPanel:
         active = st.get("active", False)
         if active != self._active:
             self._active = active
-            self.button.label = "Stop recording" if active else "Start recording"
+            self.start.visible = not active
+            self.stop.visible = active
         if not self.ctx.console.can_record:
             t = "Recording is off while replaying a recording."
         elif active:
@@ -97,7 +99,7 @@ class ParamsPanel:
         text = dump_params(p, header=f"tactile-console parameters, task {con.task_name()}")
         name = f"{con.task_name()}-params.toml"
         try:
-            self.ctx.client.send_file_download(name, text.encode())
+            self.ctx.client.send_file_download(name, text.encode(), save_immediately=True)
         except Exception as e:
             self.ctx.notify("Download failed", str(e))
             return

@@ -1,9 +1,10 @@
 """Recording, parameter files and the CSV download from the console page, in headless Chromium.
 
-A live console: Start recording shows the file growing; a setpoint changed from the page and
-Stop recording leave a file whose event log names the browser that made the change; the plot
-window downloads as CSV; Save parameters downloads TOML that loads back; a bad parameter file
-uploaded is refused with its line and field. Waits on the page's text, not on sleeps.
+A live console: Start recording shows the file growing; a bad parameter file uploaded is
+refused with its line and field, a good one changes f_des; Stop recording leaves a file whose
+event log names the browser that made the change; the plot window downloads as CSV; Save
+parameters downloads TOML that loads back. Waits on the page's text, not on sleeps; no typing
+(a software-rendered page under load drops keystrokes).
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ pytest.importorskip("playwright.sync_api")
 from playwright.sync_api import sync_playwright  # noqa: E402
 
 from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
-from tests.test_console_browser import VIEWPORT, click, slider_number_input, type_number, wait_text  # noqa: E402
+from tests.test_console_browser import VIEWPORT, click, wait_text  # noqa: E402
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.flaky(reruns=1, reruns_delay=2)]
 
@@ -46,22 +47,25 @@ def test_record_params_and_csv_from_the_page(console, tmp_path):
         page.get_by_text("Recording and parameter files").first.click()
         wait_text(page, r"Not recording \(directory", 10)
 
-        # record, change a setpoint from this page, stop
+        # record; meanwhile a bad parameter file is refused, a good one changes f_des from this page
         click(page.get_by_role("button", name="Start recording"))
-        m = wait_text(page, r"Recording to (\S+\.mcap)\s+([\d.]+) (kB|MB), ([\d.]+) s", 10)
+        m = wait_text(page, r"Recording to (\S+\.mcap)\s+([\d.]+) (kB|MB), ([\d.]+) s", 15)
         path = m.group(1)
         wait_text(page, r"Recording to \S+\s+[\d.]+ (kB|MB), [1-9][\d.]* s", 15)  # it grows
-        box = slider_number_input(page, "f [N]")
-        box.scroll_into_view_if_needed()
-        for attempt in range(2):
-            type_number(box, "6")
-            try:
-                wait_text(page, r"f_des 6\.00 N", 15)
-                break
-            except AssertionError:
-                if attempt:
-                    raise
-        page.wait_for_timeout(600)  # the reply travels to the event log
+        bad = tmp_path / "bad.toml"
+        bad.write_text("[setpoints]\nf = 5.0\n\n[gains]\nkp = [0.3, 0.3]\n")
+        with page.expect_file_chooser(timeout=15000) as fc:
+            click(page.get_by_role("button", name="Load parameters (TOML)"))
+        fc.value.set_files(str(bad))
+        wait_text(page, re.escape("bad.toml line 5: gains.kp must have 6 numbers"), 15)
+        assert re.search(r"f_des 5\.00 N", page.inner_text("body"))  # nothing changed
+        good = tmp_path / "good.toml"
+        good.write_text("[setpoints]\nCoP_y = 0.0\nf = 6.0\nalpha_z = 0.2\n")
+        with page.expect_file_chooser(timeout=15000) as fc:
+            click(page.get_by_role("button", name="Load parameters (TOML)"))
+        fc.value.set_files(str(good))
+        wait_text(page, r"f_des 6\.00 N", 15)
+        wait_text(page, r"OK: parameters set \(setpoints\) from good\.toml", 10)
         click(page.get_by_role("button", name="Stop recording"))
         wait_text(page, r"Recorded \S+\.mcap", 15)
 
@@ -81,28 +85,12 @@ def test_record_params_and_csv_from_the_page(console, tmp_path):
         saved = parse_params(open(dl.value.path()).read())
         assert saved["setpoints"]["f"] == 6.0
         assert saved["projection"]["entries"] == [["CoP_y", "y"], ["f", "z"], ["alpha_z", "w_z"]]
-
-        # a bad parameter file is refused with the line and field at fault
-        bad = tmp_path / "bad.toml"
-        bad.write_text("[setpoints]\nf = 5.0\n\n[gains]\nkp = [0.3, 0.3]\n")
-        with page.expect_file_chooser(timeout=15000) as fc:
-            click(page.get_by_role("button", name="Load parameters (TOML)"))
-        fc.value.set_files(str(bad))
-        wait_text(page, re.escape("bad.toml line 5: gains.kp must have 6 numbers"), 15)
-        assert re.search(r"f_des 6\.00 N", page.inner_text("body"))  # nothing changed
-
-        # a good one is applied
-        good = tmp_path / "good.toml"
-        good.write_text("[setpoints]\nCoP_y = 0.0\nf = 5.5\nalpha_z = 0.2\n")
-        with page.expect_file_chooser(timeout=15000) as fc:
-            click(page.get_by_role("button", name="Load parameters (TOML)"))
-        fc.value.set_files(str(good))
-        wait_text(page, r"f_des 5\.50 N", 15)
         browser.close()
 
     rec = load_recording(path)
     assert not rec.truncated and rec.duration_s > 1.0
     events = [e["text"] for e in rec.get("/events").msgs]
     assert any(re.match(r"recording started by browser #\d+", e) for e in events), events
-    assert any(re.match(r"setpoint by browser #\d+: f setpoint = 6", e) for e in events), events
+    assert any(re.match(r"params by browser #\d+: parameters set \(setpoints\) from good\.toml", e)
+               for e in events), events
     assert rec.latest("/control/setpoints", rec.duration_s)["s_des"]["f"] == 6.0
