@@ -4,9 +4,15 @@
     tactile-console serve [...]          the same, with options (--record DIR, --replay run.mcap,
                                          --foxglove [PORT], --params FILE.toml)
     tactile-console run --task edge-servo --duration 20 --metrics out.json [--realtime] [--seed N]
-                         [--record run.mcap] [--params FILE.toml]
+                        [--set NAME=VALUE ...] [--params FILE.toml] [--record run.mcap]
     tactile-console bench                per-stage costs and the headless real-time factor
-    tactile-console tasks                list the task presets
+    tactile-console tasks [--params]     list the task presets (and their parameters)
+    tactile-console results [--tasks ...] run every task and regenerate docs/results.md
+    tactile-console calibrate            measure the pad's compliance (static/calibration/)
+    tactile-console run|serve --backend hardware --fri-port 49938 --wts-device /dev/ttyACM0
+                                         the real arm (FRI) and sensor (serial); also sensor-only, arm-only
+    tactile-console emulate fri [--wts] | emulate wts
+                                         emulated devices for tests and rehearsal (docs/bringup.md)
     tactile-console export run.mcap --csv out.csv [--from S] [--to S] [--signals ...]
 
 This module is the composition root: the only place in ``console/`` that names concrete
@@ -23,23 +29,119 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from console.presets import load_preset, preset_names
+from console.presets import load_params_toml, load_preset, parse_assignments, preset_names
 
-BACKENDS = ("sim",)
+BACKENDS = ("sim", "hardware", "sensor-only", "arm-only")
+HARDWARE = BACKENDS[1:]
 
 
 def make_backend(name: str, scene: str, seed: int | None, **options: Any):
     """Build the backend ``name`` for ``scene`` (the factory every run and the console use).
 
     sim: the MuJoCo plant (``backends/sim.py``); ``options`` go to ``SimBackend`` (``sensor``:
-    ``SensorParams``; ``q0``: start posture)."""
+    ``SensorParams``; ``q0``: start posture; ``scene_options``: the task's scene changes)."""
     if name == "sim":
         from backends.sim import SimBackend
         from backends.sim_sensor import SensorParams
 
         sensor = options.pop("sensor", None) or SensorParams(seed=seed)
         return SimBackend(scene, sensor, seed=seed, **options)
+    if name in HARDWARE:
+        return _make_hardware(name, scene, **options)
     raise ValueError(f"unknown backend {name!r}; valid: {', '.join(BACKENDS)}")
+
+
+def _make_hardware(name: str, scene: str, fri=None, wts=None, scene_options=None):
+    """hardware / sensor-only / arm-only (``backends/hardware.py``): ``fri`` a ``FriParams``,
+    ``wts`` a ``WtsParams``; the sensor is opened first, so that a missing one fails fast. A task's
+    ``scene_options`` change the simulated scene only: the real world is what it is."""
+    from backends.hardware import HardwareBackend
+
+    sensor = arm = None
+    if name in ("hardware", "sensor-only"):
+        from backends.wts_serial import WtsProcess
+
+        if wts is None:
+            raise ValueError(f"--backend {name} needs --wts-device PATH")
+        sensor = WtsProcess(wts)
+    if name in ("hardware", "arm-only"):
+        from backends.lwr_fri import FriArm, FriParams
+
+        try:
+            arm = FriArm(fri or FriParams(), lazy=True)
+        except Exception:
+            if sensor is not None:
+                sensor.close()
+            raise
+    return HardwareBackend(arm, sensor, scene)
+
+
+def add_hardware_args(p: argparse.ArgumentParser) -> None:
+    """The devices' options of run and serve (docs/bringup.md)."""
+    g = p.add_argument_group("hardware (--backend hardware, sensor-only, arm-only)")
+    g.add_argument("--fri-host", default="0.0.0.0", help="address the KRC sends its FRI packets to (default all)")
+    g.add_argument("--fri-port", type=_port, default=49938, help="this computer's FRI port (default 49938)")
+    g.add_argument("--fri-mode", default="joint", choices=("joint", "cartesian"),
+                   help="joint impedance with eq. 1 as added torque, or Cartesian impedance with x_des")
+    g.add_argument("--wts-device", default=None, help="the sensor's serial port, e.g. /dev/ttyACM0")
+    g.add_argument("--wts-calibration", default=None, help="per-cell calibration file (default ~/.config/tactile-console/)")
+    g.add_argument("--wts-crc-from-id", action="store_true", help="CRC from the id byte (default: over the preamble too)")
+    g.add_argument("--wts-big-endian", action="store_true", help="cell values big-endian (default little-endian)")
+    g.add_argument("--wts-y-fastest", action="store_true", help="native cells listed y fastest (default x fastest)")
+    g.add_argument("--wts-flip-rows", action="store_true", help="reverse the array's rows ({s}y)")
+    g.add_argument("--wts-flip-cols", action="store_true", help="reverse the array's columns ({s}x)")
+    g.add_argument("--wts-threshold", type=int, default=None, help="sensor threshold in counts (0-4095)")
+    g.add_argument("--wts-gain", type=int, default=None, help="sensor front-end gain (0-255)")
+
+
+def hardware_options(args: argparse.Namespace) -> dict[str, Any]:
+    """``backend_factory`` options from the parsed hardware flags ({} for the simulation)."""
+    if args.backend not in HARDWARE:
+        return {}
+    from backends.lwr_fri import FriParams
+    from backends.wts_serial import DEFAULT_CALIBRATION, WtsParams
+
+    opts: dict[str, Any] = {"fri": FriParams(host=args.fri_host, port=args.fri_port, mode=args.fri_mode)}
+    if args.backend != "arm-only":
+        if not args.wts_device:
+            raise ValueError(f"--backend {args.backend} needs --wts-device PATH (the sensor's serial port)")
+        if args.wts_threshold is not None and not 0 <= args.wts_threshold <= 4095:
+            raise ValueError(f"--wts-threshold must be within 0-4095, got {args.wts_threshold}")
+        if args.wts_gain is not None and not 0 <= args.wts_gain <= 255:
+            raise ValueError(f"--wts-gain must be within 0-255, got {args.wts_gain}")
+        opts["wts"] = WtsParams(device=args.wts_device, crc_preamble=not args.wts_crc_from_id,
+                                big_endian_cells=args.wts_big_endian, x_fastest=not args.wts_y_fastest,
+                                flip_rows=args.wts_flip_rows, flip_cols=args.wts_flip_cols,
+                                threshold=args.wts_threshold, frontend_gain=args.wts_gain,
+                                calibration=args.wts_calibration or DEFAULT_CALIBRATION)
+    return opts
+
+
+def _realtime_priority() -> None:
+    """A headless run on devices answers every 1 ms packet: SCHED_FIFO when allowed (as the
+    console's control process does), else nice -5; TACTILE_CONTROL_RT=0 disables it."""
+    import os
+
+    if os.environ.get("TACTILE_CONTROL_RT", "1") == "0":
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    except (OSError, AttributeError):
+        try:
+            os.nice(-5)
+        except OSError:
+            pass
+
+
+def cmd_emulate(args: argparse.Namespace) -> int:
+    if args.device == "fri":
+        from backends.emulators.fri_emulator import main as emulate
+    else:
+        from backends.emulators.wts_emulator import main as emulate
+    try:
+        return emulate(args.args)
+    except SystemExit as e:  # argparse of the emulator: its own status (2 for bad flags)
+        return int(e.code or 0)
 
 
 def backend_factory(name: str, **options: Any):
@@ -49,8 +151,11 @@ def backend_factory(name: str, **options: Any):
     return functools.partial(_build, name, options)
 
 
-def _build(name: str, options: dict, scene: str, seed: int | None):
-    return make_backend(name, scene, seed, **dict(options))
+def _build(name: str, options: dict, scene: str, seed: int | None, scene_options: dict | None = None):
+    opts = dict(options)
+    if scene_options:
+        opts["scene_options"] = dict(scene_options)
+    return make_backend(name, scene, seed, **opts)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -93,6 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
     r.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise (default 0)")
     r.add_argument("--backend", default="sim", choices=BACKENDS, help="plant (%(choices)s)")
+    _task_value_args(r)
+    add_hardware_args(r)
     r.add_argument("--record", type=Path, metavar="RUN.mcap", help="record the run to this MCAP file")
     _add_params_option(r)
 
@@ -102,6 +209,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--task", default="edge-servo", choices=tasks, help="task preset (%(choices)s)")
     s.add_argument("--backend", default="sim", choices=BACKENDS, help="plant (%(choices)s)")
     s.add_argument("--seed", type=int, default=0)
+    _task_value_args(s)
+    add_hardware_args(s)
+
+    e = sub.add_parser("emulate", help="emulated devices: a KRC over FRI (fri) or a WTS-0614 on a pty (wts)",
+                       add_help=False)
+    e.add_argument("device", choices=("fri", "wts"), help="fri: the KRC on the MuJoCo plant; wts: the sensor alone")
+    e.add_argument("args", nargs=argparse.REMAINDER, help="the emulator's options (emulate fri --help)")
     s.add_argument("--record", type=Path, metavar="DIR",
                    help="record the session to MCAP files in DIR from the start (the Record button toggles)")
     s.add_argument("--record-dir", type=Path, metavar="DIR",
@@ -117,18 +231,41 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="print per-stage costs and the headless real-time factor")
     b.add_argument("--duration", type=_positive_float, default=10.0)
 
-    sub.add_parser("tasks", help="list the task presets")
+    t = sub.add_parser("tasks", help="list the task presets")
+    t.add_argument("--params", action="store_true", help="also list each task's parameters")
 
-    e = sub.add_parser("export", help="export a recording as CSV")
-    e.add_argument("recording", type=Path, help="an MCAP file written by --record")
-    e.add_argument("--csv", type=Path, required=True, metavar="OUT.csv", help="the CSV file to write")
-    e.add_argument("--from", dest="t_from", type=_nonneg_float, metavar="S",
+    res = sub.add_parser("results", help="run every task and regenerate docs/results.md with plots")
+    res.add_argument("--tasks", nargs="*", help="only these tasks (default: all with a results entry)")
+    res.add_argument("--out", type=Path, default=Path("docs"), help="where results.md and the plots go")
+
+    sub.add_parser("calibrate", help="measure the pad's compliance on the stiffened rod (static/calibration/)")
+
+    x = sub.add_parser("export", help="export a recording as CSV")
+    x.add_argument("recording", type=Path, help="an MCAP file written by --record")
+    x.add_argument("--csv", type=Path, required=True, metavar="OUT.csv", help="the CSV file to write")
+    x.add_argument("--from", dest="t_from", type=_nonneg_float, metavar="S",
                    help="first second (from the start of the recording)")
-    e.add_argument("--to", dest="t_to", type=_nonneg_float, metavar="S", help="last second")
-    e.add_argument("--signals", nargs="+", metavar="NAME",
+    x.add_argument("--to", dest="t_to", type=_nonneg_float, metavar="S", help="last second")
+    x.add_argument("--signals", nargs="+", metavar="NAME",
                    help="signals (comma- or space-separated; default: s_hat, s_des, force, contact); "
                         "--signals list prints them")
     return p
+
+
+def _task_value_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a task parameter (repeatable; `tactile-console tasks --params` lists them)")
+
+
+def task_values(args: argparse.Namespace) -> dict:
+    """Task parameter values from ``--params FILE.toml`` then ``--set NAME=VALUE`` (which wins),
+    checked against the task's declared names and ranges (``ValueError`` names the one at fault)."""
+    values: dict = {}
+    if getattr(args, "params", None):
+        values.update(load_params_toml(args.params))
+    values.update(parse_assignments(getattr(args, "set", None)))
+    load_preset(args.task, values)  # validates every name and value
+    return values
 
 
 def _nonneg_float(text: str) -> float:
@@ -177,11 +314,22 @@ def _summary(m: dict) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from console.backend import BackendError
     from console.runner import run_task
 
-    params = _load_params(args)
-    result = run_task(args.task, args.duration, backend_factory(args.backend), seed=args.seed,
-                      realtime=args.realtime, record=args.record, params=params)
+    if args.backend in ("sensor-only", "arm-only"):
+        raise ValueError(f"run needs the arm and the sensor; --backend {args.backend} is for the console "
+                         "(serve): sensor calibration, jog")
+    params = _load_params(args)  # the console's parameters first: a bad file names its line
+    preset = load_preset(args.task, task_values(args))
+    if args.backend in HARDWARE:
+        _realtime_priority()
+    try:
+        result = run_task(preset, args.duration, backend_factory(args.backend, **hardware_options(args)),
+                          seed=args.seed, realtime=args.realtime, record=args.record, params=params)
+    except BackendError as e:
+        print(f"tactile-console: error: {e}", file=sys.stderr)
+        return 1
     m = result.metrics()
     print(_summary(m))
     rec = m.get("recording")
@@ -197,12 +345,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.metrics:
         try:
             args.metrics.parent.mkdir(parents=True, exist_ok=True)
-            args.metrics.write_text(json.dumps(m, indent=2, allow_nan=False, default=_json_default))
+            args.metrics.write_text(json.dumps(_finite(m), indent=2, allow_nan=False, default=_json_default))
         except OSError as e:
             print(f"tactile-console: cannot write metrics to {args.metrics}: {e}", file=sys.stderr)
             return 1
         print(f"metrics written to {args.metrics}")
     return status
+
+
+def _finite(o):
+    """NaN and inf become null: the metrics file is strict JSON."""
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    return o
 
 
 def _json_default(o):
@@ -213,10 +372,31 @@ def _json_default(o):
     raise TypeError(f"cannot serialise {type(o).__name__}")
 
 
-def cmd_tasks(_: argparse.Namespace) -> int:
+def cmd_tasks(args: argparse.Namespace) -> int:
     for name in preset_names():
         pre = load_preset(name)
-        print(f"{name:16s} {pre.title}  (scene {pre.scene})")
+        print(f"{name:22s} {pre.title}  (scene {pre.scene})")
+        if getattr(args, "params", False):
+            for p in pre.params.values():
+                print(f"    --set {p.name}={p.default!r:<8}  {p.range_text():24s} {p.help}")
+    return 0
+
+
+def cmd_results(args: argparse.Namespace) -> int:
+    from console.results import main as results_main
+
+    return results_main(backend_factory("sim"), args.out, args.tasks)
+
+
+def cmd_calibrate(_: argparse.Namespace) -> int:
+    from console.calibration import calibrate_pad_compliance
+    from console.estimators import CALIBRATION_DIR
+
+    pc = calibrate_pad_compliance(backend_factory("sim"))
+    path = CALIBRATION_DIR / "pad_compliance.json"
+    pc.save(path)
+    print(f"pad compliance: {len(pc.force_n)} points, sink {1e3 * pc.sink_m[-1]:.3f} mm at "
+          f"{pc.force_n[-1]:.1f} N; written to {path}")
     return 0
 
 
@@ -263,10 +443,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
         print(f"tactile-console: the browser console is not available: {e}", file=sys.stderr)
         return 1
     params = _load_params(args)
-    return serve(args.host, args.port, args.task, backend_factory(args.backend), args.backend, seed=args.seed,
-                 record_dir=args.record or args.record_dir, record=args.record is not None,
-                 foxglove_port=args.foxglove,
-                 foxglove_host=args.foxglove_host, params=params, replay=args.replay)
+    return serve(args.host, args.port, args.task, backend_factory(args.backend, **hardware_options(args)),
+                 args.backend, seed=args.seed, record_dir=args.record or args.record_dir,
+                 record=args.record is not None, foxglove_port=args.foxglove, foxglove_host=args.foxglove_host,
+                 params=params, replay=args.replay, task_values=task_values(args))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -278,7 +458,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd is None:
         parser.print_help()
         return 2
-    handlers = {"run": cmd_run, "serve": cmd_serve, "bench": cmd_bench, "tasks": cmd_tasks, "export": cmd_export}
+    handlers = {"run": cmd_run, "serve": cmd_serve, "bench": cmd_bench, "tasks": cmd_tasks,
+                "results": cmd_results, "calibrate": cmd_calibrate, "emulate": cmd_emulate, "export": cmd_export}
     try:
         return handlers[args.cmd](args)
     except ValueError as e:  # bad input that got past argparse: a message, no traceback

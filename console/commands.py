@@ -14,10 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from console.jacobian import SHAT_NAMES, TWIST_NAMES, UNITS
+from console.jacobian import TWIST_NAMES, UNITS
 from console.servo import ServoGains
 
-LOOP_OPS = ("setpoint", "projection", "switches", "formation", "estop", "rearm", "gains", "impedance", "params")
 
 
 def _num(v: Any, name: str) -> float:
@@ -113,6 +112,8 @@ def apply(loop, cmd: dict[str, Any]) -> str:
     if op == "gains":
         return set_gains(loop, kp=cmd.get("kp"), ki=cmd.get("ki"), max_step_mm=cmd.get("max_step_mm"),
                          max_step_rad=cmd.get("max_step_rad"), axis=cmd.get("axis"))
+    if op == "jog":
+        return loop.jog(cmd.get("axis"), cmd.get("step"))
     if op == "impedance":
         return set_impedance(loop, k_trans=cmd.get("k_trans"), k_rot=cmd.get("k_rot"), zeta=cmd.get("zeta"))
     if op == "params":  # tables of a parameter file (console.params_file), applied together or not at all
@@ -126,4 +127,4 @@ def apply(loop, cmd: dict[str, Any]) -> str:
     raise ValueError(f"unknown command {op!r}")
 
 
-__all__ = ["apply", "set_gains", "set_impedance", "check_gains", "check_impedance", "LOOP_OPS", "SHAT_NAMES"]
+__all__ = ["apply", "set_gains", "set_impedance", "check_gains", "check_impedance"]

@@ -15,7 +15,11 @@ the watchdogs:
 Simulation pause freezes the plant and the controller together (no ticks: simulated time
 stops, the arm stays where it is); ``step`` then advances one tactile period (10 ticks).
 On hardware (a backend that is not a simulation), pause is ``ControlLoop.set_paused``: the
-loop keeps ticking and holds the pose.
+loop keeps ticking and holds the pose. A hardware task starts paused (the operator presses
+Start); a backend without an arm or without a sensor refuses to start a task (sensor-only:
+heatmap and calibration; arm-only: jog). A device-clocked backend (FRI) is not paced to the
+wall clock: its ``step`` blocks on the robot's packets. ``device`` commands go to the
+backend (``Backend.device_command``), and its ``diagnostics()`` are published as JSON.
 
 The backend is built by a factory the command line hands over (``backend_factory(scene, seed)``,
 a picklable callable): this module names no concrete backend.
@@ -28,7 +32,7 @@ import sys
 import time
 import traceback
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,10 +43,15 @@ from console.shm import STATE_DTYPE, Channels, put_text
 from console.snapshot import fill_state
 from console.states import ESTOP
 
+if TYPE_CHECKING:
+    from console.presets import TaskPreset
+
 PUBLISH_EVERY = 4  # ticks between state records (250 Hz)
 COMMAND_EVERY = 10  # ticks between command drains (100 Hz)
 STATS_EVERY = 1000  # ticks between rate / lateness statistics (1 Hz)
-HEARTBEAT_TIMEOUT_S = 2.0
+# The browser test on a loaded shared machine lengthens it (TACTILE_HEARTBEAT_TIMEOUT_S): a
+# console starved of the CPU for 2 s would otherwise stop the arm in the middle of a scenario.
+HEARTBEAT_TIMEOUT_S = float(os.environ.get("TACTILE_HEARTBEAT_TIMEOUT_S", "2.0"))
 
 
 def scene_description(backend) -> list[dict[str, Any]]:
@@ -51,7 +60,7 @@ def scene_description(backend) -> list[dict[str, Any]]:
 
 
 class ControlProcess:
-    def __init__(self, names: dict[str, str], task: str, backend_factory: BackendFactory,
+    def __init__(self, names: dict[str, str], task: "str | TaskPreset", backend_factory: BackendFactory,
                  seed: int | None, parent_pid: int, conn=None):
         from console.loop import ControlLoop
         from console.presets import load_preset
@@ -62,9 +71,10 @@ class ControlProcess:
         self.parent_pid = parent_pid
         self.make_backend = backend_factory
         self.seed = seed
-        self.preset = load_preset(task)
-        self.backend = backend_factory(self.preset.scene, seed)
+        self.preset = load_preset(task) if isinstance(task, str) else task
+        self.backend = backend_factory(self.preset.scene, seed, self.preset.scene_options or None)
         self.loop = ControlLoop(self.backend, self.preset)
+        self._hold_on_hardware()
         self.rec = np.zeros((), STATE_DTYPE)
         self.sim_paused = False
         self.step_budget = 0
@@ -82,6 +92,22 @@ class ControlProcess:
         self._send_scene()
 
     # -- helpers -------------------------------------------------------------------------
+    def _hold_on_hardware(self) -> None:
+        """A real arm never moves on its own: hardware tasks start paused."""
+        b = self.backend
+        if b.is_simulation:
+            return
+        if os.environ.get("TACTILE_AUTOSTART") == "1" and b.has_arm and b.has_tactile:
+            self.message = "hardware: task started at once (TACTILE_AUTOSTART=1, rehearsal and benchmarks)"
+            return
+        self.loop.set_paused(True)
+        if not b.has_arm:
+            self.message = f"{b.name}: no arm; sensor heatmap and calibration in Bring-up"
+        elif not b.has_tactile:
+            self.message = f"{b.name}: no tactile sensor; jog in Bring-up (Pause holds)"
+        else:
+            self.message = "hardware: paused, holding the pose; press Start to run the task"
+
     def _send_scene(self) -> None:
         if self.conn is not None:
             try:
@@ -97,15 +123,16 @@ class ControlProcess:
         imp = replace(old.impedance.params)
         estop = old.safety.state == ESTOP
         reason = old.safety.reason
-        if preset.scene != self.backend.scene:
+        if preset.scene != self.backend.scene or preset.scene_options != self.preset.scene_options:
             self.backend.close()
-            self.backend = self.make_backend(preset.scene, self.seed)
+            self.backend = self.make_backend(preset.scene, self.seed, preset.scene_options or None)
             self.scene_version += 1
             self._send_scene()
         else:
             self.backend.reset(self.seed)
         self.preset = preset
         self.loop = self._ControlLoop(self.backend, preset, gains=gains, impedance=imp)
+        self._hold_on_hardware()
         if estop:  # a reset never clears an emergency stop: re-arm explicitly
             self.loop.emergency_stop(reason)
         self._last_frames = -1
@@ -114,6 +141,9 @@ class ControlProcess:
         op = cmd.get("op")
         try:
             if op == "pause" and not self.backend.is_simulation:  # a real arm: hold the pose
+                b = self.backend
+                if not cmd.get("paused", True) and not (b.has_arm and b.has_tactile):
+                    raise ValueError(f"{b.name}: a task needs the arm and the tactile sensor")
                 self.loop.set_paused(bool(cmd.get("paused", True)))
                 msg = "paused (holding the pose)" if self.loop.paused else "running"
             elif op == "pause":
@@ -132,13 +162,15 @@ class ControlProcess:
             elif op == "load_task":
                 from console.presets import load_preset
 
-                self._rebuild(load_preset(str(cmd.get("task"))))
+                self._rebuild(load_preset(str(cmd.get("task")), cmd.get("params") or None))
                 msg = f"task {self.preset.name} loaded"
             elif op == "quit":
                 self.stop = True
                 msg = "control process stopping"
             elif op == "ping":
                 msg = "pong"
+            elif op == "device":
+                msg = self.backend.device_command(cmd)
             else:
                 msg = commands.apply(self.loop, cmd)
             ok = True
@@ -192,7 +224,26 @@ class ControlProcess:
         r["last_cmd_id"] = self.last_cmd_id
         r["scene_version"] = self.scene_version
         put_text(r, "message", self.message)
+        r["latched"] = self.loop.safety.latched
+        r["has_arm"], r["has_tactile"] = self.backend.has_arm, self.backend.has_tactile
+        if r["seq"] % 10 == 1:
+            self._publish_diag()
         self.ch.state.write(r)
+
+    def _publish_diag(self) -> None:
+        import json
+
+        try:
+            d = self.backend.diagnostics()
+        except Exception as e:  # a driver bug must not stop the loop
+            d = {"error": f"{type(e).__name__}: {e}"}
+        if not d:
+            self.rec["diag"] = b""
+            return
+        data = json.dumps(d, separators=(",", ":"), default=str).encode()
+        if len(data) > self.rec.dtype["diag"].itemsize:
+            data = json.dumps({"error": f"diagnostics of {len(data)} bytes do not fit"}).encode()
+        self.rec["diag"] = data
 
     # -- the paced loop --------------------------------------------------------------------
     def run(self) -> int:
@@ -203,6 +254,7 @@ class ControlProcess:
         n = 0
         frames_seen = 0
         pacer = Pacer(period)
+        paced = not self.backend.paced_by_device  # a device clock (FRI): step() blocks on it
         self.publish()
         # The tick allocates no reference cycles worth a collector pass: a full collection can
         # pause for milliseconds, so the automatic collector is off and the young generation
@@ -211,7 +263,7 @@ class ControlProcess:
         gc.freeze()
         gc.disable()
         while not self.stop:
-            late = pacer.wait()
+            late = pacer.wait() if paced else 0.0
             start = clock()
             L = self.loop
             if not self.sim_paused or self.step_budget > 0:
@@ -241,7 +293,8 @@ class ControlProcess:
             if late > period:
                 self.overruns += 1
             state.add_timing(late, end - start)
-            pacer.done()
+            if paced:
+                pacer.done()
         gc.enable()
         self.publish()
         return 0
@@ -253,7 +306,7 @@ class ControlProcess:
             self.ch.close()
 
 
-def main(names: dict[str, str], task: str, backend_factory: BackendFactory, seed: int | None,
+def main(names: dict[str, str], task: "str | TaskPreset", backend_factory: BackendFactory, seed: int | None,
          parent_pid: int, conn=None) -> None:
     """Entry point of the spawned process."""
     import signal

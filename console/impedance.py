@@ -10,7 +10,7 @@
   (which carries the plant's rotor inertia, ``console/robot.py``):
       D = 2 zeta K^1/2 sqrtm(K^-1/2 Lambda K^-1/2) K^1/2
   so that every mode of the linearised closed loop Lambda xdd + D xd + K x = 0 has the damping
-  ratio zeta (the seeds' "damping ratio 0.7"); with a diagonal Lambda it is the textbook
+  ratio zeta (the papers' "damping ratio 0.7"); with a diagonal Lambda it is the textbook
   D_i = 2 zeta sqrt(K_i Lambda_ii).
 - N^T = I - J^T Lambda J M^-1, the dynamically consistent null-space projector: the posture
   torque accelerates no Cartesian coordinate (J M^-1 N^T = 0), so it never disturbs the task.
@@ -39,7 +39,7 @@ from console import so3
 
 @dataclass
 class ImpedanceParams:
-    k_trans: float = 1000.0  # N/m (the seeds' KUKA setting)
+    k_trans: float = 1000.0  # N/m (the papers' KUKA setting)
     k_rot: float = 50.0  # Nm/rad
     zeta: float = 0.7  # damping ratio
     k_null: float = 20.0  # Nm/rad, posture spring in the null space
@@ -173,6 +173,8 @@ class CartesianImpedance:
         self._tau0 = np.zeros(nv)
         self._zero_g = np.zeros(nv)
         self._tick = 0
+        self.defer_slow = False  # refresh D and N^T in after_command (one tick later), not in torque
+        self._slow_due = False
         self.set_stiffness(self.params.k_trans, self.params.k_rot)
 
     def set_stiffness(self, k_trans: float, k_rot: float, zeta: float | None = None) -> None:
@@ -215,7 +217,10 @@ class CartesianImpedance:
         """
         prm, k = self.params, self.kin
         if self._tick % prm.slow_every == 0:
-            self._refresh_slow(q)
+            if self.defer_slow:
+                self._slow_due = True
+            else:
+                self._refresh_slow(q)
         self._tick += 1
         g = pin.computeGeneralizedGravity(self.model, self.data, q) if prm.gravity else self._zero_g
         impedance_torque(p_des, R_des, k.p, k.R, k.J, k.xdot, self.K, self.D, self.Nt,
@@ -223,6 +228,13 @@ class CartesianImpedance:
                          self._near_limits, self._q_lo, self._q_hi, prm.k_limit,
                          self.tau_max, self._err, self.wrench, self._tau0, self.tau)
         return self.tau
+
+    def after_command(self, q: np.ndarray) -> None:
+        """With ``defer_slow``: the due refresh of damping and projector, run once the torque
+        has gone out (on a device clock, out of the time between packet in and command out)."""
+        if self._slow_due:
+            self._slow_due = False
+            self._refresh_slow(q)
 
     def compute(self, q: np.ndarray, qd: np.ndarray, p_des: np.ndarray, R_des: np.ndarray) -> np.ndarray:
         """Kinematics and torque in one call (tests, tools)."""

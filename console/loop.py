@@ -20,13 +20,20 @@ Operator commands (``set_setpoint``, ``set_projection``, ...) are validated here
 
 A backend that raises ``BackendError`` (lost link, device error) puts the loop on hold with the
 error as the reason; the tick goes on (the hold commands the measured pose) and the hold clears
-once the backend answers again. Section numbers (§) are those of docs/method.md.
+once the backend answers again, or, for a latched error (a hardware fault, §9), once the
+operator re-arms and the backend agrees (``Backend.rearm``).
+
+On hardware the loop runs unchanged: a backend whose robot compensates gravity
+(``compensates_gravity``) gets eq. 1 without g(q); one that closes the impedance loop itself
+(``wants_pose``) also gets x_des with the stiffness every tick (``command_pose``). While paused
+the operator may jog x_des in small Cartesian steps (``jog``), rate-limited and inside the
+workspace box (§9). Section numbers (§) are those of docs/method.md.
 """
 from __future__ import annotations
 
 import gc
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -37,13 +44,19 @@ from console import servo as servo_mod
 from console.backend import Backend, BackendError
 from console.features import FeatureExtractor, FeatureParams, TactileFeatures
 from console.impedance import CartesianImpedance, ImpedanceParams
-from console.jacobian import SHAT_NAMES, transform_features
+from console.jacobian import SHAT_NAMES, TWIST_NAMES, transform_features
 from console.pacer import Pacer
 from console.presets import SETPOINT_RANGES, TaskPreset, check_setpoint
 from console.safety import SafetyLimits, SafetyMonitor
-from console.servo import Pose, ServoGains, TactileServo
+from console.servo import SIGN_MATRIX, Pose, ServoGains, TactileServo
+from console.so3 import exp3_ref as so3_exp
+from console.so3 import log3_ref as so3_log
 from console.states import ESTOP, FORMATION_MODES, HOLD, OK, PHASES
+from pinocchio import exp3 as pin_exp3, log3 as pin_log3
 LOST_FRAMES = 5  # consecutive no-contact frames (50 ms) while servoing that count as a lost contact
+JOG_AXES = ("x", "y", "z", "rx", "ry", "rz")  # in {g}
+JOG_MAX_STEP = (5.0, 0.05)  # mm, rad per jog command
+JOG_SPEED = (0.01, 0.1)  # m/s, rad/s: how fast x_des moves to a jog target
 
 
 def formation_of(feats: TactileFeatures, mode: str) -> str:
@@ -61,7 +74,7 @@ def features_to_shat(feats: TactileFeatures, mode: str, a1: int, a2: int, s_des:
     s[0], s[1], s[2] = feats.cop[0], feats.cop[1], feats.force
     s[3], s[4], s[5] = feats.coc[0], feats.coc[1], feats.alpha
     edge = formation_of(feats, mode) == "edge"
-    # J_inv switches: the phase's a1/a2 apply once an edge is seen (ZMP seed: a1 = 0 until
+    # J_inv switches: the phase's a1/a2 apply once an edge is seen (ZMP paper: a1 = 0 until
     # the edge is long enough to measure); forced by the operator's formation mode.
     transform_features(s, a1 if edge else 0, a2 if edge else 0, out=out)
     if not edge:  # alpha_z is defined only for an elongated contact: no error from it
@@ -117,7 +130,12 @@ class History:
     s_des: np.ndarray = field(init=False)
     active: np.ndarray = field(init=False)
     phase: np.ndarray = field(init=False)  # index into PHASES
+    step: np.ndarray = field(init=False)  # index of the preset's phase
     contact: np.ndarray = field(init=False)
+    p: np.ndarray = field(init=False)  # measured {s} origin in {g}, m
+    R: np.ndarray = field(init=False)  # measured {s} axes in {g} (columns x, y, z)
+    cop_g: np.ndarray = field(init=False)  # the CoP as a point in {g}, m (NaN without contact)
+    s: np.ndarray = field(init=False)  # the raw features s = (CoP_x, CoP_y, f, CoC_x, CoC_y, alpha_z)
     n: int = 0
 
     def __post_init__(self) -> None:
@@ -127,13 +145,22 @@ class History:
         self.s_des = np.full((c, 6), np.nan)
         self.active = np.zeros((c, 6), dtype=bool)
         self.phase = np.zeros(c, dtype=np.int8)
+        self.step = np.zeros(c, dtype=np.int8)
         self.contact = np.zeros(c, dtype=bool)
+        self.p = np.zeros((c, 3))
+        self.R = np.zeros((c, 3, 3))
+        self.cop_g = np.full((c, 3), np.nan)
+        self.s = np.zeros((c, 6))
+
+    def _arrays(self) -> tuple[np.ndarray, ...]:
+        return (self.t, self.s_hat, self.s_des, self.active, self.phase, self.step, self.contact,
+                self.p, self.R, self.cop_g, self.s)
 
     def add(self, t: float, s_hat: np.ndarray, s_des: np.ndarray, active: np.ndarray,
-            phase: int, contact: bool) -> None:
+            phase: int, step: int, contact: bool, p: np.ndarray, R: np.ndarray, s: np.ndarray) -> None:
         if self.n >= self.capacity:  # keep the newest: shift by half (rare, bounded memory)
             h = self.capacity // 2
-            for a in (self.t, self.s_hat, self.s_des, self.active, self.phase, self.contact):
+            for a in self._arrays():
                 a[:h] = a[self.n - h:self.n]
             self.n = h
         i = self.n
@@ -142,8 +169,58 @@ class History:
         self.s_des[i] = s_des
         self.active[i] = active
         self.phase[i] = phase
+        self.step[i] = step
         self.contact[i] = contact
+        self.p[i] = p
+        self.R[i] = R
+        self.s[i] = s
+        if contact:  # CoP in {g}: p + R (CoP_x, CoP_y, 0) mm
+            for k in range(3):
+                self.cop_g[i, k] = p[k] + 1e-3 * (R[k, 0] * s[0] + R[k, 1] * s[1])
+        else:
+            self.cop_g[i] = np.nan
         self.n += 1
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The recorded series (copies of the filled part), for estimators and metrics."""
+        n = self.n
+        return {"t": self.t[:n].copy(), "s_hat": self.s_hat[:n].copy(), "s_des": self.s_des[:n].copy(),
+                "active": self.active[:n].copy(), "phase": self.phase[:n].copy(), "step": self.step[:n].copy(),
+                "contact": self.contact[:n].copy(), "p": self.p[:n].copy(), "R": self.R[:n].copy(),
+                "cop_g": self.cop_g[:n].copy(), "s": self.s[:n].copy()}
+
+
+LIFT_CLEARANCE_M = 0.015  # a move to the start pose passes this far above the higher of its ends
+
+
+def lift_over(p0: np.ndarray, p1: np.ndarray, s: float, clearance: float) -> np.ndarray:
+    """A point of the free-space move from p0 to p1 at progress s in [0, 1]: up to
+    ``clearance`` above the higher end (first third), across (second), down to p1 (last),
+    each leg smooth (cosine), so the pad never sweeps through an object between the two."""
+    top = max(p0[2], p1[2]) + clearance
+    leg, k = min(int(s * 3.0), 2), (s * 3.0) % 1.0 if s < 1.0 else 1.0
+    a = 0.5 - 0.5 * np.cos(np.pi * k)
+    if leg == 0:
+        return np.array([p0[0], p0[1], p0[2] + a * (top - p0[2])])
+    if leg == 1:
+        return np.array([p0[0] + a * (p1[0] - p0[0]), p0[1] + a * (p1[1] - p0[1]), top])
+    return np.array([p1[0], p1[1], top + a * (p1[2] - top)])
+
+
+def preset_gains(preset: TaskPreset) -> ServoGains:
+    """The default servo gains with the preset's overrides (``"gains": {"kp": {"x": 0.02}, ...}``)."""
+    g = ServoGains()
+    spec = preset.gains
+    for key in ("kp", "ki"):
+        for axis, v in (spec.get(key) or {}).items():
+            if axis not in TWIST_NAMES:
+                raise ValueError(f"preset {preset.name}: gains.{key} names unknown axis {axis!r}")
+            getattr(g, key)[TWIST_NAMES.index(axis)] = float(v)
+    for key in ("max_step_mm", "max_step_rad", "max_offset_mm", "max_offset_rad"):
+        if key in spec:
+            setattr(g, key, float(spec[key]))
+    g.validate()
+    return g
 
 
 class ControlLoop:
@@ -158,10 +235,13 @@ class ControlLoop:
         self.backend = backend
         self.dt = backend.dt
         self.model = robot.controller_model()
+        if backend.compensates_gravity:  # the KRC adds g(q) itself: do not add it twice
+            impedance = replace(impedance or ImpedanceParams(), gravity=False)
         self.impedance = CartesianImpedance(
             self.model, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN,
             robot.Q_MAX, robot.Q_HOME, impedance)
-        self.servo = TactileServo(gains, dt=1.0 / backend.tactile_rate_hz)
+        self.servo = TactileServo(gains if gains is not None else preset_gains(preset),
+                                  dt=1.0 / backend.tactile_rate_hz)
         self.extractor = FeatureExtractor(params=features or FeatureParams())
         limits = safety or SafetyLimits(max_force_n=preset.max_force_n)
         self.safety = SafetyMonitor(limits, robot.Q_MIN.copy(), robot.Q_MAX.copy(), robot.QD_MAX.copy())
@@ -173,6 +253,12 @@ class ControlLoop:
         self._s = np.zeros(6)
         self.features: TactileFeatures | None = None
         self.last_frame: np.ndarray | None = None
+        self._jog: tuple[np.ndarray, np.ndarray] | None = None
+        self._stepped = False
+        # On a device clock the 50 Hz refresh of damping and null space runs after the command
+        # went out, so that it never lengthens the answer to a packet (§8).
+        self._defer = backend.paced_by_device
+        self.impedance.defer_slow = self._defer
         self.load_preset(preset)
 
     # -- task state ----------------------------------------------------------------------
@@ -181,7 +267,7 @@ class ControlLoop:
         self.preset = preset
         self.safety.limits.max_force_n = preset.max_force_n
         self.phase_index = 0
-        self._apply_phase()
+        self._apply_phase(backend_time=self.backend.read_state().t)
         self.contact_lost = False
         self.lost_events: list[float] = []
         self.lost_count = 0
@@ -196,19 +282,33 @@ class ControlLoop:
         self.x_des.assign(kin.p, kin.R)
         self._start_approach(st.t, kin.p, kin.R)
 
-    def _apply_phase(self) -> None:
+    def _apply_phase(self, backend_time: float) -> None:
         ph = self.preset.phases[self.phase_index]
         self.s_des = ph.s_des.copy()
         self.P = ph.P.copy()
         self.a1, self.a2 = ph.a1, ph.a2
         self.formation_mode = ph.formation
         self.phase_name = ph.name
+        self.servo.accumulate[:] = [axis in ph.integrate for axis in TWIST_NAMES]
+        self._phase_t0 = backend_time
+        self._phase_p0: np.ndarray | None = None  # set at the phase's first servo frame (with _phase_t0)
+        self._slide_pending = ph.slide is not None
 
     def _start_approach(self, t: float, p: np.ndarray, R: np.ndarray) -> None:
+        """Guarded approach from (p, R): first to the preset's start pose (in free space, only
+        the first time), then along {s}z until the contact force exceeds its threshold."""
         self.phase = "approach"
         self._approach_t0 = t
-        self._approach_p0 = p.copy()
-        self._approach_dir = R[:, 2].copy()  # {s}z in {g}: towards the object
+        st = self.preset.start
+        self._move_from = (p.copy(), R.copy())
+        if self.servo_start_t is None and not st.is_identity:
+            R1 = R @ pin_exp3(np.radians(st.rot_deg))
+            p1 = p + 1e-3 * np.asarray(st.offset_mm)
+            self._move_to, self._move_s = (p1, R1), st.duration_s
+        else:
+            self._move_to, self._move_s = (p.copy(), R.copy()), 0.0
+        self._approach_p0 = self._move_to[0].copy()
+        self._approach_dir = self._move_to[1][:, 2].copy()  # {s}z in {g}: towards the object
 
     def _start_servo(self, t: float, p: np.ndarray, R: np.ndarray, bumpless: bool = False) -> None:
         """Servo from the setpoint (p, R); ``bumpless`` keeps pressing as the approach did."""
@@ -248,9 +348,12 @@ class ControlLoop:
         self._freeze()
 
     def rearm(self) -> tuple[bool, str]:
+        ok, why = self.backend.rearm()
+        if not ok:
+            return False, f"cannot re-arm: {why}"
         st = self.backend.read_state()
         kin = self.impedance.kinematics(st.q, st.qd)
-        ok, msg = self.safety.rearm(st.q, kin.p, self.features.force if self.features else 0.0)
+        ok, msg = self.safety.rearm(st.q, kin.p, self.features.force if self.features else 0.0, st.qd)
         if ok:
             self.x_des.assign(kin.p, kin.R)
             if self._in_contact():
@@ -259,7 +362,54 @@ class ControlLoop:
                 self._start_approach(st.t, kin.p, kin.R)
         return ok, msg
 
+    def jog(self, axis: str, step: float) -> str:
+        """Move x_des by ``step`` (mm, or rad for rx/ry/rz) along/about an axis of {g}; only while
+        paused and not holding. The setpoint moves there at ``JOG_SPEED`` (rate limit)."""
+        if axis not in JOG_AXES:
+            raise ValueError(f"unknown jog axis {axis!r}; valid: {', '.join(JOG_AXES)}")
+        rot = axis.startswith("r")
+        lim = JOG_MAX_STEP[rot]
+        try:
+            v = float(step)
+        except (TypeError, ValueError):
+            raise ValueError(f"jog step must be a number, got {step!r}") from None
+        if not (np.isfinite(v) and 0 < abs(v) <= lim):
+            raise ValueError(f"jog step must be within +-{lim:g} {'rad' if rot else 'mm'} and not 0, got {step!r}")
+        if self.safety.state != OK:
+            raise ValueError(f"cannot jog while holding ({self.safety.reason}); re-arm first")
+        if not self.paused:
+            raise ValueError("jog only while paused: press Pause first")
+        p, R = (self._jog[0].copy(), self._jog[1].copy()) if self._jog else (self.x_des.p.copy(), self.x_des.R.copy())
+        k = JOG_AXES.index(axis) % 3
+        if rot:
+            w = np.zeros(3)
+            w[k] = v
+            R = so3_exp(w) @ R
+        else:
+            p[k] += v * 1e-3
+            lim_lo, lim_hi = self.safety.limits.workspace_min, self.safety.limits.workspace_max
+            if not np.all((lim_lo + 0.01 <= p) & (p <= lim_hi - 0.01)):
+                raise ValueError(f"jog target {np.round(p * 1e3, 1).tolist()} mm is outside the workspace box "
+                                 "(less 10 mm)")
+        self._jog = (p, R)
+        return f"jog {axis} {v:+g} {'rad' if rot else 'mm'}"
+
+    def _jog_step(self) -> None:
+        p_t, R_t = self._jog
+        d = p_t - self.x_des.p
+        n = float(np.linalg.norm(d))
+        vmax = JOG_SPEED[0] * self.dt
+        self.x_des.p[:] = p_t if n <= vmax else self.x_des.p + d * (vmax / n)
+        w = so3_log(R_t @ self.x_des.R.T)
+        a = float(np.linalg.norm(w))
+        amax = JOG_SPEED[1] * self.dt
+        if a > 1e-12:
+            self.x_des.R[:] = R_t if a <= amax else so3_exp(w * (amax / a)) @ self.x_des.R
+        if n <= vmax and a <= amax:
+            self._jog = None
+
     def set_paused(self, paused: bool) -> None:
+        self._jog = None
         if paused and not self.paused:
             self._freeze()
         if not paused and self.paused:
@@ -272,6 +422,7 @@ class ControlLoop:
         self.paused = paused
 
     def _freeze(self) -> None:
+        self._jog = None
         st = self.backend.read_state()
         kin = self.impedance.kinematics(st.q, st.qd)
         self.x_des.assign(kin.p, kin.R)
@@ -287,23 +438,35 @@ class ControlLoop:
     # -- the tick ---------------------------------------------------------------------------
     def tick(self) -> None:
         """One control period; a ``BackendError`` holds the pose and is reported, never raised."""
+        self._stepped = False
         try:
             self._tick()
         except BackendError as e:
-            self._backend_failed(str(e))
+            self._backend_failed(str(e), e.latched)
 
-    def _backend_failed(self, msg: str) -> None:
+    def _backend_failed(self, msg: str, latched: bool = False) -> None:
+        """Hold; answer the device with the hold torque, and step unless the failing call was
+        the tick's own step (a device-clocked step fails after its next cycle began: one tick
+        is still one cycle)."""
         self.backend_error = msg
-        self.safety.hold(f"backend: {msg}")
+        self._jog = None
+        self.safety.hold(f"backend: {msg}", latched=latched, replace=True)
         try:  # hold where the arm is, if the state can still be read
             st = self.backend.read_state()
             kin = self.impedance.kinematics(st.q, st.qd)
             self.x_des.assign(kin.p, kin.R)
             self.servo.reset(kin.p, kin.R)
+            if self.backend.wants_pose:
+                self._command_pose()
             self.backend.command_torque(self.impedance.torque(st.q, st.qd, kin.p, kin.R))
-            self.backend.step()
+            if not self._stepped:
+                self.backend.step()
         except BackendError:
             pass
+
+    def _command_pose(self) -> None:
+        ip = self.impedance.params
+        self.backend.command_pose(self.x_des.p, self.x_des.R, ip.k_trans, ip.k_rot, ip.zeta)
 
     def _tick(self) -> None:
         b = self.backend
@@ -316,27 +479,47 @@ class ControlLoop:
         frame = b.poll_tactile()
         if frame is not None:
             self._on_frame(st.t, frame.pressure, kin.p, kin.R)
-        elif (self.phase == "servo" and self._last_frame_t is not None
+        elif (self.phase in ("servo", "approach") and not self.paused and self._last_frame_t is not None
               and st.t - self._last_frame_t > self.safety.limits.tactile_timeout_s):
-            self.safety.hold(f"no tactile frame for {1e3 * (st.t - self._last_frame_t):.0f} ms")
+            self.safety.hold(f"no tactile frame for {1e3 * (st.t - self._last_frame_t):.0f} ms",
+                             clears_with_frames=True)
+            self._freeze()
         if self.safety.state == OK and not self.paused and self.phase == "approach":
             self._approach_step(st.t)
+        elif self._jog is not None and self.paused and self.safety.state == OK:
+            self._jog_step()
         force = self.features.force if self.features is not None else 0.0
         prev = self.safety.state
         if self.safety.check(st.q, kin.p, force, st.qd) == ESTOP and prev != ESTOP:
             self.x_des.assign(kin.p, kin.R)
             self.servo.reset(kin.p, kin.R)
         tau = self.impedance.torque(st.q, st.qd, self.x_des.p, self.x_des.R)
+        if b.wants_pose:
+            self._command_pose()
         b.command_torque(tau)
+        if self._defer:
+            self.impedance.after_command(st.q)
+        self._stepped = True
         b.step()
 
     def _approach_step(self, t: float) -> None:
+        """Advance the setpoint by one tick of approach speed (from where it is: a hold that
+        reset it to the measured pose never makes it jump)."""
         pre = self.preset
-        travel = pre.approach_speed_mm_s * 1e-3 * (t - self._approach_t0)
+        el = t - self._approach_t0
+        if el < self._move_s:  # to the start pose, over the top: up, across, down
+            (p0, R0), (p1, R1) = self._move_from, self._move_to
+            self.x_des.p[:] = lift_over(p0, p1, el / self._move_s, LIFT_CLEARANCE_M)
+            a = 0.5 - 0.5 * np.cos(np.pi * el / self._move_s)
+            self.x_des.R[:] = R0 @ pin_exp3(a * pin_log3(R0.T @ R1))
+            return
+        d = self._approach_dir
+        travel = float(np.dot(self.x_des.p - self._approach_p0, d))
         if travel > pre.approach_max_travel_mm * 1e-3:
             self.safety.hold(f"no contact within {pre.approach_max_travel_mm:.0f} mm of approach")
+            self._freeze()
             return
-        self.x_des.p[:] = self._approach_p0 + travel * self._approach_dir
+        self.x_des.p += (pre.approach_speed_mm_s * 1e-3 * self.dt) * d
 
     def _on_frame(self, t: float, pressure: np.ndarray, p: np.ndarray, R: np.ndarray) -> None:
         self._last_frame_t = t
@@ -361,7 +544,8 @@ class ControlLoop:
         if not self.holding:
             self._advance(t, feats, edge, p, R)
         phase_code = PHASES.index("hold" if self.safety.state != OK else ("paused" if self.paused else self.phase))
-        self.history.add(t, self.s_hat, self.s_des, self.P.matrix.any(axis=0), phase_code, feats.in_contact)
+        self.history.add(t, self.s_hat, self.s_des, self.P.matrix.any(axis=0), phase_code, self.phase_index,
+                         feats.in_contact, p, R, self._s)
 
     def _advance(self, t: float, feats: TactileFeatures, edge: bool, p: np.ndarray, R: np.ndarray) -> None:
         """Phase logic and the servo law for one frame (not while holding)."""
@@ -378,10 +562,19 @@ class ControlLoop:
             return
         self.lost_count = 0
         ph = self.preset.phases[self.phase_index]
-        if ph.until == "edge" and edge and self.phase_index + 1 < len(self.preset.phases):
+        if self._phase_p0 is None:  # the phase's first servo frame: its time and travel start here
+            self._phase_p0 = p.copy()
+            self._phase_t0 = t
+        if self._phase_done(ph, t, edge, p) and self.phase_index + 1 < len(self.preset.phases):
             self.phase_index += 1
-            self._apply_phase()
+            self._apply_phase(t)
+            self._phase_p0 = p.copy()
             self.servo.reset(self.x_des.p, self.x_des.R, bumpless=True)
+            ph = self.preset.phases[self.phase_index]
+        if ph.slide is not None and self._slide_pending:
+            self._start_slide(ph)
+        if ph.wave is not None:  # a setpoint that moves with time (square or triangle wave)
+            self.s_des[SHAT_NAMES.index(ph.wave.feature)] = ph.wave.value(t - self._phase_t0)
         try:
             x = self.servo.update(self.s_hat, self.s_des, self.P, p, R)
         except ValueError as e:  # e.g. an active feature without a setpoint: hold, say why
@@ -389,6 +582,35 @@ class ControlLoop:
             self._freeze()
             return
         self.x_des.assign(x.p, x.R)
+
+    def _start_slide(self, ph) -> None:
+        """The setpoint offset that makes an accumulating row slide at the phase's speed:
+        the row moves by K_P G e per servo tick, so e = v / (rate K_P G) (docs/method.md §5),
+        taken from where the contact is when the phase begins."""
+        sl = ph.slide
+        r, c = TWIST_NAMES.index(sl["axis"]), SHAT_NAMES.index(sl["feature"])
+        kp = float(self.servo.gains.kp[r])
+        if kp <= 0.0:
+            raise ValueError(f"sliding along {sl['axis']} needs K_P > 0 on that row")
+        e = sl["speed_mm_s"] / (self.backend.tactile_rate_hz * kp * SIGN_MATRIX[r, c])
+        lo, hi = SETPOINT_RANGES[sl["feature"]]
+        self.s_des[c] = float(np.clip(self.s_hat[c] + e, lo, hi))
+        self._slide_pending = False
+
+    def _phase_done(self, ph, t: float, edge: bool, p: np.ndarray) -> bool:
+        """The phase's ``until`` condition (docs/method.md §6)."""
+        u = ph.until
+        if u is None:
+            return False
+        if u == "edge":
+            return edge
+        if "edge" in u:
+            c, f = u["edge"], self.features
+            return (edge and abs(f.alpha) <= float(c.get("max_alpha_rad", np.pi / 2))
+                    and f.n_cells >= int(c.get("min_cells", 0)))
+        if "time_s" in u:
+            return t - self._phase_t0 >= u["time_s"]
+        return float(np.linalg.norm(p - self._phase_p0)) * 1e3 >= u["travel_mm"]
 
     def _formation(self, feats: TactileFeatures) -> str:
         return formation_of(feats, self.formation_mode)
@@ -402,22 +624,26 @@ class ControlLoop:
         n = int(round(duration_s / self.dt))
         period = self.dt
         clock, tick, record = time.perf_counter, self.tick, self.timing.add
-        if not realtime and hook is None:  # lockstep, as fast as possible
+        if not realtime and hook is None and not self.backend.paced_by_device:  # lockstep, as fast as possible
             for _ in range(n):
                 start = clock()
                 tick()
                 record(clock() - start, 0.0, period)
             return
-        if not realtime:
+        gc_was_on = gc.isenabled()
+        gc.disable()  # a full collection can pause for milliseconds: young generation once a second
+        if not realtime:  # as fast as possible with a hook, or the device's packets set the clock
             for i in range(n):
+                if i % 1000 == 500:
+                    gc.collect(0)
                 start = clock()
                 tick()
                 record(clock() - start, 0.0, period)
-                if i % hook_every == 0:
+                if hook is not None and i % hook_every == 0:
                     hook()
+            if gc_was_on:
+                gc.enable()
             return
-        gc_was_on = gc.isenabled()
-        gc.disable()  # a full collection can pause for milliseconds: young generation once a second
         pacer = Pacer(period)
         for i in range(n):
             if i % 1000 == 500:

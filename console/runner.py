@@ -23,6 +23,7 @@ from console.loop import ControlLoop
 from console.presets import TaskPreset, load_preset
 from console.servo import ServoGains
 from console.states import PHASES
+from console.task_metrics import task_metrics
 
 FINAL_WINDOW_S = 0.5  # "final" values are means over the last half second
 SETTLE_SMOOTH_FRAMES = 10  # settle time is judged on 100 ms moving means, not single noisy frames
@@ -82,6 +83,9 @@ class RunResult:
             "safety": {"state": loop.safety.state, "reason": loop.safety.reason, "trips": loop.safety.trips},
             "tactile_frames": loop.frames,
             "timing": loop.timing.summary(),
+            "params": dict(self.preset.values),
+            **task_metrics(self),
+            "backend_diagnostics": loop.backend.diagnostics(),
             **({"recording": self.record} if self.record else {}),
         }
 
@@ -125,7 +129,7 @@ def run_task(task: str | TaskPreset, duration_s: float, backend_factory: Backend
     preset = load_preset(task) if isinstance(task, str) else task
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration_s!r}")
-    backend = backend_factory(preset.scene, seed)
+    backend = backend_factory(preset.scene, seed, preset.scene_options or None)
     loop = ControlLoop(backend, preset, gains=gains, impedance=impedance, history_s=duration_s + 1.0)
     applied = None
     if params:
@@ -138,12 +142,14 @@ def run_task(task: str | TaskPreset, duration_s: float, backend_factory: Backend
     t0 = time.perf_counter()
     try:
         hook = recorder.publisher if recorder is not None and not recorder.error else None
-        loop.run(duration_s, realtime=realtime, hook=hook)
+        loop.run(duration_s, realtime=realtime and not backend.paced_by_device, hook=hook)
         wall = time.perf_counter() - t0
     finally:
         if recorder is not None:
             info = recorder.stop()
             info.pop("started", None)
+        if not backend.is_simulation:
+            backend.close()  # a device's last packet is answered and its link released
     return RunResult(preset, loop, seed, float(backend.read_state().t), wall, realtime, info)
 
 

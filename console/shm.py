@@ -35,6 +35,7 @@ from console.states import CONTACT_FORMATIONS, FORMATION_MODES, PHASES, SAFETY_S
 # codes of the enumerations carried in the record: the index into their one home, console/states.py
 PHASE_CODES, SAFETY_CODES, FORMATION_CODES, CONTACT_CODES = PHASES, SAFETY_STATES, FORMATION_MODES, CONTACT_FORMATIONS
 MSG_LEN = 120
+DIAG_LEN = 3072
 
 STATE_DTYPE = np.dtype([
     ("t", "f8"),  # simulated / backend time, s
@@ -62,6 +63,9 @@ STATE_DTYPE = np.dtype([
     ("task", "S32"), ("phase_name", "S32"), ("backend", "S16"),
     ("reason", f"S{MSG_LEN}"),  # safety reason
     ("message", f"S{MSG_LEN}"),  # last command reply / event
+    ("latched", "u1"),  # the hold waits for a re-arm (a hardware fault)
+    ("has_arm", "u1"), ("has_tactile", "u1"),  # what the backend can do (sensor-only, arm-only)
+    ("diag", f"S{DIAG_LEN}"),  # Backend.diagnostics() as JSON (the Bring-up panel), 25 Hz
     ("qd", "f8", 7),  # measured joint velocities, rad/s
     ("tau", "f8", 7),  # the commanded joint torques applied during the last period, Nm
     ("frame_t", "f8"),  # backend time of the newest tactile frame the loop processed, s

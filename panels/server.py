@@ -84,7 +84,7 @@ class ClientUI:
     """One browser: its panels and what it may do."""
 
     def __init__(self, console: "Console", client):
-        from panels import gains, heatmap, plots, projection, recording, setpoints, status, task, view3d
+        from panels import bringup, gains, heatmap, plots, projection, recording, setpoints, status, task, view3d
 
         self.console = console
         self.client = client
@@ -119,8 +119,11 @@ class ClientUI:
             self.params = recording.ParamsPanel(self)
         with gui.add_folder("View"):
             self.camera = view3d.CameraPanel(self)
+        on_devices = console.rec is not None and bool(bytes(console.rec["diag"]).strip(b"\0"))
+        with gui.add_folder("Bring-up", expand_by_default=on_devices):
+            self.bringup = bringup.BringupPanel(self)
         self.panels = [self.lockbar, self.estop, *extra, self.heatmap, self.setpoints, self.plots, self.projection,
-                       self.gains, self.task, self.status, self.recording, self.params, self.camera]
+                       self.gains, self.task, self.status, self.recording, self.params, self.camera, self.bringup]
         self._errors: set[str] = set()
         self._key = None
 
@@ -164,7 +167,7 @@ class ClientUI:
         for p in self.panels:
             if p is self.plots and not plots:
                 continue
-            if not texts and p in (self.estop, self.status, self.task):
+            if not texts and p in (self.estop, self.status, self.task, self.bringup):
                 continue
             try:
                 p.update(rec, now)
@@ -517,7 +520,7 @@ def _dump_timing(ch: Channels) -> None:
         print(f"tactile-console: cannot write timing to {path}: {e}", file=sys.stderr)
 
 
-def _start_control(ch: Channels, task: str, backend_factory: BackendFactory, seed: int | None):
+def _start_control(ch: Channels, task, backend_factory: BackendFactory, seed: int | None):
     """Spawn the control process and wait for its scene; (proc, pipe, scene, stop_heartbeat) or None."""
     ctx = mp.get_context("spawn")
     parent_conn, child_conn = ctx.Pipe()
@@ -563,7 +566,7 @@ def _start_control(ch: Channels, task: str, backend_factory: BackendFactory, see
 def serve(host: str, port: int, task: str, backend_factory: BackendFactory | None, backend_name: str,
           seed: int | None = 0, *, record_dir: str | os.PathLike | None = None, record: bool = False,
           foxglove_port: int | None = None, foxglove_host: str = "127.0.0.1", params: dict | None = None,
-          replay: str | os.PathLike | None = None) -> int:
+          replay: str | os.PathLike | None = None, task_values: dict | None = None) -> int:
     """Run the console until Ctrl-C / SIGTERM; returns the exit code.
 
     ``backend_factory(scene, seed)`` builds the plant in the control process (picklable: the
@@ -587,7 +590,7 @@ def serve(host: str, port: int, task: str, backend_factory: BackendFactory | Non
         backend_name = f"replay of {Path(replay).name}"
     else:
         try:
-            load_preset(task)
+            preset = load_preset(task, task_values)
         except ValueError as e:
             print(f"tactile-console: error: {e}", file=sys.stderr)
             return 2
@@ -608,7 +611,7 @@ def serve(host: str, port: int, task: str, backend_factory: BackendFactory | Non
         scene = rec.scene()
         player = Replay(rec, ch).start()
     else:
-        started = _start_control(ch, task, backend_factory, seed)
+        started = _start_control(ch, preset, backend_factory, seed)
         if started is None:
             ch.close()
             return 1
