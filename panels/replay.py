@@ -8,6 +8,7 @@ of it (``Bound``).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import fields
 
 import numpy as np
@@ -15,7 +16,11 @@ import numpy as np
 from console.features import FeatureParams
 from console.jacobian import SHAT_NAMES, UNITS
 from console.replay import SPEEDS
-from panels.common import Bound, fmt
+from panels.common import Bound
+
+def fmt(v: float, digits: int = 3) -> str:
+    return f"{v:.{digits}f}" if math.isfinite(v) else "-"
+
 
 THRESHOLDS = {  # FeatureParams field -> label
     "contact_force_n": "contact force threshold [N]",

@@ -21,7 +21,7 @@ from playwright.sync_api import sync_playwright  # noqa: E402
 from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
 from tests.test_console_browser import VIEWPORT, click, wait_text  # noqa: E402
 
-pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.flaky(reruns=1, reruns_delay=2)]
+pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
 
 @pytest.fixture(scope="module")

@@ -23,7 +23,7 @@ from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
 from tests.test_console_browser import (VIEWPORT, click, heatmap_src, labelled_input,  # noqa: E402
                                         slider_number_input, type_number, wait_text)
 
-pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.flaky(reruns=1, reruns_delay=2)]
+pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
 TIME_RE = re.compile(r"time (\d+\.\d\d) / (\d+\.\d\d) s, (playing|paused) at ([\d.]+)x")
 
