@@ -12,6 +12,7 @@ import csv
 import io
 import os
 import re
+from pathlib import Path
 
 import pytest
 
@@ -19,7 +20,8 @@ pytest.importorskip("playwright.sync_api")
 from playwright.sync_api import sync_playwright  # noqa: E402
 
 from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
-from tests.test_console_browser import VIEWPORT, click, wait_text  # noqa: E402
+from tests.test_console_browser import (PAGE_TIMEOUT_MS, VIEWPORT, WAIT_S, body, click, f_des_is, until,  # noqa: E402
+                                        wait_text)
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
@@ -41,49 +43,63 @@ def test_record_params_and_csv_from_the_page(console, tmp_path):
     with sync_playwright() as p:
         browser = launch(p)
         page = browser.new_page(viewport=VIEWPORT, accept_downloads=True)
-        page.goto(console.url)
-        wait_text(page, "You hold the control lock", 60)
-        wait_text(page, r"phase: servo", 60)
-        page.get_by_text("Recording and parameter files").first.click()
-        wait_text(page, r"Not recording \(directory", 10)
+        page.set_default_timeout(PAGE_TIMEOUT_MS)
+        page.goto(console.url, timeout=PAGE_TIMEOUT_MS)
+        wait_text(page, "You hold the control lock")
+        wait_text(page, r"phase: servo")
+        until(page, lambda: "Not recording (directory" in body(page), WAIT_S, "no Recording panel",
+              act=lambda: page.get_by_text("Recording and parameter files").first.click(), retry_s=20.0)
 
         # record; meanwhile a bad parameter file is refused, a good one changes f_des from this page
-        click(page.get_by_role("button", name="Start recording"))
-        m = wait_text(page, r"Recording to (\S+\.mcap)\s+([\d.]+) (kB|MB), ([\d.]+) s", 15)
-        path = m.group(1)
-        wait_text(page, r"Recording to \S+\s+[\d.]+ (kB|MB), [1-9][\d.]* s", 15)  # it grows
+        until(page, lambda: "Recording to" in body(page), WAIT_S, "recording did not start",
+              act=lambda: click(page.get_by_role("button", name="Start recording")))
+        path = wait_text(page, r"Recording to (\S+\.mcap)\s+([\d.]+) (kB|MB), ([\d.]+) s").group(1)
+        wait_text(page, r"Recording to \S+\s+[\d.]+ (kB|MB), [1-9][\d.]* s")  # it grows
+
+        def upload(f: Path) -> None:
+            with page.expect_file_chooser(timeout=30000) as fc:
+                click(page.get_by_role("button", name="Load parameters (TOML)"))
+            fc.value.set_files(str(f))
+
         bad = tmp_path / "bad.toml"
         bad.write_text("[setpoints]\nf = 5.0\n\n[gains]\nkp = [0.3, 0.3]\n")
-        with page.expect_file_chooser(timeout=15000) as fc:
-            click(page.get_by_role("button", name="Load parameters (TOML)"))
-        fc.value.set_files(str(bad))
-        wait_text(page, re.escape("bad.toml line 5: gains.kp must have 6 numbers"), 15)
-        assert re.search(r"f_des 5\.00 N", page.inner_text("body"))  # nothing changed
+        refused = re.escape("bad.toml line 5: gains.kp must have 6 numbers")
+        until(page, lambda: re.search(refused, body(page)) is not None, WAIT_S, "the bad file was not refused",
+              act=lambda: upload(bad), retry_s=20.0)
+        assert f_des_is(page, 5.0)  # nothing changed
         good = tmp_path / "good.toml"
         good.write_text("[setpoints]\nCoP_y = 0.0\nf = 6.0\nalpha_z = 0.2\n")
-        with page.expect_file_chooser(timeout=15000) as fc:
-            click(page.get_by_role("button", name="Load parameters (TOML)"))
-        fc.value.set_files(str(good))
-        wait_text(page, r"f_des 6\.00 N", 15)
-        wait_text(page, r"OK: parameters set \(setpoints\) from good\.toml", 10)
-        click(page.get_by_role("button", name="Stop recording"))
-        wait_text(page, r"Recorded \S+\.mcap", 15)
+        until(page, lambda: f_des_is(page, 6.0), WAIT_S, "the good file was not applied", act=lambda: upload(good),
+              retry_s=20.0)
+        wait_text(page, r"OK: parameters set \(setpoints\) from good\.toml")
+        until(page, lambda: re.search(r"Recorded \S+\.mcap", body(page)) is not None, WAIT_S,
+              "recording did not stop", act=lambda: click(page.get_by_role("button", name="Stop recording")))
+
+        def download(button: str) -> str:
+            got: list[str] = []
+
+            def act() -> None:
+                with page.expect_download(timeout=30000) as dl:
+                    click(page.get_by_role("button", name=button))
+                got.append(dl.value.suggested_filename)
+                got.append(open(dl.value.path()).read())
+
+            until(page, lambda: len(got) == 2, WAIT_S, f"no download from {button!r}", act=act, retry_s=35.0)
+            return got
 
         # the visible plot window as CSV
         page.get_by_text("Feature plots").first.click()
-        with page.expect_download(timeout=15000) as dl:
-            click(page.get_by_role("button", name="Download the visible window (CSV)"))
-        rows = list(csv.DictReader(io.StringIO(open(dl.value.path()).read())))
-        assert dl.value.suggested_filename.startswith("features-10s-")
+        name, text = download("Download the visible window (CSV)")
+        rows = list(csv.DictReader(io.StringIO(text)))
+        assert name.startswith("features-10s-")
         assert len(rows) > 500 and {"t", "CoP_y", "f", "alpha_z", "f_des"} <= set(rows[0])
         assert float(rows[-1]["t"]) - float(rows[0]["t"]) == pytest.approx(10.0, abs=0.05)
         assert float(rows[-1]["f_des"]) == 6.0
 
         # save the parameters: TOML that loads back with the live values
-        with page.expect_download(timeout=15000) as dl:
-            click(page.get_by_role("button", name="Save parameters (TOML)"))
-        saved = parse_params(open(dl.value.path()).read())
-        assert saved["setpoints"]["f"] == 6.0
+        name, text = download("Save parameters (TOML)")
+        saved = parse_params(text)
+        assert name.endswith("-params.toml") and saved["setpoints"]["f"] == 6.0
         assert saved["projection"]["entries"] == [["CoP_y", "y"], ["f", "z"], ["alpha_z", "w_z"]]
         browser.close()
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import os
 import re
-import time
 
 import pytest
 
@@ -20,8 +19,8 @@ pytest.importorskip("playwright.sync_api")
 from playwright.sync_api import sync_playwright  # noqa: E402
 
 from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
-from tests.test_console_browser import (VIEWPORT, click, heatmap_src, labelled_input,  # noqa: E402
-                                        slider_number_input, type_number, wait_text)
+from tests.test_console_browser import (PAGE_TIMEOUT_MS, VIEWPORT, WAIT_S, body, click, heatmap_src,  # noqa: E402
+                                        labelled_input, slider_number_input, type_number, until, wait_text)
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
@@ -62,9 +61,10 @@ def test_replay_play_pause_scrub_recompute(console, recording):
     with sync_playwright() as p:
         browser = launch(p)
         page = browser.new_page(viewport=VIEWPORT)
-        page.goto(console.url)
-        wait_text(page, "You hold the control lock", 60)
-        wait_text(page, r"Replay run\.mcap: 4\.00 s", 30)
+        page.set_default_timeout(PAGE_TIMEOUT_MS)
+        page.goto(console.url, timeout=PAGE_TIMEOUT_MS)
+        wait_text(page, "You hold the control lock")
+        wait_text(page, r"Replay run\.mcap: 4\.00 s")
         t, state = replay_time(page)
         assert (t, state) == (0.0, "paused")
         assert page.locator("canvas").first.is_visible()
@@ -72,55 +72,52 @@ def test_replay_play_pause_scrub_recompute(console, recording):
 
         # play: the replay time, the simulated time and the heatmap move on
         src0 = heatmap_src(page)
-        click(page.get_by_role("button", name="Play replay"))
-        wait_text(page, r"playing at 1x", 10)
-        t_end = time.monotonic() + 20
-        while replay_time(page)[0] < 2.2:
-            assert time.monotonic() < t_end, "the replay did not advance"
-            page.wait_for_timeout(100)
+        until(page, lambda: "playing at 1x" in body(page), WAIT_S, "Play did not start the replay",
+              act=lambda: click(page.get_by_role("button", name="Play replay")))
+        until(page, lambda: replay_time(page)[0] >= 2.2, WAIT_S, "the replay did not advance")
         sim = float(wait_text(page, r"sim time (\d+\.\d\d) s").group(1))
         assert sim > 1.5
-        wait_text(page, r"phase: servo", 10)
+        wait_text(page, r"phase: servo")
         assert heatmap_src(page) != src0
-        click(page.get_by_role("button", name="Pause replay"))
-        wait_text(page, r"paused at 1x", 10)
+        until(page, lambda: "paused at 1x" in body(page), WAIT_S, "Pause did not stop the replay",
+              act=lambda: click(page.get_by_role("button", name="Pause replay")))
 
         # scrub to 3 s: the console shows the recorded state of that instant
         box = slider_number_input(page, "Replay time [s]")
-        for attempt in range(2):  # a software-rendered page can drop the first keystrokes
-            type_number(box, "3")
-            try:
-                wait_text(page, r"time 3\.00 / 4\.00 s, paused", 10)
-                break
-            except AssertionError:
-                if attempt:
-                    raise
+        until(page, lambda: re.search(r"time 3\.00 / 4\.00 s, paused", body(page)) is not None, WAIT_S,
+              "the replay did not go to 3 s", act=lambda: type_number(box, "3"))
         r = rec.state_at(3.0)
-        wait_text(page, re.escape(f"f = {float(r['force']):.2f} N (f_des {float(r['s_des'][2]):.2f} N)"), 10)
-        wait_text(page, re.escape(f"sim time {float(r['t']):.2f} s"), 10)
-        wait_text(page, r"phase: servo", 5)
+        wait_text(page, re.escape(f"f = {float(r['force']):.2f} N (f_des {float(r['s_des'][2]):.2f} N)"))
+        wait_text(page, re.escape(f"sim time {float(r['t']):.2f} s"))
+        wait_text(page, r"phase: servo")
 
         # back to 0.5 s: still approaching the rod
-        type_number(box, "0.5")
-        wait_text(page, r"time 0\.50 / 4\.00 s, paused", 10)
-        wait_text(page, r"phase: approach", 10)
+        until(page, lambda: re.search(r"time 0\.50 / 4\.00 s, paused", body(page)) is not None, WAIT_S,
+              "the replay did not go to 0.5 s", act=lambda: type_number(box, "0.5"))
+        wait_text(page, r"phase: approach")
 
         # recompute the features with a higher cell threshold and compare
         page.get_by_text("Recompute features").first.click()
         thr = labelled_input(page, "cell threshold [N]")
         thr.scroll_into_view_if_needed()
-        type_number(thr, "0.3")
-        page.wait_for_timeout(500)
-        click(page.get_by_role("button", name="Recompute", exact=True))
-        m = wait_text(page, r"recomputed with contact [\d.]+ N, cell 0\.3 N.*?formation differs in (\d+) of (\d+) frames", 30)
+
+        def recompute() -> None:
+            type_number(thr, "0.3")
+            page.wait_for_timeout(500)
+            click(page.get_by_role("button", name="Recompute", exact=True))
+
+        done = re.compile(r"recomputed with contact [\d.]+ N, cell 0\.3 N.*?formation differs in (\d+) of (\d+) frames")
+        until(page, lambda: done.search(body(page)) is not None, WAIT_S, "no comparison of recomputed features",
+              act=recompute, retry_s=20.0)
+        m = wait_text(page, done)
         assert int(m.group(2)) == len(rec.get("/tactile/features"))
-        wait_text(page, r"max abs diff", 5)
-        wait_text(page, r"alpha_z \[rad\]\s+[-+]?\d+\.\d{3}\s+[-+]?\d+\.\d{3}", 5)  # recorded, recomputed
+        wait_text(page, r"max abs diff")
+        wait_text(page, r"alpha_z \[rad\]\s+[-+]?\d+\.\d{3}\s+[-+]?\d+\.\d{3}")  # recorded, recomputed
 
         # a live command is refused: there is no arm behind a replay
         sp = slider_number_input(page, "f [N]")
         sp.scroll_into_view_if_needed()
-        type_number(sp, "7")
-        wait_text(page, r"replaying a recording", 15)
+        until(page, lambda: "replaying a recording" in body(page), WAIT_S, "a setpoint change was not refused",
+              act=lambda: type_number(sp, "7"))
         browser.close()
     assert console.alive()
