@@ -84,3 +84,37 @@ SDF_USER_ELLIPTIC_CYLINDER = 1  # geom user[0] marking a mesh as an elliptic cyl
 # (solimp near 1).
 ELLIPSE_SOLREF = (0.004, 1.0)
 ELLIPSE_SOLIMP = (0.98, 0.999, 0.001, 0.5, 2.0)
+
+# -- scene flat_block: a small fixed block with a flat top, smaller than the pad (step-coc-force) --
+# The pad presses the block's flat top; moving the pad moves the contact's centre on the pad, so
+# CoP_x, CoP_y and f can each be stepped (ZMP paper 3.1, the CoC and force step responses).
+FLAT_BLOCK_HALF_M = (0.006, 0.006, 0.005)  # half sizes: a 12 x 12 mm top, 10 mm tall
+FLAT_BLOCK_CENTER = (0.55, 0.0, TABLE_TOP_Z + 0.005)
+
+# -- scene foam_block: a deformable foam block (zmp-square-wave) --------------------------------------
+# Shock-absorbing foam (ZMP paper Fig. 4): larger than the pad, its compliance a soft contact law
+# (priority 2, so that its solref/solimp win over the cover's): the pad sinks millimetres into it,
+# so tilting the pad about {s}y shifts the pressure along the pad while the whole pad stays in
+# contact: DZMP_x = CoC_x - CoP_x moves with the moment about {s}y.
+FOAM_HALF_M = (0.030, 0.045, 0.010)  # 60 (x) x 90 (y, along the pad) x 20 mm
+FOAM_CENTER = (0.55, 0.0, TABLE_TOP_Z + 0.010)
+FOAM_SOLREF = (0.03, 1.0)
+FOAM_SOLIMP = (0.3, 0.9, 0.008, 0.5, 2.0)
+FOAM_FRICTION = (0.8, 0.005, 0.0001)
+
+# -- scene metal_bar: a long fixed round bar, yawed (bar-explore) ----------------------------------------
+# A metal bar (capsule) along world y turned by METAL_BAR_YAW_DEG about z: the pad meets it tilted
+# and turned, aligns (about {s}y on CoC/CoP_x, then on ZMP_x; about {s}z on alpha_z) and slides along.
+METAL_BAR_RADIUS_M = 0.005
+METAL_BAR_LENGTH_M = 0.260  # overall, caps included
+METAL_BAR_YAW_DEG = 5.0
+METAL_BAR_CENTER = (0.55, 0.05, TABLE_TOP_Z + 0.005)
+
+
+def metal_bar_top_line() -> tuple[np.ndarray, np.ndarray]:
+    """The bar's top edge in {g}: the segment along its top between the caps' centres (m)."""
+    h = METAL_BAR_LENGTH_M / 2 - METAL_BAR_RADIUS_M
+    yaw = np.radians(METAL_BAR_YAW_DEG)
+    axis = np.array([-np.sin(yaw), np.cos(yaw), 0.0])  # the bar's axis (world y turned about z)
+    top = np.asarray(METAL_BAR_CENTER, float) + [0.0, 0.0, METAL_BAR_RADIUS_M]
+    return top - h * axis, top + h * axis

@@ -96,4 +96,12 @@ def scene_facts(scene: str) -> dict:
         facts.update(clamp_y=S.CANTILEVER_CLAMP_Y, rod_length_m=S.CANTILEVER_SEGMENT_M * S.CANTILEVER_SEGMENTS)
     if scene == "short_bar":
         facts.update(bar_end_y=S.SHORT_BAR_END_Y, bar_length_m=S.SHORT_BAR_LENGTH_M, bar_axis=[0.0, 1.0, 0.0])
+    if scene == "metal_bar":
+        a, b = S.metal_bar_top_line()
+        facts.update(bar_top_edge_m=[a.tolist(), b.tolist()], bar_radius_m=S.METAL_BAR_RADIUS_M,
+                     bar_yaw_deg=S.METAL_BAR_YAW_DEG)
+    if scene == "flat_block":
+        facts.update(block_top_z=S.FLAT_BLOCK_CENTER[2] + S.FLAT_BLOCK_HALF_M[2])
+    if scene == "foam_block":
+        facts.update(foam_top_z=S.FOAM_CENTER[2] + S.FOAM_HALF_M[2])
     return facts

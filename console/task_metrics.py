@@ -121,3 +121,7 @@ def task_metrics(result) -> dict[str, Any]:
             raise ValueError(f"preset {result.preset.name}: unknown metric {name!r}; valid: {', '.join(METRICS)}")
         out.update(METRICS[name](result, series))
     return out
+
+from console.task_metrics_zmp import METRICS as _ZMP_METRICS  # noqa: E402  (the ZMP paper's tasks)
+
+METRICS.update(_ZMP_METRICS)

@@ -365,11 +365,46 @@ def scene_ellipse_text():
                       table_geom_attrs=' contype="2" conaffinity="2"')
 
 
+def scene_flat_block_text():
+    hx, hy, hz = S.FLAT_BLOCK_HALF_M
+    cx, cy, cz = S.FLAT_BLOCK_CENTER
+    bodies = f"""    <body name="flat_block" pos="{f(cx)} {f(cy)} {f(cz)}">
+      <geom name="flat_block" type="box" size="{f(hx)} {f(hy)} {f(hz)}" material="rod_mat"/>
+    </body>"""
+    return scene_text("flat_block", f"A fixed block with a flat top of {2e3 * hx:g} x {2e3 * hy:g} mm, smaller than the pad.",
+                      bodies)
+
+
+def scene_foam_text():
+    hx, hy, hz = S.FOAM_HALF_M
+    cx, cy, cz = S.FOAM_CENTER
+    bodies = f"""    <body name="foam" pos="{f(cx)} {f(cy)} {f(cz)}">
+      <geom name="foam" type="box" size="{f(hx)} {f(hy)} {f(hz)}" rgba="0.85 0.8 0.35 1" priority="2"
+            solref="{fv(S.FOAM_SOLREF)}" solimp="{fv(S.FOAM_SOLIMP)}" friction="{fv(S.FOAM_FRICTION)}"/>
+    </body>"""
+    return scene_text("foam_block", f"A deformable foam block {2e3 * hx:g} x {2e3 * hy:g} x {2e3 * hz:g} mm: a soft "
+                      "contact law (priority 2 over the cover) the pad sinks into.", bodies)
+
+
+def scene_metal_bar_text():
+    r, L = S.METAL_BAR_RADIUS_M, S.METAL_BAR_LENGTH_M
+    cx, cy, cz = S.METAL_BAR_CENTER
+    half_cyl = L / 2 - r
+    bodies = f"""    <body name="metal_bar" pos="{f(cx)} {f(cy)} {f(cz)}" euler="0 0 {f(math.radians(S.METAL_BAR_YAW_DEG))}">
+      <geom name="metal_bar" type="capsule" size="{f(r)}" fromto="0 {f(-half_cyl)} 0 0 {f(half_cyl)} 0" material="rod_mat"/>
+    </body>"""
+    return scene_text("metal_bar", f"A fixed round metal bar (capsule r={r} m, {L} m) along world y turned by "
+                      f"{S.METAL_BAR_YAW_DEG:g} deg about z.", bodies)
+
+
 SCENES = {
     "rod_on_table": scene_rod_text,
     "short_bar": scene_short_bar_text,
     "cantilever_rod": scene_cantilever_text,
     "ellipse_on_table": scene_ellipse_text,
+    "flat_block": scene_flat_block_text,
+    "foam_block": scene_foam_text,
+    "metal_bar": scene_metal_bar_text,
 }
 
 
