@@ -98,8 +98,8 @@ FLAT_BLOCK_CENTER = (0.55, 0.0, TABLE_TOP_Z + 0.005)
 # contact: DZMP_x = CoC_x - CoP_x moves with the moment about {s}y.
 FOAM_HALF_M = (0.030, 0.045, 0.010)  # 60 (x) x 90 (y, along the pad) x 20 mm
 FOAM_CENTER = (0.55, 0.0, TABLE_TOP_Z + 0.010)
-FOAM_SOLREF = (0.03, 1.0)
-FOAM_SOLIMP = (0.3, 0.9, 0.008, 0.5, 2.0)
+FOAM_SOLREF = (0.02, 1.0)
+FOAM_SOLIMP = (0.01, 0.99, 0.05, 0.5, 2.0)  # soft over the first 50 mm: the pad sinks millimetres (K from dmax, imp from the width)
 FOAM_FRICTION = (0.8, 0.005, 0.0001)
 
 # -- scene metal_bar: a long fixed round bar, yawed (bar-explore) ----------------------------------------

@@ -585,7 +585,12 @@ class SimTactileSensor:
         self._touching = np.zeros(model.ngeom, dtype=bool)
         self._pyramidal = model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
         # the cover's own force law: its solimp (priority 1, so its contacts use it)
-        self._law = np.ascontiguousarray(model.geom_solimp[ids[0]], dtype=np.float64)
+        self._cover_law = np.ascontiguousarray(model.geom_solimp[ids[0]], dtype=np.float64)
+        self._law = self._cover_law
+        # A geom of higher priority than the cover wins the contact's parameters (a foam block's
+        # soft law, static/build_models.py): while it touches the cover, its law is the force law.
+        self._wins = np.asarray(model.geom_priority) > int(model.geom_priority[ids[0]])
+        self._laws = np.ascontiguousarray(model.geom_solimp, dtype=np.float64)
         self.last_force_n = 0.0
         self.last_cop_m = np.zeros(2)  # CoP of the contact forces on the cover (solver), {s}
         self._target = np.zeros(2)  # CoP of their elastic forces: the image's CoP
@@ -683,6 +688,7 @@ class SimTactileSensor:
         sid = self._site_id
         R_s = data.site_xmat[sid].reshape(3, 3)
         w = self._wrench
+        self._law = self._contact_law(con.geom)
         cover_wrench(con.geom, con.efc_address, con.dim, con.frame, con.pos, con.dist, data.efc_force,
                      self._pyramidal, self._is_cover, self._law, data.site_xpos[sid], R_s, touching, w)
         force = w[0]
@@ -698,6 +704,15 @@ class SimTactileSensor:
         others = np.flatnonzero(touching).tolist()
         self._distribute(data, force, others, out)
         return out
+
+    def _contact_law(self, geom: np.ndarray) -> np.ndarray:
+        """The solimp of the cover's contacts: the cover's own, or that of a touching geom of
+        higher priority (MuJoCo takes the contact parameters from the higher-priority geom)."""
+        if not self._wins.any():
+            return self._cover_law
+        pair = geom[self._is_cover[geom].any(axis=1)]
+        win = pair[self._wins[pair]]
+        return self._laws[int(win[0])] if win.size else self._cover_law
 
     def _distribute(self, data, force: float, geoms: list[int], out: np.ndarray) -> None:
         """Split ``force`` over the cells like the cover's pressure under ``geoms``, spread by
