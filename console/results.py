@@ -253,6 +253,8 @@ ENTRIES: list[Entry] = [
           "force kept near 5 N, about 24 + 24 mm of travel; ellipse of 60 x 22 mm reconstructed to 98 % (Fig. 7)",
           [Run("roll-ellipse", 50.0)], _ellipse_verdict, _ellipse_plot, ("roll-ellipse",)),
 ]
+from console.results_zmp import ENTRIES as _ZMP_ENTRIES  # noqa: E402  (the ZMP paper's experiments)
+ENTRIES += _ZMP_ENTRIES
 
 
 def _fragment_path(out_dir: Path, name: str) -> Path:
