@@ -132,7 +132,7 @@ class ControlProcess:
 
     def send_estimates(self) -> None:
         """The frames recorded since the last message, as compact columns (t, preset step,
-        contact, {s} origin p in {g}, f, CoP in {g}), for the console's estimators
+        contact, {s} origin p in {g}, f, CoP in {g}, s_hat, s_des), for the console's estimators
         (``panels/estimates.py``): the estimators themselves run there, never in the tick.
         A few tens of microseconds every ``ESTIMATES_EVERY`` ticks; an error is reported once."""
         if self.conn is None:
@@ -150,7 +150,8 @@ class ControlProcess:
             msg = {"estimates": {"loop": self.loop_id, "task": self.preset.name, "cfg": self.preset.task,
                                  "facts": self._est_facts, "t": h.t[sel].copy(), "step": h.step[sel].copy(),
                                  "contact": h.contact[sel].copy(), "p": h.p[sel].copy(), "f": h.s[sel, 2].copy(),
-                                 "cop_g": h.cop_g[sel].copy()},
+                                 "cop_g": h.cop_g[sel].copy(), "s_hat": h.s_hat[sel].copy(),
+                                 "s_des": h.s_des[sel].copy()},
                    "version": self.scene_version}
             self.conn.send(msg)
         except (OSError, EOFError, BrokenPipeError):

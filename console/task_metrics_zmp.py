@@ -40,20 +40,25 @@ def _jsonable(d: dict) -> dict:
 
 
 # -- step-coc-force -------------------------------------------------------------------------------
-def step_list(preset, series: dict[str, np.ndarray]) -> list[dict[str, Any]]:
-    """The step responses of every active feature whose setpoint changes from one preset phase
-    to the next, each over the frames of the new phase (from its first frame: the time the
-    setpoint stepped), on 50 ms moving means of s_hat."""
+def step_list(series: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+    """The step responses of every feature whose setpoint changes from one preset phase to the
+    next (and, when the series has ``active``, is servoed in the new phase), each over the frames
+    of the new phase (from its first frame: the time the setpoint stepped), on 100 ms moving
+    means of s_hat. Reads only the series, so the console runs it live on the streamed frames."""
     out = []
-    for i in range(1, len(preset.phases)):
-        prev, ph = preset.phases[i - 1], preset.phases[i]
-        sel = np.nonzero(series["step"] == i)[0]
-        if sel.size < 3:
+    st = series["step"]
+    for i in range(1, int(st.max()) + 1 if st.size else 0):
+        sel = np.nonzero(st == i)[0]
+        before = np.nonzero(st == i - 1)[0]
+        if sel.size < 3 or before.size == 0:
             continue
         t = series["t"][sel]
-        for c in np.nonzero(ph.P.matrix.any(axis=0))[0]:
-            y0, y1 = float(prev.s_des[c]), float(ph.s_des[c])
+        y0s, y1s = series["s_des"][before[-1]], series["s_des"][sel[0]]
+        for c in range(len(SHAT_NAMES)):
+            y0, y1 = float(y0s[c]), float(y1s[c])
             if not (np.isfinite(y0) and np.isfinite(y1)) or y0 == y1:
+                continue
+            if "active" in series and not series["active"][sel[0], c]:
                 continue
             y = moving_mean(series["s_hat"][sel, c], SMOOTH_FRAMES)
             r = estimators.step_response(t, y, float(t[0]), y0, y1)
@@ -63,7 +68,7 @@ def step_list(preset, series: dict[str, np.ndarray]) -> list[dict[str, Any]]:
 
 
 def steps(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
-    st = step_list(result.preset, series)
+    st = step_list(series)
     over = [s["overshoot_pct"] for s in st if s["overshoot_pct"] is not None]
     return {"steps": st, "max_overshoot_pct": max(over) if over else None,
             "steps_expected": sum(1 for i in range(1, len(result.preset.phases))
@@ -135,24 +140,25 @@ def distance_to_segment(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nda
 def bar_edge(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     cfg = result.preset.task.get("bar_edge", {})
     names = ["approach"] + [p.name for p in result.preset.phases]
-    reached_steps = sorted({int(s) for s in np.unique(series["step"][series["phase"] != 0])}) if series["t"].size else []
+    m = bar_cloud(series, cfg, result.loop.backend.ground_truth("scene") or {})
     servo = series["phase"] != 0
-    reached = ["approach"] + [names[1 + s] for s in reached_steps if servo.any()]
-    last = max(reached_steps) if reached_steps else -1
+    reached_steps = sorted({int(v) for v in np.unique(series["step"][servo])})
+    reached = ["approach"] + [names[1 + k] for k in reached_steps]
     travel = 0.0
-    steps = cfg.get("cloud_steps")
-    sel = series["contact"] & (np.isin(series["step"], steps) if steps is not None else True)
-    if last >= 0:
-        slide = series["contact"] & (series["step"] == cfg.get("slide_step", last))
-        if slide.any():
-            p = series["p"][slide]
-            travel = float(np.linalg.norm(p[-1] - p[0]) * 1e3)
-    m: dict[str, Any] = {"phases_reached": reached, "phases_completed": len(reached) == len(names)
-                         and travel >= float(cfg.get("min_travel_mm", 0.0)),
-                         "slide_travel_mm": travel, "edge_rms_mm": None}
-    pts = estimators.contact_point_cloud(series, steps)
-    m["cloud_points"] = int(len(pts))
-    facts = result.loop.backend.ground_truth("scene") or {}
+    slide = series["contact"] & (series["step"] == cfg.get("slide_step", 2))
+    if slide.any():
+        p = series["p"][slide]
+        travel = float(np.linalg.norm(p[-1] - p[0]) * 1e3)
+    m.update(phases_reached=reached, slide_travel_mm=travel,
+             phases_completed=len(reached) == len(names) and travel >= float(cfg.get("min_travel_mm", 0.0)))
+    return m
+
+
+def bar_cloud(series: dict[str, np.ndarray], cfg: dict, facts: dict) -> dict[str, Any]:
+    """The contact point cloud of the preset phases ``cloud_steps`` and its distance to the bar's
+    true top edge (``facts["bar_top_edge_m"]``, from the scene): RMS and max in mm."""
+    pts = estimators.contact_point_cloud(series, cfg.get("cloud_steps"))
+    m: dict[str, Any] = {"cloud_points": int(len(pts)), "edge_rms_mm": None}
     if "bar_top_edge_m" in facts and len(pts):
         a, b = (np.asarray(v, float) for v in facts["bar_top_edge_m"])
         d = distance_to_segment(pts, a, b) * 1e3

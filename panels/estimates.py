@@ -32,7 +32,8 @@ ESTIMATE_EVERY_S = 2.0
 PLOT_W, PLOT_H = 360, 150
 LEFT, RIGHT, TOP, BOTTOM = 48, 10, 18, 22
 BLUE, GREY, BLACK = (31, 119, 180), (200, 200, 200), (20, 20, 20)
-COLS = {"t": (), "step": (), "contact": (), "p": (3,), "f": (), "cop_g": (3,)}
+COLS = {"t": (), "step": (), "contact": (), "p": (3,), "f": (), "cop_g": (3,), "s_hat": (6,), "s_des": (6,)}
+ZMP_METRICS = ("steps", "square_wave", "bar_edge")  # the ZMP paper's tasks (console/task_metrics_zmp.py)
 DTYPES = {"step": np.int8, "contact": bool}
 
 
@@ -52,6 +53,7 @@ class EstimateData:
         self.stiffness_msg = ""
         self.ellipse: dict | None = None
         self.ellipse_msg = ""
+        self.zmp: list[str] | None = None  # lines of the ZMP paper's estimates
         self.estimated_version = -1
         self._last_estimate = 0.0
         self.estimate_ms = 0.0
@@ -68,7 +70,7 @@ class EstimateData:
                 self.cfg = dict(msg.get("cfg") or {})
                 self.facts = msg.get("facts")
                 self.n = 0
-                self.stiffness = self.ellipse = None
+                self.stiffness = self.ellipse = self.zmp = None
                 self.stiffness_msg = self.ellipse_msg = ""
                 self._last_estimate = 0.0
             m = len(msg["t"])
@@ -78,7 +80,8 @@ class EstimateData:
                     a[:h] = a[:self.n:2]
                 self.n = h
             for k, a in self.cols.items():
-                a[self.n:self.n + m] = np.asarray(msg[k]).reshape((m, *COLS[k]))
+                if k in msg:  # s_hat, s_des: absent from older senders
+                    a[self.n:self.n + m] = np.asarray(msg[k]).reshape((m, *COLS[k]))
             self.n += m
             self.version += 1
 
@@ -87,7 +90,8 @@ class EstimateData:
         s = np.zeros((n, 6))
         s[:, 2] = c["f"][:n]
         return {"t": c["t"][:n].copy(), "step": c["step"][:n].copy(), "contact": c["contact"][:n].copy(),
-                "p": c["p"][:n].copy(), "s": s, "cop_g": c["cop_g"][:n].copy()}
+                "p": c["p"][:n].copy(), "s": s, "cop_g": c["cop_g"][:n].copy(),
+                "s_hat": c["s_hat"][:n].copy(), "s_des": c["s_des"][:n].copy()}
 
     def cloud(self) -> np.ndarray:
         with self.lock:
@@ -103,20 +107,21 @@ class EstimateData:
         """Run the task's estimators at most every ``ESTIMATE_EVERY_S``; True when they ran."""
         metrics = self.cfg.get("metrics", [])
         if (self.version == self.estimated_version or now - self._last_estimate < ESTIMATE_EVERY_S
-                or not any(m in metrics for m in ("stiffness", "ellipse"))):
+                or not any(m in metrics for m in ("stiffness", "ellipse", *ZMP_METRICS))):
             return False
         self._last_estimate = now
         with self.lock:
             self.estimated_version = self.version
             series, cfg, facts, key = self.series(), self.cfg, self.facts, self.key
         t0 = time.perf_counter()
-        stiff = ell = None
+        stiff = ell = zmp = None
         smsg = emsg = ""
         try:
             if "stiffness" in metrics:
                 stiff, smsg = self._stiffness(series, cfg)
             if "ellipse" in metrics:
                 ell, emsg = self._ellipse(series, cfg, facts)
+            zmp = self._zmp(series, cfg, facts, metrics)
         except Exception as e:  # an estimator bug must not stop the publisher
             k = f"{type(e).__name__}: {e}"
             if k not in self.errors:
@@ -126,6 +131,7 @@ class EstimateData:
             if key == self.key:
                 self.stiffness, self.stiffness_msg = stiff, smsg
                 self.ellipse, self.ellipse_msg = ell, emsg
+                self.zmp = zmp
                 self.estimate_ms = (time.perf_counter() - t0) * 1e3
         return True
 
@@ -155,6 +161,27 @@ class EstimateData:
         m["roll_axis_g"] = cfg.get("ellipse", {}).get("roll_axis_g", [0.0, 1.0, 0.0])
         return m, ""
 
+    @staticmethod
+    def _zmp(series, cfg, facts, metrics) -> list[str] | None:
+        """Live lines of the ZMP paper's estimates: the last setpoint steps' responses, the square
+        wave's reach and hold per half-period, the bar's point cloud against its true edge."""
+        from console import task_metrics_zmp as z
+
+        lines = []
+        if "steps" in metrics:
+            for st in z.step_list(series)[-3:]:
+                lines.append(f"step {st['feature']} {st['size']:+g}: rise {_num(st['rise_time_s'])} s, overshoot "
+                             f"{_num(st['overshoot_pct'], '.1f')} %, settling {_num(st['settling_time_s'])} s")
+        if "square_wave" in metrics:
+            c = cfg.get("square_wave", {})
+            for h in z.half_periods(series, c.get("feature", "ZMP_x"), int(c.get("step", 1)))[-2:]:
+                lines.append(f"ZMP_x level {h['level']:+g} mm: reached after {_num(h['reach_s'])} s, "
+                             f"held within {_num(h['hold_max_error'])} mm")
+        if "bar_edge" in metrics:
+            b = z.bar_cloud(series, cfg.get("bar_edge", {}), facts or {})
+            lines.append(f"bar: {b['cloud_points']} edge points, {_num(b['edge_rms_mm'])} mm RMS from the true edge")
+        return lines or None
+
     def summary(self) -> tuple[str, dict | None]:
         with self.lock:
             n, stiff, smsg, ell, emsg, task = self.n, self.stiffness, self.stiffness_msg, self.ellipse, \
@@ -178,9 +205,15 @@ class EstimateData:
                 lines.append(f"ellipse axes: {a:.1f} x {b:.1f} mm (perimeter {ell['ellipse_perimeter_mm']:.1f} mm)")
             else:
                 lines.append(f"ellipse axes: - ({emsg or 'waiting'})")
+        with self.lock:
+            lines += self.zmp or []
         if ms:
             lines.append(f"estimators {ms:.1f} ms")
         return "  \n".join(lines), stiff
+
+
+def _num(v, spec=".2f") -> str:
+    return "-" if v is None else format(v, spec)
 
 
 def draw_stiffness(img: np.ndarray, stiff: dict | None) -> np.ndarray:

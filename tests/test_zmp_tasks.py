@@ -78,7 +78,7 @@ def test_step_list_measures_each_setpoint_step():
     s_hat = s_des.copy()
     for i in range(1, t.size):
         s_hat[i] = s_hat[i - 1] + (s_des[i] - s_hat[i - 1]) * (0.01 / tau)
-    st = step_list(pre, _series(t, s_hat, s_des, step))
+    st = step_list(_series(t, s_hat, s_des, step))
     assert [s["feature"] for s in st] == ["CoP_x", "CoP_x", "CoP_y", "CoP_y", "f", "f"]
     for s in st:
         assert s["overshoot_pct"] == pytest.approx(0.0, abs=0.5)
@@ -144,3 +144,26 @@ def test_bar_explore_completes_phases_and_traces_the_edge():
     assert m["slide_travel_mm"] >= 99.0 and not m["contact_lost"]
     assert m["edge_rms_mm"] is not None and m["edge_rms_mm"] <= 2.0
     assert m["cloud_points"] > 500
+
+
+def test_estimates_panel_shows_the_square_wave_live():
+    """The console's estimates (panels/estimates.py) run the square-wave metric on the streamed frames."""
+    from panels.estimates import EstimateData
+
+    t = np.arange(0, 6.0, 0.01)
+    des = np.where((t // 2) % 2 == 0, 1.5, -1.5)
+    y = np.empty_like(des)
+    y[0] = 0.0
+    for i in range(1, t.size):
+        y[i] = y[i - 1] + (des[i] - y[i - 1]) * 0.1
+    s_hat, s_des = np.zeros((t.size, 6)), np.full((t.size, 6), np.nan)
+    s_hat[:, ZMP], s_des[:, ZMP] = y, des
+    n = t.size
+    msg = {"loop": 1, "task": "zmp-square-wave", "cfg": load_preset("zmp-square-wave").task, "facts": {},
+           "t": t, "step": np.ones(n, np.int8), "contact": np.ones(n, bool), "p": np.zeros((n, 3)),
+           "f": np.full(n, 8.0), "cop_g": np.zeros((n, 3)), "s_hat": s_hat, "s_des": s_des}
+    data = EstimateData()
+    data.add(msg, 0)
+    assert data.refresh(now=100.0)
+    text, _ = data.summary()
+    assert "ZMP_x level -1.5 mm: reached after 0.2" in text and "held within" in text
