@@ -13,6 +13,8 @@ from __future__ import annotations
 import time
 from typing import Callable
 
+import numpy as np
+
 from console.backend import BackendFactory
 from console.runner import run_task
 
@@ -44,6 +46,10 @@ def stage_costs(backend_factory: BackendFactory, n: int = 3000) -> dict[str, flo
         "impedance torque (per tick)": cost_us(lambda: imp.torque(q, qd, p, R), n),
         "safety check (per tick)": cost_us(lambda: loop.safety.violation(q, p, 5.0), n),
     }
+    from console.gaussian_image import GaussianImageParams, GaussianImager
+
+    gim, g3 = GaussianImager(b.layout, GaussianImageParams(pixel_mm=0.5)), np.zeros(3)
+    costs["gaussian image 0.5 mm (per frame)"] = cost_us(lambda: gim.features(frame, g3), n)
     if hasattr(b, "stage_costs"):
         costs.update(b.stage_costs(n))
     # a whole tick in steady servoing, on the live loop (plant, sensor at 100 Hz, control)

@@ -28,6 +28,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from console.layout import SensorLayout, load_layout
 
@@ -102,15 +103,13 @@ class GaussianImager:
         d1 = d.min(axis=1) if n > 1 else np.full(n, lay.pitch_mm)
         self.sigma0 = prm.sigma_floor * d1
         self._dx2 = -0.5 * (self.xs[None, :] - pos[:, 0:1]) ** 2  # (n, nx): -(x - x_i)^2 / 2
-        self._dy2 = -0.5 * (self.ys[None, :] - pos[:, 1:2]) ** 2  # (n, ny)
+        self._dy2 = np.ascontiguousarray(-0.5 * (self.ys[:, None] - pos[None, :, 1]) ** 2)  # (ny, n)
         self._pix_scale = (a / REFERENCE_PIXEL_MM) ** 2
         # per-frame buffers
         self.grey = np.zeros(n)
-        self._grey_col = self.grey.reshape(-1, 1)  # a view: v_i as a column
         self.sigma = np.zeros(n)
-        self._inv = np.zeros((n, 1))
         self._ex = np.zeros((n, nx))
-        self._ey = np.zeros((n, ny))
+        self._ey = np.zeros((ny, n))
         self.img = np.zeros((ny, nx))
         self._col = np.zeros(nx)
         self._row = np.zeros(ny)
@@ -120,21 +119,12 @@ class GaussianImager:
         """Readings (the layout's shape or flat, in its unit) -> the image (ny, nx), grey levels
         0..255, row r at y = ``ys[r]`` (increasing y), column c at x = ``xs[c]``. The returned
         array is this imager's buffer, overwritten by the next call."""
-        v = self.layout.grey(readings, self.grey)
-        if v.size != self.n:
-            raise ValueError(f"layout {self.layout.name}: {v.size} readings, expected {self.n}")
-        sig = self.sigma
-        np.matmul(self._W, v, out=sig)
-        sig += self.sigma0
-        inv = self._inv[:, 0]
-        np.multiply(sig, sig, out=inv)
-        np.divide(1.0, inv, out=inv)  # 1 / sigma^2
-        np.multiply(self._dx2, self._inv, out=self._ex)
-        np.exp(self._ex, out=self._ex)
-        np.multiply(self._dy2, self._inv, out=self._ey)
-        np.exp(self._ey, out=self._ey)
-        self._ey *= self._grey_col  # v_i on the row factors
-        np.matmul(self._ey.T, self._ex, out=self.img)
+        r = np.asarray(readings)
+        if r.size != self.n:
+            raise ValueError(f"layout {self.layout.name}: {r.size} readings, expected {self.n}")
+        v = self.layout.grey(r, self.grey)
+        gauss_factors(v, self._W, self.sigma0, self._dx2, self._dy2, self.sigma, self._ex, self._ey)
+        np.matmul(self._ey, self._ex, out=self.img)  # sum_i v_i e_y,i(y) e_x,i(x)
         np.minimum(self.img, 255.0, out=self.img)
         return self.img
 
@@ -185,6 +175,32 @@ class GaussianImager:
     def features_of(self, readings: np.ndarray) -> GaussianFeatures:
         sx, sy, sm = self.features(readings)
         return GaussianFeatures(float(sx), float(sy), float(sm))
+
+
+@njit(cache=True)
+def gauss_factors(v, W, sigma0, dx2, dy2, sigma, ex, ey):
+    """Compiled: sigma = sigma0 + W v (step 2), ex[i, c] = exp(dx2[i, c] / sigma_i^2) and
+    ey[r, i] = v_i exp(dy2[r, i] / sigma_i^2) (step 3's separable factors; dx2, dy2 hold
+    -(x - x_i)^2 / 2 and -(y - y_i)^2 / 2). In place, no allocation; ``image_ref`` is the
+    plain formula."""
+    n = v.shape[0]
+    for i in range(n):
+        s = sigma0[i]
+        for j in range(n):
+            s += W[i, j] * v[j]
+        sigma[i] = s
+        inv = 1.0 / (s * s)
+        for c in range(dx2.shape[1]):
+            ex[i, c] = math.exp(dx2[i, c] * inv)
+        for r in range(dy2.shape[0]):
+            ey[r, i] = v[i] * math.exp(dy2[r, i] * inv)
+
+
+def warm_up() -> None:
+    """Load the compiled kernel before a paced loop starts."""
+    z = np.zeros(1)
+    gauss_factors(z, np.zeros((1, 1)), np.ones(1), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1),
+                  np.zeros((1, 1)), np.zeros((1, 1)))
 
 
 def knn_weights(d: np.ndarray, k: int, tol: float = 1e-6) -> np.ndarray:
