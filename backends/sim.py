@@ -27,6 +27,7 @@ from backends.sim_model import scene_path
 from backends.sim_sensor import SensorParams, SimTactileSensor
 from console import robot
 from console.backend import Backend, RobotState, SceneObject, TactileFrame
+from console.layout import load_layout
 
 _KINDS = {
     mujoco.mjtGeom.mjGEOM_BOX: "box",
@@ -135,7 +136,8 @@ class SimBackend(Backend):
             mujoco.mj_setConst(self.model, self.data)
         self.dt = float(self.model.opt.timestep)
         self.sensor_params = sensor or SensorParams()
-        sensor_opts = {k.partition(".")[2]: v for k, v in self.scene_options.items() if k.startswith("sensor.")}
+        sensor_opts = {k.partition(".")[2]: v for k, v in self.scene_options.items()
+                       if k.startswith("sensor.") and k != "sensor.layout"}
         if sensor_opts:  # a scene's own sensor settings (e.g. sensor.match_moments = 0)
             from dataclasses import replace as _replace
 
@@ -145,7 +147,18 @@ class SimBackend(Backend):
                 raise ValueError(f"scene option sensor.{bad[0]}: not a sensor parameter; valid: {', '.join(sorted(valid))}")
             self.sensor_params = _replace(self.sensor_params, **{
                 k: type(getattr(self.sensor_params, k))(v) for k, v in sensor_opts.items()})
-        self.sensor = SimTactileSensor(self.model, self.sensor_params)
+        layout = str(self.scene_options.get("sensor.layout", "wts0614"))
+        if layout == "wts0614":
+            self.sensor = SimTactileSensor(self.model, self.sensor_params)
+        elif layout == "tekscan-4x4":  # the second sensor model: a Tekscan film under the same cover
+            from backends.sim_tekscan import SimTekscanSensor, TekscanParams
+
+            self.sensor = SimTekscanSensor(self.model, TekscanParams(rate_hz=self.sensor_params.rate_hz,
+                                                                     seed=self.sensor_params.seed))
+        else:
+            raise ValueError(f"scene option sensor.layout = {layout!r}: no simulated sensor; "
+                             "valid: wts0614, tekscan-4x4")
+        self.layout = load_layout(layout)
         self.tactile_rate_hz = float(self.sensor_params.rate_hz)
         self.q0 = np.array(robot.Q_HOME if q0 is None else q0, dtype=float)
         m = self.model

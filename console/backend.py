@@ -14,6 +14,8 @@ from typing import Callable
 
 import numpy as np
 
+from console.layout import WTS0614, SensorLayout
+
 
 @dataclass
 class RobotState:
@@ -73,6 +75,7 @@ class Backend(ABC):
     paced_by_device: bool = False  # step() blocks on the device's clock: never pace to the wall clock
     compensates_gravity: bool = False  # the robot's controller adds g(q): eq. 1 must leave it out
     wants_pose: bool = False  # the robot closes the impedance loop itself: send x_des (command_pose)
+    layout: SensorLayout = WTS0614  # the tactile sensor's layout: the frames' shape and taxel positions
 
     @abstractmethod
     def reset(self, seed: int | None = None) -> None:

@@ -38,11 +38,13 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from console import features as features_mod
+from console import gaussian_image as gaussian_image_mod
 from console import impedance as impedance_mod
 from console import robot
 from console import servo as servo_mod
 from console.backend import Backend, BackendError
 from console.features import FeatureExtractor, FeatureParams, TactileFeatures
+from console.gaussian_image import GaussianImageParams, GaussianImager
 from console.impedance import CartesianImpedance, ImpedanceParams
 from console.jacobian import SHAT_NAMES, TWIST_NAMES, transform_features
 from console.pacer import Pacer
@@ -211,6 +213,19 @@ def lift_over(p0: np.ndarray, p1: np.ndarray, s: float, clearance: float) -> np.
     return np.array([p1[0], p1[1], top + a * (p1[2] - top)])
 
 
+def gaussian_params(preset: TaskPreset) -> GaussianImageParams:
+    """The preset's Gaussian image settings (``"gaussian": {"pixel_mm", "k", "mu"}``, §7)."""
+    spec = dict(preset.gaussian)
+    bad = sorted(set(spec) - {"pixel_mm", "k", "mu", "sigma_floor"})
+    if bad:
+        raise ValueError(f"preset {preset.name}: gaussian.{bad[0]} unknown; valid: pixel_mm, k, mu, sigma_floor")
+    prm = GaussianImageParams(pixel_mm=float(spec.get("pixel_mm", 2.5)), k=int(spec.get("k", 5)),
+                              sigma_floor=float(spec.get("sigma_floor", 0.5)),
+                              mu_mm_per_grey=float(spec.get("mu", 0.05)))
+    prm.validate()
+    return prm
+
+
 def preset_gains(preset: TaskPreset) -> ServoGains:
     """The default servo gains with the preset's overrides (``"gains": {"kp": {"x": 0.02}, ...}``)."""
     g = ServoGains()
@@ -234,7 +249,7 @@ class ControlLoop:
                  gains: ServoGains | None = None, impedance: ImpedanceParams | None = None,
                  features: FeatureParams | None = None, safety: SafetyLimits | None = None,
                  history_s: float = 600.0):
-        for kernels in (features_mod, impedance_mod, servo_mod):
+        for kernels in (features_mod, impedance_mod, servo_mod, gaussian_image_mod):
             kernels.warm_up()  # load the compiled kernels now, not as a late tick mid-run
         self.backend = backend
         self.dt = backend.dt
@@ -246,7 +261,9 @@ class ControlLoop:
             robot.Q_MAX, robot.Q_HOME, impedance)
         self.servo = TactileServo(gains if gains is not None else preset_gains(preset),
                                   dt=1.0 / backend.tactile_rate_hz)
-        self.extractor = FeatureExtractor(params=features or FeatureParams())
+        self.extractor = FeatureExtractor(layout=backend.layout, params=features or FeatureParams())
+        self.gauss: GaussianImager | None = None  # the §7 feature source, built for a preset that uses it
+        self.gauss_features = np.zeros(3)  # S_x, S_y (mm), S_m (grey levels) of the last frame
         limits = safety or SafetyLimits(max_force_n=preset.max_force_n)
         self.safety = SafetyMonitor(limits, robot.Q_MIN.copy(), robot.Q_MAX.copy(), robot.QD_MAX.copy())
         self.timing = TimingStats()
@@ -269,6 +286,9 @@ class ControlLoop:
     def load_preset(self, preset: TaskPreset) -> None:
         """Start ``preset`` from the backend's current state (approach phase)."""
         self.preset = preset
+        self.gauss = None
+        if any(ph.features == "gaussian" for ph in preset.phases):
+            self.gauss = GaussianImager(self.backend.layout, gaussian_params(preset))
         self.safety.limits.max_force_n = preset.max_force_n
         self.phase_index = 0
         self._apply_phase(backend_time=self.backend.read_state().t)
@@ -293,6 +313,7 @@ class ControlLoop:
         self.a1, self.a2 = ph.a1, ph.a2
         self.formation_mode = ph.formation
         self.phase_name = ph.name
+        self.feature_source = ph.features
         self.servo.accumulate[:] = [axis in ph.integrate for axis in TWIST_NAMES]
         self._phase_t0 = backend_time
         self._phase_p0: np.ndarray | None = None  # set at the phase's first servo frame (with _phase_t0)
@@ -544,6 +565,8 @@ class ControlLoop:
             self.max_true_force = max(self.max_true_force, tf)
 
         edge = features_to_shat(feats, self.formation_mode, self.a1, self.a2, self.s_des, self._s, self.s_hat)
+        if self.gauss is not None:
+            self._gaussian_source(pressure)
 
         if not self.holding:
             self._advance(t, feats, edge, p, R)
@@ -569,12 +592,17 @@ class ControlLoop:
         if self._phase_p0 is None:  # the phase's first servo frame: its time and travel start here
             self._phase_p0 = p.copy()
             self._phase_t0 = t
+            self._latch(ph)
         if self._phase_done(ph, t, edge, p) and self.phase_index + 1 < len(self.preset.phases):
             self.phase_index += 1
             self._apply_phase(t)
             self._phase_p0 = p.copy()
             self.servo.reset(self.x_des.p, self.x_des.R, bumpless=True)
             ph = self.preset.phases[self.phase_index]
+            if self.gauss is not None:  # s_hat from the new phase's feature source
+                features_to_shat(feats, self.formation_mode, self.a1, self.a2, self.s_des, self._s, self.s_hat)
+                self._gaussian_source(self.last_frame)
+            self._latch(ph)
         if ph.slide is not None and self._slide_pending:
             self._start_slide(ph)
         if ph.wave is not None:  # a setpoint that moves with time (square or triangle wave)
@@ -586,6 +614,22 @@ class ControlLoop:
             self._freeze()
             return
         self.x_des.assign(x.p, x.R)
+
+    def _gaussian_source(self, pressure: np.ndarray) -> None:
+        """The Gaussian image's features of this frame (docs/method.md §7); in a phase whose
+        feature source is "gaussian" they replace s_hat's CoP_x, CoP_y and f columns by S_x,
+        S_y (mm) and mu S_m (mm): the barycentre servo is the same PI law (§5) on them."""
+        g = self.gauss_features
+        self.gauss.features(pressure, g)
+        if self.feature_source == "gaussian":
+            self.s_hat[0], self.s_hat[1], self.s_hat[2] = g[0], g[1], self.gauss.params.mu_mm_per_grey * g[2]
+
+    def _latch(self, ph) -> None:
+        """A phase's ``latch`` setpoints take the measured value (the Gaussian-image paper's
+        taught target: the image of a contact the operator or a first phase made)."""
+        for name in ph.latch:
+            i = SHAT_NAMES.index(name)
+            self.s_des[i] = self.s_hat[i]
 
     def _start_slide(self, ph) -> None:
         """The setpoint offset that makes an accumulating row slide at the phase's speed:

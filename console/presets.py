@@ -32,6 +32,7 @@ import numpy as np
 from console.jacobian import SHAT_NAMES, TWIST_NAMES, Projection
 from console.states import FORMATION_MODES
 
+FEATURE_SOURCES = ("cells", "gaussian")  # what fills s_hat for the servo (docs/method.md §3, §7)
 PRESET_DIR = Path(__file__).resolve().parent.parent / "static" / "presets"
 
 # Operator-facing ranges of the six setpoints (units as in SHAT_NAMES order).
@@ -220,6 +221,8 @@ class Phase:
     wave: Wave | None = None
     slide: dict | None = None  # {"feature": "CoP_x", "speed_mm_s": v}: the setpoint offset that slides at v
     note: str = ""  # what this phase does, for the console
+    features: str = "cells"  # feature source: "cells" (§3) or "gaussian" (§7: S_x, S_y, mu S_m in CoP_x, CoP_y, f)
+    latch: tuple[str, ...] = ()  # setpoints taken from the measured s_hat at the phase's first servo frame
 
     @classmethod
     def from_dict(cls, d: dict) -> "Phase":
@@ -229,7 +232,15 @@ class Phase:
                 value = check_setpoint(k, v)  # raises for unknown names too
                 s[SHAT_NAMES.index(k)] = value
         P = Projection.from_entries([tuple(e) for e in d.get("P", [])])
-        missing = [f for f in P.active_features() if not np.isfinite(s[SHAT_NAMES.index(f)])]
+        latch = tuple(d.get("latch", ()))
+        bad = [f for f in latch if f not in SHAT_NAMES]
+        if bad:
+            raise ValueError(f"phase {d.get('name')!r}: latch names unknown features {bad}; valid: {SHAT_NAMES}")
+        source = d.get("features", "cells")
+        if source not in FEATURE_SOURCES:
+            raise ValueError(f"phase {d.get('name')!r}: features must be one of {', '.join(FEATURE_SOURCES)}, "
+                             f"got {source!r}")
+        missing = [f for f in P.active_features() if not np.isfinite(s[SHAT_NAMES.index(f)]) and f not in latch]
         if missing:
             raise ValueError(f"phase {d.get('name')!r}: active feature(s) {', '.join(missing)} need a setpoint")
         formation = d.get("formation", "auto")
@@ -255,7 +266,7 @@ class Phase:
                                  f"got {feat!r}")
             slide = {"feature": feat, "axis": axis, "speed_mm_s": float(slide["speed_mm_s"])}
         return cls(d.get("name", "servo"), s, P, int(d.get("a1", 1)), int(d.get("a2", 1)),
-                   formation, until, integrate, wave, slide, d.get("note", ""))
+                   formation, until, integrate, wave, slide, d.get("note", ""), source, latch)
 
 
 @dataclass
@@ -290,6 +301,7 @@ class TaskPreset:
     start: StartPose = field(default_factory=StartPose)
     gains: dict[str, Any] = field(default_factory=dict)  # {"kp": {"x": 0.02}, "ki": {...}, "max_step_mm": ...}
     task: dict[str, Any] = field(default_factory=dict)  # task-specific settings (estimators, metrics)
+    gaussian: dict[str, Any] = field(default_factory=dict)  # Gaussian image settings (pixel_mm, k, mu), §7
     source: str = ""
 
     @classmethod
@@ -314,13 +326,14 @@ class TaskPreset:
             max_force_n=float(d.get("safety", {}).get("max_force_n", 20.0)),
             description=d.get("description", ""),
             params=params, values=chosen,
-            scene_options={k: (float(v) if not isinstance(v, list) else [float(x) for x in v])
-                           for k, v in d.get("scene_options", {}).items()},
+            scene_options={k: (v if isinstance(v, str) else float(v) if not isinstance(v, list) else [float(x) for x in v])
+                           for k, v in d.get("scene_options", {}).items()},  # strings: e.g. sensor.layout
             start=StartPose(tuple(float(v) for v in st.get("rot_deg", (0, 0, 0))),
                             tuple(float(v) for v in st.get("offset_mm", (0, 0, 0))),
                             float(st.get("duration_s", 1.0))),
             gains=copy.deepcopy(d.get("gains", {})),
             task=copy.deepcopy(d.get("task", {})),
+            gaussian=copy.deepcopy(d.get("gaussian", {})),
             source=d.get("source", ""),
         )
 
