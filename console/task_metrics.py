@@ -109,7 +109,41 @@ def ellipse(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     return m
 
 
-METRICS = {"alignment": alignment, "stiffness": stiffness, "ellipse": ellipse}
+BARY_BAND_MM = 0.5  # |S_y - S*_y| at convergence (the servo's band)
+BARY_MAG_PCT = 10.0  # |S_m - S*_m| / S*_m at convergence
+
+
+def gaussian_barycenter(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The barycentre servo on the Gaussian image (docs/method.md §7): in the last second of
+    its phase, the mean S_y against S*_y and S_m against the taught S*_m; ``converged`` when
+    both are within their bands (0.5 mm, 10 %) with no safety stop and no lost contact."""
+    loop = result.loop
+    mu = loop.gauss.params.mu_mm_per_grey if loop.gauss is not None else math.nan
+    idx = [i for i, ph in enumerate(result.preset.phases) if ph.features == "gaussian"]
+    sel = np.isin(series["step"], idx) & (series["phase"] == SERVO) & series["contact"]
+    out: dict[str, Any] = {"layout": loop.backend.layout.name, "converged": False}
+    if not sel.any():
+        return out
+    t = series["t"]
+    fin = sel & (t >= t[-1] - FINAL_S)
+    if not fin.any():
+        return out
+    sy, sy_des = float(np.mean(series["s_hat"][fin, 1])), float(np.mean(series["s_des"][fin, 1]))
+    sm, sm_des = float(np.mean(series["s_hat"][fin, 2])) / mu, float(np.mean(series["s_des"][fin, 2])) / mu
+    err_y, err_m = abs(sy - sy_des), 100.0 * abs(sm - sm_des) / sm_des if sm_des > 0 else math.inf
+    e = np.abs(series["s_hat"][sel, 1] - series["s_des"][sel, 1])
+    bad = np.nonzero(e > BARY_BAND_MM)[0]
+    ts = t[sel]
+    conv_t = None if e[-1] > BARY_BAND_MM else float(ts[bad[-1] + 1] - ts[0]) if bad.size else 0.0
+    out.update({"S_y_mm": sy, "S_y_target_mm": sy_des, "S_m": sm, "S_m_target": sm_des,
+                "barycenter_error_mm": err_y, "magnitude_error_pct": err_m, "converge_time_s": conv_t,
+                "converged": bool(err_y <= BARY_BAND_MM and err_m <= BARY_MAG_PCT and loop.safety.state == "ok"
+                                  and not loop.contact_lost)})
+    return out
+
+
+METRICS = {"alignment": alignment, "stiffness": stiffness, "ellipse": ellipse,
+           "gaussian-barycenter": gaussian_barycenter}
 
 
 def task_metrics(result) -> dict[str, Any]:
