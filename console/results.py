@@ -253,6 +253,7 @@ ENTRIES: list[Entry] = [
           "force kept near 5 N, about 24 + 24 mm of travel; ellipse of 60 x 22 mm reconstructed to 98 % (Fig. 7)",
           [Run("roll-ellipse", 50.0)], _ellipse_verdict, _ellipse_plot, ("roll-ellipse",)),
 ]
+from console.results_gauss import ENTRIES as _GAUSS; ENTRIES += _GAUSS  # noqa: E402,E702 (docs/method.md §7)
 
 
 def _fragment_path(out_dir: Path, name: str) -> Path:
