@@ -36,7 +36,13 @@ def fill_state(r: np.ndarray, loop, backend, frames_seen: int) -> int:
     r["R_des"] = L.x_des.R
     if L.frames != frames_seen and L.last_frame is not None:
         frames_seen = L.frames
-        r["pressure"] = L.last_frame
+        fr = L.last_frame
+        if fr.shape == r["pressure"].shape:
+            r["pressure"] = fr
+        else:  # another layout (e.g. the Tekscan 4 x 4): its cells first, flat, the rest 0
+            slot = r["pressure"].reshape(-1)
+            slot[:] = 0.0
+            slot[:min(fr.size, slot.size)] = fr.reshape(-1)[:slot.size]
         ft = L._last_frame_t
         r["frame_t"] = ft if ft is not None else math.nan
         f = L.features
