@@ -255,6 +255,7 @@ ENTRIES: list[Entry] = [
 ]
 from console.results_zmp import ENTRIES as _ZMP_ENTRIES  # noqa: E402  (the ZMP paper's experiments)
 ENTRIES += _ZMP_ENTRIES
+from console.results_gauss import ENTRIES as _GAUSS; ENTRIES += _GAUSS  # noqa: E402,E702 (docs/method.md §7)
 
 
 def _fragment_path(out_dir: Path, name: str) -> Path:
