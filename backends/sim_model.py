@@ -84,3 +84,43 @@ SDF_USER_ELLIPTIC_CYLINDER = 1  # geom user[0] marking a mesh as an elliptic cyl
 # (solimp near 1).
 ELLIPSE_SOLREF = (0.004, 1.0)
 ELLIPSE_SOLIMP = (0.98, 0.999, 0.001, 0.5, 2.0)
+
+# -- active touch (docs/method.md §6, last row): laminae and raised ridges on the table ---------
+# Laminae are 5 mm plates lying on the table; the pad taps their top face across their edge.
+# Ridges are 5 mm wide, 5 mm high rounded ridges (a chain of capsules along the curve) on the table. The scenes
+# use MuJoCo's multi-point convex collision (multiccd) so that a flat tap on a cylinder gets a
+# contact patch, not one point.
+LAMINA_THICKNESS_M = 0.005
+DISK_RADIUS_M = 0.055  # the paper's 110 mm disk
+DISK_CENTER_XY = (0.55, 0.0)
+EDGE_PLATE_EDGE_X = 0.50  # training plate: its straight edge runs along world y at this x
+EDGE_PLATE_HALF_M = (0.06, 0.09)  # half extents (x, y); the plate lies at x > the edge
+VOLUTE_RADII_M = (0.020, 0.030, 0.040, 0.050)  # quarter turns of growing radius (docs/method.md §10)
+VOLUTE_CENTER_XY = (0.55, 0.0)  # the centre of the first (20 mm) quarter turn
+RIDGE_WIDTH_M = 0.005
+RIDGE_HEIGHT_M = 0.005  # a ridge is a chain of capsules of radius 2.5 mm lying on the table
+RIDGE_CIRCLE_RADIUS_M = 0.050
+RIDGE_CENTER_XY = (0.55, 0.0)
+RIDGE_SPIRAL_R0_M = 0.035  # spiral ridge: radius at angle 0, growing by the pitch per turn
+RIDGE_SPIRAL_PITCH_M = 0.040  # turns 40 mm apart: the flat pad spans 47.6 mm (docs/method.md §10)
+RIDGE_SPIRAL_TURNS = 1.4
+RIDGE_SEGMENT_M = 0.008  # capsule segments along the ridge (chord sag under 0.2 mm)
+RIDGE_STRAIGHT_X = 0.50  # training ridge: straight along world y at this x
+
+
+def ridge_curve(name: str) -> np.ndarray:
+    """The centre line (n, 2) in {g} of the ridge scene ``name`` (ridge_straight, ridge_circle,
+    ridge_spiral), sampled every 0.5 mm: the scene builder puts capsules on it, the truth reads it."""
+    cx, cy = RIDGE_CENTER_XY
+    if name == "ridge_straight":
+        y = np.arange(-0.09, 0.0901, 0.0005)
+        return np.stack([np.full_like(y, RIDGE_STRAIGHT_X), y], 1)
+    if name == "ridge_circle":
+        a = np.linspace(0.0, 2 * np.pi, int(2 * np.pi * RIDGE_CIRCLE_RADIUS_M / 0.0005) + 1)
+        return np.stack([cx + RIDGE_CIRCLE_RADIUS_M * np.cos(a), cy + RIDGE_CIRCLE_RADIUS_M * np.sin(a)], 1)
+    if name == "ridge_spiral":  # r = r0 + pitch phi / 2 pi, growing counter-clockwise from phi = pi
+        mean_r = RIDGE_SPIRAL_R0_M + RIDGE_SPIRAL_PITCH_M * RIDGE_SPIRAL_TURNS / 2
+        a = np.linspace(0.0, 2 * np.pi * RIDGE_SPIRAL_TURNS, int(2 * np.pi * RIDGE_SPIRAL_TURNS * mean_r / 0.0005) + 1)
+        r = RIDGE_SPIRAL_R0_M + RIDGE_SPIRAL_PITCH_M * a / (2 * np.pi)
+        return np.stack([cx + r * np.cos(a + np.pi), cy + r * np.sin(a + np.pi)], 1)
+    raise ValueError(f"no ridge scene {name!r}")

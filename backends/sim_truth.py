@@ -96,4 +96,28 @@ def scene_facts(scene: str) -> dict:
         facts.update(clamp_y=S.CANTILEVER_CLAMP_Y, rod_length_m=S.CANTILEVER_SEGMENT_M * S.CANTILEVER_SEGMENTS)
     if scene == "short_bar":
         facts.update(bar_end_y=S.SHORT_BAR_END_Y, bar_length_m=S.SHORT_BAR_LENGTH_M, bar_axis=[0.0, 1.0, 0.0])
+    facts.update(active_touch_facts(scene))
     return facts
+
+
+def active_touch_facts(scene: str) -> dict:
+    """The curve an active-touch task follows, from the scene's own geometry: ``perimeter_xy_m``
+    (a dense polyline in {g}: a lamina's edge or a ridge's centre line), ``centre_xy_m`` (what a
+    circuit turns about), ``surface_z_m``; the training scenes' straight edge (a point on it and
+    its inward normal)."""
+    top = S.TABLE_TOP_Z + S.LAMINA_THICKNESS_M
+    if scene == "disk_on_table":
+        a = np.linspace(0.0, 2 * np.pi, 1441)
+        c = np.asarray(S.DISK_CENTER_XY)
+        return {"perimeter_xy_m": (c + S.DISK_RADIUS_M * np.stack([np.cos(a), np.sin(a)], 1)).tolist(),
+                "centre_xy_m": list(c), "surface_z_m": top,
+                "edge_point_xy_m": [c[0] - S.DISK_RADIUS_M, c[1]], "edge_normal_deg": 0.0}
+    if scene in ("ridge_circle", "ridge_spiral"):
+        return {"perimeter_xy_m": S.ridge_curve(scene).tolist(), "centre_xy_m": list(S.RIDGE_CENTER_XY),
+                "surface_z_m": S.TABLE_TOP_Z + S.RIDGE_WIDTH_M}
+    if scene == "ridge_straight":
+        return {"edge_point_xy_m": [S.RIDGE_STRAIGHT_X, 0.0], "edge_normal_deg": 0.0,
+                "surface_z_m": S.TABLE_TOP_Z + S.RIDGE_WIDTH_M}
+    if scene == "edge_plate":
+        return {"edge_point_xy_m": [S.EDGE_PLATE_EDGE_X, 0.0], "edge_normal_deg": 0.0, "surface_z_m": top}
+    return {}

@@ -8,6 +8,8 @@
     tactile-console bench                per-stage costs and the headless real-time factor
     tactile-console tasks [--params]     list the task presets (and their parameters)
     tactile-console results [--tasks ...] run every task and regenerate docs/results.md
+    tactile-console train --task active-touch-disk --out model.npz
+                                         the active-touch likelihood model, in simulation
     tactile-console calibrate            measure the pad's compliance (static/calibration/)
     tactile-console run|serve --backend hardware --fri-port 49938 --wts-device /dev/ttyACM0
                                          the real arm (FRI) and sensor (serial); also sensor-only, arm-only
@@ -238,6 +240,12 @@ def build_parser() -> argparse.ArgumentParser:
     res.add_argument("--tasks", nargs="*", help="only these tasks (default: all with a results entry)")
     res.add_argument("--out", type=Path, default=Path("docs"), help="where results.md and the plots go")
 
+    tr = sub.add_parser("train", help="train an active-touch task's likelihood model in simulation")
+    tr.add_argument("--task", required=True, choices=tasks, help="an active-touch task (its training scene and tap)")
+    tr.add_argument("--out", type=Path, required=True, metavar="MODEL.npz", help="where the model goes")
+    tr.add_argument("--reps", type=int, default=2, help="passes over the 20 x 9 classes (default 2)")
+    tr.add_argument("--seed", type=int, default=0, help="random seed of the sensor noise and the jitter")
+
     sub.add_parser("calibrate", help="measure the pad's compliance on the stiffened rod (static/calibration/)")
 
     x = sub.add_parser("export", help="export a recording as CSV")
@@ -388,6 +396,13 @@ def cmd_results(args: argparse.Namespace) -> int:
     return results_main(backend_factory("sim"), args.out, args.tasks)
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    from console.train import train
+
+    train(args.task, args.out, backend_factory("sim"), reps=args.reps, seed=args.seed)
+    return 0
+
+
 def cmd_calibrate(_: argparse.Namespace) -> int:
     from console.calibration import calibrate_pad_compliance
     from console.estimators import CALIBRATION_DIR
@@ -459,7 +474,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     handlers = {"run": cmd_run, "serve": cmd_serve, "bench": cmd_bench, "tasks": cmd_tasks,
-                "results": cmd_results, "calibrate": cmd_calibrate, "emulate": cmd_emulate, "export": cmd_export}
+                "results": cmd_results, "calibrate": cmd_calibrate, "train": cmd_train, "emulate": cmd_emulate, "export": cmd_export}
     try:
         return handlers[args.cmd](args)
     except ValueError as e:  # bad input that got past argparse: a message, no traceback

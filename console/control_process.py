@@ -90,6 +90,7 @@ class ControlProcess:
         self._last_frames = -1
         self.loop_id = 1  # bumped whenever a task is (re)loaded: the console restarts its estimates
         self._est_t = -np.inf  # time of the newest frame sent with the estimates
+        self._est_taps = -1  # the tap controller's version sent last
         self._est_facts = self._scene_facts()
         self._est_error = ""
         self._stats_wall = time.perf_counter()
@@ -141,7 +142,9 @@ class ControlProcess:
             h = self.loop.history
             n = h.n
             i0 = int(np.searchsorted(h.t[:n], self._est_t, side="right")) if n else 0
-            if i0 >= n:
+            ctl = getattr(self.loop, "task_controller", None)
+            tapped = ctl is not None and ctl.version != self._est_taps
+            if i0 >= n and not tapped:
                 return
             sel = np.arange(i0, n)
             if sel.size > ESTIMATES_MAX_ROWS:
@@ -152,6 +155,9 @@ class ControlProcess:
                                  "contact": h.contact[sel].copy(), "p": h.p[sel].copy(), "f": h.s[sel, 2].copy(),
                                  "cop_g": h.cop_g[sel].copy()},
                    "version": self.scene_version}
+            if tapped:  # the tap controller's path, posterior and decisions (panels/active_touch.py)
+                self._est_taps = ctl.version
+                msg["estimates"]["active_touch"] = ctl.snapshot()
             self.conn.send(msg)
         except (OSError, EOFError, BrokenPipeError):
             pass
@@ -184,6 +190,7 @@ class ControlProcess:
         self._last_frames = -1
         self.loop_id += 1
         self._est_t = -np.inf
+        self._est_taps = -1
 
     def handle(self, cmd: dict[str, Any]) -> tuple[bool, str]:
         op = cmd.get("op")

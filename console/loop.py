@@ -52,6 +52,7 @@ from console.servo import SIGN_MATRIX, Pose, ServoGains, TactileServo
 from console.so3 import exp3_ref as so3_exp
 from console.so3 import log3_ref as so3_log
 from console.states import ESTOP, FORMATION_MODES, HOLD, OK, PHASES
+from console.tapping import make_task_controller
 from pinocchio import exp3 as pin_exp3, log3 as pin_log3
 LOST_FRAMES = 5  # consecutive no-contact frames (50 ms) while servoing that count as a lost contact
 JOG_AXES = ("x", "y", "z", "rx", "ry", "rz")  # in {g}
@@ -269,6 +270,8 @@ class ControlLoop:
     def load_preset(self, preset: TaskPreset) -> None:
         """Start ``preset`` from the backend's current state (approach phase)."""
         self.preset = preset
+        self.task_controller = make_task_controller(preset, self.dt)  # tapping (active touch), else None
+        self.finished = False  # the task controller is done: headless runs stop early
         self.safety.limits.max_force_n = preset.max_force_n
         self.phase_index = 0
         self._apply_phase(backend_time=self.backend.read_state().t)
@@ -490,6 +493,9 @@ class ControlLoop:
             self._freeze()
         if self.safety.state == OK and not self.paused and self.phase == "approach":
             self._approach_step(st.t)
+        elif self.task_controller is not None and self.phase == "servo" and not self.holding:
+            self.task_controller.tick(st.t, kin.p, kin.R, self.x_des)
+            self.finished = self.task_controller.done
         elif self._jog is not None and self.paused and self.safety.state == OK:
             self._jog_step()
         force = self.features.force if self.features is not None else 0.0
@@ -556,6 +562,11 @@ class ControlLoop:
         if self.phase == "approach":
             if feats.force > self.preset.contact_force_n:
                 self._start_servo(t, self.x_des.p, self.x_des.R, bumpless=True)
+                if self.task_controller is not None:
+                    self.task_controller.start(t, p, R, self.x_des)
+            return
+        if self.task_controller is not None:  # the task controller moves the arm (tapping)
+            self.task_controller.on_frame(t, self.last_frame)
             return
         if not feats.in_contact:
             self.lost_count += 1
@@ -639,6 +650,8 @@ class ControlLoop:
                 start = clock()
                 tick()
                 record(clock() - start, 0.0, period)
+                if self.finished:  # a task controller that is done ends a headless run
+                    break
             return
         gc_was_on = gc.isenabled()
         gc.disable()  # a full collection can pause for milliseconds: young generation once a second
@@ -651,6 +664,8 @@ class ControlLoop:
                 record(clock() - start, 0.0, period)
                 if hook is not None and i % hook_every == 0:
                     hook()
+                if self.finished:
+                    break
             if gc_was_on:
                 gc.enable()
             return

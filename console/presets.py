@@ -79,6 +79,8 @@ class TaskParam:
             return "bool"
         if self.choices:
             return "choice"
+        if isinstance(self.default, str):
+            return "text"  # e.g. a file name
         return "int" if isinstance(self.default, int) else "float"
 
     def range_text(self) -> str:
@@ -86,6 +88,8 @@ class TaskParam:
             return "true or false"
         if self.kind == "choice":
             return "one of " + ", ".join(self.choices)
+        if self.kind == "text":
+            return "text"
         return f"[{self.lo:g}, {self.hi:g}]{' ' + self.unit if self.unit else ''}"
 
     def parse(self, value: Any) -> Any:
@@ -103,6 +107,10 @@ class TaskParam:
             if str(value) not in self.choices:
                 raise ValueError(bad)
             return str(value)
+        if self.kind == "text":
+            if not isinstance(value, str) or not value.strip():
+                raise ValueError(bad)
+            return value.strip()
         try:
             v = float(value) if not isinstance(value, bool) else math.nan
         except (TypeError, ValueError):

@@ -109,7 +109,46 @@ def ellipse(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     return m
 
 
-METRICS = {"alignment": alignment, "stiffness": stiffness, "ellipse": ellipse}
+def polyline_distance(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Distance of each point (n, 2) to a polyline (m, 2), vectorized over points and segments."""
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    L2 = np.maximum((ab * ab).sum(1), 1e-18)
+    ap = points[:, None, :] - a[None]
+    u = np.clip((ap * ab[None]).sum(2) / L2[None], 0.0, 1.0)
+    d = ap - u[..., None] * ab[None]
+    return np.sqrt((d * d).sum(2)).min(axis=1)
+
+
+def active_touch(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The tapped path against the true perimeter (active-touch tasks, docs/method.md §6b):
+    ``path_mm`` = the {s} origin at the bottom of every tap (x, y in {g}, mm); ``rms_error_mm`` =
+    RMS distance of those points to the object's edge or ridge line (the scene's geometry);
+    ``turn_deg`` = the angle the taps swept about the object's centre; ``completed`` = at least
+    one full turn (360 deg) without a safety stop; ``taps``; ``decisions`` (angle decisions)."""
+    ctl = result.loop.task_controller
+    snap = ctl.snapshot() if ctl is not None else {"points_m": np.zeros((0, 3))}
+    pts = np.asarray(snap["points_m"], float).reshape(-1, 3)[:, :2]
+    facts = result.loop.backend.ground_truth("scene") or {}
+    m: dict[str, Any] = {"taps": int(len(pts)), "path_mm": (1e3 * pts).round(3).tolist(), "completed": False,
+                         "rms_error_mm": None, "turn_deg": 0.0, "flips": snap.get("flips", 0)}
+    if ctl is not None:
+        m["decisions"] = sum(1 for d in ctl.log.decisions if d.theta_dec_deg is not None)
+    line = facts.get("perimeter_xy_m")
+    if line is None or len(pts) == 0:
+        return m
+    line = np.asarray(line, float)
+    err = polyline_distance(pts, line)
+    c = np.asarray(facts["centre_xy_m"], float)
+    ang = np.unwrap(np.arctan2(pts[:, 1] - c[1], pts[:, 0] - c[0]))
+    turn = float(np.degrees(abs(ang[-1] - ang[0]))) if len(ang) > 1 else 0.0
+    m.update(rms_error_mm=float(1e3 * np.sqrt(np.mean(err * err))), max_error_mm=float(1e3 * err.max()),
+             turn_deg=turn, completed=bool(turn >= 360.0 and result.loop.safety.state == "ok"),
+             perimeter_mm=(1e3 * line).round(3).tolist())
+    return m
+
+
+METRICS = {"alignment": alignment, "stiffness": stiffness, "ellipse": ellipse, "active_touch": active_touch}
 
 
 def task_metrics(result) -> dict[str, Any]:

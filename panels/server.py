@@ -86,6 +86,7 @@ class ClientUI:
     def __init__(self, console: "Console", client):
         from panels import (bringup, estimates, gains, heatmap, plots, projection, recording, setpoints, status,
                             task, view3d)
+        from panels.active_touch import ActiveTouchPanel
 
         self.console = console
         self.client = client
@@ -115,6 +116,9 @@ class ClientUI:
             self.task = task.TaskPanel(self)
         with gui.add_folder("Estimates"):
             self.estimates = estimates.EstimatesPanel(self, console.estimates, console.scene3d.scene_info)
+        with gui.add_folder("Active touch", expand_by_default=False):
+            self.active_touch = ActiveTouchPanel(self, console.active_touch)
+        extra.append(self.active_touch)
         with gui.add_folder("Status"):
             self.status = status.StatusPanel(self)
         with gui.add_folder("Recording and parameter files", expand_by_default=False):
@@ -222,6 +226,10 @@ class Console:
         self.plot_data = PlotData(ch.features)
         self.scene3d = Scene3D(server, scene)
         self.estimates = EstimateData()
+        from panels.active_touch import ActiveTouch3D, ActiveTouchData
+
+        self.active_touch = ActiveTouchData()
+        self.active_touch_3d = ActiveTouch3D(server, self.active_touch)
         self._cloud_version = -1
         self._cloud_at = 0.0
         self._ellipse_shown = None
@@ -412,6 +420,7 @@ class Console:
                         self.scene3d.set_scene(msg["scene"], msg.get("version", 0))
                     elif "estimates" in msg:
                         self.estimates.add(msg["estimates"], msg.get("version", 0))
+                        self.active_touch.add(msg["estimates"], msg.get("version", 0))
             except (EOFError, OSError):
                 return
             except Exception:  # a bad message must not end the pipe reader
@@ -508,6 +517,7 @@ class Console:
         if est.version != self._cloud_version and now - self._cloud_at >= 0.5:  # at most 2 Hz
             self._cloud_version, self._cloud_at = est.version, now
             self.scene3d.set_cloud(est.cloud())
+        self.active_touch_3d.update()
         ell = est.ellipse
         if ell is not self._ellipse_shown:
             self._ellipse_shown = ell

@@ -365,11 +365,70 @@ def scene_ellipse_text():
                       table_geom_attrs=' contype="2" conaffinity="2"')
 
 
+# -- active touch: laminae and ridges (backends/sim_model.py) ------------------------------------
+def _lamina_z():
+    return TABLE_TOP_Z + S.LAMINA_THICKNESS_M / 2
+
+
+def scene_edge_plate_text():
+    hx, hy = S.EDGE_PLATE_HALF_M
+    x = S.EDGE_PLATE_EDGE_X + hx
+    bodies = f"""    <body name="plate" pos="{f(x)} 0 {f(_lamina_z())}">
+      <geom name="plate" type="box" size="{f(hx)} {f(hy)} {f(S.LAMINA_THICKNESS_M / 2)}" material="object_mat"/>
+    </body>"""
+    return scene_text("edge_plate", f"A {S.LAMINA_THICKNESS_M * 1e3:g} mm plate with a straight edge along world y at "
+                      f"x = {S.EDGE_PLATE_EDGE_X} m: the active-touch training edge.", bodies)
+
+
+def scene_disk_text():
+    cx, cy = S.DISK_CENTER_XY
+    bodies = f"""    <body name="disk" pos="{f(cx)} {f(cy)} {f(_lamina_z())}">
+      <geom name="disk" type="cylinder" size="{f(S.DISK_RADIUS_M)} {f(S.LAMINA_THICKNESS_M / 2)}" material="object_mat"/>
+    </body>"""
+    return scene_text("disk_on_table", f"A disk of diameter {2e3 * S.DISK_RADIUS_M:g} mm, {S.LAMINA_THICKNESS_M * 1e3:g} mm "
+                      "thick, on the table (active touch).", bodies, option_extra='<flag multiccd="enable"/>')
+
+
+def _ridge_text(name, comment):
+    """Capsules of radius RIDGE_WIDTH / 2 lying on the table along the ridge's centre line."""
+    line = S.ridge_curve(name)
+    step = max(1, int(round(S.RIDGE_SEGMENT_M / 0.0005)))
+    pts = line[::step]
+    if len(line) - 1 not in range(0, len(line), step):
+        pts = np.vstack([pts, line[-1:]])
+    r, z = S.RIDGE_WIDTH_M / 2, TABLE_TOP_Z + S.RIDGE_WIDTH_M / 2
+    geoms = [f'      <geom name="ridge_{i}" type="capsule" size="{f(r)}" fromto="{f(a[0])} {f(a[1])} {f(z)} {f(b[0])} {f(b[1])} {f(z)}" material="object_mat"/>'
+             for i, (a, b) in enumerate(zip(pts[:-1], pts[1:]))]
+    bodies = '    <body name="ridge" pos="0 0 0">\n' + "\n".join(geoms) + "\n    </body>"
+    return scene_text(name, comment, bodies)
+
+
+def scene_ridge_straight_text():
+    return _ridge_text("ridge_straight", f"A straight ridge {S.RIDGE_WIDTH_M * 1e3:g} mm wide along world y at x = "
+                       f"{S.RIDGE_STRAIGHT_X} m: the active-touch training ridge.")
+
+
+def scene_ridge_circle_text():
+    return _ridge_text("ridge_circle", f"A circular ridge {S.RIDGE_WIDTH_M * 1e3:g} mm wide, radius "
+                       f"{S.RIDGE_CIRCLE_RADIUS_M * 1e3:g} mm (active touch).")
+
+
+def scene_ridge_spiral_text():
+    return _ridge_text("ridge_spiral", f"A spiral ridge {S.RIDGE_WIDTH_M * 1e3:g} mm wide, radius from "
+                       f"{S.RIDGE_SPIRAL_R0_M * 1e3:g} mm growing {S.RIDGE_SPIRAL_PITCH_M * 1e3:g} mm per turn over "
+                       f"{S.RIDGE_SPIRAL_TURNS:g} turns (active touch).")
+
+
 SCENES = {
     "rod_on_table": scene_rod_text,
     "short_bar": scene_short_bar_text,
     "cantilever_rod": scene_cantilever_text,
     "ellipse_on_table": scene_ellipse_text,
+    "edge_plate": scene_edge_plate_text,
+    "disk_on_table": scene_disk_text,
+    "ridge_straight": scene_ridge_straight_text,
+    "ridge_circle": scene_ridge_circle_text,
+    "ridge_spiral": scene_ridge_spiral_text,
 }
 
 

@@ -1,0 +1,155 @@
+"""Active touch in the console: the live posterior, the decision per tap, the tapped path in 3D.
+
+The control process adds the tap controller's snapshot (``console/tapping.py``
+``TapController.snapshot``: tap points, the posterior over (r, theta), the recent decisions) to
+its estimates message whenever a tap ended (``ControlProcess.send_estimates``);
+``ActiveTouchData`` (one for all browsers, fed by the console's pipe thread) keeps the newest.
+
+- ``ActiveTouchPanel`` (per browser): the posterior P(r_l, theta_i | z_1:t) as a heatmap
+  (rows r = -9..10 mm, columns theta = -40..40 deg), and the last decisions as text
+  (tap, r_est, theta_dec, the moves dr, dtheta).
+- ``draw_path_3d``: the tapped path (the {s} origin at the bottom of every tap) against the true
+  perimeter (the scene's geometry, from the ground-truth facts), shared by every browser.
+"""
+from __future__ import annotations
+
+import threading
+
+import cv2
+import numpy as np
+
+from panels.common import set_jpeg
+
+CELL_PX = 14
+LEFT, TOP, BOTTOM = 40, 18, 20
+
+
+class ActiveTouchData:
+    """The newest snapshot of the tap controller and the scene's true curve."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.snap: dict | None = None
+        self.perimeter: np.ndarray | None = None  # (n, 3) in {g}
+        self.key = None
+        self.version = 0
+
+    def add(self, msg: dict, version: int) -> None:
+        snap = msg.get("active_touch")
+        key = (int(version), int(msg.get("loop", 0)))
+        with self.lock:
+            if key != self.key:  # a new task load: forget the old path
+                self.key, self.snap, self.perimeter = key, None, None
+                self.version += 1
+                facts = msg.get("facts") or {}
+                line = facts.get("perimeter_xy_m")
+                if line is not None:
+                    line = np.asarray(line, float)
+                    z = float(facts.get("surface_z_m", 0.0)) + 0.0005
+                    self.perimeter = np.column_stack([line, np.full(len(line), z)])
+            if snap is not None:
+                self.snap = snap
+                self.version += 1
+
+    def get(self) -> tuple[dict | None, np.ndarray | None, int]:
+        with self.lock:
+            return self.snap, self.perimeter, self.version
+
+
+def draw_posterior(snap: dict | None) -> np.ndarray:
+    """The posterior as an image: r down the rows, theta along the columns, log colour scale."""
+    n_r, n_t = 20, 9
+    if snap is not None and "posterior" in snap:
+        post = np.asarray(snap["posterior"], float)
+        n_r, n_t = post.shape
+    else:
+        post = np.full((n_r, n_t), 1.0 / (n_r * n_t))
+    w, h = LEFT + n_t * CELL_PX + 8, TOP + n_r * CELL_PX + BOTTOM
+    img = np.full((h, w, 3), 255, np.uint8)
+    v = np.log10(np.maximum(post, 1e-6))
+    g = ((v + 6.0) / 6.0 * 255).clip(0, 255).astype(np.uint8)
+    col = cv2.applyColorMap(g, cv2.COLORMAP_VIRIDIS)[:, :, ::-1]
+    big = cv2.resize(col, (n_t * CELL_PX, n_r * CELL_PX), interpolation=cv2.INTER_NEAREST)
+    img[TOP:TOP + n_r * CELL_PX, LEFT:LEFT + n_t * CELL_PX] = big
+    black = (20, 20, 20)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    cv2.putText(img, "P(r, theta)", (LEFT, 13), font, 0.4, black, 1, cv2.LINE_AA)
+    r = snap.get("r_mm") if snap else None
+    t = snap.get("theta_deg") if snap else None
+    r = np.arange(-9, 11) if r is None else np.asarray(r)
+    t = np.arange(-40, 41, 10) if t is None else np.asarray(t)
+    for i in (0, n_r // 2, n_r - 1):
+        cv2.putText(img, f"{r[i]:+.0f}", (4, TOP + i * CELL_PX + 11), font, 0.33, black, 1, cv2.LINE_AA)
+    for j in (0, n_t // 2, n_t - 1):
+        cv2.putText(img, f"{t[j]:+.0f}", (LEFT + j * CELL_PX - 4, h - 6), font, 0.33, black, 1, cv2.LINE_AA)
+    return img
+
+
+def decisions_text(snap: dict | None) -> str:
+    if not snap:
+        return "active touch: waiting for the first tap"
+    dec = snap.get("decisions") or []
+    pts = snap.get("points_m")
+    n = 0 if pts is None else len(pts)
+    lines = [f"**{n} taps**, {snap.get('state', '')}, sensor turned {snap.get('turned_deg', 0.0):.0f} deg, "
+             f"{snap.get('flips', 0)} half turns of the pad"]
+    for d in dec[-6:][::-1]:
+        th = "-" if d["theta_dec_deg"] is None else f"{d['theta_dec_deg']:+.0f} deg"
+        lines.append(f"tap {d['tap']}: r_est {d['r_est_mm']:+.0f} mm, theta_dec {th} (P {d['p_theta_max']:.2f}); "
+                     f"dr {d['dr_mm']:+.0f} mm, dtheta {d['dtheta_deg']:+.0f} deg")
+    return "  \n".join(lines)
+
+
+class ActiveTouchPanel:
+    """One browser's view: the posterior heatmap and the decision per tap."""
+
+    def __init__(self, ctx, data: ActiveTouchData):
+        self.ctx = ctx
+        self.data = data
+        gui = ctx.gui
+        self.info = gui.add_markdown(decisions_text(None))
+        self.img = draw_posterior(None)
+        self.handle = gui.add_image(self.img, label="Posterior over (r, theta)", format="jpeg", jpeg_quality=85)
+        self._version = -1
+
+    def update(self, rec, now: float) -> None:
+        snap, _, version = self.data.get()
+        if version == self._version:
+            return
+        self._version = version
+        self.info.content = decisions_text(snap)
+        self.img = draw_posterior(snap)
+        ok, buf = cv2.imencode(".jpg", self.img[:, :, ::-1], [int(cv2.IMWRITE_JPEG_QUALITY), 85])
+        if ok:
+            set_jpeg(self.handle, buf.tobytes(), self.img)
+
+
+class ActiveTouch3D:
+    """The tapped path and the true perimeter in the 3D scene (shared by every browser)."""
+
+    def __init__(self, server, data: ActiveTouchData):
+        self.server = server
+        self.data = data
+        self._version = -1
+        self.path_handle = None
+        self.truth_handle = None
+
+    def update(self) -> None:
+        snap, per, version = self.data.get()
+        if version == self._version:
+            return
+        self._version = version
+        sc = self.server.scene
+        if per is not None and self.truth_handle is None:
+            seg = np.stack([per[:-1], per[1:]], axis=1).astype(np.float32)
+            self.truth_handle = sc.add_line_segments("/active_touch/perimeter", seg, (40, 110, 230), thickness=0.0015)
+        elif per is None and self.truth_handle is not None:
+            self.truth_handle.remove()
+            self.truth_handle = None
+        pts = None if snap is None else np.asarray(snap.get("points_m", np.zeros((0, 3))), float).reshape(-1, 3)
+        if self.path_handle is not None:
+            self.path_handle.remove()
+            self.path_handle = None
+        if pts is not None and len(pts) >= 2:
+            seg = np.stack([pts[:-1], pts[1:]], axis=1).astype(np.float32)
+            self.path_handle = sc.add_line_segments("/active_touch/path", seg, (220, 40, 40), thickness=0.002)
