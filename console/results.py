@@ -330,3 +330,7 @@ if __name__ == "__main__":
     from console.cli import backend_factory as _factory
 
     sys.exit(main(_factory("sim"), Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs")))
+
+from console.results_active import ENTRIES as _ACTIVE_ENTRIES  # noqa: E402  (active touch: console/results_active.py)
+
+ENTRIES += _ACTIVE_ENTRIES

@@ -1,0 +1,208 @@
+"""Bayesian active touch: the posterior, decisions and policy (fast), the model file, the CLI,
+and the closed-loop tasks on the simulation (slow)."""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from console.active_touch import (N_BINS, R_CLASSES_MM, THETA_CLASSES_DEG, LikelihoodModel, Perception, PolicyParams,
+                                  round_to_class, train_model)
+from console.presets import load_preset
+from console.tapping import DEFAULT_MODEL, TapController, resolve_model_path
+
+ROOT = Path(__file__).resolve().parent.parent
+N_S, N_D = 6, 4
+
+
+def synthetic_model(rng=None, reps=3):
+    """Classes whose taps differ: dimension k of class (l, i) reads near a value set by l and i."""
+    rng = rng or np.random.default_rng(0)
+    taps, ri, ti = [], [], []
+    for _ in range(reps):
+        for l in range(len(R_CLASSES_MM)):
+            for i in range(len(THETA_CLASSES_DEG)):
+                base = np.array([0.1 * l, 0.2 * i, 0.05 * (l + i), 1.0])
+                taps.append(base[None, :] + rng.normal(0, 0.01, (N_S, N_D)))
+                ri.append(l)
+                ti.append(i)
+    return train_model(np.array(taps), np.array(ri), np.array(ti), (0.0, 2.9)), (np.array(taps), ri, ti)
+
+
+def test_histograms_count_every_sample_and_normalise():
+    m, (taps, ri, ti) = synthetic_model()
+    assert m.counts.shape == (20, 9, N_D, N_BINS)
+    assert m.counts.sum() == taps.size  # every sample of every dimension in one bin
+    p = np.exp(m.log_p)  # (dims, bins, classes): each class's histogram sums to 1 per dimension
+    np.testing.assert_allclose(p.sum(axis=1), 1.0, rtol=1e-9)
+
+
+def test_likelihood_is_eq9_mean_log_probability():
+    m, (taps, _, _) = synthetic_model()
+    z = taps[17]
+    ll = m.log_likelihood(z)
+    b = m.bins(z)
+    lp = m.log_p.reshape(N_D, N_BINS, 20, 9)
+    ref = np.mean([[lp[k, b[j, k]] for k in range(N_D)] for j in range(N_S)], axis=(0, 1))
+    np.testing.assert_allclose(ll, ref, rtol=1e-12)
+    with pytest.raises(ValueError, match="shape"):
+        m.log_likelihood(np.zeros((N_S, N_D + 1)))
+
+
+def test_posterior_bayes_rule_decision_and_reset():
+    m, (taps, ri, ti) = synthetic_model()
+    per = Perception(m, PolicyParams(g_r=1.0, g_theta=0.5))
+    assert per.p_dec == pytest.approx(2.0 / 9)
+    np.testing.assert_allclose(per.posterior, 1.0 / 180)
+    k = 5 * 9 + 7  # class r = -4 mm, theta = +30 deg
+    prior = per.posterior.copy()
+    per.update(taps[k])
+    ll = per.evidence_scale * m.log_likelihood(taps[k])
+    ref = prior * np.exp(ll - ll.max())
+    np.testing.assert_allclose(per.posterior, ref / ref.sum(), rtol=1e-9)  # eq. 1, 2
+    assert per.posterior.sum() == pytest.approx(1.0)
+    assert per.r_est() == R_CLASSES_MM[ri[k]]  # eq. 4
+    assert per.decision() == THETA_CLASSES_DEG[ti[k]]  # eq. 3
+    per.reset()
+    np.testing.assert_allclose(per.posterior, 1.0 / 180)
+    assert per.t == 0
+
+
+def test_no_decision_below_threshold():
+    m, _ = synthetic_model()
+    per = Perception(m, PolicyParams(p_dec=0.9))
+    per.posterior[:] = 1.0 / 180
+    per.posterior[:, 3] *= 3.0  # marginal 3/11 = 0.27 < 0.9
+    per.posterior /= per.posterior.sum()
+    assert per.decision() is None
+    per.params.p_dec = per.p_dec = 0.25
+    assert per.decision() == THETA_CLASSES_DEG[3]
+
+
+def test_belief_shift_eq7():
+    m, _ = synthetic_model()
+    per = Perception(m)
+    post = np.zeros((20, 9))
+    post[10, 4] = 1.0  # certain: r = +1 mm
+    per.posterior = post.copy()
+    per.shift(-1.0)  # moved 1 mm off the object: now r = 0
+    assert np.unravel_index(np.argmax(per.posterior), post.shape) == (9, 4)
+    assert per.posterior.sum() == pytest.approx(1.0)
+    per.posterior = post.copy()
+    per.shift(3.0)
+    assert per.r_est() == 4.0
+    # the three rows shifted in from outside the range are uniform (1 / (N_r N_theta) before normalising)
+    np.testing.assert_allclose(per.posterior[:3], per.posterior[0, 0])
+    assert per.posterior[0, 0] > 0
+
+
+def test_policy_rounds_towards_zero_to_classes():
+    assert round_to_class(2.0, 1.0) == 2.0
+    assert round_to_class(1.5, 1.0) == 1.0
+    assert round_to_class(-1.5, 1.0) == -1.0
+    assert round_to_class(-15.0, 10.0) == -10.0
+    assert round_to_class(5.0, 10.0) == 0.0
+    m, (taps, ri, ti) = synthetic_model()
+    k = 3 * 9 + 8  # r = -6 mm, theta = +40 deg
+    d = Perception(m, PolicyParams(g_r=1.0, g_theta=0.5, de_mm=3.0)).step(taps[k])
+    assert (d.r_est_mm, d.theta_dec_deg) == (-6.0, 40.0)
+    assert (d.dr_mm, d.dtheta_deg, d.de_mm) == (6.0, -20.0, 3.0)  # eq. 6, eq. 5
+    d = Perception(m, PolicyParams(g_r=0.5, g_theta=1.0)).step(taps[k])
+    assert (d.dr_mm, d.dtheta_deg) == (3.0, -40.0)
+    with pytest.raises(ValueError, match="g_r"):
+        PolicyParams(g_r=-1.0).validate()
+
+
+def test_step_shifts_beliefs_without_decision():
+    m, (taps, ri, ti) = synthetic_model()
+    per = Perception(m, PolicyParams(p_dec=0.999, evidence_scale=1e-3))  # weak evidence: no decision
+    d = per.step(taps[0])
+    assert d.theta_dec_deg is None and d.dtheta_deg == 0.0 and per.t == 1
+
+
+def test_model_file_round_trip_and_errors(tmp_path):
+    m, (taps, _, _) = synthetic_model()
+    path = m.save(tmp_path / "m.npz")
+    m2 = LikelihoodModel.load(path)
+    np.testing.assert_array_equal(m2.counts, m.counts)
+    np.testing.assert_allclose(m2.log_likelihood(taps[3]), m.log_likelihood(taps[3]))
+    with pytest.raises(ValueError, match="no such file"):
+        LikelihoodModel.load(tmp_path / "missing.npz")
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip file at all")
+    with pytest.raises(ValueError, match="not a model file"):
+        LikelihoodModel.load(bad)
+    part = tmp_path / "part.npz"
+    np.savez(part, version=1, r_mm=m.r_mm, theta_deg=m.theta_deg, value_range=[0, 2.9], n_samples=N_S)
+    with pytest.raises(ValueError, match="'counts' is missing"):
+        LikelihoodModel.load(part)
+
+
+def test_shipped_models_match_the_tasks_tap():
+    for task in ("active-touch-disk", "active-touch-ridge-circle", "active-touch-ridge-spiral"):
+        pre = load_preset(task)
+        cfg = pre.task["active_touch"]
+        ctl = TapController(cfg, 0.001)  # loads the shipped model: a fresh install runs the task
+        assert ctl.model.counts.shape == (20, 9, 84, 100)
+        assert ctl.model.n_samples == ctl.tap.n_samples
+    assert resolve_model_path(DEFAULT_MODEL).is_file()
+
+
+def test_task_parameters_and_bad_model_are_clear_errors(tmp_path):
+    pre = load_preset("active-touch-disk", {"g_r": "1", "g_theta": "0.5"})
+    assert pre.task["active_touch"]["g_theta"] == 0.5
+    with pytest.raises(ValueError, match="g_r"):
+        load_preset("active-touch-disk", {"g_r": "5"})
+    env = {"PYTHONPATH": str(ROOT)}
+    r = subprocess.run([sys.executable, "-m", "console", "run", "--task", "active-touch-disk", "--duration", "1",
+                        "--set", f"model={tmp_path / 'nope.npz'}"], capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert r.returncode == 2 and "no such file" in r.stderr, r.stderr
+    (tmp_path / "corrupt.npz").write_bytes(b"garbage")
+    r = subprocess.run([sys.executable, "-m", "console", "run", "--task", "active-touch-disk", "--duration", "1",
+                        "--set", "model=corrupt.npz"], capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert r.returncode == 2 and "not a model file" in r.stderr, r.stderr
+
+
+# -- closed loop on the simulation ---------------------------------------------------------------
+def _run(task, **values):
+    from console.cli import backend_factory
+    from console.runner import run_task
+
+    res = run_task(load_preset(task, values), 300.0, backend_factory("sim"))
+    return res, res.metrics()
+
+
+@pytest.mark.slow
+def test_disk_full_circuit_with_paper_gains():
+    res, m = _run("active-touch-disk", g_r=1.0, g_theta=0.5)
+    assert m["completed"], m["turn_deg"]
+    assert m["rms_error_mm"] <= 0.7
+    assert m["taps"] == len(m["path_mm"]) > 100
+    assert m["safety"]["state"] == "ok"
+    assert m["wall_time_s"] <= 120.0
+    json.dumps(m)  # the metrics are JSON
+
+
+@pytest.mark.slow
+def test_ridge_circle_full_turn():
+    _, m = _run("active-touch-ridge-circle")
+    assert m["completed"] and m["turn_deg"] >= 360.0
+
+
+@pytest.mark.slow
+def test_training_runs_and_writes_a_model(tmp_path):
+    """A short training (the 20 x 9 grid once) gives a model that perceives its own taps."""
+    from console.cli import backend_factory
+    from console.train import train
+
+    lines = []
+    m = train("active-touch-disk", tmp_path / "m.npz", backend_factory("sim"), reps=1, progress=lines.append)
+    assert (tmp_path / "m.npz").is_file() and any("tap 180/180" in s for s in lines)
+    m2 = LikelihoodModel.load(tmp_path / "m.npz")
+    assert m2.counts.sum() == 180 * m2.n_samples * 84
+    assert math.isclose(m.value_range[1], m2.value_range[1])
