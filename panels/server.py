@@ -116,7 +116,7 @@ class ClientUI:
             self.task = task.TaskPanel(self)
         with gui.add_folder("Estimates"):
             self.estimates = estimates.EstimatesPanel(self, console.estimates, console.scene3d.scene_info)
-        with gui.add_folder("Active touch", expand_by_default=False):
+        with gui.add_folder("Active touch"):
             self.active_touch = ActiveTouchPanel(self, console.active_touch)
         extra.append(self.active_touch)
         with gui.add_folder("Status"):

@@ -60,6 +60,8 @@ class TaskPanel:
                     h = gui.add_checkbox(label, initial_value=bool(p.default), hint=p.help)
                 elif p.kind == "choice":
                     h = gui.add_dropdown(label, p.choices, initial_value=str(p.default), hint=p.help)
+                elif p.kind == "text":  # e.g. a model file
+                    h = gui.add_text(label, initial_value=str(p.default), hint=p.help)
                 else:
                     step = 1.0 if p.kind == "int" else max((p.hi - p.lo) / 1000.0, 1e-4)
                     h = gui.add_number(label, initial_value=p.default, step=step, hint=p.help)

@@ -3,6 +3,7 @@ and the closed-loop tasks on the simulation (slow)."""
 from __future__ import annotations
 
 import json
+import re
 import math
 import subprocess
 import sys
@@ -206,3 +207,80 @@ def test_training_runs_and_writes_a_model(tmp_path):
     m2 = LikelihoodModel.load(tmp_path / "m.npz")
     assert m2.counts.sum() == 180 * m2.n_samples * 84
     assert math.isclose(m.value_range[1], m2.value_range[1])
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+def test_console_shows_taps_posterior_and_path():
+    """The console on active-touch-disk: the decision per tap and the posterior image in the
+    Active touch panel, fed from the control process through the estimates stream."""
+    import os
+
+    pytest.importorskip("playwright.sync_api")
+    from playwright.sync_api import sync_playwright
+
+    from bench.browser import CHROMIUM, ConsoleProcess, launch
+    from tests.test_console_browser import VIEWPORT, body, wait_text
+
+    if not os.path.exists(CHROMIUM):
+        pytest.skip(f"no Chromium at {CHROMIUM}")
+    c = ConsoleProcess(task="active-touch-disk", timeout_s=300.0)
+    try:
+        with sync_playwright() as p:
+            browser = launch(p)
+            page = browser.new_page(viewport=VIEWPORT)
+            page.goto(c.url)
+            wait_text(page, "You hold the control lock", 60)
+            try:
+                wait_text(page, r"\b([3-9]|[1-9]\d+) taps", 150)  # several taps perceived
+            except AssertionError:
+                raise AssertionError(body(page)[:4000]) from None
+            text = body(page)
+            assert re.search(r"tap \d+: r_est [+-]\d+ mm, theta_dec", text), text[:3000]
+            browser.close()
+        assert c.alive()
+    finally:
+        code = c.stop()
+    assert code == 0, c.output()[-3000:]
+
+
+def test_console_stream_carries_taps_and_panel_draws_them():
+    """The control process adds the tap controller's snapshot to its estimates message after a
+    tap; the console's ActiveTouchData keeps it; the panel draws the posterior and the decisions."""
+    from types import SimpleNamespace
+
+    from console.control_process import ControlProcess
+    from console.loop import History
+    from panels.active_touch import ActiveTouchData, decisions_text, draw_posterior
+
+    pre = load_preset("active-touch-disk")
+    ctl = TapController(pre.task["active_touch"], 0.001)
+    x_des = SimpleNamespace(p=np.array([0.495, 0.0, 0.106]), R=np.diag([1.0, -1.0, -1.0]))
+    ctl.start(0.0, x_des.p.copy(), x_des.R.copy(), x_des)
+    ctl.obs[:] = np.random.default_rng(0).uniform(0, 0.2, ctl.obs.shape)
+    ctl.log.points_m.append((0.495, 0.0, 0.105))
+    ctl._end_of_tap()
+    assert len(ctl.log.decisions) == 1 and ctl.version == 1
+
+    h = History(64)
+    s = np.zeros(6)
+    h.add(0.0, s, s, np.zeros(6, bool), 0, 0, True, np.array([0.5, 0.0, 0.1]), np.eye(3), s)
+    cp = ControlProcess.__new__(ControlProcess)
+    cp.conn = SimpleNamespace(msgs=[], send=lambda m: cp.conn.msgs.append(m))
+    cp.loop_id, cp.scene_version, cp.loop = 1, 1, SimpleNamespace(history=h, task_controller=ctl)
+    cp.preset = SimpleNamespace(name=pre.name, task=pre.task)
+    cp._est_t, cp._est_error, cp._est_taps = -np.inf, "", -1
+    cp._est_facts = {"perimeter_xy_m": [[0.6, 0.0], [0.55, 0.05]], "centre_xy_m": [0.55, 0.0], "surface_z_m": 0.105}
+    cp.send_estimates()
+    cp.send_estimates()  # nothing new: no second message
+    assert len(cp.conn.msgs) == 1
+    est = cp.conn.msgs[0]["estimates"]
+    assert est["active_touch"]["posterior"].shape == (20, 9)
+
+    data = ActiveTouchData()
+    data.add(est, 1)
+    snap, per, _ = data.get()
+    assert per.shape == (2, 3) and snap["points_m"].shape == (1, 3)
+    img = draw_posterior(snap)
+    assert img.ndim == 3 and img.std() > 0
+    assert re.search(r"1 taps.*\n.*tap 1: r_est [+-]\d+ mm", decisions_text(snap))
