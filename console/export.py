@@ -21,13 +21,13 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from console.jacobian import SHAT_NAMES
-from console.playback import DEFAULT_SIGNALS, SIGNALS, Recording, load_recording
+from console.playback import DEFAULT_SIGNALS, SIGNALS, Recording, load_recording, signal
 
 
 def check_signals(names: Iterable[str]) -> list[str]:
     """The names, or ValueError listing the valid ones."""
     names = [n.strip() for n in names if n.strip()]
-    bad = [n for n in names if n not in SIGNALS]
+    bad = [n for n in names if signal(n) is None]
     if bad:
         raise ValueError(f"unknown signal(s) {', '.join(bad)}; valid: {signal_list()}")
     return names
@@ -36,7 +36,8 @@ def check_signals(names: Iterable[str]) -> list[str]:
 def signal_list() -> str:
     """The valid signal names, the 84 tactile cells folded into one pattern."""
     names = [n for n in SIGNALS if not n.startswith("cell_")]
-    return ", ".join(names) + ", cell_R_C (R 0-5, C 0-13)"
+    return ", ".join(names) + (", cell_R_C (the recorded layout's cells: R 0-5, C 0-13 on the WTS-0614, "
+                               "R 0-3, C 0-3 on the Tekscan 4 x 4, R 0, C 0-18 on the BioTac)")
 
 
 def _cell(v) -> str:
@@ -55,7 +56,7 @@ def _cell(v) -> str:
 def rows(rec: Recording, signals: Sequence[str], t_from: float | None = None, t_to: float | None = None):
     """(header, list of rows) of the export."""
     signals = check_signals(signals)
-    topics = [SIGNALS[s][0] for s in signals]
+    topics = [signal(s)[0] for s in signals]
     base = max(dict.fromkeys(topics), key=lambda tp: len(rec.get(tp)))
     bt = rec.times(base)
     lo = 0 if t_from is None else int(np.searchsorted(bt, t_from, side="left"))
@@ -66,7 +67,7 @@ def rows(rec: Recording, signals: Sequence[str], t_from: float | None = None, t_
     cols = [row_t.tolist(), [bmsgs[i].get("t") for i in sel]]
     cache: dict[str, np.ndarray] = {}
     for s in signals:
-        topic, fn = SIGNALS[s]
+        topic, fn = signal(s)
         vals = cache.get(s)
         if vals is None:
             vals = cache[s] = fn(rec)

@@ -245,3 +245,30 @@ def load_layout(name: str) -> SensorLayout:
 
 
 WTS0614 = load_layout("wts0614")  # the pad of this project: its one home is the JSON file
+
+_BY_SHAPE: dict[tuple[str, int, int], SensorLayout] = {}
+
+
+def layout_for(name: str, rows: int, cols: int) -> SensorLayout:
+    """The layout a frame of shape ``rows x cols`` named ``name`` was read on (a state record's or
+    a recording's ``layout``): the shipped file of that name if its shape matches; an empty name
+    with the 6 x 14 shape (records and recordings made before layouts were carried) is the
+    WTS-0614; anything else a plain grid of that shape at the WTS-0614's pitch and range, so a
+    frame of an unknown sensor is still drawn and exported cell by cell. Cached."""
+    key = (name, int(rows), int(cols))
+    lay = _BY_SHAPE.get(key)
+    if lay is not None:
+        return lay
+    if not name and key[1:] == WTS0614.shape:
+        lay = WTS0614
+    else:
+        try:
+            lay = load_layout(name) if name else None
+        except (ValueError, LayoutError):
+            lay = None
+        if lay is None or lay.shape != key[1:]:
+            lay = SensorLayout(name=name or f"{rows}x{cols}", rows=max(int(rows), 1), cols=max(int(cols), 1),
+                               pitch_mm=WTS0614.pitch_mm, cell_saturation_n=WTS0614.cell_saturation_n,
+                               description="a grid of unknown geometry (not a shipped layout)")
+    _BY_SHAPE[key] = lay
+    return lay

@@ -15,6 +15,7 @@ from __future__ import annotations
 import base64
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -23,7 +24,9 @@ import numpy as np
 
 from console.jacobian import SHAT_NAMES, TWIST_NAMES
 from console.record import TOPICS, quat_to_matrix
+from console.layout import WTS0614, SensorLayout, layout_for
 from console.shm import CONTACT_CODES, FORMATION_CODES, PHASE_CODES, SAFETY_CODES, STATE_DTYPE, put_text
+from console.snapshot import put_frame
 
 
 class RecordingError(ValueError):
@@ -66,6 +69,19 @@ def _none_nan(v):
     return math.nan if v is None else v
 
 
+def _stack(frames: list[np.ndarray], dtype) -> np.ndarray:
+    """Frames of one shape -> (n, rows, cols); of several shapes (the layout changed during the
+    recording) -> an object array of n frames; none -> (0, 6, 14)."""
+    if not frames:
+        return np.zeros((0,) + WTS0614.shape, dtype)
+    if len({f.shape for f in frames}) == 1:
+        return np.array(frames, dtype)
+    out = np.empty(len(frames), dtype=object)
+    for i, f in enumerate(frames):
+        out[i] = np.asarray(f, dtype)
+    return out
+
+
 class Recording:
     """A recording in memory, with per-channel arrays for the high-rate channels."""
 
@@ -83,6 +99,7 @@ class Recording:
         self.t1_ns = max(max(s.ns) for s in series.values() if s.ns)
         self.messages = sum(len(s) for s in series.values())
         self._arrays: dict[str, dict[str, np.ndarray]] = {}
+        self._layouts: list[SensorLayout] | None = None
 
     @property
     def duration_s(self) -> float:
@@ -132,10 +149,14 @@ class Recording:
             a["quat_des"] = np.array([[d.get("pose_des", {}).get("orientation", {}).get(k, math.nan) for k in "xyzw"]
                                       for d in m], float).reshape(-1, 4)
         elif topic == "/tactile/image":
-            a["pressure"] = np.array([np.frombuffer(base64.b64decode(d["data"]), "<f4").reshape(
-                d["height"], d["width"])[::-1] for d in m], np.float32).reshape(-1, 6, 14) if m else np.zeros((0, 6, 14), np.float32)
+            a["pressure"] = _stack([np.frombuffer(base64.b64decode(d["data"]), "<f4").reshape(
+                d["height"], d["width"])[::-1] for d in m], np.float32)
+            a["shape"] = np.array([(d["height"], d["width"]) for d in m], np.int64).reshape(-1, 2)
         elif topic == "/tactile/frame":
-            a["pressure"] = np.array([d.get("pressure") for d in m], float).reshape(-1, 6, 14) if m else np.zeros((0, 6, 14))
+            a["pressure"] = _stack([np.asarray(d.get("pressure"), float).reshape(d.get("rows", 6), d.get("cols", 14))
+                                    for d in m], float)
+            a["shape"] = np.array([(d.get("rows", 6), d.get("cols", 14)) for d in m], np.int64).reshape(-1, 2)
+            a["layout"] = np.array([d.get("layout", "") for d in m], dtype=object)
             a["frame"] = np.array([d.get("frame", 0) for d in m], np.int64)
         elif topic == "/tactile/features":
             a["frame"] = np.array([d.get("frame", 0) for d in m], np.int64)
@@ -154,12 +175,33 @@ class Recording:
         return a
 
     def pressure(self) -> tuple[np.ndarray, np.ndarray]:
-        """(time_s, frames (n, 6, 14) float32): exact from /tactile/image, else the rounded /tactile/frame."""
+        """(time_s, frames float32): exact from /tactile/image, else the rounded /tactile/frame.
+        Frames are (n, rows, cols) in the recorded layout's shape (the WTS-0614's 6 x 14, the
+        Tekscan's 4 x 4, ...); a recording whose layout changed (a task loaded in the console)
+        gives an object array of n frames, each in its own shape (``frame_layouts``)."""
         a = self.arrays("/tactile/image")
         if len(a["time_s"]):
             return a["time_s"], a["pressure"]
         b = self.arrays("/tactile/frame")
-        return b["time_s"], b["pressure"].astype(np.float32)
+        p = b["pressure"]
+        return b["time_s"], (p.astype(np.float32) if p.dtype != object else _stack(list(p), np.float32))
+
+    def frame_layouts(self) -> list[SensorLayout]:
+        """The layout of every frame of ``pressure()`` (``console.layout.layout_for`` the recorded
+        name and shape; a recording made before layouts were recorded reads as the WTS-0614)."""
+        if self._layouts is None:
+            ft, frames = self.pressure()
+            fr = self.arrays("/tactile/frame")
+            names = fr.get("layout", np.zeros(0, dtype=object))
+            same = len(names) == len(ft)
+            self._layouts = [layout_for(str(names[i]) if same else "", *np.shape(frames[i])) for i in range(len(ft))]
+        return self._layouts
+
+    @property
+    def layout(self) -> SensorLayout:
+        """The layout of the recording's first frame (the WTS-0614 if it has none)."""
+        lays = self.frame_layouts()
+        return lays[0] if lays else WTS0614
 
     def latest(self, topic: str, time_s: float) -> dict[str, Any] | None:
         s = self.get(topic)
@@ -188,7 +230,7 @@ class Recording:
         ft, frames = self.pressure()
         i = int(np.searchsorted(ft, time_s, side="right")) - 1
         if i >= 0:
-            r["pressure"] = frames[i]
+            put_frame(r, frames[i], self.frame_layouts()[i].name)
         fe = self.arrays("/tactile/features")
         i = int(np.searchsorted(fe["time_s"], time_s, side="right")) - 1
         if i >= 0:
@@ -304,6 +346,37 @@ def _msg(topic: str, fn: Callable[[dict], Any]) -> Signal:
     return topic, f
 
 
+def _cell(r: int, c: int) -> Signal:
+    """Cell (r, c) of every frame, in the recorded layout's shape (empty where a frame has no such
+    cell); a cell that no frame of the recording has is refused naming the layout's cells."""
+    name = f"cell_{r}_{c}"
+
+    def f(rec: Recording) -> np.ndarray:
+        fr = rec.arrays("/tactile/frame")
+        p, shp = fr["pressure"], fr["shape"]
+        if len(shp) and not ((shp[:, 0] > r) & (shp[:, 1] > c)).any():
+            lay = rec.layout
+            raise ValueError(f"{name} is not a cell of this recording: its frames are {lay.rows} x {lay.cols} "
+                             f"({lay.name}): cell_R_C with R 0-{lay.rows - 1}, C 0-{lay.cols - 1}")
+        if p.dtype != object:
+            return p[:, r, c]
+        return np.array([x[r, c] if x.shape[0] > r and x.shape[1] > c else None for x in p], dtype=object)
+    return "/tactile/frame", f
+
+
+_CELL_RE = re.compile(r"cell_(\d+)_(\d+)")
+
+
+def signal(name: str) -> Signal | None:
+    """The signal of that name (``SIGNALS``, and ``cell_R_C`` of any layout's shape), None if unknown."""
+    sig = SIGNALS.get(name)
+    if sig is None:
+        m = _CELL_RE.fullmatch(name)
+        if m:
+            sig = _cell(int(m.group(1)), int(m.group(2)))
+    return sig
+
+
 def _signals() -> dict[str, Signal]:
     F, J, C = "/tactile/features", "/robot/joint_state", "/robot/command"
     s: dict[str, Signal] = {}
@@ -325,9 +398,10 @@ def _signals() -> dict[str, Signal]:
         s[f"s_{a}"] = _col(C, "p_s", i)
     for i, a in enumerate("xyz"):
         s[f"s_des_{a}"] = _col(C, "p_des", i)
-    for r in range(6):
-        for c in range(14):
-            s[f"cell_{r}_{c}"] = _col("/tactile/frame", "pressure", (r, c))
+    for r in range(WTS0614.rows):
+        for c in range(WTS0614.cols):
+            s[f"cell_{r}_{c}"] = _cell(r, c)
+    s["layout"] = _msg("/tactile/frame", lambda d: d.get("layout") or "")
     P, G, T, H = "/control/projection", "/control/gains", "/timing", "/task/phase"
     s["P"] = _msg(P, lambda d: " ".join(f"{a}:{b}" for a, b in d.get("entries", [])))
     s["a1"] = _msg(P, lambda d: d.get("a1"))

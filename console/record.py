@@ -47,7 +47,7 @@ import numpy as np
 from console.jacobian import SHAT_NAMES, TWIST_NAMES
 from console.shm import (CONTACT_CODES, FORMATION_CODES, PHASE_CODES, SAFETY_CODES, STATE_DTYPE, RecordRing,
                          text)
-from console.snapshot import fill_state
+from console.snapshot import fill_state, frame_of, layout_of
 
 FORMAT_VERSION = 1
 PROFILE = ""  # no ROS profile: plain JSON channels
@@ -80,9 +80,12 @@ def _obj(title: str, description: str, props: dict[str, Any]) -> dict[str, Any]:
 SCHEMAS: dict[str, dict[str, Any]] = {
     "tactile_console.TactileFrame": _obj(
         "tactile_console.TactileFrame",
-        "One tactile image of the WTS-0614 in newtons per cell (rounded to 0.1 mN); row i along {s}y "
-        "(row 0 at the most negative y), column j along {s}x.",
-        {"t": _t, "frame": {"type": "integer"}, "frame_t": _num_or_null, "rows": {"type": "integer"},
+        "One tactile image in the sensor's unit per cell (newtons for the WTS-0614 and the Tekscan, rounded "
+        "to 0.1 mN); layout names the sensor layout (static/layouts/<layout>.json: the WTS-0614's 6 x 14, "
+        "the Tekscan's 4 x 4, a list of taxels as 1 x n); row i along {s}y (row 0 at the most negative y), "
+        "column j along {s}x.",
+        {"t": _t, "frame": {"type": "integer"}, "frame_t": _num_or_null, "layout": {"type": "string"},
+         "rows": {"type": "integer"},
          "cols": {"type": "integer"}, "pressure": {"type": "array", "items": {"type": "array", "items": _num}}}),
     "foxglove.RawImage": _obj(
         "foxglove.RawImage",
@@ -351,14 +354,16 @@ class Converter:
         return _dumps(d)
 
     def _frame(self, r: np.ndarray, ns: int, t: float, frames: int) -> list[Message]:
-        p = np.asarray(r["pressure"], dtype=np.float32)
+        p = np.asarray(frame_of(r), dtype=np.float32)
         ft = _fin(r["frame_t"])
         rows, cols = p.shape
+        layout = layout_of(r).name
         img = np.ascontiguousarray(p[::-1]).astype("<f4")
         kind = CONTACT_CODES[int(r["contact_kind"])] if bool(r["contact"]) else "none"
         s_des = r["s_des"]
         return [
-            ("/tactile/frame", ns, _dumps({"t": t, "frame": frames, "frame_t": ft, "rows": rows, "cols": cols,
+            ("/tactile/frame", ns, _dumps({"t": t, "frame": frames, "frame_t": ft, "layout": layout,
+                                           "rows": rows, "cols": cols,
                                            "pressure": np.round(p.astype(float), PRESSURE_DECIMALS).tolist()})),
             ("/tactile/image", ns, _dumps({"timestamp": _stamp(ns), "frame_id": "s", "width": cols, "height": rows,
                                            "encoding": "32FC1", "step": 4 * cols,

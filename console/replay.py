@@ -56,7 +56,8 @@ def recompute(rec: Recording, params: FeatureParams) -> Recomputed:
     fe = rec.arrays("/tactile/features")
     ft, frames = rec.pressure()
     n = len(fe["time_s"])
-    ex = FeatureExtractor(params=params)
+    layouts = rec.frame_layouts()  # each frame is read on its own layout (docs/method.md §3)
+    extractors: dict = {}
     out = dict(s_hat=np.zeros((n, 6)), cop=np.zeros((n, 2)), coc=np.zeros((n, 2)), alpha=np.zeros(n),
                force=np.zeros(n), contact=np.zeros(n, bool), formation=np.zeros(n, np.uint8))
     # the frame of each features message: the same record wrote both, so the same log time
@@ -69,8 +70,12 @@ def recompute(rec: Recording, params: FeatureParams) -> Recomputed:
     for k in range(n):
         if len(ft) == 0:
             break
+        lay = layouts[fi[k]]
+        ex = extractors.get(lay)
+        if ex is None:
+            ex = extractors[lay] = FeatureExtractor(layout=lay, params=params)
         try:
-            f = ex.extract(frames[fi[k]].astype(np.float64))
+            f = ex.extract(np.asarray(frames[fi[k]], dtype=np.float64))
         except ValueError:
             bad += 1
             f = prev

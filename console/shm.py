@@ -69,6 +69,10 @@ STATE_DTYPE = np.dtype([
     ("qd", "f8", 7),  # measured joint velocities, rad/s
     ("tau", "f8", 7),  # the commanded joint torques applied during the last period, Nm
     ("frame_t", "f8"),  # backend time of the newest tactile frame the loop processed, s
+    # the tactile sensor's layout (console/layout.py): its name and the frame's shape; a frame of
+    # another shape than 6 x 14 fills "pressure" flat, its rows x cols cells first
+    # (console.snapshot.frame_of); an empty name reads as the WTS-0614
+    ("layout", "S24"), ("layout_shape", "u2", 2),
 ])
 
 TIMING_CAPACITY = 1 << 16  # ticks (65 s at 1 kHz)

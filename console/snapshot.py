@@ -14,8 +14,53 @@ import math
 
 import numpy as np
 
-from console.shm import CONTACT_CODES, FORMATION_CODES, PHASE_CODES, SAFETY_CODES, put_text
+from console.layout import SensorLayout, layout_for
+from console.shm import CONTACT_CODES, FORMATION_CODES, PHASE_CODES, SAFETY_CODES, STATE_DTYPE, put_text, text
 from console.states import OK
+
+FRAME_CELLS = int(np.prod(STATE_DTYPE["pressure"].shape))  # cells the record's frame slot holds (84)
+_WTS_SHAPE = tuple(STATE_DTYPE["pressure"].shape)
+
+
+def put_frame(r: np.ndarray, frame: np.ndarray, layout: str) -> None:
+    """The frame and its layout into the record: a 6 x 14 frame as it is; a frame of another
+    layout (the Tekscan 4 x 4, the BioTac's 1 x 19) flat into the slot, its cells first, the
+    rest 0, with ``layout_shape`` saying how many and how to fold them (``frame_of``)."""
+    fr = np.asarray(frame)
+    rows, cols = fr.shape if fr.ndim == 2 else (1, fr.size)
+    if fr.shape == _WTS_SHAPE:
+        r["pressure"] = fr
+    else:
+        if fr.size > FRAME_CELLS:
+            raise ValueError(f"layout {layout!r}: {fr.size} taxels do not fit the state record's "
+                             f"{FRAME_CELLS} cells")
+        slot = r["pressure"].reshape(-1)
+        slot[:fr.size] = fr.reshape(-1)
+        slot[fr.size:] = 0.0
+    if (int(r["layout_shape"][0]), int(r["layout_shape"][1])) != (rows, cols):
+        r["layout_shape"] = (rows, cols)
+    if text(r["layout"]) != layout:
+        put_text(r, "layout", layout)
+
+
+def frame_shape(r: np.ndarray) -> tuple[int, int]:
+    """(rows, cols) of the record's frame; (6, 14) for a record that names no layout."""
+    rows, cols = int(r["layout_shape"][0]), int(r["layout_shape"][1])
+    return (rows, cols) if rows * cols else _WTS_SHAPE
+
+
+def frame_of(r: np.ndarray) -> np.ndarray:
+    """The record's tactile frame in its layout's shape (a view of the slot, no copy)."""
+    shape = frame_shape(r)
+    p = r["pressure"]
+    if shape == _WTS_SHAPE:
+        return p
+    return p.reshape(-1)[:shape[0] * shape[1]].reshape(shape)
+
+
+def layout_of(r: np.ndarray) -> SensorLayout:
+    """The layout of the record's frame (``console.layout.layout_for`` its name and shape)."""
+    return layout_for(text(r["layout"]), *frame_shape(r))
 
 
 def fill_state(r: np.ndarray, loop, backend, frames_seen: int) -> int:
@@ -36,13 +81,7 @@ def fill_state(r: np.ndarray, loop, backend, frames_seen: int) -> int:
     r["R_des"] = L.x_des.R
     if L.frames != frames_seen and L.last_frame is not None:
         frames_seen = L.frames
-        fr = L.last_frame
-        if fr.shape == r["pressure"].shape:
-            r["pressure"] = fr
-        else:  # another layout (e.g. the Tekscan 4 x 4): its cells first, flat, the rest 0
-            slot = r["pressure"].reshape(-1)
-            slot[:] = 0.0
-            slot[:min(fr.size, slot.size)] = fr.reshape(-1)[:slot.size]
+        put_frame(r, L.last_frame, backend.layout.name)
         ft = L._last_frame_t
         r["frame_t"] = ft if ft is not None else math.nan
         f = L.features
