@@ -39,7 +39,7 @@ import numpy as np
 
 from console import control_process
 from console.backend import BackendFactory
-from console.shm import CONTACT_CODES, Channels
+from console.shm import Channels
 
 PUBLISH_HZ = 40.0  # heatmap at up to 40 frames/s
 PLOT_EVERY = 2  # publisher cycles per plot update (20 Hz)
@@ -461,9 +461,7 @@ class Console:
                 self.rec = rec
                 if int(rec["frames"]) != last_frames:
                     last_frames = int(rec["frames"])
-                    kind = CONTACT_CODES[int(rec["contact_kind"])]
-                    self.heatmap.render(rec["pressure"], rec["cop"], rec["coc"], float(rec["alpha"]),
-                                        bool(rec["contact"]), kind, last_frames, float(rec["force"]))
+                    self.heatmap.render_record(rec)  # on the record's layout (panels/heatmap.py)
                 plots = self.cycles % PLOT_EVERY == 0
                 with self.lock:
                     clients = list(self.clients.values())
