@@ -146,6 +146,10 @@ class SimBackend(Backend):
             self.sensor_params = _replace(self.sensor_params, **{
                 k: type(getattr(self.sensor_params, k))(v) for k, v in sensor_opts.items()})
         self.sensor = SimTactileSensor(self.model, self.sensor_params)
+        from backends import sim_scripts  # the scene's own motion and per-frame truth (tray mass, ...)
+
+        self.script = sim_scripts.for_scene(scene, self.model, {
+            k.partition(".")[2]: v for k, v in self.scene_options.items() if k.startswith("script.")})
         self.tactile_rate_hz = float(self.sensor_params.rate_hz)
         self.q0 = np.array(robot.Q_HOME if q0 is None else q0, dtype=float)
         m = self.model
@@ -177,6 +181,8 @@ class SimBackend(Backend):
         self.data.qpos[self._qadr] = self.q0
         mujoco.mj_forward(self.model, self.data)
         self.sensor.reset(seed)
+        if self.script is not None:
+            self.script.reset()
         self._steps = 0
         self._seq = 0
         self._pending = None
@@ -200,6 +206,8 @@ class SimBackend(Backend):
         self._state.tau[:] = tau
 
     def step(self) -> None:
+        if self.script is not None:
+            self.script.before_step(self.data)
         mujoco.mj_step(self.model, self.data)
         self._steps += 1
         if self._steps % self._steps_per_frame == 0:
@@ -207,6 +215,8 @@ class SimBackend(Backend):
 
     def _sample(self) -> None:
         p = self.sensor.sample(self.data, float(self.data.time))
+        if self.script is not None:
+            self.script.on_frame(self.data, self.sensor.last_force_n)
         self._seq += 1
         self._pending = TactileFrame(float(self.data.time), self._seq, p)
 
@@ -224,6 +234,8 @@ class SimBackend(Backend):
                                              float(query.get("force_n", 5.0)), self.scene_options)
         if what == "scene":
             return sim_truth.scene_facts(self.scene)
+        if what == "log":  # the scene script's per-frame truth (backends/sim_scripts.py)
+            return None if self.script is None else self.script.log()
         return None
 
     # -- benchmark -------------------------------------------------------------------------
@@ -293,7 +305,7 @@ def apply_scene_options(model: mujoco.MjModel, options: dict) -> None:
     (lists) set those geoms' contact law (the simulated sensor reads the cover's own)."""
     for key, value in options.items():
         body, _, what = key.partition(".")
-        if body == "sensor":  # the simulated sensor's parameters: SimBackend reads them
+        if body in ("sensor", "script"):  # the simulated sensor's / the scene script's: SimBackend reads them
             continue
         if body.endswith("*") and what in ("friction", "solref", "solimp"):
             gs = [g for g in range(model.ngeom) if model.geom(g).name.startswith(body[:-1])]

@@ -84,3 +84,52 @@ SDF_USER_ELLIPTIC_CYLINDER = 1  # geom user[0] marking a mesh as an elliptic cyl
 # (solimp near 1).
 ELLIPSE_SOLREF = (0.004, 1.0)
 ELLIPSE_SOLIMP = (0.98, 0.999, 0.001, 0.5, 2.0)
+
+# -- scene tray_hinged: a tray on a bearing at one side, pressed up against the pad at the other ---
+# (ZMP paper section 3.2.3, docs/method.md §6.) The bearing is two hinges at the tray's -y side:
+# pitch about {g}x, a torsion spring preloaded upwards (the pad faces down at the home posture, so
+# the tray's free side is pressed up against it, like a lid held shut), and roll about {g}y, free.
+# A mass slides across the tray along {g}x (a slide joint driven by a position actuator,
+# backends/sim_scripts.py). Its weight rolls the tray about the bearing's {g}y axis unless the pad's
+# grasp point moves with it: F (x_cop - x_b) = m g (x_m - x_b).
+TRAY_BEARING = (0.55, -0.15, 0.120)  # the bearing's hinge point in {g} (the tray's mid-plane)
+TRAY_HALF = (0.06, 0.09, 0.002)  # half sizes of the tray plate (x, y, z), m
+TRAY_MASS = 0.10  # kg, the plate
+TRAY_MASS_MOVING = 0.20  # kg, the sliding mass
+TRAY_PITCH_STIFFNESS = 40.0  # N m/rad, the bearing's torsion spring
+TRAY_PRESS_N = 5.0  # the pad force at which the tray is level (sets the spring's preload)
+TRAY_PAD_Y = 0.0  # {g}y of the pad's centre over the tray (the home pose)
+TRAY_MASS_Y = -0.06  # {g}y of the mass's track (between the bearing and the pad)
+TRAY_MASS_SIZE = 0.012  # half size of the mass's cube, m
+
+
+def tray_pitch_springref() -> float:
+    """The spring's rest angle (rad, free side up) that makes the tray level under the design
+    load: k phi0 = F L_pad + m_tray g L_tray + m g L_mass (moments about the pitch axis)."""
+    g = 9.81
+    bx, by, bz = TRAY_BEARING
+    moment = (TRAY_PRESS_N * (TRAY_PAD_Y - by) + TRAY_MASS * g * TRAY_HALF[1]
+              + TRAY_MASS_MOVING * g * (TRAY_MASS_Y - by))
+    return moment / TRAY_PITCH_STIFFNESS
+
+
+# -- scene terrain_roll: a cylinder rolled by the pad over rugged terrain --------------------------
+# (ZMP paper section 3.2.2, Fig. 5 f.) A circular cylinder (the elliptic-cylinder mesh with equal
+# axes, axis along {g}x = {s}y at home) on the table; bumps (capsules across the rolling direction)
+# under one end only, so that rolling over them tilts the cylinder's axis about the rolling
+# direction {g}y: the pad keeps its line contact only by turning about {s}x with the cylinder.
+TERRAIN_CYL_RADIUS = 0.011
+TERRAIN_CYL_LENGTH = 0.100
+TERRAIN_CYL_MASS = 0.10
+TERRAIN_CYL_CENTER_Y = 0.0
+# Bumps: (x offset of the bump's centre from the cylinder's centre, y, radius, half length along x)
+TERRAIN_BUMPS = ((0.035, -0.008, 0.0020, 0.012), (0.035, 0.010, 0.0025, 0.012),
+                 (-0.032, 0.022, 0.0015, 0.010), (0.030, -0.024, 0.0020, 0.014))
+
+# -- scene curved_surface: a fixed cylinder to follow with hybrid force/position control -----------
+# (Surface-following paper.) A large capsule lying along {g}x with its top under the home pose:
+# the pad traces its circular section z(y) = z_c + sqrt(R^2 - y^2) along {g}y.
+CURVED_RADIUS = 0.100
+CURVED_HALF_LENGTH = 0.040  # half length of the capsule's cylinder part along {g}x
+CURVED_TOP_Z = 0.125  # the surface's top (z_c + R)
+CURVED_AXIS_X = 0.55

@@ -96,4 +96,7 @@ def scene_facts(scene: str) -> dict:
         facts.update(clamp_y=S.CANTILEVER_CLAMP_Y, rod_length_m=S.CANTILEVER_SEGMENT_M * S.CANTILEVER_SEGMENTS)
     if scene == "short_bar":
         facts.update(bar_end_y=S.SHORT_BAR_END_Y, bar_length_m=S.SHORT_BAR_LENGTH_M, bar_axis=[0.0, 1.0, 0.0])
+    from backends.sim_scripts import scene_facts as script_facts
+
+    facts.update(script_facts(scene))
     return facts

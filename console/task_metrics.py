@@ -111,6 +111,10 @@ def ellipse(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
 
 METRICS = {"alignment": alignment, "stiffness": stiffness, "ellipse": ellipse}
 
+from console import terrain_metrics  # noqa: E402  (roll-terrain, tray-balance, surface-follow)
+
+METRICS.update(terrain_metrics.METRICS)
+
 
 def task_metrics(result) -> dict[str, Any]:
     """The preset's own metrics and the force error, for the metrics JSON."""

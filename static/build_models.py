@@ -365,11 +365,92 @@ def scene_ellipse_text():
                       table_geom_attrs=' contype="2" conaffinity="2"')
 
 
+def scene_tray_text():
+    """Task tray-balance: a tray on a two-hinge bearing at its -y side (pitch spring preloaded
+    upwards, roll free), a mass sliding across it along {g}x (a position actuator the plant's
+    script drives, backends/sim_scripts.py), the pad pressing on its free side."""
+    bx, by, bz = S.TRAY_BEARING
+    hx, hy, hz = S.TRAY_HALF
+    m, k = S.TRAY_MASS_MOVING, S.TRAY_PITCH_STIFFNESS
+    c = S.TRAY_MASS_SIZE
+    bodies = f"""    <body name="tray_bearing" pos="{f(bx)} {f(by)} {f(bz)}">
+      <geom name="bearing_block" type="box" size="0.012 0.012 0.012" pos="0 -0.012 -0.004" rgba="0.3 0.3 0.32 1"
+            contype="0" conaffinity="0"/>
+      <body name="tray">
+        <joint name="tray_pitch" type="hinge" axis="1 0 0" stiffness="{f(k)}" springref="{f(S.tray_pitch_springref())}"
+               damping="0.5" range="-0.3 0.3"/>
+        <joint name="tray_roll" type="hinge" axis="0 1 0" damping="0.05" range="-0.35 0.35"/>
+        <geom name="tray" type="box" size="{f(hx)} {f(hy)} {f(hz)}" pos="0 {f(hy)} 0" mass="{f(S.TRAY_MASS)}"
+              material="object_mat" friction="0.3 0.005 0.0001"/>
+        <body name="tray_mass" pos="0 {f(S.TRAY_MASS_Y - by)} {f(hz + c)}">
+          <joint name="tray_mass_slide" type="slide" axis="1 0 0" range="{f(-hx + c)} {f(hx - c)}" damping="2"/>
+          <geom name="tray_mass" type="box" size="{f(c)} {f(c)} {f(c)}" mass="{f(m)}" rgba="0.85 0.3 0.25 1"
+                contype="0" conaffinity="0"/>
+        </body>
+      </body>
+    </body>"""
+    extra = f"""
+  <actuator>
+    <position name="tray_mass_drive" joint="tray_mass_slide" kp="200" kv="20" ctrlrange="{f(-hx + c)} {f(hx - c)}"/>
+  </actuator>"""
+    return scene_text("tray_hinged", f"A tray ({2*hx} x {2*hy} m) on a bearing at y = {by}: pitch spring "
+                      f"{k} N m/rad preloaded to be level under {S.TRAY_PRESS_N} N at the pad, roll free; "
+                      f"a {m} kg mass slides across it along x.", bodies).replace(
+        "  </worldbody>\n</mujoco>", "  </worldbody>" + extra + "\n</mujoco>")
+
+
+def terrain_cylinder_vertices():
+    r, hl = S.TERRAIN_CYL_RADIUS, S.TERRAIN_CYL_LENGTH / 2
+    th = np.linspace(0.0, 2 * PI, S.ELLIPSE_FACETS, endpoint=False)
+    ring = np.stack([np.zeros_like(th), r * np.cos(th), r * np.sin(th)], axis=1)
+    return np.vstack([ring + [-hl, 0, 0], ring + [hl, 0, 0]])
+
+
+def scene_terrain_text():
+    """Task roll-terrain: a circular cylinder (axis along {g}x) on the table, bumps under its ends."""
+    r = S.TERRAIN_CYL_RADIUS
+    verts = " ".join(fv(v) for v in terrain_cylinder_vertices())
+    assets = f'\n    <mesh name="terrain_cyl_mesh" vertex="{verts}"/>'
+    cx, cy = ROD_CENTER[0], S.TERRAIN_CYL_CENTER_Y
+    bumps = "\n".join(
+        f'    <geom name="bump_{i}" type="capsule" size="{f(rb)}" fromto="{f(cx + bx - hl)} {f(cy + by)} {f(TABLE_TOP_Z + rb)} '
+        f'{f(cx + bx + hl)} {f(cy + by)} {f(TABLE_TOP_Z + rb)}" rgba="0.45 0.4 0.3 1" '
+        f'friction="1.5 0.005 0.0001" solref="{fv(S.ELLIPSE_SOLREF)}" solimp="{fv(S.ELLIPSE_SOLIMP)}"/>'
+        for i, (bx, by, rb, hl) in enumerate(S.TERRAIN_BUMPS))
+    bodies = f"""    <geom name="table_surface" type="plane" pos="{f(TABLE_CENTER_XY[0])} {f(TABLE_CENTER_XY[1])} {f(TABLE_TOP_Z)}"
+          size="{f(TABLE_HALF_XY[0])} {f(TABLE_HALF_XY[1])} 0.01" rgba="0 0 0 0" friction="1.5 0.005 0.0001"
+          solref="{fv(S.ELLIPSE_SOLREF)}" solimp="{fv(S.ELLIPSE_SOLIMP)}"/>
+{bumps}
+    <body name="terrain_cyl" pos="{f(cx)} {f(cy)} {f(TABLE_TOP_Z + r)}">
+      <freejoint name="terrain_cyl_free"/>
+      <geom name="terrain_cyl" type="mesh" mesh="terrain_cyl_mesh" mass="{f(S.TERRAIN_CYL_MASS)}" material="object_mat"
+            friction="1.5 0.005 0.0001" solref="{fv(S.ELLIPSE_SOLREF)}" solimp="{fv(S.ELLIPSE_SOLIMP)}"
+            user="{S.SDF_USER_ELLIPTIC_CYLINDER} {f(r)} {f(r)} {f(S.TERRAIN_CYL_LENGTH / 2)}"/>
+    </body>"""
+    return scene_text("terrain_roll", f"A cylinder (r = {r} m, length {S.TERRAIN_CYL_LENGTH} m along x) free to roll "
+                      f"on the table over {len(S.TERRAIN_BUMPS)} bumps under its ends.", bodies, assets,
+                      option_attrs=' noslip_iterations="2"', table_geom_attrs=' contype="4" conaffinity="4"')
+
+
+def scene_curved_text():
+    """Task surface-follow: a fixed capsule of radius CURVED_RADIUS along {g}x, its top under the pad."""
+    R, hl = S.CURVED_RADIUS, S.CURVED_HALF_LENGTH
+    zc = S.CURVED_TOP_Z - R
+    bodies = f"""    <body name="curved" pos="{f(S.CURVED_AXIS_X)} 0 {f(zc)}">
+      <geom name="curved" type="capsule" size="{f(R)}" fromto="{f(-hl)} 0 0 {f(hl)} 0 0" material="rod_mat"/>
+    </body>"""
+    return scene_text("curved_surface", f"A fixed cylinder (capsule r = {R} m along x, axis at z = {zc:.3f} m): "
+                      f"its circular top, {S.CURVED_TOP_Z} m high, to follow.", bodies)
+
+
 SCENES = {
     "rod_on_table": scene_rod_text,
     "short_bar": scene_short_bar_text,
     "cantilever_rod": scene_cantilever_text,
     "ellipse_on_table": scene_ellipse_text,
+    "tray_hinged": scene_tray_text,
+    "terrain_roll": scene_terrain_text,
+    "curved_surface": scene_curved_text,
 }
 
 
