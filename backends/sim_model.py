@@ -115,16 +115,36 @@ def tray_pitch_springref() -> float:
 
 # -- scene terrain_roll: a cylinder rolled by the pad over rugged terrain --------------------------
 # (ZMP paper section 3.2.2, Fig. 5 f.) A circular cylinder (the elliptic-cylinder mesh with equal
-# axes, axis along {g}x = {s}y at home) on the table; bumps (capsules across the rolling direction)
-# under one end only, so that rolling over them tilts the cylinder's axis about the rolling
-# direction {g}y: the pad keeps its line contact only by turning about {s}x with the cylinder.
+# axes, axis along {g}x = {s}y at home) rolls along {g}y on two rails under its ends: chains of
+# capsules whose heights follow a rugged profile, different under each end, so that rolling over
+# them tilts the cylinder's axis about the rolling direction {g}y: the pad keeps its line contact
+# only by turning about {s}x with the cylinder. Rails rather than bumps on the table: a convex
+# mesh touches a capsule at one point, so a bump under one end with the table under the other
+# left the cylinder a see-saw that the pad's own tilt levered; two rails carry both ends always.
 TERRAIN_CYL_RADIUS = 0.011
 TERRAIN_CYL_LENGTH = 0.100
 TERRAIN_CYL_MASS = 0.10
+TERRAIN_FACETS = 48  # vertices around the section of the convex mesh (its cost grows with them)
 TERRAIN_CYL_CENTER_Y = 0.0
-# Bumps: (x offset of the bump's centre from the cylinder's centre, y, radius, half length along x)
-TERRAIN_BUMPS = ((0.035, -0.008, 0.0020, 0.012), (0.035, 0.010, 0.0025, 0.012),
-                 (-0.032, 0.022, 0.0015, 0.010), (0.030, -0.024, 0.0020, 0.014))
+TERRAIN_RAIL_X = 0.040  # the rails run along {g}y at x = +-this from the cylinder's centre
+TERRAIN_RAIL_RADIUS = 0.0025
+TERRAIN_RAIL_STEP = 0.004  # length of one capsule of a rail along y
+TERRAIN_RAIL_HALF_LENGTH = 0.044
+# cosine bumps (centre y, half width, height) on each rail, metres
+TERRAIN_BUMPS = {+1: ((0.013, 0.007, 0.0030), (-0.022, 0.006, 0.0015)),
+                 -1: ((-0.012, 0.007, 0.0030), (0.021, 0.006, 0.0015))}
+
+
+def terrain_height(side: int, y: np.ndarray | float) -> np.ndarray:
+    """The height (m) of rail ``side`` (+1: +x end, -1: -x end) above its base at ``y`` (from the
+    cylinder's start)."""
+    y = np.asarray(y, float)
+    h = np.zeros_like(y)
+    for c, w, a in TERRAIN_BUMPS[side]:
+        inside = np.abs(y - c) < w
+        h = h + np.where(inside, a * 0.5 * (1.0 + np.cos(np.pi * (y - c) / w)), 0.0)
+    return h
+
 
 # -- scene curved_surface: a fixed cylinder to follow with hybrid force/position control -----------
 # (Surface-following paper.) A large capsule lying along {g}x with its top under the home pose:

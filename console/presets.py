@@ -10,7 +10,8 @@ pad's border pressing across an object), ``{"time_s": T}`` after T s in the phas
 since the phase began), ``integrate`` (twist rows whose setpoint accumulates the servo's
 correction instead of being an offset from the measured pose: a constant feature error then
 becomes a constant speed, the papers' way of sliding along an edge) and ``wave`` (a setpoint
-that moves as a square or triangle wave).
+that moves as a square or triangle wave). A ``P`` entry may carry a third element, a switch
+(``["ZMP_y", "w_x", "$use_zmp"]``): the entry is used only when it is true.
 
 **Parameters.** ``params`` declares the task's named parameters, each with a default, a valid
 range and a unit; any string ``"$name"`` in the preset is replaced by the parameter's value.
@@ -228,7 +229,8 @@ class Phase:
             if v is not None:
                 value = check_setpoint(k, v)  # raises for unknown names too
                 s[SHAT_NAMES.index(k)] = value
-        P = Projection.from_entries([tuple(e) for e in d.get("P", [])])
+        # an entry [feature, twist, on] is used only when ``on`` (e.g. "$use_zmp") is true
+        P = Projection.from_entries([tuple(e[:2]) for e in d.get("P", []) if len(e) < 3 or bool(e[2])])
         missing = [f for f in P.active_features() if not np.isfinite(s[SHAT_NAMES.index(f)])]
         if missing:
             raise ValueError(f"phase {d.get('name')!r}: active feature(s) {', '.join(missing)} need a setpoint")

@@ -401,7 +401,7 @@ def scene_tray_text():
 
 def terrain_cylinder_vertices():
     r, hl = S.TERRAIN_CYL_RADIUS, S.TERRAIN_CYL_LENGTH / 2
-    th = np.linspace(0.0, 2 * PI, S.ELLIPSE_FACETS, endpoint=False)
+    th = np.linspace(0.0, 2 * PI, S.TERRAIN_FACETS, endpoint=False)
     ring = np.stack([np.zeros_like(th), r * np.cos(th), r * np.sin(th)], axis=1)
     return np.vstack([ring + [-hl, 0, 0], ring + [hl, 0, 0]])
 
@@ -412,24 +412,28 @@ def scene_terrain_text():
     verts = " ".join(fv(v) for v in terrain_cylinder_vertices())
     assets = f'\n    <mesh name="terrain_cyl_mesh" vertex="{verts}"/>'
     cx, cy = ROD_CENTER[0], S.TERRAIN_CYL_CENTER_Y
-    bumps = "\n".join(
-        f'    <geom name="bump_{i}" type="capsule" size="{f(rb)}" fromto="{f(cx + bx - hl)} {f(cy + by)} {f(TABLE_TOP_Z + rb)} '
-        f'{f(cx + bx + hl)} {f(cy + by)} {f(TABLE_TOP_Z + rb)}" rgba="0.45 0.4 0.3 1" '
-        f'friction="1.5 0.005 0.0001" solref="{fv(S.ELLIPSE_SOLREF)}" solimp="{fv(S.ELLIPSE_SOLIMP)}"/>'
-        for i, (bx, by, rb, hl) in enumerate(S.TERRAIN_BUMPS))
-    bodies = f"""    <geom name="table_surface" type="plane" pos="{f(TABLE_CENTER_XY[0])} {f(TABLE_CENTER_XY[1])} {f(TABLE_TOP_Z)}"
-          size="{f(TABLE_HALF_XY[0])} {f(TABLE_HALF_XY[1])} 0.01" rgba="0 0 0 0" friction="1.5 0.005 0.0001"
-          solref="{fv(S.ELLIPSE_SOLREF)}" solimp="{fv(S.ELLIPSE_SOLIMP)}"/>
-{bumps}
-    <body name="terrain_cyl" pos="{f(cx)} {f(cy)} {f(TABLE_TOP_Z + r)}">
+    rr = S.TERRAIN_RAIL_RADIUS
+    ys = np.arange(-S.TERRAIN_RAIL_HALF_LENGTH, S.TERRAIN_RAIL_HALF_LENGTH + 1e-9, S.TERRAIN_RAIL_STEP)
+    rails = []
+    for side in (+1, -1):
+        z = TABLE_TOP_Z + rr + S.terrain_height(side, ys)
+        x = cx + side * S.TERRAIN_RAIL_X
+        for i in range(len(ys) - 1):
+            rails.append(f'    <geom name="rail_{"p" if side > 0 else "m"}_{i}" type="capsule" size="{f(rr)}" '
+                         f'fromto="{f(x)} {f(cy + ys[i])} {f(z[i])} {f(x)} {f(cy + ys[i + 1])} {f(z[i + 1])}" '
+                         f'rgba="0.45 0.4 0.3 1" friction="1.5 0.005 0.0001" solref="{fv(S.ELLIPSE_SOLREF)}" '
+                         f'solimp="{fv(S.ELLIPSE_SOLIMP)}"/>')
+    z0 = TABLE_TOP_Z + 2 * rr + r  # at rest on the rails' flat start
+    bodies = "\n".join(rails) + f"""
+    <body name="terrain_cyl" pos="{f(cx)} {f(cy)} {f(z0)}">
       <freejoint name="terrain_cyl_free"/>
       <geom name="terrain_cyl" type="mesh" mesh="terrain_cyl_mesh" mass="{f(S.TERRAIN_CYL_MASS)}" material="object_mat"
             friction="1.5 0.005 0.0001" solref="{fv(S.ELLIPSE_SOLREF)}" solimp="{fv(S.ELLIPSE_SOLIMP)}"
             user="{S.SDF_USER_ELLIPTIC_CYLINDER} {f(r)} {f(r)} {f(S.TERRAIN_CYL_LENGTH / 2)}"/>
     </body>"""
     return scene_text("terrain_roll", f"A cylinder (r = {r} m, length {S.TERRAIN_CYL_LENGTH} m along x) free to roll "
-                      f"on the table over {len(S.TERRAIN_BUMPS)} bumps under its ends.", bodies, assets,
-                      option_attrs=' noslip_iterations="2"', table_geom_attrs=' contype="4" conaffinity="4"')
+                      f"along y on two rugged rails under its ends (x = +-{S.TERRAIN_RAIL_X} m).", bodies, assets,
+                      option_attrs=' noslip_iterations="2"')
 
 
 def scene_curved_text():
