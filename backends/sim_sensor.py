@@ -58,6 +58,9 @@ lists the device's: saturation near 2.9 N, less sensitive border cells, drift, h
      (docs/method.md §8), so readings are multiples of S / 4095 = 0.71 mN (0 = off).
   7. threshold: readings below ``threshold_n`` read 0, like the WTS's own threshold
      (command 0x34); without it, clipped noise alone would sum to ~0.3 N over 84 cells.
+  8. binary (``binary``, off by default): each cell reads ``binary_on_n`` if its reading is above
+     ``binary_threshold_n``, else 0: the on/off sensor of the surface-following paper, whose
+     image carries the contact's geometry and no force (task surface-follow).
   8. clip to [0, S]: the reading is never negative and never above full scale; NaN/inf
      (from a diverged simulation) read as 0 / S.
 
@@ -113,11 +116,15 @@ class SensorParams:
     adc_counts: int = 4095             # full-scale counts of the 12-bit reading (0 = no quantisation)
     latency_frames: int = 1            # frames between the contact state and the frame that reports it
     match_moments: bool = True         # tilt the image so that its CoP is the contacts' (elastic) CoP
+    binary: bool = False               # on/off cells (the surface-following paper's binary sensor)
+    binary_threshold_n: float = 0.05   # binary: a cell reads on above this (after the other effects)
+    binary_on_n: float = 0.1           # binary: the value an "on" cell reports, N
 
     def validate(self) -> None:
         if not (self.rate_hz > 0 and self.saturation_n > 0):
             raise ValueError("rate_hz and saturation_n must be positive")
-        for name in ("noise_std_n", "drift_n_per_s", "psf_sigma_mm", "threshold_n", "hysteresis"):
+        for name in ("noise_std_n", "drift_n_per_s", "psf_sigma_mm", "threshold_n", "hysteresis",
+                     "binary_threshold_n", "binary_on_n"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
@@ -608,6 +615,7 @@ class SimTactileSensor:
         self._true = np.zeros((N_ROWS, N_COLS))
         self._work = np.zeros(N_CELLS)
         self._rand = np.zeros(N_CELLS)
+        self._on = np.zeros(N_CELLS, dtype=bool)
         self._drift = np.zeros(N_CELLS)
         self._memory = np.zeros(N_CELLS)
         self._last_ln = np.zeros(N_CELLS)
@@ -768,6 +776,9 @@ class SimTactileSensor:
             self._rand.fill(0.0)
         sensor_effects(x, p.hysteresis, self._memory, self._last_ln, self._sens, self._knee, self._sat,
                        self._drift, self._rand, int(p.adc_counts), p.threshold_n, x)
+        if p.binary:  # 8. binary: every cell reads only on / off (the surface-following paper's sensor)
+            np.greater(x, p.binary_threshold_n, out=self._on)
+            np.multiply(self._on, p.binary_on_n, out=x)
         if out is None:
             return x.reshape(N_ROWS, N_COLS).copy()
         out.reshape(-1)[:] = x

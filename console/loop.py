@@ -43,6 +43,7 @@ from console import robot
 from console import servo as servo_mod
 from console.backend import Backend, BackendError
 from console.features import FeatureExtractor, FeatureParams, TactileFeatures
+from console.hybrid import HybridExplorer
 from console.impedance import CartesianImpedance, ImpedanceParams
 from console.jacobian import SHAT_NAMES, TWIST_NAMES, transform_features
 from console.pacer import Pacer
@@ -251,6 +252,7 @@ class ControlLoop:
         self.safety = SafetyMonitor(limits, robot.Q_MIN.copy(), robot.Q_MAX.copy(), robot.QD_MAX.copy())
         self.timing = TimingStats()
         self.history = History(int(history_s * backend.tactile_rate_hz) + 16)
+        self.hybrid = HybridExplorer(rate_hz=backend.tactile_rate_hz)  # phases with "hybrid" (surface-follow)
         self.x_des = Pose()
         self.backend_error = ""  # the message of the last BackendError, until the backend answers
         self.s_hat = np.zeros(6)
@@ -297,11 +299,13 @@ class ControlLoop:
         self._phase_t0 = backend_time
         self._phase_p0: np.ndarray | None = None  # set at the phase's first servo frame (with _phase_t0)
         self._slide_pending = ph.slide is not None
+        self.hybrid.configure(ph.hybrid)
 
     def _start_approach(self, t: float, p: np.ndarray, R: np.ndarray) -> None:
         """Guarded approach from (p, R): first to the preset's start pose (in free space, only
         the first time), then along {s}z until the contact force exceeds its threshold."""
         self.phase = "approach"
+        self.hybrid.stop()
         self._approach_t0 = t
         st = self.preset.start
         self._move_from = (p.copy(), R.copy())
@@ -427,6 +431,7 @@ class ControlLoop:
 
     def _freeze(self) -> None:
         self._jog = None
+        self.hybrid.stop()
         st = self.backend.read_state()
         kin = self.impedance.kinematics(st.q, st.qd)
         self.x_des.assign(kin.p, kin.R)
@@ -497,7 +502,11 @@ class ControlLoop:
         if self.safety.check(st.q, kin.p, force, st.qd) == ESTOP and prev != ESTOP:
             self.x_des.assign(kin.p, kin.R)
             self.servo.reset(kin.p, kin.R)
-        tau = self.impedance.torque(st.q, st.qd, self.x_des.p, self.x_des.R)
+        hyb = self.hybrid.engaged and self.safety.state == OK and not self.paused and self.phase == "servo"
+        p_des = self.hybrid.position_setpoint(kin.p, self.x_des.p) if hyb else self.x_des.p
+        tau = self.impedance.torque(st.q, st.qd, p_des, self.x_des.R)
+        if hyb:  # the normal force through J^T (docs/method.md §6, surface-follow)
+            self.hybrid.add_force(tau, kin.J, self.impedance.tau_max)
         if b.wants_pose:
             self._command_pose()
         b.command_torque(tau)
@@ -579,11 +588,20 @@ class ControlLoop:
             self._start_slide(ph)
         if ph.wave is not None:  # a setpoint that moves with time (square or triangle wave)
             self.s_des[SHAT_NAMES.index(ph.wave.feature)] = ph.wave.value(t - self._phase_t0)
+        if ph.hybrid is not None:  # the surface-following paper's safety rule: the phase's position limits
+            why = self.hybrid.outside_limits(p)
+            if why:
+                self.safety.hold(f"phase {ph.name!r}: {why}")
+                self._freeze()
+                return
         try:
             x = self.servo.update(self.s_hat, self.s_des, self.P, p, R)
         except ValueError as e:  # e.g. an active feature without a setpoint: hold, say why
             self.safety.hold(str(e))
             self._freeze()
+            return
+        if ph.hybrid is not None:  # translation from the hybrid law, rotation from the servo
+            self.x_des.assign(self.hybrid.update(feats.force, p, R), x.R)
             return
         self.x_des.assign(x.p, x.R)
 

@@ -11,7 +11,9 @@ since the phase began), ``integrate`` (twist rows whose setpoint accumulates the
 correction instead of being an offset from the measured pose: a constant feature error then
 becomes a constant speed, the papers' way of sliding along an edge) and ``wave`` (a setpoint
 that moves as a square or triangle wave). A ``P`` entry may carry a third element, a switch
-(``["ZMP_y", "w_x", "$use_zmp"]``): the entry is used only when it is true.
+(``["ZMP_y", "w_x", "$use_zmp"]``): the entry is used only when it is true. ``hybrid``
+(``console/hybrid.py``): the phase follows a surface with hybrid force/position control, the
+normal force through J^T and a tangential step per cycle, inside the phase's position limits.
 
 **Parameters.** ``params`` declares the task's named parameters, each with a default, a valid
 range and a unit; any string ``"$name"`` in the preset is replaced by the parameter's value.
@@ -221,6 +223,7 @@ class Phase:
     wave: Wave | None = None
     slide: dict | None = None  # {"feature": "CoP_x", "speed_mm_s": v}: the setpoint offset that slides at v
     note: str = ""  # what this phase does, for the console
+    hybrid: Any = None  # console.hybrid.HybridSpec: hybrid force/position exploration (surface-follow)
 
     @classmethod
     def from_dict(cls, d: dict) -> "Phase":
@@ -256,8 +259,13 @@ class Phase:
                 raise ValueError(f"phase {d.get('name')!r}: slide needs an active feature on an integrate row, "
                                  f"got {feat!r}")
             slide = {"feature": feat, "axis": axis, "speed_mm_s": float(slide["speed_mm_s"])}
+        hybrid = None
+        if d.get("hybrid") is not None:
+            from console.hybrid import HybridSpec
+
+            hybrid = HybridSpec.from_dict(d["hybrid"], d.get("name", "servo"))
         return cls(d.get("name", "servo"), s, P, int(d.get("a1", 1)), int(d.get("a2", 1)),
-                   formation, until, integrate, wave, slide, d.get("note", ""))
+                   formation, until, integrate, wave, slide, d.get("note", ""), hybrid)
 
 
 @dataclass

@@ -15,7 +15,7 @@ tilt, the rolled cylinder's axis, the true contact force) and the scene's geomet
   ``contact_losses`` (lost-contact events), ``use_zmp``.
 - ``surface``: ``contact_kept``, ``normal_force_rms_error_n`` (true contact force against f_des
   while exploring), ``normal_force_rms_error_sensor_n`` (the image's force, analog mode),
-  ``path_length_mm`` (the traced contact path in {g}), ``profile_error_rms_mm`` (the traced
+  ``path_length_mm`` (the traced contact path in {g}, 100 ms means), ``profile_error_rms_mm`` (the traced
   points' distance from the true surface), ``binary_sensor``.
 """
 from __future__ import annotations
@@ -96,6 +96,18 @@ def terrain(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     return out
 
 
+PATH_BIN = 10  # frames (100 ms) averaged per point of the traced path: its length is not the CoP's noise
+
+
+def path_length_mm(pts: np.ndarray, k: int = PATH_BIN) -> float:
+    """Length (mm) of the traced contact path: the points averaged in bins of ``k`` frames."""
+    m = len(pts) // k
+    if m < 2:
+        return 0.0
+    b = pts[:m * k].reshape(m, k, 3).mean(axis=1)
+    return float(1e3 * np.sum(np.linalg.norm(np.diff(b, axis=0), axis=1)))
+
+
 def surface(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     cfg = result.preset.task.get("surface", {})
     steps = cfg.get("steps")
@@ -114,7 +126,7 @@ def surface(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     if not sel.any():
         return out
     pts = series["cop_g"][sel]
-    out["path_length_mm"] = float(1e3 * np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+    out["path_length_mm"] = path_length_mm(pts)
     out["traced_points"] = int(len(pts))
     if not binary:
         e = series["s_hat"][sel, F] - f_des
