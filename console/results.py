@@ -254,6 +254,10 @@ ENTRIES: list[Entry] = [
           [Run("roll-ellipse", 50.0)], _ellipse_verdict, _ellipse_plot, ("roll-ellipse",)),
 ]
 
+from console.results_terrain import ENTRIES as _TERRAIN  # noqa: E402  (roll-terrain, tray-balance, surface-follow)
+
+ENTRIES += _TERRAIN
+
 
 def _fragment_path(out_dir: Path, name: str) -> Path:
     return out_dir / "results" / f"{name}.md"

@@ -9,7 +9,9 @@ tilt, the rolled cylinder's axis, the true contact force) and the scene's geomet
 - ``tray``: ``max_tilt_deg`` (the tray's largest angle from level while the mass crosses it),
   ``max_roll_deg``, ``max_pitch_deg``, ``grasp_travel_mm`` (how far the grasp point moved along
   {g}x), ``mass_travel_mm``.
-- ``terrain``: ``force_rms_error_n`` (RMS of f - f_des while rolling), ``max_tilt_deg`` (the
+- ``terrain``: ``force_rms_error_n`` (RMS of f - f_des over the roll, from its first to its last
+  frame, lost-contact frames counting f = 0), ``force_rms_error_true_n`` (the same with the true
+  contact force), ``max_tilt_deg`` (the
   largest angle between the pad's face and the rolled cylinder's axis, i.e. how far the pad
   leans against the line it rolls), ``max_pad_tilt_world_deg`` (the pad's own tilt from level),
   ``contact_losses`` (lost-contact events), ``use_zmp``.
@@ -67,15 +69,27 @@ def _rolling(series: dict[str, np.ndarray], steps) -> np.ndarray:
     return sel
 
 
+def _roll_window(series: dict[str, np.ndarray], sel: np.ndarray) -> np.ndarray:
+    """Every frame from the first to the last selected one (whatever the loop's phase)."""
+    idx = np.flatnonzero(sel)
+    out = np.zeros_like(sel)
+    if idx.size:
+        out[idx[0]:idx[-1] + 1] = True
+    return out
+
+
 def terrain(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     cfg = result.preset.task.get("terrain", {})
     sel = _rolling(series, cfg.get("steps"))
     out: dict[str, Any] = {"use_zmp": bool(result.preset.values.get("use_zmp", True)),
                            "force_rms_error_n": None, "max_tilt_deg": None,
                            "contact_losses": len(result.loop.lost_events)}
-    fs = sel & np.isfinite(series["s_des"][:, F])
-    if fs.any():
-        e = series["s_hat"][fs, F] - series["s_des"][fs, F]
+    # the force error over the whole roll, lost-contact frames included (a lost contact is the
+    # largest force error there is; the re-approach frames are not servo frames)
+    roll = _roll_window(series, sel)
+    f_des = float(result.preset.values.get("force_n", 5.0))
+    if roll.any():
+        e = np.where(series["contact"][roll], series["s_hat"][roll, F], 0.0) - f_des
         out["force_rms_error_n"] = float(np.sqrt(np.mean(e * e)))
     R = series["R"][sel]
     if len(R):
@@ -93,6 +107,9 @@ def terrain(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
         cyl_tilt = np.degrees(np.arcsin(np.clip(np.abs(axis[:, 2]), 0.0, 1.0)))
         out["max_cylinder_tilt_deg"] = float(np.max(cyl_tilt))
         out["cylinder_travel_mm"] = float(1e3 * np.ptp(_truth_at(log, t, "cyl_y")))
+        if roll.any():
+            ft = _truth_at(log, series["t"][roll], "contact_force_n")
+            out["force_rms_error_true_n"] = float(np.sqrt(np.mean((ft - f_des) ** 2)))
     return out
 
 
@@ -150,3 +167,48 @@ def surface(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
 
 
 METRICS = {"tray": tray, "terrain": terrain, "surface": surface}
+
+
+def surface_profile_error_mm(pts: np.ndarray, facts: dict) -> np.ndarray | None:
+    """Signed distance (mm) of contact points (n, 3) in {g} from the scene's cylinder surface."""
+    if not facts or "surface_radius_m" not in facts or not len(pts):
+        return None
+    c, a = np.asarray(facts["surface_axis_point"], float), np.asarray(facts["surface_axis"], float)
+    d = pts - c
+    return 1e3 * (np.linalg.norm(d - np.outer(d @ a, a), axis=1) - facts["surface_radius_m"])
+
+
+def live_lines(series: dict[str, np.ndarray], metrics: list[str], facts: dict | None,
+               force_n: float | None = None) -> list[str]:
+    """What the console's Estimates panel shows for these tasks, from the streamed columns
+    (t, step, contact, p, f, cop_g; ``panels/estimates.py``): the traced profile (surface), the
+    tray's centre of mass from the moment balance on the pad (tray), the rolling force (terrain)."""
+    out: list[str] = []
+    contact = series["contact"]
+    pts = series["cop_g"][contact]
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    f = series["s"][:, F]
+    if "surface" in metrics:
+        err = surface_profile_error_mm(pts, facts or {})
+        line = f"surface: traced path {path_length_mm(pts):.0f} mm, {len(pts)} points"
+        if err is not None and len(err):
+            line += f", profile error {np.sqrt(np.mean(err * err)):.2f} mm RMS against the scene's cylinder"
+        out.append(line)
+    if "tray" in metrics and contact.any():
+        p = series["p"][contact]
+        line = f"tray: grasp point at {{g}}x {1e3 * p[-1, 0]:.1f} mm (moved {1e3 * np.ptp(p[:, 0]):.1f} mm)"
+        if facts and "tray_bearing" in facts and len(pts):
+            # roll balance about the bearing's {g}y axis: m g (x_m - x_b) = F (x_cop - x_b)
+            xb, m = facts["tray_bearing"][0], facts["tray_mass_kg"]
+            k = min(10, len(pts))
+            fk = float(np.mean(f[contact][-k:]))
+            x_m = xb + fk * (float(np.mean(pts[-k:, 0])) - xb) / (m * 9.81)
+            line += f"; the mass estimated at {{g}}x {1e3 * x_m:.1f} mm from the moment on the pad"
+        out.append(line)
+    if "terrain" in metrics and force_n is not None:
+        roll = series["step"] >= 1
+        if roll.any():
+            e = np.where(contact[roll], f[roll], 0.0) - force_n
+            out.append(f"terrain: force RMS error {np.sqrt(np.mean(e * e)):.2f} N while rolling, "
+                       f"{int(np.sum(np.diff(contact[roll].astype(int)) < 0))} contact losses")
+    return out

@@ -8,7 +8,10 @@ bounded buffer per task load (reset when a task or scene is loaded) and runs the
 
 - the contact point cloud (every contact frame's CoP in {g}), drawn in 3D (``Scene3D.set_cloud``);
 - ``stiffness``: the stiffness profile k(position) along the slide once it started (every 2 s);
-- ``ellipse``: the reconstructed axes from the roll, drawn in 3D as a section at the object.
+- ``ellipse``: the reconstructed axes from the roll, drawn in 3D as a section at the object;
+- ``surface`` / ``tray`` / ``terrain``: the traced profile and its error against the scene's
+  cylinder, the tray's centre of mass from the moment on the pad, the rolling force
+  (``console.terrain_metrics.live_lines``).
 
 ``EstimatesPanel`` shows per browser a small stiffness-against-position plot (log k, OpenCV)
 and the numbers: "stiffness: N bins", points collected, k at start / end, ellipse axes.
@@ -23,7 +26,7 @@ from types import SimpleNamespace
 import cv2
 import numpy as np
 
-from console import estimators, task_metrics
+from console import estimators, task_metrics, terrain_metrics
 from panels.common import set_jpeg
 
 MAX_FRAMES = 40_000  # buffered frames per task load; when full, every other one is dropped
@@ -52,6 +55,7 @@ class EstimateData:
         self.stiffness_msg = ""
         self.ellipse: dict | None = None
         self.ellipse_msg = ""
+        self.task_lines: list[str] = []  # roll-terrain, tray-balance, surface-follow (console/terrain_metrics.py)
         self.estimated_version = -1
         self._last_estimate = 0.0
         self.estimate_ms = 0.0
@@ -70,6 +74,7 @@ class EstimateData:
                 self.n = 0
                 self.stiffness = self.ellipse = None
                 self.stiffness_msg = self.ellipse_msg = ""
+                self.task_lines = []
                 self._last_estimate = 0.0
             m = len(msg["t"])
             if self.n + m > MAX_FRAMES:  # keep the whole run at half the density (the probe phases stay)
@@ -103,7 +108,7 @@ class EstimateData:
         """Run the task's estimators at most every ``ESTIMATE_EVERY_S``; True when they ran."""
         metrics = self.cfg.get("metrics", [])
         if (self.version == self.estimated_version or now - self._last_estimate < ESTIMATE_EVERY_S
-                or not any(m in metrics for m in ("stiffness", "ellipse"))):
+                or not any(m in metrics for m in ("stiffness", "ellipse", *terrain_metrics.METRICS))):
             return False
         self._last_estimate = now
         with self.lock:
@@ -112,7 +117,9 @@ class EstimateData:
         t0 = time.perf_counter()
         stiff = ell = None
         smsg = emsg = ""
+        lines: list[str] = []
         try:
+            lines = terrain_metrics.live_lines(series, metrics, facts, cfg.get("terrain", {}).get("force_n"))
             if "stiffness" in metrics:
                 stiff, smsg = self._stiffness(series, cfg)
             if "ellipse" in metrics:
@@ -126,6 +133,7 @@ class EstimateData:
             if key == self.key:
                 self.stiffness, self.stiffness_msg = stiff, smsg
                 self.ellipse, self.ellipse_msg = ell, emsg
+                self.task_lines = lines
                 self.estimate_ms = (time.perf_counter() - t0) * 1e3
         return True
 
@@ -162,7 +170,8 @@ class EstimateData:
             npts = int(self.cols["contact"][:n].sum())
             metrics = self.cfg.get("metrics", [])
             ms = self.estimate_ms
-        lines = [f"task **{task or '-'}**: {n} frames, {npts} contact points"]
+            task_lines = list(self.task_lines)
+        lines = [f"task **{task or '-'}**: {n} frames, {npts} contact points", *task_lines]
         if "stiffness" in metrics:
             if stiff is not None:
                 k = stiff["estimate_n_per_mm"]

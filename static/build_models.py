@@ -432,8 +432,7 @@ def scene_terrain_text():
             user="{S.SDF_USER_ELLIPTIC_CYLINDER} {f(r)} {f(r)} {f(S.TERRAIN_CYL_LENGTH / 2)}"/>
     </body>"""
     return scene_text("terrain_roll", f"A cylinder (r = {r} m, length {S.TERRAIN_CYL_LENGTH} m along x) free to roll "
-                      f"along y on two rugged rails under its ends (x = +-{S.TERRAIN_RAIL_X} m).", bodies, assets,
-                      option_attrs=' noslip_iterations="2"')
+                      f"along y on two rugged rails under its ends (x = +-{S.TERRAIN_RAIL_X} m).", bodies, assets)
 
 
 def scene_curved_text():

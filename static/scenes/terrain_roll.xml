@@ -2,7 +2,7 @@
 <!-- A cylinder (r = 0.011 m, length 0.1 m along x) free to roll along y on two rugged rails under its ends (x = +-0.04 m). -->
 <mujoco model="terrain_roll">
   <include file="../lwr4plus.xml"/>
-  <option timestep="0.001" integrator="implicitfast" cone="pyramidal" noslip_iterations="2"></option>
+  <option timestep="0.001" integrator="implicitfast" cone="pyramidal"></option>
   <size nuser_geom="4"/>
   <visual><global offwidth="640" offheight="480"/></visual>
   <asset>
