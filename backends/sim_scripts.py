@@ -161,8 +161,11 @@ def scene_facts(scene: str) -> dict:
         return {"tray_bearing": list(S.TRAY_BEARING), "tray_mass_kg": S.TRAY_MASS_MOVING,
                 "tray_press_n": S.TRAY_PRESS_N}
     if scene == "terrain_roll":
+        y = np.linspace(-S.TERRAIN_RAIL_HALF_LENGTH, S.TERRAIN_RAIL_HALF_LENGTH, 89)
         return {"cylinder_radius_m": S.TERRAIN_CYL_RADIUS, "rail_x_m": S.TERRAIN_RAIL_X,
-                "bumps": {str(k): [list(b) for b in v] for k, v in S.TERRAIN_BUMPS.items()}}
+                "bumps": {str(k): [list(b) for b in v] for k, v in S.TERRAIN_BUMPS.items()},
+                "rail_profile_m": {"y": y.tolist(), "+x": S.terrain_height(+1, y).tolist(),
+                                   "-x": S.terrain_height(-1, y).tolist()}}
     if scene == "curved_surface":
         return {"surface_axis_point": [S.CURVED_AXIS_X, 0.0, S.CURVED_TOP_Z - S.CURVED_RADIUS],
                 "surface_axis": [1.0, 0.0, 0.0], "surface_radius_m": S.CURVED_RADIUS}

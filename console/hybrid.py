@@ -1,4 +1,4 @@
-"""Hybrid force/position surface following (the surface-following paper; docs/method.md §6, §12).
+"""Hybrid force/position surface following (the surface-following paper; docs/method.md §6).
 
 Each tactile cycle (100 Hz; the paper's finger ran at about 80 Hz) of a phase with ``hybrid``:
 

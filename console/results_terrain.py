@@ -36,8 +36,6 @@ def _lean_deg(r):
 
 
 def _terrain_plot(rs, path):
-    from backends import sim_model as S  # the terrain's profile, for the figure only
-
     plt = _plt()
     fig, ax = plt.subplots(3, 1, figsize=(6.4, 6.4), sharex=True)
     for r, lab, c in ((rs[1], "without ZMP (w_x held)", "tab:red"), (rs[0], "with ZMP: P[ZMP_y, w_x]", "k")):
@@ -53,9 +51,12 @@ def _terrain_plot(rs, path):
     ax[2].set_xlabel("time (s)")
     ax[0].legend(loc="lower left", fontsize=7)
     ins = ax[2].inset_axes([0.72, 0.62, 0.26, 0.34])
-    y = np.linspace(-S.TERRAIN_RAIL_HALF_LENGTH, S.TERRAIN_RAIL_HALF_LENGTH, 200)
-    for side, c in ((+1, "tab:blue"), (-1, "tab:green")):
-        ins.plot(1e3 * y, 1e3 * S.terrain_height(side, y), color=c, lw=1)
+    prof = (rs[0].loop.backend.ground_truth("scene") or {}).get("rail_profile_m")
+    if prof:
+        y = np.asarray(prof["y"])
+        for side, c in (("+x", "tab:blue"), ("-x", "tab:green")):
+            ins.plot(1e3 * y, 1e3 * np.asarray(prof[side]), color=c, lw=1, label=f"{side} end")
+        ins.legend(fontsize=5, loc="upper left")
     ins.set_title("rails (mm)", fontsize=6)
     ins.tick_params(labelsize=5)
     fig.suptitle("Rolling a cylinder over rugged terrain (ZMP paper 3.2.2, Fig. 5 f)")
