@@ -50,7 +50,7 @@ def _terrain_plot(rs, path):
     ax[2].set_ylabel("cylinder axis\ntilt (deg)")
     ax[2].set_xlabel("time (s)")
     ax[0].legend(loc="lower left", fontsize=7)
-    ins = ax[2].inset_axes([0.72, 0.62, 0.26, 0.34])
+    ins = ax[2].inset_axes([0.03, 0.08, 0.26, 0.34])
     prof = (rs[0].loop.backend.ground_truth("scene") or {}).get("rail_profile_m")
     if prof:
         y = np.asarray(prof["y"])
