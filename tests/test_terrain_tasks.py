@@ -241,3 +241,35 @@ def test_surface_follow_phase_limit_holds():
     assert r.loop.safety.state == "hold"
     assert "position limit: sensor y" in r.loop.safety.reason and "explore towards +y" in r.loop.safety.reason
     assert 1e3 * r.loop.history.p[r.loop.history.n - 1, 1] < 10.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task,line", [
+    ("surface-follow", r"surface: traced path \d+ mm, \d+ points, profile error 0\.\d\d mm RMS"),
+    ("tray-balance", r"tray: grasp point at \{g\}x \d+\.\d mm .*the mass estimated at \{g\}x \d+\.\d mm"),
+    ("roll-terrain", r"terrain: force RMS error \d\.\d\d N while rolling, \d+ contact losses"),
+])
+def test_live_estimates_of_a_run(task, line):
+    """The Estimates panel's pipeline on a real run: the control process's estimate messages
+    (``ControlProcess.send_estimates``) into the console's ``EstimateData``, whose summary shows the
+    task's live line (the browser test shows it on the page)."""
+    import re
+    from types import SimpleNamespace
+
+    from console.control_process import ControlProcess
+    from panels.estimates import EstimateData
+
+    pre = load_preset(task)
+    r = run_task(pre, 6.0 if task != "roll-terrain" else 7.0, factory, seed=0)
+    cp = ControlProcess.__new__(ControlProcess)
+    msgs = []
+    cp.conn, cp.loop_id, cp.scene_version = SimpleNamespace(send=msgs.append), 1, 1
+    cp.loop, cp.preset, cp.backend = r.loop, pre, r.loop.backend
+    cp._est_t, cp._est_error = -np.inf, ""
+    cp._est_facts = cp._scene_facts()
+    cp.send_estimates()
+    d = EstimateData()
+    for m in msgs:
+        d.add(m["estimates"], m["version"])
+    assert d.refresh(1e9)
+    assert re.search(line, d.summary()[0]), d.summary()[0]
