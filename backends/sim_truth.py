@@ -105,6 +105,9 @@ def scene_facts(scene: str) -> dict:
     if scene == "foam_block":
         facts.update(foam_top_z=S.FOAM_CENTER[2] + S.FOAM_HALF_M[2])
     facts.update(active_touch_facts(scene))
+    from backends.sim_scripts import scene_facts as script_facts
+
+    facts.update(script_facts(scene))
     return facts
 
 

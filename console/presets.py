@@ -10,7 +10,10 @@ pad's border pressing across an object), ``{"time_s": T}`` after T s in the phas
 since the phase began), ``integrate`` (twist rows whose setpoint accumulates the servo's
 correction instead of being an offset from the measured pose: a constant feature error then
 becomes a constant speed, the papers' way of sliding along an edge) and ``wave`` (a setpoint
-that moves as a square or triangle wave).
+that moves as a square or triangle wave). A ``P`` entry may carry a third element, a switch
+(``["ZMP_y", "w_x", "$use_zmp"]``): the entry is used only when it is true. ``hybrid``
+(``console/hybrid.py``): the phase follows a surface with hybrid force/position control, the
+normal force through J^T and a tangential step per cycle, inside the phase's position limits.
 
 **Parameters.** ``params`` declares the task's named parameters, each with a default, a valid
 range and a unit; any string ``"$name"`` in the preset is replaced by the parameter's value.
@@ -231,6 +234,7 @@ class Phase:
     note: str = ""  # what this phase does, for the console
     features: str = "cells"  # feature source: "cells" (§3) or "gaussian" (§7: S_x, S_y, mu S_m in CoP_x, CoP_y, f)
     latch: tuple[str, ...] = ()  # setpoints taken from the measured s_hat at the phase's first servo frame
+    hybrid: Any = None  # console.hybrid.HybridSpec: hybrid force/position exploration (surface-follow)
 
     @classmethod
     def from_dict(cls, d: dict) -> "Phase":
@@ -239,7 +243,8 @@ class Phase:
             if v is not None:
                 value = check_setpoint(k, v)  # raises for unknown names too
                 s[SHAT_NAMES.index(k)] = value
-        P = Projection.from_entries([tuple(e) for e in d.get("P", [])])
+        # an entry [feature, twist, on] is used only when ``on`` (e.g. "$use_zmp") is true
+        P = Projection.from_entries([tuple(e[:2]) for e in d.get("P", []) if len(e) < 3 or bool(e[2])])
         latch = tuple(d.get("latch", ()))
         bad = [f for f in latch if f not in SHAT_NAMES]
         if bad:
@@ -273,8 +278,13 @@ class Phase:
                 raise ValueError(f"phase {d.get('name')!r}: slide needs an active feature on an integrate row, "
                                  f"got {feat!r}")
             slide = {"feature": feat, "axis": axis, "speed_mm_s": float(slide["speed_mm_s"])}
+        hybrid = None
+        if d.get("hybrid") is not None:
+            from console.hybrid import HybridSpec
+
+            hybrid = HybridSpec.from_dict(d["hybrid"], d.get("name", "servo"))
         return cls(d.get("name", "servo"), s, P, int(d.get("a1", 1)), int(d.get("a2", 1)),
-                   formation, until, integrate, wave, slide, d.get("note", ""), source, latch)
+                   formation, until, integrate, wave, slide, d.get("note", ""), source, latch, hybrid)
 
 
 @dataclass

@@ -257,6 +257,10 @@ from console.results_zmp import ENTRIES as _ZMP_ENTRIES  # noqa: E402  (the ZMP 
 ENTRIES += _ZMP_ENTRIES
 from console.results_gauss import ENTRIES as _GAUSS; ENTRIES += _GAUSS  # noqa: E402,E702 (docs/method.md §7)
 
+from console.results_terrain import ENTRIES as _TERRAIN  # noqa: E402  (roll-terrain, tray-balance, surface-follow)
+
+ENTRIES += _TERRAIN
+
 
 def _fragment_path(out_dir: Path, name: str) -> Path:
     return out_dir / "results" / f"{name}.md"

@@ -185,6 +185,10 @@ def active_touch(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
 
 METRICS["active_touch"] = active_touch
 
+from console import terrain_metrics  # noqa: E402  (roll-terrain, tray-balance, surface-follow)
+
+METRICS.update(terrain_metrics.METRICS)
+
 
 def task_metrics(result) -> dict[str, Any]:
     """The preset's own metrics and the force error, for the metrics JSON."""
