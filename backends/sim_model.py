@@ -129,7 +129,35 @@ DISK_CENTER_XY = (0.55, 0.0)
 EDGE_PLATE_EDGE_X = 0.50  # training plate: its straight edge runs along world y at this x
 EDGE_PLATE_HALF_M = (0.06, 0.09)  # half extents (x, y); the plate lies at x > the edge
 VOLUTE_RADII_M = (0.020, 0.030, 0.040, 0.050)  # quarter turns of growing radius (docs/method.md §10)
-VOLUTE_CENTER_XY = (0.55, 0.0)  # the centre of the first (20 mm) quarter turn
+VOLUTE_CENTER_XY = (0.535, 0.015)  # the centre of the first (20 mm) quarter turn: the lamina's box centred on (0.55, 0)
+VOLUTE_ARC_STEP_DEG = 2.0  # outline and meshes sample the arcs every 2 deg (chord sag under 0.01 mm)
+SDF_USER_LAMINA = 2  # geom user[0] marking a geom as part of a lamina whose outline is the body's custom numeric
+
+
+def volute_centres() -> np.ndarray:
+    """The arcs' centres (4, 2) in the volute's body frame (origin = the first centre). Quarter
+    turn k spans the angles [90 k, 90 (k + 1)] deg about centre k with radius VOLUTE_RADII_M[k];
+    consecutive arcs share their normal at the junction (tangent-continuous), so each centre moves
+    by the radius step along it: c_k+1 = c_k - (r_k+1 - r_k) u(90 (k + 1) deg)."""
+    c = [np.zeros(2)]
+    for k in range(1, len(VOLUTE_RADII_M)):
+        a = np.radians(90.0 * k)
+        c.append(c[-1] - (VOLUTE_RADII_M[k] - VOLUTE_RADII_M[k - 1]) * np.array([np.cos(a), np.sin(a)]))
+    return np.array(c)
+
+
+def volute_arc(k: int) -> np.ndarray:
+    """Points (n, 2) of quarter turn k in the body frame, counter-clockwise, every VOLUTE_ARC_STEP_DEG."""
+    n = int(round(90.0 / VOLUTE_ARC_STEP_DEG))
+    a = np.radians(90.0 * k + np.linspace(0.0, 90.0, n + 1))
+    return volute_centres()[k] + VOLUTE_RADII_M[k] * np.stack([np.cos(a), np.sin(a)], 1)
+
+
+def volute_outline() -> np.ndarray:
+    """The volute lamina's outline (n, 2) in its body frame, counter-clockwise, not closed (the last
+    point joins the first): the four quarter turns, then the straight step from the end of the
+    50 mm turn back to the start of the 20 mm one (a radial face of length r_3 + (c_3 - c_0) . x - r_0)."""
+    return np.vstack([volute_arc(0)] + [volute_arc(k)[1:] for k in range(1, len(VOLUTE_RADII_M))])
 RIDGE_WIDTH_M = 0.005
 RIDGE_HEIGHT_M = 0.005  # a ridge is a chain of capsules of radius 2.5 mm lying on the table
 RIDGE_CIRCLE_RADIUS_M = 0.050

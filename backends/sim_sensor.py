@@ -17,7 +17,9 @@ cell forces (the image before the sensor's own effects):
   2. The indentation field: on a grid of 2 x 2 samples per cell (the cover is exactly the
      active area, 47.6 x 20.4 mm), the depth of each sample point inside the touching geoms,
      from their signed distance functions (``sdf_union``: sphere, capsule, cylinder, box,
-     ellipsoid, plane; union = min over geoms).
+     ellipsoid, plane; union = min over geoms; ``sdf_lamina``: a plate of any polygon outline,
+     for laminae built of several convex geoms, e.g. the volute: one field for the whole plate,
+     so the seams between its pieces leave no trace).
   3. The cover's force law on that field (``cover_cells``): each sample presses with
      p(d) = imp(d)^2 d / (1 - imp(d)), the force MuJoCo's soft contact exerts at rest at a
      penetration d (f = K imp^2 d / ((1 - imp) A_ii): reference acceleration -K imp d,
@@ -133,7 +135,7 @@ class SensorParams:
 # Kernels (numba) and their numpy references
 # --------------------------------------------------------------------------------------------
 
-SDF_SPHERE, SDF_CAPSULE, SDF_CYLINDER, SDF_BOX, SDF_ELLIPSOID, SDF_PLANE, SDF_ELLIPTIC_CYLINDER = range(7)
+SDF_SPHERE, SDF_CAPSULE, SDF_CYLINDER, SDF_BOX, SDF_ELLIPSOID, SDF_PLANE, SDF_ELLIPTIC_CYLINDER, SDF_LAMINA = range(8)
 
 
 @njit(cache=True)
@@ -201,6 +203,62 @@ def sdf_ref(kind: int, size, A, c, pts) -> np.ndarray:
         w = np.stack([k0 * (k0 - 1.0) / np.maximum(k1, 1e-12), np.abs(z) - s[2]], axis=1)
         return np.minimum(w.max(axis=1), 0.0) + np.linalg.norm(np.maximum(w, 0.0), axis=1)
     return z.copy()
+
+
+@njit(cache=True)
+def sdf_lamina(poly, half_t, A, c, pts, sdf, first):
+    """sdf = min(sdf, signed distance of ``pts`` to a lamina): the polygon ``poly`` (n, 2; closed
+    implicitly, either orientation, not self-intersecting) in the plane z = 0 of its frame,
+    extruded to |z| <= half_t; points mapped into that frame by loc = pts A + c, negative inside.
+    In the plane: the distance to the nearest edge, negative inside by the even-odd rule (a
+    crossing test per edge); then the extrusion as for a cylinder. ``first``: overwrite."""
+    n = poly.shape[0]
+    for i in range(pts.shape[0]):
+        lx = pts[i, 0] * A[0, 0] + pts[i, 1] * A[1, 0] + pts[i, 2] * A[2, 0] + c[0]
+        ly = pts[i, 0] * A[0, 1] + pts[i, 1] * A[1, 1] + pts[i, 2] * A[2, 1] + c[1]
+        lz = pts[i, 0] * A[0, 2] + pts[i, 1] * A[1, 2] + pts[i, 2] * A[2, 2] + c[2]
+        d2 = 1e300
+        inside = False
+        j = n - 1
+        for k in range(n):
+            ax, ay = poly[k, 0], poly[k, 1]
+            ex, ey = poly[j, 0] - ax, poly[j, 1] - ay
+            wx, wy = lx - ax, ly - ay
+            ee = ex * ex + ey * ey
+            u = (wx * ex + wy * ey) / ee if ee > 0.0 else 0.0
+            u = min(max(u, 0.0), 1.0)
+            bx, by = wx - u * ex, wy - u * ey
+            q = bx * bx + by * by
+            if q < d2:
+                d2 = q
+            if (ly >= ay) != (ly >= poly[j, 1]):  # the edge spans the point's y: does it cross at x > lx?
+                if (ex * wy - ey * wx > 0.0) == (ey > 0.0):
+                    inside = not inside
+            j = k
+        dr = -math.sqrt(d2) if inside else math.sqrt(d2)
+        dz = abs(lz) - half_t
+        d = min(max(dr, dz), 0.0) + math.sqrt(max(dr, 0.0) ** 2 + max(dz, 0.0) ** 2)
+        if first or d < sdf[i]:
+            sdf[i] = d
+
+
+def sdf_lamina_ref(poly, half_t: float, A, c, pts) -> np.ndarray:
+    """numpy reference of ``sdf_lamina`` (one lamina), vectorized over points and edges."""
+    loc = np.asarray(pts) @ np.asarray(A) + np.asarray(c)
+    P = np.asarray(poly, float)
+    a, b = P, np.roll(P, 1, axis=0)  # edge k runs from vertex k to vertex k - 1
+    e = b - a
+    w = loc[:, None, :2] - a[None]
+    ee = (e * e).sum(1)
+    u = np.clip((w * e[None]).sum(2) / np.where(ee > 0, ee, 1.0)[None], 0.0, 1.0)
+    dist = np.sqrt(((w - u[..., None] * e[None]) ** 2).sum(2)).min(axis=1)
+    y = loc[:, 1:2]
+    spans = (y >= a[None, :, 1]) != (y >= b[None, :, 1])
+    right = (e[None, :, 0] * w[..., 1] - e[None, :, 1] * w[..., 0] > 0.0) == (e[None, :, 1] > 0.0)
+    inside = (spans & right).sum(1) % 2 == 1
+    dr = np.where(inside, -dist, dist)
+    wz = np.stack([dr, np.abs(loc[:, 2]) - half_t], axis=1)
+    return np.minimum(wz.max(axis=1), 0.0) + np.linalg.norm(np.maximum(wz, 0.0), axis=1)
 
 
 @njit(cache=True)
@@ -524,6 +582,36 @@ _SDF_KIND = {
 }
 
 USER_ELLIPTIC_CYLINDER = 1.0  # geom user[0] of a mesh that is an elliptic cylinder (static/build_models.py)
+USER_LAMINA = 2.0  # geom user[0] of a piece of a lamina: user[1] = its half thickness, the outline in the model
+LAMINA_NUMERIC_PREFIX = "lamina_outline_"  # custom numeric "lamina_outline_<body>": x0 y0 x1 y1 ... in the body frame
+
+
+def lamina_outlines(model: mujoco.MjModel) -> dict[int, tuple[int, np.ndarray, float]]:
+    """The laminae of a model: geom -> (body, outline (n, 2) in the body frame, half thickness) for
+    every geom marked user[0] = USER_LAMINA; its body's custom numeric holds the outline. A marked
+    geom without one, or an outline that is not x, y pairs of at least 3 vertices, is refused."""
+    out: dict[int, tuple[int, np.ndarray, float]] = {}
+    if model.nuser_geom < 2:
+        return out
+    for g in range(model.ngeom):
+        if model.geom_user[g][0] != USER_LAMINA:
+            continue
+        b = int(model.geom_bodyid[g])
+        name = LAMINA_NUMERIC_PREFIX + model.body(b).name
+        nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+        if nid < 0:
+            raise ValueError(f"geom {model.geom(g).name!r} is marked as a lamina (user[0] = 2) but the model has "
+                             f"no custom numeric {name!r} with its outline")
+        adr, size = int(model.numeric_adr[nid]), int(model.numeric_size[nid])
+        if size % 2 or size < 6:
+            raise ValueError(f"custom numeric {name!r}: the outline must be x y pairs of at least 3 vertices, "
+                             f"got {size} numbers")
+        half_t = float(model.geom_user[g][1])
+        if not half_t > 0.0:
+            raise ValueError(f"geom {model.geom(g).name!r}: user[1] (the lamina's half thickness) must be > 0")
+        poly = np.ascontiguousarray(model.numeric_data[adr:adr + size].reshape(-1, 2), dtype=np.float64)
+        out[g] = (b, poly, half_t)
+    return out
 
 
 def _sdf_kind(model: mujoco.MjModel, g: int) -> int:
@@ -534,6 +622,8 @@ def _sdf_kind(model: mujoco.MjModel, g: int) -> int:
     if t == int(mujoco.mjtGeom.mjGEOM_MESH) and model.nuser_geom >= 1 \
             and model.geom_user[g][0] == USER_ELLIPTIC_CYLINDER:
         return SDF_ELLIPTIC_CYLINDER
+    if model.nuser_geom >= 2 and model.geom_user[g][0] == USER_LAMINA:
+        return SDF_LAMINA
     return _SDF_KIND.get(t, -1)
 
 
@@ -549,6 +639,7 @@ def warm_up() -> None:
     pts, sdf = np.zeros((4, 3)), np.zeros(4)
     for kind in range(7):
         sdf_union(kind, np.ones(3), I3, z3, pts, sdf, True)
+    sdf_lamina(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), 0.5, I3, z3, pts, sdf, False)
     touching = np.zeros(2, dtype=np.bool_)
     out6 = np.zeros(6)
     law = np.array([0.02, 0.99, 0.004, 0.5, 2.0])
@@ -601,6 +692,7 @@ class SimTactileSensor:
         self._cells = np.zeros(N_CELLS)
         self._tmp = np.zeros((SUB * N_ROWS, N_COLS))
         self._sdf_kind = np.array([_sdf_kind(model, g) for g in range(model.ngeom)])
+        self._laminae = lamina_outlines(model)
         pad_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PAD_BODY)
         if pad_id < 0:
             raise ValueError(f"model has no body {PAD_BODY}")
@@ -722,9 +814,19 @@ class SimTactileSensor:
         R_s = data.site_xmat[sid].reshape(3, 3)
         sdf, m = self._sdf, self.model
         first = True
+        done_laminae: list[int] = []
         for g in geoms:
             kind = self._sdf_kind[g]
             if kind < 0:
+                continue
+            if kind == SDF_LAMINA:  # one field per lamina, whichever of its pieces touch
+                b, poly, half_t = self._laminae[g]
+                if b in done_laminae:
+                    continue
+                done_laminae.append(b)
+                R_b = data.xmat[b].reshape(3, 3)
+                sdf_lamina(poly, half_t, R_s.T @ R_b, (p_s - data.xpos[b]) @ R_b, self._pts_s, sdf, first)
+                first = False
                 continue
             R_g = data.geom_xmat[g].reshape(3, 3)
             # sample points in the geom's frame: loc = R_g^T (p_s + R_s x - p_g) = x A + c

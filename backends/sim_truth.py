@@ -120,6 +120,12 @@ def active_touch_facts(scene: str) -> dict:
         return {"perimeter_xy_m": (c + S.DISK_RADIUS_M * np.stack([np.cos(a), np.sin(a)], 1)).tolist(),
                 "centre_xy_m": list(c), "surface_z_m": top,
                 "edge_point_xy_m": [c[0] - S.DISK_RADIUS_M, c[1]], "edge_normal_deg": 0.0}
+    if scene == "volute_on_table":  # the outline closed; turns are counted about the 40 mm arc's centre,
+        c0 = np.asarray(S.VOLUTE_CENTER_XY)  # from where the whole edge is seen in order (star-shaped)
+        line = c0 + S.volute_outline()
+        centre = c0 + S.volute_centres()[2]
+        return {"perimeter_xy_m": np.vstack([line, line[:1]]).tolist(), "centre_xy_m": list(centre),
+                "surface_z_m": top}
     if scene in ("ridge_circle", "ridge_spiral"):
         return {"perimeter_xy_m": S.ridge_curve(scene).tolist(), "centre_xy_m": list(S.RIDGE_CENTER_XY),
                 "surface_z_m": S.TABLE_TOP_Z + S.RIDGE_WIDTH_M}

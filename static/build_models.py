@@ -260,7 +260,7 @@ def mjcf_text():
     return "\n".join(L) + "\n"
 
 
-def scene_text(name, comment, bodies, assets="", option_extra="", option_attrs="", table_geom_attrs=""):
+def scene_text(name, comment, bodies, assets="", option_extra="", option_attrs="", table_geom_attrs="", custom=""):
     """A scene: the arm, floor, table and light, with ``bodies`` inside the worldbody."""
     tx, ty = TABLE_CENTER_XY
     hx, hy = TABLE_HALF_XY
@@ -285,7 +285,7 @@ def scene_text(name, comment, bodies, assets="", option_extra="", option_attrs="
       <geom name="table_top" type="box" size="{f(hx)} {f(hy)} {f(TABLE_TOP_Z/2)}" material="table_mat" friction="1 0.005 0.0001"{table_geom_attrs}/>
     </body>
 {bodies}
-  </worldbody>
+  </worldbody>{custom}
 </mujoco>
 """
 
@@ -419,6 +419,34 @@ def scene_disk_text():
                       "thick, on the table (active touch).", bodies, option_extra='<flag multiccd="enable"/>')
 
 
+def scene_volute_text():
+    """The volute lamina from convex pieces (MuJoCo collides convex geoms): a quarter-disk prism per
+    quarter turn (a convex mesh: the arc's centre and its points) and the square between the four
+    centres (a box); the sensor sees the whole plate's outline (custom numeric, SDF kind lamina)."""
+    cx, cy = S.VOLUTE_CENTER_XY
+    h = S.LAMINA_THICKNESS_M / 2
+    cs = S.volute_centres()
+    assets, geoms = [], []
+    user = f'user="{S.SDF_USER_LAMINA} {f(h)} 0 0"'
+    for k in range(len(S.VOLUTE_RADII_M)):
+        ring = np.vstack([cs[k:k + 1], S.volute_arc(k)])
+        verts = np.vstack([np.column_stack([ring, np.full(len(ring), z)]) for z in (-h, h)])
+        assets.append(f'\n    <mesh name="volute_mesh_{k}" vertex="{" ".join(fv(v) for v in verts)}"/>')
+        geoms.append(f'      <geom name="volute_{k}" type="mesh" mesh="volute_mesh_{k}" material="object_mat" {user}/>')
+    lo, hi = cs.min(axis=0), cs.max(axis=0)  # the square of the centres
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    geoms.append(f'      <geom name="volute_core" type="box" pos="{f(mid[0])} {f(mid[1])} 0" '
+                 f'size="{f(half[0])} {f(half[1])} {f(h)}" material="object_mat" {user}/>')
+    outline = " ".join(fv(v) for v in S.volute_outline())
+    bodies = f'    <body name="volute" pos="{f(cx)} {f(cy)} {f(_lamina_z())}">\n' + "\n".join(geoms) + "\n    </body>"
+    custom = f'\n  <custom>\n    <numeric name="lamina_outline_volute" data="{outline}"/>\n  </custom>'
+
+    radii = ", ".join(f"{1e3 * r:g}" for r in S.VOLUTE_RADII_M)
+    return scene_text("volute_on_table", f"A volute lamina {S.LAMINA_THICKNESS_M * 1e3:g} mm thick: quarter turns of "
+                      f"radius {radii} mm, tangent-continuous, closed by a straight step (active touch).",
+                      bodies, "".join(assets), option_extra='<flag multiccd="enable"/>', custom=custom)
+
+
 def _ridge_text(name, comment):
     """Capsules of radius RIDGE_WIDTH / 2 lying on the table along the ridge's centre line."""
     line = S.ridge_curve(name)
@@ -459,6 +487,7 @@ SCENES = {
     "metal_bar": scene_metal_bar_text,
     "edge_plate": scene_edge_plate_text,
     "disk_on_table": scene_disk_text,
+    "volute_on_table": scene_volute_text,
     "ridge_straight": scene_ridge_straight_text,
     "ridge_circle": scene_ridge_circle_text,
     "ridge_spiral": scene_ridge_spiral_text,
