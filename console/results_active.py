@@ -1,7 +1,8 @@
 """Results entries of the active-touch tasks (docs/results.md; registered in console/results.py).
 
 - the disk with the four gain pairs of the paper's Fig. 7 beside the paper's RMS errors;
-- the circular and the spiral ridge (Figs. 9, 10): at least one full turn each.
+- the circular and the spiral ridge (Figs. 9, 10): at least one full turn each;
+- the volute lamina (Fig. 8): a full circuit with the disk's gains, RMS at most the paper's 1.2 mm.
 
 The paper's Fig. 7 text names (g_r, g_theta) = (1, 0.5) the only complete circuit and lists the
 RMS errors of panels A-D as 1.1, 2.3, 1.0, 0.7 mm; the 0.7 mm belongs to (1, 0.5) (its best),
@@ -70,6 +71,19 @@ def _ridge_plot(rs, path):
     _path_plot(rs, path, ["circular ridge", "spiral ridge"], "Tapping along 5 mm ridges (active-touch paper Figs. 9, 10)")
 
 
+VOLUTE_PAPER_RMS_MM = 1.2
+
+
+def _volute_verdict(rs):
+    m = _m(rs[0])
+    ok = bool(m["completed"] and m["rms_error_mm"] is not None and m["rms_error_mm"] <= VOLUTE_PAPER_RMS_MM)
+    return ok, f"(g_r, g_theta) = (1, 0.5): {_fmt(m)}, largest error {m.get('max_error_mm', float('nan')):.1f} mm"
+
+
+def _volute_plot(rs, path):
+    _path_plot(rs, path, ["volute, g_r 1, g_theta 0.5"], "Tapping round a volute lamina (active-touch paper Fig. 8)")
+
+
 ENTRIES = [
     Entry("active-touch-disk", "Active touch: edge of a 110 mm disk",
           "full circuit only with (g_r, g_theta) = (1, 0.5); RMS 1.1, 2.3, 1.0, 0.7 mm for the four gain pairs (Fig. 7)",
@@ -80,4 +94,8 @@ ENTRIES = [
           "robust round a circular ridge; 810 deg along a spiral ridge with turns 15 mm apart (Figs. 9, 10)",
           [Run("active-touch-ridge-circle", DISK_S), Run("active-touch-ridge-spiral", 400.0)],
           _ridge_verdict, _ridge_plot, ("active-touch-ridge-circle", "active-touch-ridge-spiral")),
+    Entry("active-touch-volute", "Active touch: edge of a volute lamina",
+          "full circuit with the disk's gains (1, 0.5), trained on a straight edge; tracking error 1.2 mm (Fig. 8)",
+          [Run("active-touch-volute", DISK_S, {"g_r": 1.0, "g_theta": 0.5})],
+          _volute_verdict, _volute_plot, ("active-touch-volute",)),
 ]

@@ -145,7 +145,7 @@ def test_model_file_round_trip_and_errors(tmp_path):
 
 
 def test_shipped_models_match_the_tasks_tap():
-    for task in ("active-touch-disk", "active-touch-ridge-circle", "active-touch-ridge-spiral"):
+    for task in ("active-touch-disk", "active-touch-volute", "active-touch-ridge-circle", "active-touch-ridge-spiral"):
         pre = load_preset(task)
         cfg = pre.task["active_touch"]
         ctl = TapController(cfg, 0.001)  # loads the shipped model: a fresh install runs the task
@@ -187,6 +187,17 @@ def test_disk_full_circuit_with_paper_gains():
     assert m["safety"]["state"] == "ok"
     assert m["wall_time_s"] <= 120.0
     json.dumps(m)  # the metrics are JSON
+
+
+@pytest.mark.slow
+def test_volute_full_circuit_with_the_disks_gains():
+    """The volute lamina (quarter turns of 20..50 mm, a straight step; docs/method.md §10 decision 22)
+    with the disk's gains and the straight-edge model: a full circuit, RMS at most the paper's 1.2 mm."""
+    res, m = _run("active-touch-volute", g_r=1.0, g_theta=0.5)
+    assert m["completed"], m["turn_deg"]
+    assert m["safety"]["state"] == "ok"
+    assert m["rms_error_mm"] <= 1.2, m["rms_error_mm"]
+    assert len(m["perimeter_mm"]) > 100 and m["taps"] == len(m["path_mm"]) > 60
 
 
 @pytest.mark.slow
