@@ -14,6 +14,8 @@
     tactile-console emulate fri [--wts] | emulate wts
                                          emulated devices for tests and rehearsal (docs/bringup.md)
     tactile-console export run.mcap --csv out.csv [--from S] [--to S] [--signals ...]
+    tactile-console tune --task edge-servo [--param NAME=LO:HI[:log] ...] [--trials N] [--seeds 0,1,2]
+                         [--objective settle_time_s] [--grid] [--address HOST:PORT] [--out DIR]
 
 This module is the composition root: the only place in ``console/`` that names concrete
 backends (``make_backend``) and the browser console (``panels.server``). Everything else in
@@ -240,6 +242,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("calibrate", help="measure the pad's compliance on the stiffened rod (static/calibration/)")
 
+    _add_tune_parser(sub, tasks)
+
     x = sub.add_parser("export", help="export a recording as CSV")
     x.add_argument("recording", type=Path, help="an MCAP file written by --record")
     x.add_argument("--csv", type=Path, required=True, metavar="OUT.csv", help="the CSV file to write")
@@ -250,6 +254,91 @@ def build_parser() -> argparse.ArgumentParser:
                    help="signals (comma- or space-separated; default: s_hat, s_des, force, contact); "
                         "--signals list prints them")
     return p
+
+
+def _add_tune_parser(sub, tasks: list[str]) -> None:
+    """``tune``: gain tuning and parameter sweeps on Ray Tune (console/tune.py)."""
+    u = sub.add_parser("tune", help="tune a task's gains over many headless runs on Ray (Optuna search or --grid)")
+    u.add_argument("--task", default="edge-servo", choices=tasks, help="task preset (%(choices)s)")
+    u.add_argument("--param", action="append", default=[], metavar="NAME=LO:HI[:log]",
+                   help="a searched parameter (repeatable): NAME=LO:HI[:log], NAME=v1,v2,... or, with --grid, "
+                        "NAME=LO:HI:N[:log]; default: the task's declared tunable parameters")
+    u.add_argument("--trials", type=_positive_int, default=32, help="trials of the search (default 32; --grid: all)")
+    u.add_argument("--seeds", default="0,1,2", help="seeds of each trial, comma-separated (default 0,1,2)")
+    u.add_argument("--holdout-seeds", default=None, metavar="SEEDS",
+                   help="seeds for re-running the best and the defaults (default: the three after the largest "
+                        "search seed; 'none' skips)")
+    u.add_argument("--objective", default="settle_time_s",
+                   help="settle_time_s, force_error_n, rms_error_mm, max_force_n or a task metric (default settle_time_s)")
+    u.add_argument("--mode", choices=("min", "max"), default=None, help="minimise or maximise (default: the objective's)")
+    u.add_argument("--grid", action="store_true", help="full factorial sweep instead of a search")
+    u.add_argument("--duration", type=_positive_float, default=6.0, help="simulated seconds per run (default 6)")
+    u.add_argument("--address", default=None, metavar="HOST:PORT",
+                   help="an existing Ray cluster (ray start --head); default: an embedded Ray, one worker per core")
+    u.add_argument("--workers", type=_positive_int, default=None, help="trials at once (default: all CPUs)")
+    u.add_argument("--out", type=Path, default=None, metavar="DIR", help="result directory (default tune-TASK)")
+    u.add_argument("--search-seed", type=int, default=0, help="seed of the Optuna sampler (default 0)")
+    u.add_argument("--results", type=Path, default=None, metavar="DOCS",
+                   help="also write the report fragment DOCS/results/tune-TASK.md (+ png, toml, json)")
+    _task_value_args(u)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be at least 1")
+    return v
+
+
+def _seed_list(text: str, flag: str) -> tuple[int, ...]:
+    try:
+        seeds = tuple(int(t) for t in text.split(",") if t.strip())
+    except ValueError:
+        raise ValueError(f"{flag} takes whole numbers separated by commas, got {text!r}") from None
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"{flag} needs distinct seeds, got {text!r}")
+    return seeds
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    """Everything checked before Ray starts: a bad --param exits 2 naming it and its range."""
+    from console.tune import TuneSpec, check_objective, tune_main
+    from console.tune_space import check_space, default_space, parse_param
+
+    fixed = task_values(args)
+    preset = load_preset(args.task, fixed)
+    space = ([parse_param(t, preset, args.grid) for t in args.param] if args.param
+             else default_space(preset, args.grid))
+    check_space(space)
+    clash = [s.name for s in space if s.name in fixed]
+    if clash:
+        raise ValueError(f"--param {clash[0]} is also fixed with --set; give it one or the other")
+    mode = args.mode or check_objective(args.objective)
+    check_objective(args.objective)
+    seeds = _seed_list(args.seeds, "--seeds")
+    if args.holdout_seeds is None:
+        holdout = tuple(range(max(seeds) + 1, max(seeds) + 4))
+    elif args.holdout_seeds.strip().lower() == "none":
+        holdout = ()
+    else:
+        holdout = _seed_list(args.holdout_seeds, "--holdout-seeds")
+        if set(holdout) & set(seeds):
+            raise ValueError(f"--holdout-seeds must not repeat search seeds ({args.seeds})")
+    spec = TuneSpec(args.task, space, args.objective, mode, seeds, holdout, args.duration, args.trials, args.grid,
+                    args.address, args.workers, args.out or Path(f"tune-{args.task}"), args.search_seed, fixed)
+    try:
+        status = tune_main(spec, backend_factory("sim"))
+    except ConnectionError as e:
+        print(f"tactile-console tune: error: {e}", file=sys.stderr)
+        return 1
+    if args.results is not None and status == 0:
+        from console.results_tune import write_fragment
+
+        print(f"tune: report fragment {write_fragment(spec, args.results)}")
+    return status
 
 
 def _task_value_args(p: argparse.ArgumentParser) -> None:
@@ -459,7 +548,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     handlers = {"run": cmd_run, "serve": cmd_serve, "bench": cmd_bench, "tasks": cmd_tasks,
-                "results": cmd_results, "calibrate": cmd_calibrate, "emulate": cmd_emulate, "export": cmd_export}
+                "results": cmd_results, "calibrate": cmd_calibrate, "emulate": cmd_emulate, "export": cmd_export,
+                "tune": cmd_tune}
     try:
         return handlers[args.cmd](args)
     except ValueError as e:  # bad input that got past argparse: a message, no traceback

@@ -227,6 +227,17 @@ def preset_gains(preset: TaskPreset) -> ServoGains:
     return g
 
 
+def preset_impedance(preset: TaskPreset) -> ImpedanceParams:
+    """The default impedance with the preset's overrides (``"impedance": {"k_trans": 1500}``)."""
+    bad = [k for k in preset.impedance if k not in ImpedanceParams.LIMITS]
+    if bad:
+        raise ValueError(f"preset {preset.name}: impedance names unknown key(s) {bad}; "
+                         f"valid: {', '.join(ImpedanceParams.LIMITS)}")
+    p = replace(ImpedanceParams(), **preset.impedance)
+    p.validate()
+    return p
+
+
 class ControlLoop:
     """Owns the controller state and runs ticks against a backend."""
 
@@ -239,8 +250,10 @@ class ControlLoop:
         self.backend = backend
         self.dt = backend.dt
         self.model = robot.controller_model()
+        if impedance is None:
+            impedance = preset_impedance(preset)
         if backend.compensates_gravity:  # the KRC adds g(q) itself: do not add it twice
-            impedance = replace(impedance or ImpedanceParams(), gravity=False)
+            impedance = replace(impedance, gravity=False)
         self.impedance = CartesianImpedance(
             self.model, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN,
             robot.Q_MAX, robot.Q_HOME, impedance)

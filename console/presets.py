@@ -289,6 +289,7 @@ class TaskPreset:
     scene_options: dict[str, Any] = field(default_factory=dict)  # passed to the backend factory
     start: StartPose = field(default_factory=StartPose)
     gains: dict[str, Any] = field(default_factory=dict)  # {"kp": {"x": 0.02}, "ki": {...}, "max_step_mm": ...}
+    impedance: dict[str, Any] = field(default_factory=dict)  # {"k_trans": 1000.0, "k_rot": ..., "zeta": ...}
     task: dict[str, Any] = field(default_factory=dict)  # task-specific settings (estimators, metrics)
     source: str = ""
 
@@ -320,6 +321,7 @@ class TaskPreset:
                             tuple(float(v) for v in st.get("offset_mm", (0, 0, 0))),
                             float(st.get("duration_s", 1.0))),
             gains=copy.deepcopy(d.get("gains", {})),
+            impedance={k: float(v) for k, v in d.get("impedance", {}).items()},
             task=copy.deepcopy(d.get("task", {})),
             source=d.get("source", ""),
         )
