@@ -9,8 +9,8 @@
   ``gains=`` / ``impedance=`` overrides (``console/tune_space.py`` names them). Its objective is
   the **median over the seeds**; a run that loses the contact, exceeds the preset's force limit,
   trips the safety monitor or gives no number (never settled) makes the trial **failed**: it is
-  recorded with its reason and carries no objective (the searcher is told NaN, which Optuna
-  records as a failed trial).
+  recorded with its reason and carries no objective (the searcher alone is told the worst
+  score, ``FAILED_SCORE``: TPE ranks the trials, so it learns only that the region is bad).
 - The search is Ray Tune's ``Tuner`` with its Optuna searcher (TPE, seeded; the defaults are the
   first point evaluated); ``--grid`` is a full factorial sweep (``tune.grid_search``, Ray's basic
   variant generator) instead.
@@ -57,6 +57,8 @@ OBJECTIVES: dict[str, tuple[str, str]] = {
     "stiffness_within_10pct_share": ("max", ""), "explored_mm": ("max", "mm"),
     "ellipse_axes_error_max_pct": ("min", "%"),
 }
+FAILED_SCORE = 1e9  # what the searcher is told of a failed trial: TPE ranks trials, so this only says "worst"
+MAP_EVERY_S = 3.0  # the map is redrawn at most this often while the tune runs
 FIGURES = ("settle_time_s", "force_error_n", "rms_error_mm", "max_force_n")
 
 
@@ -80,7 +82,7 @@ class TuneSpec:
     fixed: dict[str, Any] = field(default_factory=dict)  # task parameters held at a value (--set)
 
     def worker_spec(self, factory: BackendFactory) -> dict[str, Any]:
-        return {"task": self.task, "objective": self.objective, "seeds": list(self.seeds),
+        return {"task": self.task, "objective": self.objective, "mode": self.mode, "seeds": list(self.seeds),
                 "duration_s": self.duration_s, "fixed": dict(self.fixed), "factory": factory,
                 "names": {s.key: s.name for s in self.space}}
 
@@ -192,7 +194,8 @@ def ray_trial(config: dict[str, Any], spec: dict[str, Any]) -> None:
     values = {spec["names"][k]: v for k, v in config.items() if k in spec["names"]}
     res = evaluate(spec["task"], values, spec["seeds"], spec["duration_s"], spec["objective"], spec["factory"],
                    spec["fixed"])
-    score = res["objective"] if res["objective"] is not None else math.nan
+    score = res["objective"] if res["objective"] is not None else (FAILED_SCORE if spec["mode"] == "min"
+                                                                   else -FAILED_SCORE)
     tune.report({"score": score, "trial_json": json.dumps(res, default=float)})
 
 
@@ -227,6 +230,8 @@ class Progress:
         self.state = "running"
         self.jsonl = spec.out / "trials.jsonl"
         self.jsonl.write_text("")
+        self.defaults = default_values(load_preset(spec.task, spec.fixed), spec.space)
+        self._map_t = 0.0
         self.write()
 
     def best(self) -> dict[str, Any] | None:
@@ -242,6 +247,14 @@ class Progress:
         with self.jsonl.open("a") as f:
             f.write(json.dumps(trial, default=float) + "\n")
         self.write()
+        if time.monotonic() - self._map_t >= MAP_EVERY_S:  # the map while it runs (the console shows it)
+            from console.tune_report import plot_map
+
+            self._map_t = time.monotonic()
+            try:
+                plot_map(self.spec.out / "map.png", self.spec, self.trials, self.defaults)
+            except Exception as e:  # a drawing problem must not end the tune
+                print(f"tune: map not drawn: {e}", file=self.stream, flush=True)
         done, failed = len(self.trials), sum(t["failed"] for t in self.trials)
         b = self.best()
         unit = OBJECTIVES[self.spec.objective][1]

@@ -120,13 +120,18 @@ class ClientUI:
         with gui.add_folder("Recording and parameter files", expand_by_default=False):
             self.recording = recording.RecordingPanel(self)
             self.params = recording.ParamsPanel(self)
+        with gui.add_folder("Tune", expand_by_default=False):
+            from panels.tune import TunePanel
+
+            self.tune = TunePanel(self)
         with gui.add_folder("View"):
             self.camera = view3d.CameraPanel(self)
         on_devices = console.rec is not None and bool(bytes(console.rec["diag"]).strip(b"\0"))
         with gui.add_folder("Bring-up", expand_by_default=on_devices):
             self.bringup = bringup.BringupPanel(self)
         self.panels = [self.lockbar, self.estop, *extra, self.heatmap, self.setpoints, self.plots, self.projection,
-                       self.gains, self.task, self.estimates, self.status, self.recording, self.params, self.camera, self.bringup]
+                       self.gains, self.task, self.estimates, self.status, self.recording, self.params, self.camera, self.bringup,
+                       self.tune]
         self._errors: set[str] = set()
         self._key = None
 
