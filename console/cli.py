@@ -337,7 +337,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.results is not None and status == 0:
         from console.results_tune import write_fragment
 
-        print(f"tune: report fragment {write_fragment(spec, args.results)}")
+        print(f"tune: report fragment {write_fragment(spec, args.results, backend_factory('sim'))}")
     return status
 
 

@@ -254,6 +254,10 @@ ENTRIES: list[Entry] = [
           [Run("roll-ellipse", 50.0)], _ellipse_verdict, _ellipse_plot, ("roll-ellipse",)),
 ]
 
+from console import results_tune  # noqa: E402  (its entries build on the classes above)
+
+ENTRIES += results_tune.entries()
+
 
 def _fragment_path(out_dir: Path, name: str) -> Path:
     return out_dir / "results" / f"{name}.md"

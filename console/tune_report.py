@@ -69,12 +69,17 @@ def _norm(s, v):
     return (v - lo) / (hi - lo)
 
 
-def plot_map(path: Path, spec, trials: list[dict], defaults: dict[str, Any], title: str = "") -> None:
-    """The objective over the parameters (module docstring)."""
+def plot_map(path: Path | None, spec, trials: list[dict], defaults: dict[str, Any], title: str = "",
+             ax=None) -> None:
+    """The objective over the parameters (module docstring); into ``ax`` if given, else a figure
+    of its own saved to ``path``."""
     import matplotlib
 
-    matplotlib.use("Agg")
+    if ax is None:
+        matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    own = ax is None
 
     space = spec.space
     ok = [t for t in trials if t["objective"] is not None]
@@ -86,7 +91,7 @@ def plot_map(path: Path, spec, trials: list[dict], defaults: dict[str, Any], tit
     label = f"{spec.objective} (median over seeds {', '.join(map(str, spec.seeds))})"
     if len(space) == 1:
         s = space[0]
-        fig, ax = plt.subplots(figsize=(6, 3.8))
+        fig, ax = plt.subplots(figsize=(6, 3.8)) if own else (ax.figure, ax)
         ax.plot([t["values"][s.name] for t in ok], objs, "o", color="tab:blue", label="trials")
         top = vmax + 0.1 * (vmax - vmin or 1.0)
         if bad:
@@ -101,7 +106,7 @@ def plot_map(path: Path, spec, trials: list[dict], defaults: dict[str, Any], tit
         ax.legend(fontsize=7)
     elif len(space) == 2:
         sx, sy = space
-        fig, ax = plt.subplots(figsize=(6.4, 5))
+        fig, ax = plt.subplots(figsize=(6.4, 5)) if own else (ax.figure, ax)
         xs = np.array([t["values"][sx.name] for t in ok], float)
         ys = np.array([t["values"][sy.name] for t in ok], float)
         if len(ok) >= 6:
@@ -136,7 +141,7 @@ def plot_map(path: Path, spec, trials: list[dict], defaults: dict[str, Any], tit
         fig.colorbar(sc, ax=ax, label=label)
         ax.legend(fontsize=7, loc="best")
     else:
-        fig, ax = plt.subplots(figsize=(max(6.0, 1.5 * len(space)), 4.6))
+        fig, ax = plt.subplots(figsize=(max(6.0, 1.5 * len(space)), 4.6)) if own else (ax.figure, ax)
         xs = np.arange(len(space))
         for t in bad:
             ax.plot(xs, [_norm(s, t["values"][s.name]) for s in space], color="0.75", lw=0.7, ls="--", zorder=1)
@@ -159,8 +164,11 @@ def plot_map(path: Path, spec, trials: list[dict], defaults: dict[str, Any], tit
         fig.colorbar(sm, ax=ax, label=label)
         ax.plot([], [], color="0.75", ls="--", label=f"failed ({len(bad)})")
         ax.legend(fontsize=7, loc="upper right")
-    n_failed = len(bad)
-    fig.suptitle(title or f"tune of {spec.task}: {len(trials)} trials ({n_failed} failed)")
+    head = title or f"tune of {spec.task}: {len(trials)} trials ({len(bad)} failed)"
+    if not own:
+        ax.set_title(head, fontsize=9)
+        return
+    fig.suptitle(head)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
