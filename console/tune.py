@@ -1,4 +1,4 @@
-"""Gain tuning and parameter sweeps over many headless runs, on Ray Tune (docs/method.md §11).
+"""Gain tuning and parameter sweeps over many headless runs, on Ray Tune (docs/method.md §12).
 
     tactile-console tune --task edge-servo [--param NAME=LO:HI[:log] ...] [--trials 32]
                          [--seeds 0,1,2] [--objective settle_time_s] [--grid] [--duration 6]

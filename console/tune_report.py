@@ -1,4 +1,4 @@
-"""A tune's results in its output directory (docs/method.md §11):
+"""A tune's results in its output directory (docs/method.md §12):
 
 - ``trials.csv`` and ``trials.json``: every trial's values, objective (median over the seeds),
   failed flag and reason, and figures (settle time, force error, RMS error, max force, contact

@@ -1,4 +1,4 @@
-"""The search space of a tune: which parameters, over which ranges or values (docs/method.md §11).
+"""The search space of a tune: which parameters, over which ranges or values (docs/method.md §12).
 
 A tunable name is either
 

@@ -1,4 +1,4 @@
-"""Tune: a tune of the current task over chosen gains, in a process of its own (docs/method.md §11).
+"""Tune: a tune of the current task over chosen gains, in a process of its own (docs/method.md §12).
 
 The panel lists the current task's numeric parameters (its declared tunable gains ticked) with
 their search ranges as ``LO:HI[:log]`` text, an extra field for console parameters
@@ -25,7 +25,7 @@ from pathlib import Path
 from console.presets import load_preset
 from console.shm import text
 
-TUNE_DIR = Path("tune-runs")
+TUNE_DIR = Path(os.environ.get("TACTILE_TUNE_DIR", "tune-runs"))  # where the console's tunes write
 
 
 class TuneJob:
@@ -96,6 +96,7 @@ class TunePanel:
         self._task = ""
         self._text = ""
         self._last = 0.0
+        self._rec = None
 
     # -- the parameter list of the current task -----------------------------------------------
     def _show_task(self, task: str) -> None:
@@ -199,6 +200,7 @@ class TunePanel:
     # -- live -----------------------------------------------------------------------------------
     def update(self, rec, now: float, force: bool = False) -> None:
         if rec is not None:
+            self._rec = rec
             self._show_task(text(rec["task"]))
         if not force and now - self._last < 0.5:
             return
@@ -224,6 +226,11 @@ class TunePanel:
         if not running and job.proc.returncode not in (0, 130, None):
             lines.append(f"`{job.log_tail().strip().splitlines()[-1] if job.log_tail().strip() else ''}`")
         lines.append(f"output `{job.out}`")
+        if rec is not None or self._rec is not None:
+            r = rec if rec is not None else self._rec
+            lines.append("live K_P " + " ".join(f"{float(v):.4g}" for v in r["kp"]) + "; K_I "
+                         + " ".join(f"{float(v):.4g}" for v in r["ki"]) + f"; k_trans {float(r['k_trans']):.4g} N/m; "
+                         f"rotation step {float(r['max_step_rad']):.4g} rad")
         t = "  \n".join(lines)
         if t != self._text:
             self._text = t
