@@ -62,7 +62,11 @@ def tune_entry(task: str):
                     f"the tuned values settle in {mt:.2f} s against {md:.2f} s with the defaults (median; "
                     f"{100 * gain:.0f} % faster, per seed {', '.join(f'{a:.2f}/{b:.2f}' for a, b in zip(d, t))} s), "
                     f"contact lost in {lost} of {n} tuned runs; tuned: "
-                    + ", ".join(f"{k} = {v:.4g}" for k, v in values.items()))
+                    + ", ".join(f"{k} = {v:.4g}" for k, v in values.items())
+                    + f". Search: `tactile-console tune --task {task} --trials {len(doc.get('trials', []))} --seeds "
+                    f"{','.join(map(str, doc.get('seeds', [])))} --duration {duration:g} --results docs`; one held-out "
+                    f"run: `tactile-console run --task {task} --params docs/results/tune-{task}.toml --seed {seeds[0]} "
+                    f"--duration {duration:g}`")
 
     def plot(rs, path):
         from console.tune import TuneSpec

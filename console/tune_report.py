@@ -86,7 +86,9 @@ def plot_map(path: Path | None, spec, trials: list[dict], defaults: dict[str, An
     bad = [t for t in trials if t["objective"] is None]
     best = best_trial(trials, spec.mode)
     objs = np.array([t["objective"] for t in ok]) if ok else np.zeros(0)
-    vmin, vmax = (float(objs.min()), float(objs.max())) if objs.size else (0.0, 1.0)
+    # the colour scale up to the 90th percentile: a few slow trials must not wash out the good ones
+    vmin, vmax = (float(objs.min()), float(np.percentile(objs, 90))) if objs.size else (0.0, 1.0)
+    vmax = vmax if vmax > vmin else vmin + 1e-9
     cmap = plt.get_cmap("viridis" if spec.mode == "min" else "viridis_r")
     label = f"{spec.objective} (median over seeds {', '.join(map(str, spec.seeds))})"
     if len(space) == 1:
