@@ -5,7 +5,8 @@ trial against plain runs (docs/performance.md, README "Performance").
 
 The 16 trials are a 4 x 4 grid over kp_alpha and ki_alpha of edge-servo, one seed each, on one
 embedded Ray with 2 CPUs (``console.tune.start_ray``); first a warm-up of 2 trials (worker
-imports, compiled-kernel caches), then the grid with at most 1 trial at a time, then with 2.
+imports, compiled-kernel caches), then the grid with at most 2, 1, 1 and 2 trials at a time (alternated; the faster run of each
+kept), so that a load that changes during the run hits both alike.
 "Plain" is the same 16 runs one after the other in this process (``run_task``, what a trial
 does without Ray), and once ``tactile-console run`` as a fresh process (interpreter start and
 imports included), the way an operator would run one by hand.
@@ -59,7 +60,10 @@ def main(argv: list[str] | None = None) -> int:
 
     start_ray(None, 2)
     figures: dict[str, float] = {}
-    for label, workers, grid in (("warm-up", 2, {"kp_alpha": (0.2,), "ki_alpha": (0.5, 1.0)}), ("1 worker", 1, None),
+    trial_wall: dict[str, float] = {}
+    # alternated (2, 1, 1, 2) and the faster of each kept: a loaded machine's swings hit both alike
+    for label, workers, grid in (("warm-up", 2, {"kp_alpha": (0.2,), "ki_alpha": (0.5, 1.0)}),
+                                 ("2 workers", 2, None), ("1 worker", 1, None), ("1 worker", 1, None),
                                  ("2 workers", 2, None)):
         sp = space if grid is None else [parse_param(f"{k}={','.join(map(str, v))}", pre, grid=True)
                                          for k, v in grid.items()]
@@ -73,8 +77,11 @@ def main(argv: list[str] | None = None) -> int:
         run_trials(spec, factory, workers, progress)
         wall = time.perf_counter() - t0
         assert len(progress.trials) == n, f"{label}: {len(progress.trials)} of {n} trials"
-        figures[label] = wall
-        print(f"{label}: {n} trials in {wall:.1f} s ({wall / n:.2f} s per trial)", flush=True)
+        med = sorted(t["wall_s"] for t in progress.trials)[n // 2]
+        if wall < figures.get(label, float("inf")):
+            figures[label], trial_wall[label] = wall, med
+        print(f"{label}: {n} trials in {wall:.1f} s ({wall / n:.2f} s per trial; a trial's own runs {med:.2f} s, "
+              f"median)", flush=True)
     import ray
 
     ray.shutdown()
@@ -82,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     out = {"task": args.task, "trials": 16, "duration_s": args.duration, "one_worker_s": one, "two_workers_s": two,
            "speedup": one / two, "plain_16_runs_s": plain, "plain_sim_wall_s": sim_wall,
            "overhead_per_trial_s": (one - plain) / 16.0, "cli_run_s": cli_run,
-           "overhead_vs_cli_run_s": one / 16.0 - cli_run, "cpus": os.cpu_count(), "load_before": load0,
+           "overhead_vs_cli_run_s": one / 16.0 - cli_run, "trial_runs_median_s": trial_wall, "cpus": os.cpu_count(), "load_before": load0,
            "load_after": os.getloadavg()}
     print(f"speed-up 2 workers / 1 worker: {out['speedup']:.2f}x (target >= 1.6x on 2 cores)")
     print(f"plain: 16 runs in {plain:.1f} s in one process ({plain / 16:.2f} s each); "

@@ -136,6 +136,8 @@ def plot_map(path: Path | None, spec, trials: list[dict], defaults: dict[str, An
             ax.set_yscale("log")
         for s, setlim in ((sx, ax.set_xlim), (sy, ax.set_ylim)):
             lo, hi = (s.lo, s.hi) if s.lo is not None else (min(s.values), max(s.values))
+            if not hi > lo:
+                continue
             pad = (hi / lo) ** 0.03 if s.log else 0.03 * (hi - lo)
             setlim((lo / pad, hi * pad) if s.log else (lo - pad, hi + pad))
         ax.set_xlabel(f"{sx.name} ({sx.unit})" if sx.unit else sx.name)
