@@ -75,7 +75,12 @@ class TunePanel:
         gui = ctx.gui
         self.gui = gui
         self.task_md = gui.add_markdown("")
-        self.folder = None
+        # built here, inside the Tune folder: widgets added later from the publisher's thread
+        # go where a container is entered explicitly, not into this thread's folder
+        self.folder = gui.add_folder("Search space")
+        with self.folder:
+            self.space_md = gui.add_markdown("")
+        self.widgets: list = []
         self.checks: dict[str, object] = {}
         self.ranges: dict[str, object] = {}
         self.extra = gui.add_text("More (console parameters)", initial_value="",
@@ -88,11 +93,14 @@ class TunePanel:
         self.stop = gui.add_button("Stop tune", hint="Ctrl-C to the tune: the finished trials are kept")
         self.stop.on_click(lambda e: self._stop())
         self.status = gui.add_markdown("No tune yet.")
-        self.map = None
         self._map_mtime = 0.0
         self.apply = gui.add_button("Apply best values", disabled=True,
                                     hint="load the tune's best.toml: gains and impedance to the control process")
         self.apply.on_click(lambda e: self._apply())
+        import numpy as np
+
+        self.map = gui.add_image(np.full((8, 8, 3), 255, np.uint8), label="objective over the parameters",
+                                 format="png", visible=False)
         self._task = ""
         self._text = ""
         self._last = 0.0
@@ -103,16 +111,17 @@ class TunePanel:
         if task == self._task:
             return
         self._task = task
-        if self.folder is not None:
-            self.folder.remove()
-        self.checks, self.ranges = {}, {}
+        for w in self.widgets:
+            w.remove()
+        self.widgets, self.checks, self.ranges = [], {}, {}
         try:
             params = [p for p in load_preset(task).params.values() if p.kind in ("int", "float")]
         except ValueError:
             params = []
         self.task_md.content = (f"Tune **{task}**: tick the parameters to search and give their ranges "
                                 "(`LO:HI` or `LO:HI:log`, within the declared range).")
-        self.folder = self.gui.add_folder(f"Search space of {task}", order=self.extra.order - 0.5)
+        self.space_md.content = (f"Search space of {task}" if params else
+                                 f"{task} declares no numeric parameters: give console gains under More")
         with self.folder:
             for p in params:
                 log = p.lo > 0 and p.hi / p.lo >= 10.0
@@ -120,6 +129,7 @@ class TunePanel:
                                                             hint=p.help)
                 self.ranges[p.name] = self.gui.add_text(f"range of {p.name}", initial_value=f"{p.lo:g}:{p.hi:g}"
                                                         + (":log" if log else ""))
+                self.widgets += [self.checks[p.name], self.ranges[p.name]]
 
     def _params(self) -> list[str]:
         out = [f"{n}={self.ranges[n].value.strip()}" for n, c in self.checks.items() if c.value]
@@ -254,9 +264,5 @@ class TunePanel:
         if img is None:
             return
         self._map_mtime = mtime
-        img = img[:, :, ::-1].copy()  # BGR -> RGB
-        if self.map is None:
-            self.map = self.gui.add_image(img, label="objective over the parameters", format="png",
-                                          order=self.apply.order + 0.5)
-        else:
-            self.map.image = img
+        self.map.image = img[:, :, ::-1].copy()  # BGR -> RGB
+        self.map.visible = True
