@@ -10,6 +10,7 @@ import re
 import pytest
 
 pytest.importorskip("playwright.sync_api")
+from playwright.sync_api import Error as PlaywrightError  # noqa: E402
 from playwright.sync_api import sync_playwright  # noqa: E402
 
 from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
@@ -35,6 +36,14 @@ def _set_text(page, label: str, value: str) -> None:
     type_number(labelled_input(page, label), value)
 
 
+def _shows(page, label: str, value: str) -> bool:
+    """The input ``label`` shows ``value``; False (try again) if a starved page did not answer."""
+    try:
+        return labelled_input(page, label).input_value(timeout=10000) == value
+    except PlaywrightError:
+        return False
+
+
 def test_tune_from_the_console(console, tmp_path):
     with sync_playwright() as p:
         browser = launch(p)
@@ -47,20 +56,20 @@ def test_tune_from_the_console(console, tmp_path):
               act=lambda: page.get_by_text("Tune", exact=True).first.click(), retry_s=20.0)
 
         # a range outside the declared one is refused on the page, nothing starts
-        until(page, lambda: labelled_input(page, "range of kp_alpha").input_value() == "0.01:0.5", WAIT_S,
+        until(page, lambda: _shows(page, "range of kp_alpha", "0.01:0.5"), WAIT_S,
               "range not typed", act=lambda: _set_text(page, "range of kp_alpha", "0.01:0.5"))
         until(page, lambda: re.search(r"kp_alpha: 0\.01 is outside the parameter's range \[0\.02, 1\.5\]",
                                       body(page)) is not None, WAIT_S, "bad range not refused",
               act=lambda: click(page.get_by_role("button", name="Start tune")))
         assert not (tmp_path / "tunes").exists()
 
-        until(page, lambda: labelled_input(page, "range of kp_alpha").input_value() == "0.3:1", WAIT_S,
+        until(page, lambda: _shows(page, "range of kp_alpha", "0.3:1"), WAIT_S,
               "range not typed", act=lambda: _set_text(page, "range of kp_alpha", "0.3:1"))
-        until(page, lambda: labelled_input(page, "Trials").input_value() == "4", WAIT_S, "trials not typed",
+        until(page, lambda: _shows(page, "Trials", "4"), WAIT_S, "trials not typed",
               act=lambda: _set_text(page, "Trials", "4"))
-        until(page, lambda: labelled_input(page, "Seeds").input_value() == "0", WAIT_S, "seeds not typed",
+        until(page, lambda: _shows(page, "Seeds", "0"), WAIT_S, "seeds not typed",
               act=lambda: _set_text(page, "Seeds", "0"))
-        until(page, lambda: labelled_input(page, "Run length [s]").input_value() == "4", WAIT_S,
+        until(page, lambda: _shows(page, "Run length [s]", "4"), WAIT_S,
               "duration not typed", act=lambda: _set_text(page, "Run length [s]", "4"))
         until(page, lambda: "Tune of edge-servo" in body(page), WAIT_S, "tune did not start",
               act=lambda: click(page.get_by_role("button", name="Start tune")), retry_s=30.0)
