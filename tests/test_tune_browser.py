@@ -32,14 +32,24 @@ def console(tmp_path):
     assert code == 0, f"console exit code {code}:\n{c.output()[-3000:]}"
 
 
+TEXT_FIELDS = ("range of ", "Seeds")  # viser's text inputs: the label's "for" names no element
+
+
+def _input(page, label: str):
+    if not label.startswith(TEXT_FIELDS):
+        return labelled_input(page, label)
+    lab = page.locator("label", has_text=label).first
+    return lab.locator("xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]").locator("input").first
+
+
 def _set_text(page, label: str, value: str) -> None:
-    type_number(labelled_input(page, label), value)
+    type_number(_input(page, label), value)
 
 
 def _shows(page, label: str, value: str) -> bool:
     """The input ``label`` shows ``value``; False (try again) if a starved page did not answer."""
     try:
-        return labelled_input(page, label).input_value(timeout=10000) == value
+        return _input(page, label).input_value(timeout=10000) == value
     except PlaywrightError:
         return False
 
