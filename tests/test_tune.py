@@ -169,7 +169,10 @@ def _pids_of(tag: str) -> set[int]:
             continue
         try:
             cmd = Path(f"/proc/{d}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-            ppid = int(Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[1])
+            state, ppid = Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[:2]
+            ppid = int(ppid)
+            if state == "Z":  # stopped, waiting to be reaped by its parent (init): not running
+                continue
         except (OSError, ValueError, IndexError):
             continue
         procs[int(d)] = (cmd, ppid)
