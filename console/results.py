@@ -261,6 +261,10 @@ from console.results_terrain import ENTRIES as _TERRAIN  # noqa: E402  (roll-ter
 
 ENTRIES += _TERRAIN
 
+from console import results_tune  # noqa: E402  (its entries build on the classes above)
+
+ENTRIES += results_tune.entries()
+
 
 def _fragment_path(out_dir: Path, name: str) -> Path:
     return out_dir / "results" / f"{name}.md"
