@@ -69,6 +69,9 @@ STATE_DTYPE = np.dtype([
     ("qd", "f8", 7),  # measured joint velocities, rad/s
     ("tau", "f8", 7),  # the commanded joint torques applied during the last period, Nm
     ("frame_t", "f8"),  # backend time of the newest tactile frame the loop processed, s
+    ("e_s", "f8", 6),  # last servo error e_s = P (s_des - s_hat), per twist row (docs/method.md §5)
+    ("u_s", "f8", 6),  # last servo offset u_s in {s}, m / rad per twist row (eq. 8)
+    ("phase_index", "u2"), ("phase_count", "u2"),  # the preset phase running, of how many
 ])
 
 TIMING_CAPACITY = 1 << 16  # ticks (65 s at 1 kHz)

@@ -49,6 +49,8 @@ def fill_state(r: np.ndarray, loop, backend, frames_seen: int) -> int:
     r["s_hat"] = L.s_hat
     r["s_des"] = L.s_des
     r["P"] = L.P.matrix
+    r["e_s"], r["u_s"] = L.servo.e_s, L.servo.u_s
+    r["phase_index"], r["phase_count"] = L.phase_index, len(L.preset.phases)
     r["a1"], r["a2"] = L.a1, L.a2
     r["formation_mode"] = FORMATION_CODES.index(L.formation_mode)
     safety = L.safety.state

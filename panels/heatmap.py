@@ -23,6 +23,7 @@ from console.features import FeatureParams
 from panels.common import set_jpeg
 
 CELL_PX = 24
+PAD_PX = 12  # pixels per cell of the image drawn on the pad in 3D (panels/view3d.py)
 SCALE_MAX_N = CELL_SATURATION_N
 GAMMA = 0.5  # colour = (f / saturation) ** GAMMA: light loads (0.1-0.5 N per cell) stay visible
 BAR_W = 64
@@ -46,6 +47,9 @@ class HeatmapRenderer:
         self._bar = self._make_bar()
         self.jpeg: bytes = b""
         self.frame = -1
+        self.pad_img = np.zeros((N_ROWS * PAD_PX, N_COLS * PAD_PX, 3), np.uint8)
+        self.pad_bytes: bytes = b""
+        self.pad_frame = -1
         self.count = 0  # frames rendered
         self._lock = threading.Lock()
         self.render(np.zeros((N_ROWS, N_COLS)), None, None, 0.0, False, "none", 0)
@@ -105,6 +109,7 @@ class HeatmapRenderer:
                 u, v = self.to_px(cop[0], cop[1])
                 cv2.line(img, (u - 8, v), (u + 8, v), (255, 255, 255), 2)
                 cv2.line(img, (u, v - 8), (u, v + 8), (255, 255, 255), 2)
+        pad = self._pad(p, cop, coc, alpha, contact, kind)
         label = (f"f = {force:.2f} N   {kind} contact   frame {frame}" if contact
                  else f"no contact   frame {frame}")
         cv2.putText(img, label, (4, self.h + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (20, 20, 20), 1, cv2.LINE_AA)
@@ -114,7 +119,37 @@ class HeatmapRenderer:
             self.jpeg = data
             self.frame = frame
             self.count += 1
+            if pad is not None:
+                self.pad_bytes, self.pad_frame = pad, frame
         return data
+
+    def _pad(self, p: np.ndarray, cop, coc, alpha: float, contact: bool, kind: str) -> bytes | None:
+        """The cells as they lie on the sensing face, for the pad in 3D: image column = +{s}x,
+        image row = +{s}y (viser draws an image's rows towards its node's +y), with the CoP
+        cross and the edge line; JPEG once per frame for every browser."""
+        idx = (np.clip(p / SCALE_MAX_N, 0.0, 1.0) ** GAMMA * 255.0).astype(np.uint8)
+        img = self.pad_img
+        img[:] = np.repeat(np.repeat(self.lut[idx], PAD_PX, axis=0), PAD_PX, axis=1)
+        img[::PAD_PX] = (img[::PAD_PX] * 0.55).astype(np.uint8)
+        img[:, ::PAD_PX] = (img[:, ::PAD_PX] * 0.55).astype(np.uint8)
+
+        def px(x_mm: float, y_mm: float) -> tuple[int, int]:
+            return (int(round((x_mm / PITCH_MM + N_COLS / 2.0) * PAD_PX)),
+                    int(round((y_mm / PITCH_MM + N_ROWS / 2.0) * PAD_PX)))
+
+        if contact:
+            if coc is not None and np.all(np.isfinite(coc)) and kind == "edge" and math.isfinite(alpha):
+                c = px(coc[0], coc[1])
+                L = N_COLS * PAD_PX
+                dx, dy = math.cos(alpha) * L, math.sin(alpha) * L
+                cv2.line(img, (int(c[0] - dx), int(c[1] - dy)), (int(c[0] + dx), int(c[1] + dy)), (0, 230, 255), 2,
+                         cv2.LINE_AA)
+            if cop is not None and np.all(np.isfinite(cop)):
+                u, v = px(cop[0], cop[1])
+                cv2.line(img, (u - 7, v), (u + 7, v), (255, 255, 255), 2)
+                cv2.line(img, (u, v - 7), (u, v + 7), (255, 255, 255), 2)
+        ok, buf = cv2.imencode(".jpg", img[:, :, ::-1], [int(cv2.IMWRITE_JPEG_QUALITY), 85])
+        return buf.tobytes() if ok else None
 
 
 class HeatmapPanel:

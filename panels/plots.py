@@ -1,13 +1,17 @@
-"""Feature plots: CoP_x, CoP_y, f, ZMP_x, ZMP_y, alpha_z against time, each with its setpoint
-dashed; rolling window 5 / 10 / 30 / 60 s; pause (freeze) per browser; the visible window
-downloads as CSV (``console.export.window_csv``).
+"""Feature plots: CoP_x, CoP_y, f, ZMP_x, ZMP_y, alpha_z against time, each a uPlot chart with
+axes, grid and units, the setpoint dashed and the settle band (setpoint +- the preset's band)
+shaded; beside each chart the live value and the last step response (``console.step_watch``),
+and a table of the last steps. Rolling window 5 / 10 / 30 / 60 s; pause (freeze) per browser;
+the visible window downloads as CSV (``console.export.window_csv``).
 
 The data come from the feature ring in shared memory (one sample per tactile frame, 100 Hz).
-``PlotData`` builds each window once per publish for all browsers, decimated to at most
-``MAX_POINTS`` points (every k-th sample, newest kept) so a 60 s window costs the same as a 5 s
-one, and draws the six plots into one image (``PlotStrip``, OpenCV), JPEG-encoded once for
-every browser, like the heatmap. One image per update costs a browser a decode; six chart
-widgets redrawn 20 times a second were the page's main cost (docs/performance.md).
+``PlotData`` builds each window once per refresh for all browsers, decimated to at most
+``MAX_POINTS`` points (every k-th sample, newest kept: a chart a few hundred pixels wide shows
+no more), so a 60 s window costs the same as a 5 s one. Each browser's charts are redrawn at
+its own pace (``CHART_HZ``; ``SLOW_CHART_HZ`` for a browser whose 3D pace was lowered, see
+``panels.pacing``), so the heatmap keeps its rate. The server-drawn image of the six plots
+(``PlotStrip``, OpenCV, one JPEG for all browsers) is kept as the fallback of a browser too slow
+for charts (docs/performance.md): "Plot drawing" in the panel, or automatically.
 """
 from __future__ import annotations
 
@@ -17,6 +21,7 @@ import cv2
 import numpy as np
 
 from console.jacobian import ALPHA, SHAT_NAMES, UNITS, wrap_angle_error
+from console.step_watch import DEFAULT_BANDS
 from panels.common import set_jpeg
 
 WINDOWS = ("5", "10", "30", "60")
@@ -116,13 +121,16 @@ class PlotData:
         self.version = 0  # bumped whenever new images are drawn
         self.lock = threading.Lock()
 
-    def refresh(self, wanted: set[str]) -> None:
-        """Redraw the windows in ``wanted`` from the newest samples of the feature ring."""
+    def refresh(self, wanted: set[str], images: set[str] = frozenset()) -> None:
+        """Rebuild the windows in ``wanted`` from the newest samples of the feature ring; draw
+        the fallback image for the windows in ``images``."""
         n = self.ring.count
-        if n == self.count and all(w in self.cache for w in wanted):
+        if n == self.count and all(w in self.cache for w in wanted) and all(w in self.jpeg for w in images):
             return
         self.count = n
         self.cache = {}
+        self.jpeg = {}
+        wanted = set(wanted) | set(images)
         if not wanted:
             return
         longest = max(int(w) for w in wanted)
@@ -139,6 +147,8 @@ class PlotData:
                 a, b, c = _decimate(tt, s[i0:, j], np.where(np.isfinite(d[i0:, j]), d[i0:, j], np.nan), MAX_POINTS)
                 out.append((a, np.nan_to_num(b), c))
             self.cache[w] = out
+            if w not in images:
+                continue
             img = self.strip.render(out, float(w))
             ok, buf = cv2.imencode(".jpg", img[:, :, ::-1], [int(cv2.IMWRITE_JPEG_QUALITY), 50])
             if ok:
@@ -147,22 +157,94 @@ class PlotData:
         self.version += 1
 
 
-class PlotsPanel:
-    """One browser's plots: window selector, freeze, and the shared plot image."""
+CHART_HZ = 10.0  # chart redraws per second for a browser that keeps up
+SLOW_CHART_HZ = 2.0  # for a browser whose 3D pace was lowered (panels.pacing)
+CHART_H = 150  # px
+PLOT_MODES = ("auto", "charts", "image")
+IMAGE_LAG_S = 0.8  # "auto" falls back to the image when the browser's round trip is this slow at the lowest 3D rate
+STEP_ROWS = 5
+COLOR_VALUE, COLOR_SET, COLOR_BAND = "#1f77b4", "#d62728", "rgba(214, 39, 40, 0.10)"
 
-    def __init__(self, ctx, data: PlotData):
+
+def _fmt(v, spec: str = ".3f", unit: str = "") -> str:
+    return "-" if v is None or not np.isfinite(v) else f"{v:{spec}}{unit}"
+
+
+def step_text(st, unit: str) -> str:
+    """One step's metrics in words (beside its chart)."""
+    if st is None:
+        return "no setpoint step yet"
+    if not st.done:
+        return f"step {st.y0:+.3f} -> {st.y1:+.3f} {unit} at t = {st.t_step:.2f} s: measuring..."
+    return (f"step {st.y0:+.3f} -> {st.y1:+.3f} {unit}: rise {_fmt(st.rise_time_s, '.2f', ' s')}, "
+            f"overshoot {_fmt(st.overshoot_pct, '.0f', ' %')}, settling {_fmt(st.settling_time_s, '.2f', ' s')}, "
+            f"steady-state error {_fmt(st.steady_state_error, '+.3f', ' ' + unit)}")
+
+
+def steps_table(steps) -> str:
+    """The newest steps as a markdown table (newest first)."""
+    rows = [st for st in list(steps)[::-1][:STEP_ROWS]]
+    if not rows:
+        return "Step responses: none yet (move a setpoint)."
+    head = ("| feature | step | rise [s] | overshoot [%] | settling [s] | ss error |\n"
+            "|---|---|---|---|---|---|\n")
+    body = "".join(
+        f"| {st.feature} | {st.y0:+.2f} -> {st.y1:+.2f} {UNITS[st.feature]} | "
+        + (f"{_fmt(st.rise_time_s, '.2f')} | {_fmt(st.overshoot_pct, '.0f')} | {_fmt(st.settling_time_s, '.2f')} | "
+           f"{_fmt(st.steady_state_error, '+.3f')} |\n" if st.done else "measuring | | | |\n")
+        for st in rows)
+    return head + body
+
+
+class PlotsPanel:
+    """One browser's plots: window selector, freeze, six uPlot charts (or the fallback image),
+    the step responses."""
+
+    def __init__(self, ctx, data: PlotData, steps=None, pacer=None):
+        from viser import uplot
+
         self.ctx = ctx
         self.data = data
+        self.steps = steps
+        self.pacer = pacer
         gui = ctx.gui
         self.window = gui.add_dropdown("Window [s]", WINDOWS, initial_value="10")
         self.freeze = gui.add_checkbox("Pause plots (freeze)", initial_value=False)
+        self.mode = gui.add_dropdown("Plot drawing", PLOT_MODES, initial_value="auto",
+                                     hint="charts; or one server-drawn image for a browser too slow for charts "
+                                          "(auto: the image only when this browser lags badly)")
+        self.charts = []
+        self.notes = []
+        empty = np.zeros(2)
+        for name in SHAT_NAMES:
+            unit = UNITS[name]
+            series = (
+                uplot.Series(label="t [s]"),
+                uplot.Series(label=f"{name} [{unit}]", stroke=COLOR_VALUE, width=2, points={"show": False}),
+                uplot.Series(label="setpoint", stroke=COLOR_SET, width=1.5, dash=[6, 4], points={"show": False}),
+                uplot.Series(label="band", stroke="rgba(214, 39, 40, 0.35)", width=1, points={"show": False}),
+                uplot.Series(label="", stroke="rgba(214, 39, 40, 0.35)", width=1, points={"show": False}),
+            )
+            axes = (uplot.Axis(label="t - now [s]", grid={"show": True}, size=34),
+                    uplot.Axis(label=unit, grid={"show": True}, size=56))
+            h = gui.add_uplot((empty,) * 5, series, title=f"{TITLES[name]} [{unit}]",
+                              bands=(uplot.Band(series=[4, 3], fill=COLOR_BAND),),
+                              scales={"x": {"time": False}, "y": {"auto": True}}, axes=axes,
+                              legend={"show": True, "live": False}, cursor={"show": True}, height=CHART_H)
+            self.charts.append(h)
+            self.notes.append(gui.add_markdown(""))
         self.handle = gui.add_image(data.strip.img, label="CoP_x, CoP_y, f, DZMP_x, DZMP_y, alpha_z (setpoints dashed)",
-                                    format="jpeg", jpeg_quality=85)
+                                    format="jpeg", jpeg_quality=85, visible=False)
+        self.table = gui.add_markdown("")
         self.download = gui.add_button("Download the visible window (CSV)", icon=None,
                                        hint="t, the six features and their setpoints of the window shown")
         self.download.on_click(lambda e: self._download())
         self._version = -1
+        self._drawn = -1.0
+        self._shown_mode = "charts"
+        self._texts = [""] * 7
         self.updates = 0
+        self.bands = dict(DEFAULT_BANDS)
 
     def window_csv(self) -> tuple[str, bytes]:
         """File name and CSV of the samples the plots show (the selected window of the ring)."""
@@ -183,17 +265,72 @@ class PlotsPanel:
         except Exception as e:
             self.ctx.notify("Download failed", str(e))
 
+    def drawing(self) -> str:
+        """"charts" or "image" for this browser now."""
+        m = self.mode.value
+        if m != "auto":
+            return m
+        p = self.pacer
+        if p is not None and p.auto and p.rate_hz <= 1.0 + 1e-6:
+            lag = p.lag_ms()
+            if lag is not None and lag > IMAGE_LAG_S * 1e3:
+                return "image"
+        return "charts"
+
     def wanted(self) -> str | None:
         return None if self.freeze.value else self.window.value
 
+    def wants_image(self) -> bool:
+        return self.wanted() is not None and self._shown_mode == "image"
+
+    def _rate(self) -> float:
+        p = self.pacer
+        return SLOW_CHART_HZ if p is not None and p.lowered else CHART_HZ
+
     def update(self, rec, now: float) -> None:
+        mode = self.drawing()
+        if mode != self._shown_mode:
+            self._shown_mode = mode
+            for h in self.charts:
+                h.visible = mode == "charts"
+            self.handle.visible = mode == "image"
+            self._version = -1
         w = self.wanted()
-        if w is None or self.data.version == self._version:
+        if w is None or self.data.version == self._version or now - self._drawn < 1.0 / self._rate():
             return
-        with self.data.lock:
-            jpeg = self.data.jpeg.get(w)
-        if not jpeg:
-            return
+        if mode == "image":
+            with self.data.lock:
+                jpeg = self.data.jpeg.get(w)
+            if not jpeg:
+                return
+            set_jpeg(self.handle, jpeg, self.data.strip.img)  # the bytes encoded once for all browsers
+        else:
+            out = self.data.cache.get(w)
+            if not out:
+                return
+            for j, (h, (t, y, d)) in enumerate(zip(self.charts, out)):
+                if t.size < 2:
+                    continue
+                band = self.bands.get(SHAT_NAMES[j], 0.0)
+                x = t - t[-1]
+                h.data = (x, y, d, d - band, d + band)
         self._version = self.data.version
-        set_jpeg(self.handle, jpeg, self.data.strip.img)  # the bytes encoded once for all browsers
+        self._drawn = now
         self.updates += 1
+
+    def update_texts(self, rec, now: float) -> None:
+        """The live values and step responses beside the charts (at the text rate)."""
+        steps = self.steps
+        s, d = rec["s_hat"], rec["s_des"]
+        for j, name in enumerate(SHAT_NAMES):
+            unit = UNITS[name]
+            val = f"**{name}** = {s[j]:+.3f} {unit}" + (f", setpoint {d[j]:+.3f}" if np.isfinite(d[j]) else ", no setpoint")
+            st = steps.last(name) if steps is not None else None
+            t = f"{val}  \n{step_text(st, unit)}"
+            if t != self._texts[j]:
+                self._texts[j] = t
+                self.notes[j].content = t
+        t = steps_table(steps.steps) if steps is not None else ""
+        if t != self._texts[6]:
+            self._texts[6] = t
+            self.table.content = t

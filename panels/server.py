@@ -9,7 +9,8 @@
   control lock: the first browser (or whoever presses "Take control") operates, the others
   are view-only and told so; EMERGENCY STOP works from every browser;
 - a publisher thread (``PUBLISH_HZ``) reads the state record, renders the heatmap once per
-  tactile frame, updates the 3D scene (shared by all browsers) and each browser's panels;
+  tactile frame, updates each browser's panels and each browser's 3D scene at that browser's
+  own pace (``panels.pacing``), and measures every setpoint step (``console.step_watch``);
 - a reply thread delivers accepted / refused messages to the browser that sent the command;
 - a heartbeat thread stamps the shared heartbeat the control process watches;
 - a recorder tap thread (``console.record.Tap``) reads every state record from the shared
@@ -42,8 +43,9 @@ from console.backend import BackendFactory
 from console.shm import CONTACT_CODES, Channels
 
 PUBLISH_HZ = 40.0  # heatmap at up to 40 frames/s
-PLOT_EVERY = 2  # publisher cycles per plot update (20 Hz)
-SCENE_EVERY = 16  # publisher cycles per 3D update (2.5 Hz; only nodes that moved are re-sent)
+PLOT_EVERY = 4  # publisher cycles per plot data refresh (10 Hz; each browser redraws at its own pace)
+SCENE_EVERY = 16  # publisher cycles per update of the shared 3D part (point cloud, ellipse: 2.5 Hz);
+# the moving part is per browser, at its own pace (panels.pacing: 30 Hz by default)
 TEXT_EVERY = 4  # publisher cycles per text-panel update (10 Hz): markdown re-renders are costly in the page
 HEARTBEAT_HZ = 10.0
 
@@ -84,14 +86,16 @@ class ClientUI:
     """One browser: its panels and what it may do."""
 
     def __init__(self, console: "Console", client):
-        from panels import (bringup, estimates, gains, heatmap, plots, projection, recording, setpoints, status,
-                            task, view3d)
+        from panels import (bringup, estimates, gains, guide, heatmap, law, plots, projection, recording, setpoints,
+                            status, task, view3d)
 
         self.console = console
         self.client = client
         self.client_id = client.client_id
         self.gui = client.gui
         gui = self.gui
+        # this browser's moving 3D scene, at its own pace (panels.pacing)
+        self.scene = view3d.ClientScene(client, console.scene3d, console.heatmap)
         self.lockbar = status.LockBar(self)
         self.estop = status.EstopBar(self)
         extra = []
@@ -105,10 +109,14 @@ class ClientUI:
         self.setpoints = setpoints.SetpointsPanel(self)
         # Folders, not a tab group: viser's dock tabs are drag handles that a busy page may not
         # activate on a click, and every panel stays reachable by scrolling.
-        with gui.add_folder("Feature plots", expand_by_default=False):
-            self.plots = plots.PlotsPanel(self, console.plot_data)
-        with gui.add_folder("Projection P and J_inv switches"):
+        with gui.add_folder("Feature plots"):
+            self.plots = plots.PlotsPanel(self, console.plot_data, console.steps, self.scene.pacer)
+            self.plots.bands = dict(console.bands)
+        with gui.add_folder("Control law: P, J_inv and the chain"):
             self.projection = projection.ProjectionPanel(self)
+            self.law = law.LawPanel(self)
+        with gui.add_folder("Guided mode"):
+            self.guide = guide.GuidePanel(self, self.projection)
         with gui.add_folder("Gains", expand_by_default=False):
             self.gains = gains.GainsPanel(self)
         with gui.add_folder("Task"):
@@ -121,12 +129,15 @@ class ClientUI:
             self.recording = recording.RecordingPanel(self)
             self.params = recording.ParamsPanel(self)
         with gui.add_folder("View"):
-            self.camera = view3d.CameraPanel(self)
+            self.camera = view3d.CameraPanel(self, self.scene)
         on_devices = console.rec is not None and bool(bytes(console.rec["diag"]).strip(b"\0"))
         with gui.add_folder("Bring-up", expand_by_default=on_devices):
             self.bringup = bringup.BringupPanel(self)
         self.panels = [self.lockbar, self.estop, *extra, self.heatmap, self.setpoints, self.plots, self.projection,
-                       self.gains, self.task, self.estimates, self.status, self.recording, self.params, self.camera, self.bringup]
+                       self.law, self.guide, self.gains, self.task, self.estimates, self.status, self.recording,
+                       self.params, self.camera, self.bringup]
+        self._texts = (self.estop, self.status, self.task, self.bringup, self.estimates, self.law, self.guide,
+                       self.camera)
         self._errors: set[str] = set()
         self._key = None
 
@@ -170,15 +181,25 @@ class ClientUI:
         for p in self.panels:
             if p is self.plots and not plots:
                 continue
-            if not texts and p in (self.estop, self.status, self.task, self.bringup, self.estimates):
+            if not texts and p in self._texts:
                 continue
-            try:
-                p.update(rec, now)
-            except Exception as e:  # a panel bug must not stop the publisher
-                key = f"{type(p).__name__}: {e}"
-                if key not in self._errors:
-                    self._errors.add(key)
-                    traceback.print_exc()
+            self._run(p.update, rec, now)
+        if texts:
+            self._run(self.plots.update_texts, rec, now)
+
+    def update_scene(self, rec, now: float) -> bool:
+        """This browser's 3D update, if its pace says one is due (panels.pacing)."""
+        return bool(self._run(self.scene.maybe_update, rec, now))
+
+    def _run(self, f, rec, now):
+        try:
+            return f(rec, now)
+        except Exception as e:  # a panel bug must not stop the publisher
+            key = f"{getattr(f, '__qualname__', f)}: {e}"
+            if key not in self._errors:
+                self._errors.add(key)
+                traceback.print_exc()
+            return None
 
 
 class Console:
@@ -220,6 +241,11 @@ class Console:
         self.stop = threading.Event()
         self.heatmap = HeatmapRenderer()
         self.plot_data = PlotData(ch.features)
+        from console.step_watch import StepWatch
+
+        self.steps = StepWatch()  # step responses of every setpoint step (console.step_watch)
+        self.bands: dict[str, float] = dict(self.steps.bands)
+        self._bands_task = None
         self.scene3d = Scene3D(server, scene)
         self.estimates = EstimateData()
         self._cloud_version = -1
@@ -227,6 +253,7 @@ class Console:
         self._ellipse_shown = None
         self.rec = None
         self.cycles = 0
+        self.scene_updates = 0
         src = RingSource(ch.state.records, timing=lambda: ring_timing(*ch.state.timing(1000)[:2]),
                          scene=lambda: self.scene)
         self.tap = Tap(src, on_error=self._sink_failed)
@@ -468,22 +495,26 @@ class Console:
                 with self.lock:
                     clients = list(self.clients.values())
                 if plots:
+                    self._task_bands(rec, clients)
                     wanted = {w for w in (c.plots.wanted() for c in clients) if w is not None}
+                    images = {c.plots.wanted() for c in clients if c.plots.wants_image()}
                     try:
-                        self.plot_data.refresh(wanted)
+                        self.plot_data.refresh(wanted, images)
+                        t, s, d = self.ch.features.latest(int(110 * (self.steps.eval_s + 1)))
+                        self.steps.feed(t, s, d)
                     except Exception:
                         traceback.print_exc()
                 now = time.monotonic()
                 texts = self.cycles % TEXT_EVERY == 0
                 for c in clients:
                     c.update(rec, now, plots, texts)
+                self.scene3d.track(rec)
+                for c in clients:  # each browser's 3D at its own pace
+                    if c.update_scene(rec, now):
+                        self.scene_updates += 1
                 if self.cycles % SCENE_EVERY == SCENE_EVERY // 2 and clients:
-                    # The panels' updates leave in a batch of their own, ahead of the scene's: the
-                    # browser applies a GUI-only batch at once, but holds a batch with scene
-                    # changes until its next 3D frame (slow with software WebGL).
-                    try:
+                    try:  # the shared part (point cloud, ellipse) seldom changes
                         self.server.flush()
-                        self.scene3d.update(rec)
                         self._update_estimates_3d()
                         self.server.flush()
                     except Exception:
@@ -499,6 +530,25 @@ class Console:
             if delay < -0.5:
                 next_t = time.monotonic()
             self.stop.wait(max(delay, 0.001))
+
+    def _task_bands(self, rec, clients) -> None:
+        """The settle bands of the task running (its preset's ``bands``), for the charts and
+        the step responses; the step responses start over with a new task."""
+        from console.presets import load_preset
+        from console.shm import text
+
+        task = text(rec["task"])
+        if task == self._bands_task:
+            return
+        self._bands_task = task
+        try:
+            bands = load_preset(task).bands
+        except ValueError:
+            bands = {}
+        self.steps.reset(bands)
+        self.bands = dict(self.steps.bands)
+        for c in clients:
+            c.plots.bands = dict(self.bands)
 
     def _update_estimates_3d(self) -> None:
         """The contact point cloud (at most every scene update, 2.5 Hz, when new frames came)

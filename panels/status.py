@@ -81,30 +81,67 @@ class EstopBar:
             self.live.content = t
 
 
+PHASE_WORDS = {"approach": "approaching the object (guarded move along {s}z)", "servo": "servoing on the tactile features",
+               "hold": "holding the pose", "paused": "paused (the simulation waits)"}
+SAFETY_WORDS = {"ok": "OK: the arm follows the servo", "hold": "HOLD: the arm holds its pose",
+                "estop": "EMERGENCY STOP: the arm holds its pose, the tactile command is zeroed"}
+
+
+def people_text(rec) -> str:
+    """The state in plain words (what an operator can act on)."""
+    safety = SAFETY_CODES[int(rec["safety"])]
+    reason = text(rec["reason"])
+    late99, late_max = float(rec["late_p99_ms"]), float(rec["late_max_ms"])
+    on_time = "on time" if late99 <= 0.2 else ("a little late" if late99 <= 1.0 else "LATE")
+    contact = (f"{CONTACT_CODES[int(rec['contact_kind'])]} contact, {rec['force']:.2f} N" if rec["contact"]
+               else "no contact")
+    phase = PHASE_CODES[int(rec["phase"])]
+    i, n = int(rec["phase_index"]), int(rec["phase_count"])
+    msg = text(rec["message"])
+    lines = [
+        f"**Safety:** {SAFETY_WORDS.get(safety, safety)}" + (f" ({reason})" if reason else ""),
+        f"**Phase:** {PHASE_WORDS.get(phase, phase)}; task {text(rec['task'])}, phase {i + 1} of {max(n, 1)} "
+        f"({text(rec['phase_name'])})",
+        f"**Contact:** {contact}",
+        f"**Control loop:** {rec['rate_1k']:.0f} ticks/s (1 kHz), {on_time}: 99 % of ticks within "
+        f"{late99:.3f} ms of their time, the latest {late_max:.2f} ms",
+        f"**Overruns:** {int(rec['overruns'])} ticks more than 1 ms late since start",
+        f"**Tactile servo:** {rec['rate_100']:.0f} frames/s (100 Hz)",
+        f"**Backend:** {text(rec['backend'])}",
+    ]
+    if msg:
+        lines.append(f"**Last message:** {msg}")
+    return "  \n".join(lines)
+
+
 class StatusPanel:
+    """Status in plain words; the internals in a folded Diagnostics section."""
+
     def __init__(self, ctx):
         self.ctx = ctx
-        self.md = ctx.gui.add_markdown("")
+        gui = ctx.gui
+        self.md = gui.add_markdown("")
+        with gui.add_folder("Diagnostics", expand_by_default=False):
+            self.diag = gui.add_markdown("")
         self._text = ""
+        self._diag = ""
 
     def update(self, rec, now: float) -> None:
-        age_ms = (now - float(rec["wall"])) * 1e3
-        t = (f"| | |\n|---|---|\n"
-             f"| 1 kHz loop | {rec['rate_1k']:.0f} Hz |\n"
-             f"| 100 Hz tactile/servo | {rec['rate_100']:.0f} Hz |\n"
-             f"| lateness p99 (1 s) | {rec['late_p99_ms']:.3f} ms |\n"
-             f"| lateness max (1 s) | {rec['late_max_ms']:.2f} ms |\n"
-             f"| overruns (> 1 ms late) | {int(rec['overruns'])} |\n"
-             f"| ticks | {int(rec['ticks'])} |\n"
-             f"| published (epoch s) | {rec['epoch']:.3f} |\n"
-             f"| record age | {age_ms:.0f} ms |\n"
-             f"| backend | {text(rec['backend'])} |\n"
-             f"| contact | {CONTACT_CODES[int(rec['contact_kind'])] if rec['contact'] else 'none'} |\n"
-             f"| safety | {SAFETY_CODES[int(rec['safety'])]} {text(rec['reason'])} |\n"
-             f"| last message | {text(rec['message'])} |\n"
-             f"| true contact force (sim) | {rec['true_force']:.2f} N |\n"
-             + "".join(f"| {n} | {rec['s_hat'][i]:.3f} {UNITS[n]} (des {rec['s_des'][i]:.3f}) |\n"
-                       for i, n in enumerate(SHAT_NAMES)))
+        t = people_text(rec)
         if t != self._text:
             self._text = t
             self.md.content = t
+        age_ms = (now - float(rec["wall"])) * 1e3
+        raw = lambda v: f"{v:.3f}"  # noqa: E731  (nan stays nan here: the raw values)
+        d = (f"| | |\n|---|---|\n"
+             f"| ticks | {int(rec['ticks'])} |\n"
+             f"| published (epoch s) | {rec['epoch']:.3f} |\n"
+             f"| record age | {age_ms:.0f} ms |\n"
+             f"| publish counter | {int(rec['seq'])} |\n"
+             f"| tactile frames | {int(rec['frames'])} |\n"
+             f"| true contact force (sim) | {rec['true_force']:.2f} N |\n"
+             + "".join(f"| {n} | {raw(rec['s_hat'][i])} {UNITS[n]} (des {raw(rec['s_des'][i])}) |\n"
+                       for i, n in enumerate(SHAT_NAMES)))
+        if d != self._diag:
+            self._diag = d
+            self.diag.content = d

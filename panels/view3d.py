@@ -1,31 +1,51 @@
 """3D view: the arm from the URDF at the live joint state, frames {g}, {s} and the contact
-frame {o}, the scene objects, the contact force arrow, a fading trail of the contact point,
-and camera presets.
+frame {o}, the tactile image on the pad, the scene objects, the contact force arrow, a fading
+trail of the contact point, and camera presets (one of them follows the contact).
 
-The scene is shared by every browser (``server.scene``; all see the same live state); the
-camera presets are per browser. {o} sits at the CoP on the pad's face, its x axis along the
-edge (rotated by alpha_z about {s}z). The force arrow starts at the contact point and points
-along -{s}z (the force the object exerts on the pad), 1 cm per newton.
+What every browser shares (``Scene3D``, ``server.scene``): lights, grid, {g}, the scene
+objects, the contact point cloud and the reconstructed ellipse; they change seldom. What
+moves is per browser (``ClientScene``, ``client.scene``): the arm, {s}, {o}, the force arrow,
+the trail and the tactile image on the pad, each browser at its own pace
+(``panels.pacing.ScenePacer``: 30 updates/s by default, lowered for a browser that cannot
+keep up, its own rate only; docs/performance.md).
+
+{o} sits at the CoP on the pad's face, its x axis along the edge (rotated by alpha_z about
+{s}z). The force arrow starts at the contact point and points along -{s}z (the force the
+object exerts on the pad), 1 cm per newton. The tactile image on the pad is the heatmap's
+6 x 14 cells in its colours, with the CoP cross and the edge line, each cell where it is on
+the sensing face (``HeatmapRenderer.pad_jpeg``).
+
+The "Contact close-up" camera follows the pad and looks at the contact from behind the pad,
+through it: for that browser the wrist's flange and the pad body are drawn translucent, so the
+image on the face, the object under it and the force arrow are in view.
 """
 from __future__ import annotations
 
 from collections import deque
+from pathlib import Path
 
 import numpy as np
 
 from console import robot
+from console.robot import CELL_PITCH_M, N_COLS, N_ROWS
+from panels.pacing import DEFAULT_HZ, MAX_HZ, MIN_HZ, ScenePacer
 
 TRAIL_LEN = 150
 TRAIL_STEP_M = 0.001  # a new trail point only once the contact point moved 1 mm
-TRAIL_EVERY = 2  # scene updates per trail re-send
+TRAIL_EVERY = 3  # scene updates per trail re-send
 # Changes below these are not re-sent (invisible at the overview camera's 1.5 m; the close-up
-# camera at 0.3 m shows 1 mm as about 2 px of 950):
-Q_TOL = 1e-3  # rad on any joint (0.6 mm at 0.6 m reach)
-POSE_TOL, POSE_TOL_RAD = 6e-4, 3e-3  # m, rad for {s} (the arm's own pose is the URDF's: Q_TOL)
-CONTACT_TOL, CONTACT_TOL_RAD = 1.5e-3, 0.02  # m, rad (1 deg) for {o} and the force arrow (0.15 N),
-# which follow the measured CoP, edge angle and force, and would otherwise jitter with the sensor
-# noise: every re-sent node costs the browser a quarter second of 3D drawing
+# camera at 0.15 m shows 1 mm as a few pixels):
+Q_TOL = 3e-4  # rad on any joint (0.2 mm at 0.6 m reach)
+POSE_TOL, POSE_TOL_RAD = 3e-4, 1.5e-3  # m, rad for {s}
+CONTACT_TOL, CONTACT_TOL_RAD = 1.0e-3, 0.02  # m, rad (1 deg) for {o} and the force arrow (0.1 N),
+# which follow the measured CoP, edge angle and force and would otherwise jitter with the sensor noise
+CAMERA_TOL = 5e-4  # m: the following camera moves when the pad moved this much
 ARROW_M_PER_N = 0.01
+PAD_W, PAD_H = N_COLS * CELL_PITCH_M, N_ROWS * CELL_PITCH_M  # the sensing face, m
+PAD_IMAGE_Z = 4e-4  # m in front of the face (towards the object), above the pad's grey layer
+PAD_BODY = (0.051, 0.024, 0.009)  # the pad's housing (static/lwr4plus.urdf: wts_pad), m
+GHOST_LINKS = ("wts_pad", "lwr_link_7")  # drawn translucent while the close-up camera is on
+GHOST_OPACITY = 0.22
 
 
 def _quat_wxyz(R: np.ndarray) -> np.ndarray:
@@ -40,9 +60,9 @@ def _rz(a: float) -> np.ndarray:
 
 
 class Scene3D:
-    def __init__(self, server, scene: list[dict]):
-        from viser.extras import ViserUrdf
+    """The shared part of the scene, and the contact trail every browser draws."""
 
+    def __init__(self, server, scene: list[dict]):
         self.server = server
         sc = server.scene
         sc.set_up_direction("+z")
@@ -53,25 +73,17 @@ class Scene3D:
         sc.configure_environment_map(None)
         sc.add_light_ambient("/lights/ambient", intensity=0.7)  # faces away from the lights stay readable
         sc.add_grid("/grid", width=1.6, height=1.6, cell_size=0.1, position=(0.4, 0.0, 0.0))
-        self.urdf = ViserUrdf(server, __import__("pathlib").Path(robot.URDF_PATH), root_node_name="/arm")
         sc.add_frame("/g", axes_length=0.15, axes_radius=0.004)
         sc.add_label("/g/label", "{g}", position=(0.0, 0.0, 0.17))
-        self.s = sc.add_frame("/s", axes_length=0.06, axes_radius=0.002)
-        sc.add_label("/s/label", "{s}", position=(0.0, 0.0, -0.03))
-        self.o = sc.add_frame("/o", axes_length=0.035, axes_radius=0.0015, visible=False)
         self.objects = []
         self.scene_names: list[str] = []
         self.scene_version = 0
         self.cloud_handle = None
         self.ellipse_handle = None
         self.set_scene(scene)
-        self.arrow = None
-        self.trail = deque(maxlen=TRAIL_LEN)
-        self.trail_handle = None
+        self.trail: deque = deque(maxlen=TRAIL_LEN)
+        self.trail_version = 0
         self._last_frames = -1
-        self._trail_dirty = False
-        self._sent: dict = {}  # what the browsers show: node -> last value sent
-        self.updates = 0
 
     def scene_info(self) -> str:
         """What the 3D scene holds (shown in the Estimates panel; the browser test reads it)."""
@@ -141,73 +153,161 @@ class Scene3D:
                 continue
             self.objects.append(h)
 
-    def update(self, rec) -> None:
-        """Send what changed visibly since the last update, in one atomic batch.
+    def track(self, rec) -> None:
+        """Extend the contact trail from a new tactile frame (once per publisher cycle)."""
+        if not bool(rec["contact"]) or int(rec["frames"]) == self._last_frames:
+            return
+        self._last_frames = int(rec["frames"])
+        po = contact_point(rec)
+        if not self.trail or np.linalg.norm(po - self.trail[-1]) > TRAIL_STEP_M:
+            self.trail.append(po)
+            self.trail_version += 1
 
-        Every scene message makes the browser render the 3D view for a while (viser renders on
-        demand, then keeps rendering for a short settle window), which is the dominant cost of a
-        software-WebGL browser; so nodes are re-sent only when they moved by more than a
-        fraction of a millimetre / degree, and nothing is sent for a still arm."""
-        sc = self.server.scene
+
+def contact_point(rec) -> np.ndarray:
+    """The CoP on the pad's face in {g} (m)."""
+    p, R = np.asarray(rec["p_s"], float), np.asarray(rec["R_s"], float)
+    cop = np.nan_to_num(np.asarray(rec["cop"], float)) * 1e-3
+    return p + R @ np.array([cop[0], cop[1], 0.0])
+
+
+def close_up_pose(rec) -> tuple[np.ndarray, np.ndarray]:
+    """Camera position and look-at of the contact close-up: behind the pad (against {s}z, where
+    the object is not), off to the side, looking at the contact (or the pad's centre)."""
+    p, R = np.asarray(rec["p_s"], float), np.asarray(rec["R_s"], float)
+    look = contact_point(rec) if bool(rec["contact"]) else p
+    eye = look - 0.085 * R[:, 2] - 0.075 * R[:, 1] - 0.035 * R[:, 0]
+    return eye, look
+
+
+class ClientScene:
+    """One browser's moving part of the scene, sent at that browser's pace."""
+
+    def __init__(self, client, shared: Scene3D, heatmap=None, target_hz: float = DEFAULT_HZ):
+        from viser.extras import ViserUrdf
+
+        self.client = client
+        self.shared = shared
+        self.heatmap = heatmap
+        self.pacer = ScenePacer(client, target_hz)
+        sc = client.scene
+        self.urdf = ViserUrdf(client, Path(robot.URDF_PATH), root_node_name="/arm")
+        self.ghosted = [m for m in getattr(self.urdf, "_meshes", [])
+                        if any(k in getattr(m, "name", "") for k in GHOST_LINKS)]
+        self.s = sc.add_frame("/s", axes_length=0.06, axes_radius=0.002)
+        sc.add_label("/s/label", "{s}", position=(0.0, 0.0, -0.03))
+        self.pad_image = None
+        if heatmap is not None:
+            self.pad_image = sc.add_image("/s/tactile", heatmap.pad_img, render_width=PAD_W, render_height=PAD_H,
+                                          format="jpeg", position=(0.0, 0.0, PAD_IMAGE_Z), cast_shadow=False)
+        self.ghost = sc.add_box("/s/pad_ghost", color=(40, 40, 48), dimensions=PAD_BODY, opacity=GHOST_OPACITY,
+                                position=(0.0, 0.0, -0.5 * PAD_BODY[2] - 1e-4), visible=False, cast_shadow=False)
+        self.o = sc.add_frame("/o", axes_length=0.035, axes_radius=0.0015, visible=False)
+        self.arrow = None
+        self.trail_handle = None
+        self._trail_sent = -1
+        self._pad_frame = -2
+        self._sent: dict = {}
+        self.follow = False
+        self.updates = 0
+
+    # -- camera ------------------------------------------------------------------------------
+    def set_follow(self, on: bool) -> None:
+        """The close-up camera on / off: it follows the pad, the wrist drawn translucent."""
+        self.follow = bool(on)
+        self._sent.pop("camera", None)
+        for m in self.ghosted:
+            m.visible = not self.follow
+        self.ghost.visible = self.follow
+
+    def _camera(self, rec) -> None:
+        eye, look = close_up_pose(rec)
+        key = np.concatenate([eye, look])
+        if not _moved(self._sent.get("camera"), key, CAMERA_TOL):
+            return
+        cam = self.client.camera
+        try:
+            cam.up_direction = (0.0, 0.0, 1.0)
+            cam.position = eye
+            cam.look_at = look
+        except (AssertionError, ValueError):  # the browser has not reported its camera yet
+            return
+        self._sent["camera"] = key
+
+    # -- the scene ----------------------------------------------------------------------------
+    def maybe_update(self, rec, now: float) -> bool:
+        """Send an update if this browser's next one is due; True when one was sent."""
+        if not self.pacer.due(now):
+            return False
+        client = self.client
+        client.flush()  # the panels' updates leave in a GUI-only batch of their own, ahead
+        with client.atomic():
+            self.update(rec)
+            self.pacer.probe(now)
+        client.flush()
+        return True
+
+    def update(self, rec) -> None:
+        """Send what changed visibly since this browser's last update (one atomic batch)."""
         q = np.asarray(rec["q"], dtype=float)
         p, R = np.asarray(rec["p_s"], float), np.asarray(rec["R_s"], float)
         contact = bool(rec["contact"])
+        sent = self._sent
+        if _moved(sent.get("q"), q, Q_TOL):
+            self.urdf.update_cfg(q)
+            sent["q"] = q.copy()
+        pose = np.concatenate([p, R.ravel()])
+        if _moved_pose(sent.get("s"), pose, POSE_TOL, POSE_TOL_RAD):
+            self.s.position = p
+            self.s.wxyz = _quat_wxyz(R)
+            sent["s"] = pose
+        hm = self.heatmap
+        if self.pad_image is not None and hm.pad_frame != self._pad_frame:
+            with hm._lock:
+                data, self._pad_frame = hm.pad_bytes, hm.pad_frame
+            self.pad_image._format = "jpeg"
+            self.pad_image._data = data
         if contact:
-            cop = np.asarray(rec["cop"], float) * 1e-3
-            po = p + R @ np.array([cop[0], cop[1], 0.0])
+            po = contact_point(rec)
             Ro = R @ _rz(float(rec["alpha"]))
             tip = po - R[:, 2] * ARROW_M_PER_N * float(rec["force"])
-            if int(rec["frames"]) != self._last_frames:
-                self._last_frames = int(rec["frames"])
-                if not self.trail or np.linalg.norm(po - self.trail[-1]) > TRAIL_STEP_M:
-                    self.trail.append(po.copy())
-                    self._trail_dirty = True
-        sent = self._sent
-        with self.server.atomic():
-            if _moved(sent.get("q"), q, Q_TOL):
-                self.urdf.update_cfg(q)
-                sent["q"] = q.copy()
-            pose = np.concatenate([p, R.ravel()])
-            if _moved_pose(sent.get("s"), pose, POSE_TOL, POSE_TOL_RAD):
-                self.s.position = p
-                self.s.wxyz = _quat_wxyz(R)
-                sent["s"] = pose
-            if contact:
-                opose = np.concatenate([po, Ro.ravel()])
-                if _moved_pose(sent.get("o"), opose, CONTACT_TOL, CONTACT_TOL_RAD):
-                    self.o.position = po
-                    self.o.wxyz = _quat_wxyz(Ro)
-                    sent["o"] = opose
-                seg = np.concatenate([po, tip])
-                if _moved(sent.get("arrow"), seg, CONTACT_TOL):
-                    pts = np.stack([po, tip])[None].astype(np.float32)
-                    if self.arrow is None:
-                        self.arrow = sc.add_arrows("/force", pts, (230, 40, 40), shaft_radius=0.002,
-                                                   head_radius=0.005, head_length=0.01)
-                    else:
-                        self.arrow.points = pts
-                    sent["arrow"] = seg
-            if sent.get("contact") != contact:
-                self.o.visible = contact
-                if self.arrow is not None:
-                    self.arrow.visible = contact
-                sent["contact"] = contact
-            if self._trail_dirty and len(self.trail) >= 2 and self.updates % TRAIL_EVERY == 0:
-                self._send_trail()
+            opose = np.concatenate([po, Ro.ravel()])
+            if _moved_pose(sent.get("o"), opose, CONTACT_TOL, CONTACT_TOL_RAD):
+                self.o.position = po
+                self.o.wxyz = _quat_wxyz(Ro)
+                sent["o"] = opose
+            seg = np.concatenate([po, tip])
+            if _moved(sent.get("arrow"), seg, CONTACT_TOL):
+                pts = np.stack([po, tip])[None].astype(np.float32)
+                if self.arrow is None:
+                    self.arrow = self.client.scene.add_arrows("/force", pts, (230, 40, 40), shaft_radius=0.0015,
+                                                              head_radius=0.004, head_length=0.008)
+                else:
+                    self.arrow.points = pts
+                sent["arrow"] = seg
+        if sent.get("contact") != contact:
+            self.o.visible = contact
+            if self.arrow is not None:
+                self.arrow.visible = contact
+            sent["contact"] = contact
+        sh = self.shared
+        if sh.trail_version != self._trail_sent and len(sh.trail) >= 2 and self.updates % TRAIL_EVERY == 0:
+            self._trail_sent = sh.trail_version
+            self._send_trail(np.array(sh.trail, dtype=np.float32))
+        if self.follow:
+            self._camera(rec)
         self.updates += 1
 
-    def _send_trail(self) -> None:
-        pts = np.array(self.trail, dtype=np.float32)
+    def _send_trail(self, pts: np.ndarray) -> None:
         seg = np.stack([pts[:-1], pts[1:]], axis=1)
         fade = np.linspace(0.15, 1.0, len(seg))[:, None]
         col = (np.array([255, 255, 255]) * (1 - fade) + np.array([20, 120, 255]) * fade).astype(np.uint8)
         cols = np.repeat(col[:, None, :], 2, axis=1)
         if self.trail_handle is None:
-            self.trail_handle = self.server.scene.add_line_segments("/trail", seg, cols, thickness=0.002)
+            self.trail_handle = self.client.scene.add_line_segments("/trail", seg, cols, thickness=0.002)
         else:
             self.trail_handle.points = seg
             self.trail_handle.colors = cols
-        self._trail_dirty = False
 
 
 def _moved(old, new, tol: float) -> bool:
@@ -222,28 +322,49 @@ def _moved_pose(old, new, tol_m: float, tol_rad: float) -> bool:
 
 CAMERAS = {
     "Overview": ((1.4, -1.1, 0.9), (0.45, 0.0, 0.3)),
-    "Contact close-up": ((0.70, -0.22, 0.24), (0.55, 0.0, 0.11)),
+    "Contact close-up": None,  # follows the pad (close_up_pose)
     "Side": ((0.55, -1.3, 0.35), (0.45, 0.0, 0.3)),
     "Top": ((0.55, 0.001, 1.3), (0.55, 0.0, 0.1)),
 }
 
 
 class CameraPanel:
-    """Camera presets for one browser."""
+    """The View panel of one browser: camera presets, and this browser's 3D update rate."""
 
-    def __init__(self, ctx):
+    def __init__(self, ctx, scene: ClientScene):
         self.ctx = ctx
+        self.scene = scene
         gui = ctx.gui
         self.buttons = gui.add_button_group("Camera", tuple(CAMERAS))
         self.buttons.on_click(lambda e: self.apply(e.target.value))
+        pacer = scene.pacer
+        self.rate = gui.add_slider("3D updates [1/s]", min=MIN_HZ, max=MAX_HZ, step=1.0, initial_value=pacer.target_hz,
+                                   hint="scene updates per second sent to this browser (its own rate only)")
+        self.rate.on_update(lambda e: pacer.set_target(float(self.rate.value)))
+        self.auto = gui.add_checkbox("Lower the rate when this browser lags", initial_value=pacer.auto,
+                                     hint="a browser that shows scene updates late (software 3D) gets fewer, "
+                                          "so its panels stay live; other browsers keep theirs")
+        self.auto.on_update(lambda e: pacer.set_auto(bool(self.auto.value)))
+        self.info = gui.add_markdown("")
+        self._text = ""
         self.apply("Overview")
 
     def apply(self, name: str) -> None:
+        if name == "Contact close-up":
+            self.scene.set_follow(True)
+            return
+        self.scene.set_follow(False)
         pos, look = CAMERAS[name]
         cam = self.ctx.client.camera
-        cam.up_direction = (0.0, 0.0, 1.0)
-        cam.position = pos
-        cam.look_at = look
+        try:
+            cam.up_direction = (0.0, 0.0, 1.0)
+            cam.position = pos
+            cam.look_at = look
+        except (AssertionError, ValueError):
+            pass
 
     def update(self, rec, now: float) -> None:
-        """Camera presets have no live state to show."""
+        t = self.scene.pacer.describe(now)
+        if t != self._text:
+            self._text = t
+            self.info.content = t
