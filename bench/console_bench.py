@@ -11,7 +11,13 @@ Prints (and with --json writes):
   the control process published the record it displays; a MutationObserver in the page takes
   Date.now() - stamp as soon as the cell's text changed in the DOM (p50 / p95; includes the
   age of the record when the 40 Hz publisher read it);
-- CPU share of the console process and of the control process (of one core, /proc).
+- CPU share of the console process and of the control process (of one core, /proc);
+- scene updates per second received on the websocket, in the same run, by two clients: a
+  websocket client that only receives (``ReceiveOnlyClient``: it keeps up by construction) and
+  the software-rendered Chromium (its websocket frames, through Playwright). A scene update is
+  one websocket message (one batch) carrying at least one 3D-scene message; also counted: the
+  scene messages in them and the updates of the tactile image on the pad (per-browser pacing,
+  ``panels.pacing``: each browser gets its own rate).
 """
 from __future__ import annotations
 
@@ -61,6 +67,98 @@ OBSERVER_JS = r"""() => {
 }"""
 
 
+GUI_TYPES = {"NotificationShowMessage", "NotificationUpdateMessage", "RemoveNotificationMessage",
+             "SetGuiPanelLabelMessage", "ResetGuiMessage", "ThemeConfigurationMessage", "RunJavascriptMessage",
+             "LocalStorageGetItemRequestMessage", "LocalStorageSetItemMessage", "FileTransferStartDownload",
+             "FileTransferPart", "RegisterCommandMessage", "CommandUpdateMessage", "RemoveCommandMessage"}
+PAD_IMAGE = "/s/tactile"
+
+
+class SceneCounter:
+    """Counts the scene updates in viser's websocket messages (wire format of viser 1.x:
+    uncompressed and compressed lengths, zstd msgpack {"messages": [...]}, binary buffers)."""
+
+    def __init__(self):
+        import zstandard
+
+        self._z = zstandard.ZstdDecompressor()
+        self.lock = __import__("threading").Lock()
+        self.counting = False
+        self.batches = self.updates = self.messages = self.pad = 0
+        self.errors = 0
+
+    def feed(self, data: bytes) -> None:
+        if not self.counting or not isinstance(data, (bytes, bytearray)) or len(data) < 16:
+            return
+        import msgspec
+
+        try:
+            n_in, n_c = int.from_bytes(data[:8], "little"), int.from_bytes(data[8:16], "little")
+            inner = msgspec.msgpack.decode(self._z.decompress(bytes(data[16:16 + n_c]), max_output_size=n_in))
+        except Exception:
+            self.errors += 1
+            return
+        msgs = inner.get("messages", ()) if isinstance(inner, dict) else ()
+        scene = [m for m in msgs if isinstance(m, dict) and not str(m.get("type", "")).startswith("Gui")
+                 and m.get("type") not in GUI_TYPES]
+        with self.lock:
+            self.batches += 1
+            if scene:
+                self.updates += 1
+                self.messages += len(scene)
+                if any(m.get("name") == PAD_IMAGE for m in scene):
+                    self.pad += 1
+
+    def rates(self, wall: float) -> dict:
+        return {"scene_updates_per_s": self.updates / wall, "scene_messages_per_s": self.messages / wall,
+                "pad_image_updates_per_s": self.pad / wall, "websocket_messages_per_s": self.batches / wall,
+                "undecoded": self.errors}
+
+
+class ReceiveOnlyClient:
+    """A websocket client of the console that only receives (it never answers the pacing
+    probes, never renders): every message is read at once and counted."""
+
+    def __init__(self, url: str, counter: SceneCounter):
+        import threading
+
+        import viser
+
+        self.url = url.replace("http://", "ws://")
+        self.counter = counter
+        self.proto = f"viser-v{viser.__version__}"
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.connected = threading.Event()
+        self.thread.start()
+
+    def _run(self) -> None:
+        from websockets.sync.client import connect
+
+        import msgspec
+
+        with connect(self.url, subprotocols=[self.proto], max_size=None, open_timeout=60) as ws:
+            # viser counts a client as connected (and the console builds its panels and scene)
+            # once it reported its camera: one message, then it only receives
+            ws.send(msgspec.msgpack.encode({
+                "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [1.4, -1.1, 0.9],
+                "fov": 1.0, "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800,
+                "look_at": [0.45, 0.0, 0.3], "up_direction": [0.0, 0.0, 1.0]}))
+            self.connected.set()
+            while not self.stop.is_set():
+                try:
+                    data = ws.recv(timeout=0.5)
+                except TimeoutError:
+                    continue
+                except Exception:
+                    return
+                self.counter.feed(data)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(5)
+
+
 def _cpu_s(pid: int) -> float:
     f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(f[11]) + int(f[12])) / TICK  # utime + stime
@@ -76,8 +174,8 @@ def _children(pid: int) -> list[int]:
     return out
 
 
-def _open_plots(page) -> None:
-    """Click the Feature plots folder header (it toggles), then let the plots fill."""
+def _toggle_plots(page) -> None:
+    """Click the Feature plots folder header (it toggles), then let the page settle."""
     try:
         page.get_by_text("Feature plots").first.click(timeout=5000)
         page.wait_for_timeout(3000)
@@ -92,8 +190,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, help="write the figures as JSON")
     ap.add_argument("--width", type=int, default=800, help="browser window while measuring (software WebGL)")
     ap.add_argument("--height", type=int, default=600)
-    ap.add_argument("--plots-open", action="store_true",
-                    help="measure with the Feature plots folder open (default: the layout of a first load, plots folded)")
+    ap.add_argument("--fold-plots", action="store_true",
+                    help="measure with the Feature plots folder folded (default: the layout of a first load, charts open)")
     a = ap.parse_args(argv)
 
     from playwright.sync_api import sync_playwright
@@ -108,28 +206,39 @@ def main(argv: list[str] | None = None) -> int:
         with sync_playwright() as p:
             browser = launch(p)
             page = browser.new_page(viewport={"width": 1400, "height": 950})
+            chromium = SceneCounter()
+            page.on("websocket", lambda ws: ws.on("framereceived", chromium.feed))
             page.goto(con.url)
             page.get_by_text("You hold the control lock").wait_for(timeout=60000)
             page.get_by_text(re.compile("phase: servo")).first.wait_for(timeout=60000)
             page.wait_for_timeout(10000)  # ~10 s of servoing
-            if a.plots_open:
-                _open_plots(page)
+            fast = SceneCounter()
+            receiver = ReceiveOnlyClient(con.url, fast)
+            receiver.connected.wait(60)
+            if a.fold_plots:
+                _toggle_plots(page)
             page.set_viewport_size({"width": a.width, "height": a.height})
             page.wait_for_timeout(1000)
             page.evaluate(OBSERVER_JS)
+            fast.counting = chromium.counting = True
             c0 = _cpu_s(con.proc.pid)
             k0 = {k: _cpu_s(k) for k in kids}
             w0 = time.monotonic()
             page.wait_for_timeout(a.duration * 1000)
             wall = time.monotonic() - w0
+            fast.counting = chromium.counting = False
+            res["receive_only_client"] = fast.rates(wall)
+            res["chromium"] = chromium.rates(wall)
+            res["chromium_view_panel"] = re.findall(r"3D: [^\n]*", page.inner_text("body"))
+            receiver.close()
             c1 = _cpu_s(con.proc.pid)
             k1 = {k: _cpu_s(k) for k in kids if Path(f"/proc/{k}").exists()}
             hm = page.evaluate("window.__hm")
             lat = np.array(page.evaluate("window.__lat"), dtype=float)
             if a.screenshot:  # after the measurement, with the plots shown
                 page.set_viewport_size({"width": 1400, "height": 950})
-                if not a.plots_open:
-                    _open_plots(page)
+                if a.fold_plots:
+                    _toggle_plots(page)
                 a.screenshot.parent.mkdir(parents=True, exist_ok=True)
                 page.screenshot(path=str(a.screenshot))
                 print(f"screenshot: {a.screenshot}")
@@ -149,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     res["console_exit_code"] = code
     lp = res.get("loop", {})
     lines = [
-        f"console streaming to headless Chromium for {a.duration:.0f} s ({'plots open' if a.plots_open else 'first-load layout, plots folded'})",
+        f"console streaming to headless Chromium for {a.duration:.0f} s ({'plots folded' if a.fold_plots else 'first-load layout, charts open'})",
         f"1 kHz lateness p99            {lp.get('late_p99_ms', float('nan')):.3f} ms   (target <= 0.2 ms)",
         f"ticks over 1 ms late          {100 * lp.get('over_1ms_share', float('nan')):.3f} %  "
         f"({lp.get('over_1ms', '?')} of {lp.get('ticks', '?')}; target < 0.1 %)",
@@ -157,6 +266,14 @@ def main(argv: list[str] | None = None) -> int:
         f" tick compute mean {lp.get('compute_mean_us', float('nan')):.0f} us",
         f"heatmap frames in the browser {res.get('heatmap_fps_in_browser', float('nan')):.1f} /s  (target >= 30)",
     ]
+    for key, who in (("receive_only_client", "receive-only websocket client"), ("chromium", "software-rendered Chromium")):
+        r = res.get(key)
+        if r:
+            lines.append(f"scene updates to the {who}: {r['scene_updates_per_s']:.1f} /s "
+                         f"({r['scene_messages_per_s']:.0f} scene messages/s, tactile image on the pad "
+                         f"{r['pad_image_updates_per_s']:.1f} /s)")
+    if res.get("chromium_view_panel"):
+        lines.append(f"  the Chromium's View panel: {res['chromium_view_panel'][0]}")
     L = res.get("state_to_browser_latency_ms")
     if L:
         lines.append(f"state -> browser latency      p50 {L['p50']:.0f} ms, p95 {L['p95']:.0f} ms, max {L['max']:.0f} ms"

@@ -1,7 +1,7 @@
 """Per-browser pace of the 3D scene (docs/performance.md, "3D at the browser's pace").
 
 Every browser gets its own scene updates (``client.scene``), ``target_hz`` of them a second
-(30 by default, set in the View panel). Each update carries a probe: a localStorage read
+(32 by default, set in the View panel). Each update carries a probe: a localStorage read
 request (``LocalStorageGetItemRequestMessage``) that the viser client answers only when it
 applies the batch, which for a batch with scene messages is inside its next rendered 3D
 frame. The answer's round trip is therefore how long this browser takes to show a scene
@@ -27,8 +27,8 @@ from collections import deque
 
 import numpy as np
 
-DEFAULT_HZ = 30.0
-MIN_HZ = 1.0
+DEFAULT_HZ = 32.0  # "30 or more": a little above 30, as late wake-ups cost an update now and then
+MIN_HZ = 0.25
 MAX_HZ = 60.0
 MAX_IN_FLIGHT = 2
 LAG_SLOW_S = 0.10  # median round trip above this: the browser cannot keep up, lower its rate
@@ -91,7 +91,7 @@ class ScenePacer:
                 if len(live) >= MAX_IN_FLIGHT:
                     return False
             period = 1.0 / self.rate_hz
-            self._next = max(self._next + period, now - period)  # a late cycle catches up one period
+            self._next = max(self._next + period, now - 3 * period)  # late wake-ups catch up (3 periods at most)
             return True
 
     def probe(self, now: float) -> None:

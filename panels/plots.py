@@ -16,12 +16,14 @@ for charts (docs/performance.md): "Plot drawing" in the panel, or automatically.
 from __future__ import annotations
 
 import threading
+import time
 
 import cv2
 import numpy as np
 
 from console.jacobian import ALPHA, SHAT_NAMES, UNITS, wrap_angle_error
 from console.step_watch import DEFAULT_BANDS
+from panels.pacing import MIN_HZ
 from panels.common import set_jpeg
 
 WINDOWS = ("5", "10", "30", "60")
@@ -161,7 +163,8 @@ CHART_HZ = 10.0  # chart redraws per second for a browser that keeps up
 SLOW_CHART_HZ = 2.0  # for a browser whose 3D pace was lowered (panels.pacing)
 CHART_H = 150  # px
 PLOT_MODES = ("auto", "charts", "image")
-IMAGE_LAG_S = 0.8  # "auto" falls back to the image when the browser's round trip is this slow at the lowest 3D rate
+IMAGE_LAG_S = 2.0  # "auto" falls back to the image when the browser's round trip stays this slow
+IMAGE_AFTER_S = 10.0  # (for this long) at the lowest 3D rate
 STEP_ROWS = 5
 COLOR_VALUE, COLOR_SET, COLOR_BAND = "#1f77b4", "#d62728", "rgba(214, 39, 40, 0.10)"
 
@@ -186,14 +189,30 @@ def steps_table(steps) -> str:
     rows = [st for st in list(steps)[::-1][:STEP_ROWS]]
     if not rows:
         return "Step responses: none yet (move a setpoint)."
-    head = ("| feature | step | rise [s] | overshoot [%] | settling [s] | ss error |\n"
+    head = ("| feature | step | rise [s] | over [%] | settle [s] | e_ss |\n"
             "|---|---|---|---|---|---|\n")
     body = "".join(
-        f"| {st.feature} | {st.y0:+.2f} -> {st.y1:+.2f} {UNITS[st.feature]} | "
+        f"| {st.feature} | {st.y0:.2f}&rarr;{st.y1:.2f} {UNITS[st.feature]} | "
         + (f"{_fmt(st.rise_time_s, '.2f')} | {_fmt(st.overshoot_pct, '.0f')} | {_fmt(st.settling_time_s, '.2f')} | "
            f"{_fmt(st.steady_state_error, '+.3f')} |\n" if st.done else "measuring | | | |\n")
         for st in rows)
     return head + body
+
+
+def chart_series(name: str, used: bool) -> tuple:
+    """The five series of one chart: time, the value, the setpoint (dashed) and the settle band's
+    two edges (filled between); the setpoint's three hidden when the setpoint is unused."""
+    from viser import uplot
+
+    unit = UNITS[name]
+    edge = "rgba(214, 39, 40, 0.35)"
+    return (
+        uplot.Series(label="t - now [s]"),
+        uplot.Series(label=f"{name} [{unit}]", stroke=COLOR_VALUE, width=2, points={"show": False}),
+        uplot.Series(label="setpoint", stroke=COLOR_SET, width=1.5, dash=[6, 4], points={"show": False}, show=used),
+        uplot.Series(label="band -", stroke=edge, width=1, points={"show": False}, show=used),
+        uplot.Series(label="band +", stroke=edge, width=1, points={"show": False}, show=used),
+    )
 
 
 class PlotsPanel:
@@ -218,13 +237,7 @@ class PlotsPanel:
         empty = np.zeros(2)
         for name in SHAT_NAMES:
             unit = UNITS[name]
-            series = (
-                uplot.Series(label="t [s]"),
-                uplot.Series(label=f"{name} [{unit}]", stroke=COLOR_VALUE, width=2, points={"show": False}),
-                uplot.Series(label="setpoint", stroke=COLOR_SET, width=1.5, dash=[6, 4], points={"show": False}),
-                uplot.Series(label="band", stroke="rgba(214, 39, 40, 0.35)", width=1, points={"show": False}),
-                uplot.Series(label="", stroke="rgba(214, 39, 40, 0.35)", width=1, points={"show": False}),
-            )
+            series = chart_series(name, True)
             axes = (uplot.Axis(label="t - now [s]", grid={"show": True}, size=34),
                     uplot.Axis(label=unit, grid={"show": True}, size=56))
             h = gui.add_uplot((empty,) * 5, series, title=f"{TITLES[name]} [{unit}]",
@@ -245,6 +258,9 @@ class PlotsPanel:
         self._texts = [""] * 7
         self.updates = 0
         self.bands = dict(DEFAULT_BANDS)
+        self._used = [True] * 6
+        self._steps_version = -1
+        self._slow_since = None
 
     def window_csv(self) -> tuple[str, bytes]:
         """File name and CSV of the samples the plots show (the selected window of the ring)."""
@@ -271,10 +287,15 @@ class PlotsPanel:
         if m != "auto":
             return m
         p = self.pacer
-        if p is not None and p.auto and p.rate_hz <= 1.0 + 1e-6:
-            lag = p.lag_ms()
-            if lag is not None and lag > IMAGE_LAG_S * 1e3:
-                return "image"
+        lag = p.lag_ms() if p is not None else None
+        now = time.monotonic()
+        if p is not None and p.auto and p.rate_hz <= MIN_HZ + 1e-6 and lag is not None and lag > IMAGE_LAG_S * 1e3:
+            if self._slow_since is None:
+                self._slow_since = now
+        else:
+            self._slow_since = None
+        if self._slow_since is not None and now - self._slow_since >= IMAGE_AFTER_S:
+            return "image"
         return "charts"
 
     def wanted(self) -> str | None:
@@ -313,20 +334,31 @@ class PlotsPanel:
                     continue
                 band = self.bands.get(SHAT_NAMES[j], 0.0)
                 x = t - t[-1]
-                h.data = (x, y, d, d - band, d + band)
+                used = bool(np.isfinite(d).any())
+                if used != self._used[j]:  # an unused setpoint: its lines hidden, out of the y range
+                    self._used[j] = used
+                    h.series = chart_series(SHAT_NAMES[j], used)
+                if not used:
+                    h.data = (x, y, y, y, y)
+                else:
+                    d = np.where(np.isfinite(d), d, y)
+                    h.data = (x, y, d, d - band, d + band)
         self._version = self.data.version
         self._drawn = now
         self.updates += 1
 
     def update_texts(self, rec, now: float) -> None:
-        """The live values and step responses beside the charts (at the text rate)."""
+        """The step responses beside the charts (when one was added or measured; the live values
+        are in the law panel: a text re-rendered at 10 Hz per chart would cost the page more
+        than the charts)."""
         steps = self.steps
-        s, d = rec["s_hat"], rec["s_des"]
+        if steps is not None and steps.version == self._steps_version:
+            return
+        self._steps_version = steps.version if steps is not None else -1
         for j, name in enumerate(SHAT_NAMES):
             unit = UNITS[name]
-            val = f"**{name}** = {s[j]:+.3f} {unit}" + (f", setpoint {d[j]:+.3f}" if np.isfinite(d[j]) else ", no setpoint")
             st = steps.last(name) if steps is not None else None
-            t = f"{val}  \n{step_text(st, unit)}"
+            t = f"{name}: {step_text(st, unit)}"
             if t != self._texts[j]:
                 self._texts[j] = t
                 self.notes[j].content = t

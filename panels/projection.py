@@ -6,8 +6,9 @@ s_hat features), the way docs/method.md §4 writes it:
 - an entry the method allows toggles on a click (``op: projection``, the same command the
   control loop has always taken); an active entry is filled;
 - an entry the method does not use is greyed, and says why on hover;
-- the one-per-row rule is visible: a row that holds an entry names it in its row label, and its
-  free entries say on hover that they would be refused; the control loop enforces the rule
+- the one-per-row rule is visible: a row that holds an entry is marked (a dot by its name), its
+  other allowed entries are crossed out and say on hover that they would be refused, naming
+  the entry that holds the row; the control loop enforces the rule
   (``Projection.set``), and a refusal (which names the entry that holds the row) is shown under
   the grid and as a notification;
 - the columns of the features that P uses are highlighted (the guided mode points at them).
@@ -26,9 +27,10 @@ from console.jacobian import ALLOWED_ENTRIES, SHAT_NAMES, TWIST_NAMES
 from panels.common import Bound
 
 FORMATION = ("auto", "point", "edge")
+SHORT = {"alpha_z": "α_z"}
 GRID_CSS = (
-    "<style>.pgrid{border-collapse:collapse;font:12px monospace;margin:2px 0}"
-    ".pgrid th,.pgrid td{border:1px solid #bbb;padding:3px 4px;text-align:center;min-width:38px}"
+    "<style>.pgrid{border-collapse:collapse;font:11px monospace;margin:2px 0}"
+    ".pgrid th,.pgrid td{border:1px solid #bbb;padding:2px 3px;text-align:center;min-width:30px}"
     ".pgrid td.on{background:#1f77b4;color:#fff;font-weight:bold;cursor:pointer}"
     ".pgrid td.free{background:#fff;color:#333;cursor:pointer}"
     ".pgrid td.held{background:#f4f4f4;color:#999;cursor:pointer}"
@@ -50,12 +52,13 @@ def grid_html(P: np.ndarray, target_uuid: str, highlight: bool = False) -> str:
     used = set(np.nonzero(P.any(axis=0))[0])
     out = [GRID_CSS, '<table class="pgrid" data-grid="P"><tr><th>twist \\ s_hat</th>']
     for c, f in enumerate(SHAT_NAMES):
-        out.append(f'<th class="{"used" if c in used else ""}">{html.escape(f)}</th>')
+        out.append(f'<th class="{"used" if c in used else ""}" title="{f}">{html.escape(SHORT.get(f, f))}</th>')
     out.append("</tr>")
     for r, axis in enumerate(TWIST_NAMES):
         held = [SHAT_NAMES[c] for c in np.nonzero(P[r] > 0.5)[0]]
-        label = f"{axis} &larr; {held[0]}" if held else f"{axis} (free)"
-        out.append(f'<tr><th class="row" title="at most one active entry per row">{label}</th>')
+        tip = (f"row {axis} holds P[{held[0]},{axis}]: at most one active entry per row" if held
+               else f"row {axis} is free: it holds its pose until an entry is set")
+        out.append(f'<tr><th class="row" title="{html.escape(tip)}">{axis}{" &#9679;" if held else ""}</th>')
         for c, f in enumerate(SHAT_NAMES):
             key = f"{f},{axis}"
             on = P[r, c] > 0.5
@@ -71,7 +74,7 @@ def grid_html(P: np.ndarray, target_uuid: str, highlight: bool = False) -> str:
                     cls, tip = "free", f"click to set P[{f},{axis}]: twist {axis} follows the {f} error"
                 click = (f' onclick="window.__viserMutable.sendMessage({{type:\'GuiUpdateMessage\',uuid:\'{target_uuid}\','
                          f'updates:{{value:\'{key},{"off" if on else "on"},\'+Date.now()}}}})"')
-            text = "1" if on else ("0" if cls != "no" else "&middot;")
+            text = {"on": "1", "free": "0", "held": "&times;"}.get(cls.split()[0], "&middot;")
             out.append(f'<td class="{cls}" data-p="{key}" title="{html.escape(tip)}"{click}>{text}</td>')
         out.append("</tr>")
     out.append("</table>")

@@ -47,6 +47,7 @@ PLOT_EVERY = 4  # publisher cycles per plot data refresh (10 Hz; each browser re
 SCENE_EVERY = 16  # publisher cycles per update of the shared 3D part (point cloud, ellipse: 2.5 Hz);
 # the moving part is per browser, at its own pace (panels.pacing: 30 Hz by default)
 TEXT_EVERY = 4  # publisher cycles per text-panel update (10 Hz): markdown re-renders are costly in the page
+SCENE_POLL_HZ = 90.0  # wake-ups of the per-browser 3D sender (each browser at its own pace, panels.pacing)
 HEARTBEAT_HZ = 10.0
 
 
@@ -177,6 +178,9 @@ class ClientUI:
             self.notify("Refused", str(reply.get("msg")))
 
     def update(self, rec, now: float, plots: bool, texts: bool = True) -> None:
+        if texts and self.scene.pacer.lowered:  # a browser that lags: its texts at half the rate
+            self._slow_texts = not getattr(self, "_slow_texts", False)
+            texts = self._slow_texts
         texts = self._changed(rec) or texts
         for p in self.panels:
             if p is self.plots and not plots:
@@ -263,7 +267,8 @@ class Console:
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(self._on_disconnect)
         self.threads = [threading.Thread(target=f, name=n, daemon=True) for f, n in
-                        ((self._publisher, "publisher"), (self._replies, "replies"), (self._pipe, "pipe"))]
+                        ((self._publisher, "publisher"), (self._scener, "scene"), (self._replies, "replies"),
+                         (self._pipe, "pipe"))]
         for t in self.threads:
             t.start()
 
@@ -508,15 +513,9 @@ class Console:
                 texts = self.cycles % TEXT_EVERY == 0
                 for c in clients:
                     c.update(rec, now, plots, texts)
-                self.scene3d.track(rec)
-                for c in clients:  # each browser's 3D at its own pace
-                    if c.update_scene(rec, now):
-                        self.scene_updates += 1
                 if self.cycles % SCENE_EVERY == SCENE_EVERY // 2 and clients:
-                    try:  # the shared part (point cloud, ellipse) seldom changes
-                        self.server.flush()
+                    try:
                         self._update_estimates_3d()
-                        self.server.flush()
                     except Exception:
                         traceback.print_exc()
                 if self.cycles % SCENE_EVERY == 0:
@@ -530,6 +529,27 @@ class Console:
             if delay < -0.5:
                 next_t = time.monotonic()
             self.stop.wait(max(delay, 0.001))
+
+    def _scener(self) -> None:
+        """Each browser's 3D scene at its own pace (``panels.pacing``), apart from the 40 Hz
+        publisher so that a late publisher cycle does not cost the 3D its rate: wakes at
+        ``SCENE_POLL_HZ`` and sends every browser whose update is due the newest state."""
+        period = 1.0 / SCENE_POLL_HZ
+        while not self.stop.is_set():
+            t0 = time.monotonic()
+            with self.lock:
+                clients = list(self.clients.values())
+            if clients:
+                try:
+                    rec = self.ch.state.read()
+                except TimeoutError:
+                    rec = None
+                if rec is not None:
+                    self.scene3d.track(rec)
+                    for c in clients:
+                        if c.update_scene(rec, time.monotonic()):
+                            self.scene_updates += 1
+            self.stop.wait(max(period - (time.monotonic() - t0), 0.002))
 
     def _task_bands(self, rec, clients) -> None:
         """The settle bands of the task running (its preset's ``bands``), for the charts and
@@ -551,8 +571,8 @@ class Console:
             c.plots.bands = dict(self.bands)
 
     def _update_estimates_3d(self) -> None:
-        """The contact point cloud (at most every scene update, 2.5 Hz, when new frames came)
-        and the reconstructed ellipse section, shared by every browser."""
+        """The contact point cloud (at most 2 Hz, when new frames came) and the reconstructed
+        ellipse section; every browser draws them with its own next scene update."""
         est = self.estimates
         now = time.monotonic()
         if est.version != self._cloud_version and now - self._cloud_at >= 0.5:  # at most 2 Hz

@@ -103,7 +103,7 @@ def people_text(rec) -> str:
         f"**Phase:** {PHASE_WORDS.get(phase, phase)}; task {text(rec['task'])}, phase {i + 1} of {max(n, 1)} "
         f"({text(rec['phase_name'])})",
         f"**Contact:** {contact}",
-        f"**Control loop:** {rec['rate_1k']:.0f} ticks/s (1 kHz), {on_time}: 99 % of ticks within "
+        f"**Control loop:** {rec['rate_1k']:.0f} ticks/s (1 kHz), {int(rec['ticks'])} ticks run, {on_time}: 99 % of ticks within "
         f"{late99:.3f} ms of their time, the latest {late_max:.2f} ms",
         f"**Overruns:** {int(rec['overruns'])} ticks more than 1 ms late since start",
         f"**Tactile servo:** {rec['rate_100']:.0f} frames/s (100 Hz)",

@@ -2,11 +2,11 @@
 frame {o}, the tactile image on the pad, the scene objects, the contact force arrow, a fading
 trail of the contact point, and camera presets (one of them follows the contact).
 
-What every browser shares (``Scene3D``, ``server.scene``): lights, grid, {g}, the scene
-objects, the contact point cloud and the reconstructed ellipse; they change seldom. What
-moves is per browser (``ClientScene``, ``client.scene``): the arm, {s}, {o}, the force arrow,
-the trail and the tactile image on the pad, each browser at its own pace
-(``panels.pacing.ScenePacer``: 30 updates/s by default, lowered for a browser that cannot
+What every browser shares (``Scene3D``, ``server.scene``): lights, grid, {g} and the scene
+objects; they change only when a task is loaded. What changes is per browser
+(``ClientScene``, ``client.scene``): the arm, {s}, {o}, the force arrow, the trail, the tactile
+image on the pad, the contact point cloud and the reconstructed ellipse, each browser at its own pace
+(``panels.pacing.ScenePacer``: 32 updates/s by default, lowered for a browser that cannot
 keep up, its own rate only; docs/performance.md).
 
 {o} sits at the CoP on the pad's face, its x axis along the edge (rotated by alpha_z about
@@ -16,8 +16,9 @@ object exerts on the pad), 1 cm per newton. The tactile image on the pad is the 
 the sensing face (``HeatmapRenderer.pad_jpeg``).
 
 The "Contact close-up" camera follows the pad and looks at the contact from behind the pad,
-through it: for that browser the wrist's flange and the pad body are drawn translucent, so the
-image on the face, the object under it and the force arrow are in view.
+through it: for that browser the arm (wrist and pad housing included) is drawn translucent, so
+the image on the face, the object under it and the force arrow are in view. (From below, the
+object and the table would hide the face.)
 """
 from __future__ import annotations
 
@@ -43,9 +44,7 @@ CAMERA_TOL = 5e-4  # m: the following camera moves when the pad moved this much
 ARROW_M_PER_N = 0.01
 PAD_W, PAD_H = N_COLS * CELL_PITCH_M, N_ROWS * CELL_PITCH_M  # the sensing face, m
 PAD_IMAGE_Z = 4e-4  # m in front of the face (towards the object), above the pad's grey layer
-PAD_BODY = (0.051, 0.024, 0.009)  # the pad's housing (static/lwr4plus.urdf: wts_pad), m
-GHOST_LINKS = ("wts_pad", "lwr_link_7")  # drawn translucent while the close-up camera is on
-GHOST_OPACITY = 0.22
+GHOST_RGBA = (0.95, 0.55, 0.15, 0.18)  # the arm while the close-up camera looks through it
 
 
 def _quat_wxyz(R: np.ndarray) -> np.ndarray:
@@ -78,8 +77,10 @@ class Scene3D:
         self.objects = []
         self.scene_names: list[str] = []
         self.scene_version = 0
-        self.cloud_handle = None
-        self.ellipse_handle = None
+        self.cloud = np.zeros((0, 3), np.float32)
+        self.cloud_version = 0
+        self.ellipse: np.ndarray | None = None
+        self.ellipse_version = 0
         self.set_scene(scene)
         self.trail: deque = deque(maxlen=TRAIL_LEN)
         self.trail_version = 0
@@ -92,26 +93,16 @@ class Scene3D:
         return f"3D scene v{self.scene_version}: {len(names)} objects: {shown}"
 
     def set_cloud(self, pts: np.ndarray) -> None:
-        """The contact point cloud in {g} (m); empty hides it."""
-        sc = self.server.scene
-        if len(pts) == 0:
-            if self.cloud_handle is not None:
-                self.cloud_handle.remove()
-                self.cloud_handle = None
-            return
-        pts = np.asarray(pts, np.float32)
-        if self.cloud_handle is None:
-            self.cloud_handle = sc.add_point_cloud("/estimates/cloud", points=pts, colors=(250, 140, 20),
-                                                   point_size=0.002, point_shape="circle", precision="float32")
-        else:
-            self.cloud_handle.points = pts
+        """The contact point cloud in {g} (m); empty hides it. Every browser draws it with its
+        own next scene update (``ClientScene``), so a lowered browser is not sent it faster."""
+        self.cloud = np.asarray(pts, np.float32).reshape(-1, 3)
+        self.cloud_version += 1
 
     def set_ellipse(self, ell: dict | None) -> None:
         """The reconstructed section (full axes major x minor, mm) as a line loop about the roll
         axis, at the mean contact position, resting on the table; None hides it."""
-        if self.ellipse_handle is not None:
-            self.ellipse_handle.remove()
-            self.ellipse_handle = None
+        self.ellipse_version += 1
+        self.ellipse = None
         if not ell or ell.get("centre_g") is None:
             return
         a, b = 0.5e-3 * ell["ellipse_axes_mm"][0], 0.5e-3 * ell["ellipse_axes_mm"][1]
@@ -122,9 +113,7 @@ class Scene3D:
         u = u / (np.linalg.norm(u) or 1.0)
         th = np.linspace(0.0, 2 * np.pi, 65)
         ring = np.array([c[0], c[1], cz]) + np.outer(a * np.cos(th), u) + np.outer(b * np.sin(th), [0.0, 0.0, 1.0])
-        seg = np.stack([ring[:-1], ring[1:]], axis=1).astype(np.float32)
-        self.ellipse_handle = self.server.scene.add_line_segments("/estimates/ellipse", seg, (20, 180, 60),
-                                                                  thickness=0.0015)
+        self.ellipse = np.stack([ring[:-1], ring[1:]], axis=1).astype(np.float32)
 
     def set_scene(self, scene: list[dict], version: int | None = None) -> None:
         sc = self.server.scene
@@ -176,7 +165,7 @@ def close_up_pose(rec) -> tuple[np.ndarray, np.ndarray]:
     the object is not), off to the side, looking at the contact (or the pad's centre)."""
     p, R = np.asarray(rec["p_s"], float), np.asarray(rec["R_s"], float)
     look = contact_point(rec) if bool(rec["contact"]) else p
-    eye = look - 0.085 * R[:, 2] - 0.075 * R[:, 1] - 0.035 * R[:, 0]
+    eye = look - 0.08 * R[:, 2] - 0.11 * R[:, 1] - 0.05 * R[:, 0]
     return eye, look
 
 
@@ -192,33 +181,43 @@ class ClientScene:
         self.pacer = ScenePacer(client, target_hz)
         sc = client.scene
         self.urdf = ViserUrdf(client, Path(robot.URDF_PATH), root_node_name="/arm")
-        self.ghosted = [m for m in getattr(self.urdf, "_meshes", [])
-                        if any(k in getattr(m, "name", "") for k in GHOST_LINKS)]
+        self.ghost = None  # the translucent arm of the close-up, built when first needed
         self.s = sc.add_frame("/s", axes_length=0.06, axes_radius=0.002)
         sc.add_label("/s/label", "{s}", position=(0.0, 0.0, -0.03))
         self.pad_image = None
         if heatmap is not None:
             self.pad_image = sc.add_image("/s/tactile", heatmap.pad_img, render_width=PAD_W, render_height=PAD_H,
                                           format="jpeg", position=(0.0, 0.0, PAD_IMAGE_Z), cast_shadow=False)
-        self.ghost = sc.add_box("/s/pad_ghost", color=(40, 40, 48), dimensions=PAD_BODY, opacity=GHOST_OPACITY,
-                                position=(0.0, 0.0, -0.5 * PAD_BODY[2] - 1e-4), visible=False, cast_shadow=False)
         self.o = sc.add_frame("/o", axes_length=0.035, axes_radius=0.0015, visible=False)
         self.arrow = None
         self.trail_handle = None
         self._trail_sent = -1
         self._pad_frame = -2
         self._sent: dict = {}
+        self.cloud_handle = None
+        self.ellipse_handle = None
+        self._cloud_sent = self._ellipse_sent = 0
         self.follow = False
         self.updates = 0
 
     # -- camera ------------------------------------------------------------------------------
     def set_follow(self, on: bool) -> None:
-        """The close-up camera on / off: it follows the pad, the wrist drawn translucent."""
+        """The close-up camera on / off: it follows the pad, and the arm is drawn translucent
+        (the camera looks at the pad's face through the wrist and the pad's housing)."""
+        from viser.extras import ViserUrdf
+
+        if bool(on) == self.follow:
+            return
+        if on and self.ghost is None:
+            self.ghost = ViserUrdf(self.client, Path(robot.URDF_PATH), root_node_name="/arm_ghost",
+                                   mesh_color_override=GHOST_RGBA)
         self.follow = bool(on)
         self._sent.pop("camera", None)
-        for m in self.ghosted:
-            m.visible = not self.follow
-        self.ghost.visible = self.follow
+        self._sent.pop("q", None)  # the arm now shown gets the joints with the next update
+        self.urdf.show_visual = not self.follow
+        if self.ghost is not None:
+            self.ghost.show_visual = self.follow
+        self.s.show_axes = not self.follow  # {s}'s axes would cover the pad at this distance
 
     def _camera(self, rec) -> None:
         eye, look = close_up_pose(rec)
@@ -254,7 +253,7 @@ class ClientScene:
         contact = bool(rec["contact"])
         sent = self._sent
         if _moved(sent.get("q"), q, Q_TOL):
-            self.urdf.update_cfg(q)
+            (self.ghost if self.follow else self.urdf).update_cfg(q)
             sent["q"] = q.copy()
         pose = np.concatenate([p, R.ravel()])
         if _moved_pose(sent.get("s"), pose, POSE_TOL, POSE_TOL_RAD):
@@ -294,9 +293,33 @@ class ClientScene:
         if sh.trail_version != self._trail_sent and len(sh.trail) >= 2 and self.updates % TRAIL_EVERY == 0:
             self._trail_sent = sh.trail_version
             self._send_trail(np.array(sh.trail, dtype=np.float32))
+        if sh.cloud_version != self._cloud_sent:
+            self._cloud_sent = sh.cloud_version
+            self._send_cloud(sh.cloud)
+        if sh.ellipse_version != self._ellipse_sent:
+            self._ellipse_sent = sh.ellipse_version
+            if self.ellipse_handle is not None:
+                self.ellipse_handle.remove()
+                self.ellipse_handle = None
+            if sh.ellipse is not None:
+                self.ellipse_handle = self.client.scene.add_line_segments("/estimates/ellipse", sh.ellipse,
+                                                                          (20, 180, 60), thickness=0.0015)
         if self.follow:
             self._camera(rec)
         self.updates += 1
+
+    def _send_cloud(self, pts: np.ndarray) -> None:
+        if len(pts) == 0:
+            if self.cloud_handle is not None:
+                self.cloud_handle.remove()
+                self.cloud_handle = None
+            return
+        if self.cloud_handle is None:
+            self.cloud_handle = self.client.scene.add_point_cloud(
+                "/estimates/cloud", points=pts, colors=(250, 140, 20), point_size=0.002, point_shape="circle",
+                precision="float32")
+        else:
+            self.cloud_handle.points = pts
 
     def _send_trail(self, pts: np.ndarray) -> None:
         seg = np.stack([pts[:-1], pts[1:]], axis=1)
@@ -338,7 +361,7 @@ class CameraPanel:
         self.buttons = gui.add_button_group("Camera", tuple(CAMERAS))
         self.buttons.on_click(lambda e: self.apply(e.target.value))
         pacer = scene.pacer
-        self.rate = gui.add_slider("3D updates [1/s]", min=MIN_HZ, max=MAX_HZ, step=1.0, initial_value=pacer.target_hz,
+        self.rate = gui.add_slider("3D updates [1/s]", min=1.0, max=MAX_HZ, step=1.0, initial_value=pacer.target_hz,
                                    hint="scene updates per second sent to this browser (its own rate only)")
         self.rate.on_update(lambda e: pacer.set_target(float(self.rate.value)))
         self.auto = gui.add_checkbox("Lower the rate when this browser lags", initial_value=pacer.auto,

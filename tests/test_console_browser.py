@@ -2,7 +2,7 @@
 
 The scenario of the issue's "Done when": the page loads with the 3D view, heatmap, six
 setpoint sliders and EMERGENCY STOP visible; the heatmap changes; f_des goes from 5 to 8 N
-and the measured force reaches 8 +- 0.5 N; a conflicting P entry is refused with a message
+and the measured force reaches 8 +- 0.5 N; a conflicting P entry (a click on the P grid) is refused with a message
 naming the entry already active; EMERGENCY STOP holds the arm still. Also: a second browser
 is view-only and told so; closing the browsers leaves the loop running.
 State is read from the page as a person would (the status lines "f = 5.02 N (f_des ...)").
@@ -42,7 +42,7 @@ PAGE_TIMEOUT_MS = 120_000  # Playwright's own waits (clicks, key presses, visibi
 F_RE = re.compile(r"f = (-?[\d.]+) N \(f_des (-?[\d.]+) N\)")
 POS_RE = re.compile(r"sensor at \((-?[\d.]+), (-?[\d.]+), (-?[\d.]+)\) mm")
 SIM_T_RE = re.compile(r"sim time (\d+\.\d+) s")
-TICKS_RE = re.compile(r"ticks\s+(\d+)")
+TICKS_RE = re.compile(r"(\d+) ticks run")
 
 
 def body(page) -> str:
@@ -134,6 +134,19 @@ def heatmap_src(page) -> str:
         const img = box && box.querySelector('img');
         return img ? img.src : '';
     }""")
+
+
+def p_cell(page, key: str):
+    """The P grid's cell of entry ``key`` ("feature,axis", e.g. "CoP_y,y")."""
+    return page.locator(f'td[data-p="{key}"]').first
+
+
+def p_on(page, key: str) -> bool:
+    """Whether the P grid shows entry ``key`` active."""
+    try:
+        return "on" in (p_cell(page, key).get_attribute("class", timeout=10_000) or "").split()
+    except PlaywrightError:
+        return False
 
 
 def slider_number_input(page, label: str):
@@ -265,16 +278,13 @@ def test_console_scenario(console):
 
         until(page, settled, WAIT_S, "the force did not settle at 8 +- 0.5 N")
 
-        # a conflicting P entry is refused, naming the entry already active in that row
-        zmp_y = lambda: labelled_input(page, "P[ZMP_y,y]")  # noqa: E731
-        cop_y = lambda: labelled_input(page, "P[CoP_y,y]")  # noqa: E731
-        page.locator("label", has_text="P[ZMP_y,y]").first.scroll_into_view_if_needed()
-        expect(zmp_y()).not_to_be_checked(timeout=PAGE_TIMEOUT_MS)
-        expect(cop_y()).to_be_checked(timeout=PAGE_TIMEOUT_MS)
+        # a conflicting P entry (a click on the P grid) is refused, naming the entry already active in that row
+        p_cell(page, "ZMP_y,y").scroll_into_view_if_needed()
+        until(page, lambda: p_on(page, "CoP_y,y") and not p_on(page, "ZMP_y,y"), WAIT_S,
+              "the P grid does not show the preset's P")
         until(page, lambda: "P[CoP_y,y] is already active" in body(page), WAIT_S, "no refusal shown",
-              act=lambda: None if zmp_y().is_checked() else click(zmp_y()))
-        expect(zmp_y()).not_to_be_checked(timeout=PAGE_TIMEOUT_MS)  # the refused toggle returns to the live P
-        expect(cop_y()).to_be_checked(timeout=PAGE_TIMEOUT_MS)
+              act=lambda: click(p_cell(page, "ZMP_y,y")))
+        assert p_on(page, "CoP_y,y") and not p_on(page, "ZMP_y,y")  # P is unchanged
 
         # a second browser sees the same state, view-only. A page whose websocket dropped under
         # load reconnects as a new browser, and the lock goes to whoever connects first while it
