@@ -211,10 +211,15 @@ def main(argv: list[str] | None = None) -> int:
             page.goto(con.url)
             page.get_by_text("You hold the control lock").wait_for(timeout=60000)
             page.get_by_text(re.compile("phase: servo")).first.wait_for(timeout=60000)
-            page.wait_for_timeout(10000)  # ~10 s of servoing
             fast = SceneCounter()
             receiver = ReceiveOnlyClient(con.url, fast)
             receiver.connected.wait(60)
+            t_conn = time.monotonic()
+            page.wait_for_timeout(10000)  # ~10 s of servoing
+            # the receiver never answers a pacing probe: after SILENT_S it gets the full rate
+            from panels.pacing import SILENT_S
+
+            page.wait_for_timeout(max(0.0, SILENT_S + 3.0 - (time.monotonic() - t_conn)) * 1000)
             if a.fold_plots:
                 _toggle_plots(page)
             page.set_viewport_size({"width": a.width, "height": a.height})

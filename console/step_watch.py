@@ -57,12 +57,15 @@ class StepWatch:
         self.version = 0  # bumped whenever a step is added or measured
         self._t_last = -np.inf
         self._d_last: np.ndarray | None = None
+        self._bt = np.zeros(0)  # own buffer of the samples seen (the last eval_s + 2 s), t and y
+        self._by = np.zeros((0, 6))
 
     def reset(self, bands: dict[str, float] | None = None) -> None:
         if bands is not None:
             self.bands = dict(DEFAULT_BANDS, **bands)
         self.steps.clear()
         self._t_last, self._d_last = -np.inf, None
+        self._bt, self._by = np.zeros(0), np.zeros((0, 6))
         self.version += 1
 
     def feed(self, t: np.ndarray, s: np.ndarray, d: np.ndarray) -> None:
@@ -72,6 +75,7 @@ class StepWatch:
             return
         if t[-1] < self._t_last:  # the loop restarted (task loaded): times start over
             self._t_last, self._d_last = -np.inf, None
+            self._bt, self._by = np.zeros(0), np.zeros((0, 6))
         y = s.copy()
         ref = np.where(np.isfinite(d[:, ALPHA]), d[:, ALPHA], s[:, ALPHA])
         y[:, ALPHA] = ref + wrap_angle_error(s[:, ALPHA] - ref)
@@ -85,10 +89,13 @@ class StepWatch:
             jump[:, ALPHA] = wrap_angle_error(jump[:, ALPHA])
             thr = np.array([0.5 * self.bands[n] for n in SHAT_NAMES])
             hit = np.isfinite(jump) & (np.abs(jump) > thr)
+            keep = self._bt >= t[-1] - (self.eval_s + PRE_S + 2.0)
+            self._bt = np.concatenate([self._bt[keep], t[i0:]])
+            self._by = np.concatenate([self._by[keep], y[i0:]])
             for k, j in zip(*np.nonzero(hit)):
                 self._start(j, i0 + int(k), t, y, d)
             self._t_last, self._d_last = float(t[-1]), d[-1].copy()
-        self._measure(t, y)
+        self._measure(self._bt, self._by)
 
     def _start(self, j: int, k: int, t, y, d) -> None:
         name = SHAT_NAMES[j]
@@ -96,8 +103,9 @@ class StepWatch:
         for st in self.steps:  # the previous step of this feature ends here
             if st.feature == name and not st.done and st.t_end is None:
                 st.t_end = t0
-        pre = (t >= t0 - PRE_S) & (t < t0)
-        y0 = float(np.mean(y[pre, j])) if pre.any() else float(y[max(k - 1, 0), j])
+        bt, by = self._bt, self._by
+        pre = (bt >= t0 - PRE_S) & (bt < t0)
+        y0 = float(np.mean(by[pre, j])) if pre.any() else float(y[max(k - 1, 0), j])
         y1 = float(d[k, j])
         if j == ALPHA:
             y1 = y0 + float(wrap_angle_error(y1 - y0))

@@ -87,8 +87,7 @@ def test_record_params_and_csv_from_the_page(console, tmp_path):
             until(page, lambda: len(got) == 2, WAIT_S, f"no download from {button!r}", act=act, retry_s=35.0)
             return got
 
-        # the visible plot window as CSV
-        page.get_by_text("Feature plots").first.click()
+        # the visible plot window as CSV (the Feature plots folder is open on first load)
         name, text = download("Download the visible window (CSV)")
         rows = list(csv.DictReader(io.StringIO(text)))
         assert name.startswith("features-10s-")
