@@ -52,13 +52,22 @@ def main(argv: list[str] | None = None) -> int:
             page.get_by_text(re.compile("phase: servo")).first.wait_for(timeout=120_000)
             page.wait_for_timeout(3000)
             # f_des 5 -> 7 N: a step for the charts and the step-response table
-            lab = page.locator("label", has_text="f [N]").first
-            box = page.locator(f'[id="{lab.get_attribute("for")}"]').locator("xpath=..").locator("input").last
-            box.click()
-            box.press("Control+a")
-            box.press_sequentially("7", delay=50)
-            box.press("Enter")
-            page.get_by_text(re.compile(r"f: step \+?[\d.]+ -> \+7\.000 N: rise")).first.wait_for(timeout=120_000)
+            for _ in range(6):  # a busy software-rendered page may drop the input: again until shown
+                lab = page.locator("label", has_text="f [N]").first
+                box = page.locator(f'[id="{lab.get_attribute("for")}"]').locator("xpath=..").locator("input").last
+                try:
+                    box.click(timeout=10_000)
+                    box.press("Control+a")
+                    box.press_sequentially("7", delay=50)
+                    box.press("Enter")
+                    page.get_by_text("f_des 7.00 N").first.wait_for(timeout=15_000)
+                    break
+                except Exception:
+                    continue
+            try:
+                page.get_by_text(re.compile(r"f: step \+?[\d.]+ -> \+7\.000 N: rise")).first.wait_for(timeout=120_000)
+            except Exception:
+                print("the step was not measured in time; screenshots without it")
             page.get_by_role("button", name="Contact close-up").click()
             _choose(page, "Plot drawing", "charts")
             page.wait_for_timeout(6000)
