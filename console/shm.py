@@ -73,6 +73,9 @@ STATE_DTYPE = np.dtype([
     # another shape than 6 x 14 fills "pressure" flat, its rows x cols cells first
     # (console.snapshot.frame_of); an empty name reads as the WTS-0614
     ("layout", "S24"), ("layout_shape", "u2", 2),
+    ("e_s", "f8", 6),  # last servo error e_s = P (s_des - s_hat), per twist row (docs/method.md §5)
+    ("u_s", "f8", 6),  # last servo offset u_s in {s}, m / rad per twist row (eq. 8)
+    ("phase_index", "u2"), ("phase_count", "u2"),  # the preset phase running, of how many
 ])
 
 TIMING_CAPACITY = 1 << 16  # ticks (65 s at 1 kHz)

@@ -35,11 +35,14 @@ import numpy as np
 from console.features import FeatureParams
 from console.gaussian_image import GaussianImageParams, GaussianImager
 from console.layout import WTS0614, SensorLayout
+from console.robot import CELL_PITCH_M, N_COLS, N_ROWS
 from console.shm import CONTACT_CODES
 from console.snapshot import frame_of, layout_of
 from panels.common import set_jpeg
 
 CELL_PX = 24  # the WTS-0614's cells
+PAD_PX = 12  # pixels per cell of the image drawn on the pad in 3D (panels/view3d.py)
+PITCH_MM = CELL_PITCH_M * 1e3
 GAMMA = 0.5  # colour = (value / range) ** GAMMA: light loads (0.1-0.5 N per cell) stay visible
 BAR_W = 64
 LABEL_H = 22
@@ -282,6 +285,9 @@ class HeatmapRenderer:
         self._wanted: dict[float, float] = {}  # pixel size -> when a browser last showed it
         self._last: tuple | None = None  # the last frame's inputs (a view asked for later renders them)
         self._lock = threading.RLock()
+        self.pad_img = np.zeros((N_ROWS * PAD_PX, N_COLS * PAD_PX, 3), np.uint8)  # the cells on the pad in 3D
+        self.pad_bytes: bytes = b""
+        self.pad_frame = -1
         self.render(np.zeros(WTS0614.shape), None, None, 0.0, False, "none", 0)
 
     # the raw view's output (what every browser shows by default)
@@ -316,11 +322,44 @@ class HeatmapRenderer:
                     int(frame), float(force))
             self._last = args
             data = self.raw.render(*args)
+            if self.layout.shape == (N_ROWS, N_COLS) and self.layout.name == WTS0614.name:
+                pad = self._pad(*args[:6])
+                if pad is not None:
+                    self.pad_bytes, self.pad_frame = pad, int(frame)
             now = time.monotonic()
             for px, t in list(self._wanted.items()):
                 if now - t < WANT_S:
                     self._gauss(px).render(*args)
             return data
+
+    def _pad(self, p: np.ndarray, cop, coc, alpha: float, contact: bool, kind: str) -> bytes | None:
+        """The WTS cells as they lie on the sensing face, for the pad in 3D (panels/view3d.py): image
+        column = +{s}x, image row = +{s}y (viser draws an image's rows towards its node's +y), in the
+        heatmap's colours, with the CoP cross and the edge line; JPEG once per frame for every browser."""
+        hi = self.layout.value_range[1]
+        idx = (np.clip(p / hi, 0.0, 1.0) ** GAMMA * 255.0).astype(np.uint8)
+        img = self.pad_img
+        img[:] = np.repeat(np.repeat(self.lut[idx], PAD_PX, axis=0), PAD_PX, axis=1)
+        img[::PAD_PX] = (img[::PAD_PX] * 0.55).astype(np.uint8)
+        img[:, ::PAD_PX] = (img[:, ::PAD_PX] * 0.55).astype(np.uint8)
+
+        def px(x_mm: float, y_mm: float) -> tuple[int, int]:
+            return (int(round((x_mm / PITCH_MM + N_COLS / 2.0) * PAD_PX)),
+                    int(round((y_mm / PITCH_MM + N_ROWS / 2.0) * PAD_PX)))
+
+        if contact:
+            if coc is not None and np.all(np.isfinite(coc)) and kind == "edge" and math.isfinite(alpha):
+                c = px(coc[0], coc[1])
+                L = N_COLS * PAD_PX
+                dx, dy = math.cos(alpha) * L, math.sin(alpha) * L
+                cv2.line(img, (int(c[0] - dx), int(c[1] - dy)), (int(c[0] + dx), int(c[1] + dy)), (0, 230, 255), 2,
+                         cv2.LINE_AA)
+            if cop is not None and np.all(np.isfinite(cop)):
+                u, v = px(cop[0], cop[1])
+                cv2.line(img, (u - 7, v), (u + 7, v), (255, 255, 255), 2)
+                cv2.line(img, (u, v - 7), (u, v + 7), (255, 255, 255), 2)
+        ok, buf = cv2.imencode(".jpg", img[:, :, ::-1], [int(cv2.IMWRITE_JPEG_QUALITY), 85])
+        return buf.tobytes() if ok else None
 
     def render_record(self, rec) -> bytes:
         """Render the state record's frame (``console.shm.STATE_DTYPE``) on its layout."""
