@@ -1,7 +1,7 @@
 """Per-browser pace of the 3D scene (docs/performance.md, "3D at the browser's pace").
 
 Every browser gets its own scene updates (``client.scene``), ``target_hz`` of them a second
-(32 by default, set in the View panel). Each update carries a probe: a localStorage read
+(40 by default, set in the View panel). Each update carries a probe: a localStorage read
 request (``LocalStorageGetItemRequestMessage``) that the viser client answers only when it
 applies the batch, which for a batch with scene messages is inside its next rendered 3D
 frame. The answer's round trip is therefore how long this browser takes to show a scene
@@ -30,7 +30,7 @@ from collections import deque
 
 import numpy as np
 
-DEFAULT_HZ = 32.0  # "30 or more": a little above 30, as late wake-ups cost an update now and then
+DEFAULT_HZ = 40.0  # "30 or more" at the browser: late wake-ups send back to back, and one websocket message carries both (measured: 28-29/s received at 32/s)
 MIN_HZ = 0.25
 MAX_HZ = 60.0
 MAX_IN_FLIGHT = 2

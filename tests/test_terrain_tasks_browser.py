@@ -23,8 +23,8 @@ CASES = (
 )
 
 
-@pytest.fixture(scope="module")
-def console():
+@pytest.fixture
+def console():  # per test: a rerun starts from a fresh console on edge-servo
     import os
 
     if not os.path.exists(CHROMIUM):

@@ -189,21 +189,21 @@ def _pids_of(tag: str) -> set[int]:
 
 def _stop_cluster(tag: str) -> None:
     """Stop the cluster this test started, by its processes' ids (never `ray stop`, which stops
-    every Ray on the machine)."""
-    pids = _pids_of(tag)
-    for p in pids:
-        try:
-            os.kill(p, signal.SIGTERM)
-        except ProcessLookupError:
-            pass
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline and _pids_of(tag) & pids:
-        time.sleep(0.2)
-    for p in _pids_of(tag) & pids:
-        try:
-            os.kill(p, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
+    every Ray on the machine): SIGTERM to every process of the cluster, again for any that a
+    dying raylet spawned meanwhile, SIGKILL to what is left after 10 s; waits up to 30 s."""
+    deadline = time.monotonic() + 30
+    t_kill = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        pids = _pids_of(tag)
+        if not pids:
+            return
+        sig = signal.SIGKILL if time.monotonic() > t_kill else signal.SIGTERM
+        for p in pids:
+            try:
+                os.kill(p, sig)
+            except ProcessLookupError:
+                pass
+        time.sleep(0.5)
 
 
 @pytest.mark.slow
