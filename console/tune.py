@@ -300,22 +300,29 @@ def _callback(progress: Progress):
     return _Reporter()
 
 
+# One simulation per CPU: the workers' numeric thread pools stay at one thread, or two workers on
+# two cores oversubscribe them (measured on 2 cores: speed-up 1.31x -> 1.49x, docs/performance.md).
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+
+
 def start_ray(address: str | None, workers: int | None) -> int:
-    """Start (embedded) or join (``address``) Ray; the number of trials run at once."""
+    """Start (embedded) or join (``address``) Ray; the number of trials run at once. Every
+    worker runs with single-threaded numeric pools (``WORKER_ENV``)."""
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # Ray's own progress table off: ours is printed
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     import ray
 
     if address:
         try:
-            ray.init(address=address, log_to_driver=False, configure_logging=False)
+            ray.init(address=address, log_to_driver=False, configure_logging=False,
+                     runtime_env={"env_vars": WORKER_ENV})
         except (ConnectionError, RuntimeError, ValueError) as e:
             raise ConnectionError(f"cannot join the Ray cluster at {address}: {e}") from None
         cpus = int(ray.cluster_resources().get("CPU", 1))
         return max(1, min(workers or cpus, cpus))
     n = workers or os.cpu_count() or 1
     ray.init(address="local", num_cpus=n, include_dashboard=False, log_to_driver=False, configure_logging=False,
-             object_store_memory=100 * 1024 * 1024)
+             object_store_memory=100 * 1024 * 1024, runtime_env={"env_vars": WORKER_ENV})
     return n
 
 
