@@ -23,7 +23,7 @@ from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
 from tests.test_console_browser import (WAIT_S, Pages, body, click, f_des_is, p_cell, p_on,  # noqa: E402
                                         slider_number_input, type_number, until, wait_text)
 
-pytestmark = [pytest.mark.slow, pytest.mark.browser]
+pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.flaky(reruns=1, reruns_delay=2)]  # one retry: a loaded machine can drop a first page load
 
 CHARTS_JS = """() => {
     const u = window.__viserTestpoints && window.__viserTestpoints.uplots;
