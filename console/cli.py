@@ -26,6 +26,7 @@ backends (``make_backend``) and the browser console (``panels.server``). Everyth
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import json
 import math
@@ -121,18 +122,34 @@ def hardware_options(args: argparse.Namespace) -> dict[str, Any]:
     return opts
 
 
-def _realtime_priority() -> None:
+@contextlib.contextmanager
+def _realtime_priority():
     """A headless run on devices answers every 1 ms packet: SCHED_FIFO when allowed (as the
-    console's control process does), else nice -5; TACTILE_CONTROL_RT=0 disables it."""
+    console's control process does), else nice -5; TACTILE_CONTROL_RT=0 disables it. The
+    process's own scheduling comes back when the run ends, so that an in-process caller (a test,
+    a script) and the processes it starts later are never left real-time."""
     import os
 
-    if os.environ.get("TACTILE_CONTROL_RT", "1") == "0":
+    if os.environ.get("TACTILE_CONTROL_RT", "1") == "0" or not hasattr(os, "sched_getscheduler"):
+        yield
         return
+    policy, param, nice = os.sched_getscheduler(0), os.sched_getparam(0), os.nice(0)
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
     except (OSError, AttributeError):
         try:
             os.nice(-5)
+        except OSError:
+            pass
+    try:
+        yield
+    finally:
+        try:
+            os.sched_setscheduler(0, policy, param)
+        except OSError:
+            pass
+        try:
+            os.nice(nice - os.nice(0))  # lowering priority back is always allowed
         except OSError:
             pass
 
@@ -419,11 +436,10 @@ def cmd_run(args: argparse.Namespace) -> int:
                          "(serve): sensor calibration, jog")
     params = _load_params(args)  # the console's parameters first: a bad file names its line
     preset = load_preset(args.task, task_values(args))
-    if args.backend in HARDWARE:
-        _realtime_priority()
     try:
-        result = run_task(preset, args.duration, backend_factory(args.backend, **hardware_options(args)),
-                          seed=args.seed, realtime=args.realtime, record=args.record, params=params)
+        with _realtime_priority() if args.backend in HARDWARE else contextlib.nullcontext():
+            result = run_task(preset, args.duration, backend_factory(args.backend, **hardware_options(args)),
+                              seed=args.seed, realtime=args.realtime, record=args.record, params=params)
     except BackendError as e:
         print(f"tactile-console: error: {e}", file=sys.stderr)
         return 1

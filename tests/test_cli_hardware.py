@@ -36,5 +36,10 @@ def test_emulator_bad_fault_exits_2(capsys, device, argv):
 
 
 def test_unreachable_sensor_fails_with_a_message(capsys, tmp_path):
+    import os
+
+    before = (os.sched_getscheduler(0), os.nice(0))
     assert main(["run", "--backend", "hardware", "--wts-device", str(tmp_path / "none"), "--duration", "1"]) == 1
     assert "cannot open" in capsys.readouterr().err
+    # the run's real-time priority ends with it: this process (and all it starts later) is not left SCHED_FIFO
+    assert (os.sched_getscheduler(0), os.nice(0)) == before
