@@ -61,7 +61,7 @@ class PlantScript:
         self._log.reset()
 
     def before_step(self, data: mujoco.MjData) -> None:
-        pass
+        """The scene's own motion before each physics step; a scene without one moves nothing."""
 
     def columns(self, data: mujoco.MjData) -> tuple[float, ...]:
         return ()

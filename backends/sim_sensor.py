@@ -666,6 +666,17 @@ def warm_up() -> None:
 # The sensor
 # --------------------------------------------------------------------------------------------
 
+def cover_geoms(model: mujoco.MjModel) -> tuple[list[int], np.ndarray]:
+    """The ids of the pad's cover tiles (``COVER_GEOMS``) and a per-geom mask of them; a model
+    without them is refused."""
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in COVER_GEOMS]
+    if -1 in ids:
+        raise ValueError(f"model lacks the cover geoms {COVER_GEOMS[0]}...{COVER_GEOMS[-1]}")
+    mask = np.zeros(model.ngeom, dtype=bool)
+    mask[ids] = True
+    return ids, mask
+
+
 class SimTactileSensor:
     """Simulated WTS-0614 reading the contacts of the ``wts_cover_*`` tiles of a MuJoCo model."""
 
@@ -674,12 +685,8 @@ class SimTactileSensor:
         self.model = model
         self.params = SensorParams() if params is None else replace(params)
         self.params.validate()
-        ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in COVER_GEOMS]
-        if -1 in ids:
-            raise ValueError(f"model lacks the cover geoms {COVER_GEOMS[0]}...{COVER_GEOMS[-1]}")
+        ids, self._is_cover = cover_geoms(model)
         self._cover = set(ids)
-        self._is_cover = np.zeros(model.ngeom, dtype=bool)
-        self._is_cover[ids] = True
         self._touching = np.zeros(model.ngeom, dtype=bool)
         self._pyramidal = model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
         # the cover's own force law: its solimp (priority 1, so its contacts use it)

@@ -31,7 +31,6 @@ import mujoco
 import numpy as np
 
 from backends import sim_sensor
-from backends.sim_model import COVER_GEOMS
 from console.layout import load_layout
 from console.robot import CELL_PITCH_M, N_COLS, N_ROWS, PAD_BODY, SENSOR_FRAME
 
@@ -85,11 +84,7 @@ class SimTekscanSensor:
         self.model = model
         self.params = TekscanParams() if params is None else replace(params)
         self.params.validate()
-        ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in COVER_GEOMS]
-        if -1 in ids:
-            raise ValueError(f"model lacks the cover geoms {COVER_GEOMS[0]}...{COVER_GEOMS[-1]}")
-        self._is_cover = np.zeros(model.ngeom, dtype=bool)
-        self._is_cover[ids] = True
+        ids, self._is_cover = sim_sensor.cover_geoms(model)
         self._touching = np.zeros(model.ngeom, dtype=bool)
         self._pyramidal = model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
         self._law = np.ascontiguousarray(model.geom_solimp[ids[0]], dtype=np.float64)

@@ -614,9 +614,6 @@ class WtsProcess:
         except (FileNotFoundError, BufferError):
             pass
 
-    def __del__(self):  # pragma: no cover - best effort
-        pass
-
 
 class _Lines:
     """JSON messages, one per line, over a pair of pipe file descriptors (never blocks on read)."""

@@ -101,7 +101,8 @@ def test_the_check_sees_every_kind_of_import(tmp_path):
 
 
 # -- self-contained: no reference to documents outside the repository ----------------------
-FORBIDDEN_REFS = ("SPEC.md", "DESIGN.md", "../shared", "DESIGN:")
+# built from parts, so that this guard does not itself cite what it forbids
+FORBIDDEN_REFS = tuple(a + b for a, b in (("SPEC", ".md"), ("DESIGN", ".md"), ("../", "shared"), ("DESIGN", ":")))
 TEXT_SUFFIXES = {".py", ".md", ".json", ".toml", ".sh"}
 
 
