@@ -537,10 +537,13 @@ class WtsProcess:
         self._conn = _Lines(self.proc.stdout.fileno(), self.proc.stdin.fileno())
         t_end = time.monotonic() + start_timeout_s
         msg = None
-        while time.monotonic() < t_end and self.proc.poll() is None:
-            if self._conn.poll(0.1):
-                msg = self._conn.recv()
-                break
+        try:
+            while time.monotonic() < t_end:
+                if self._conn.poll(0.1):
+                    msg = self._conn.recv()
+                    break
+        except EOFError:  # the child ended without a word
+            msg = {"error": f"WTS: the sensor process ended (exit code {self.proc.wait(5)}) before it reported"}
         if not msg or "error" in msg:
             self.close()
             raise BackendError((msg or {}).get("error") or f"WTS: the sensor process did not start within {start_timeout_s:.0f} s")
@@ -631,28 +634,29 @@ class _Lines:
             data = data[n:]
 
     def _fill(self) -> None:
+        """Read what the pipe holds and split it into messages; a closed pipe still yields its last lines."""
+        closed = False
         while True:
             try:
                 chunk = os.read(self.rfd, 65536)
             except BlockingIOError:
                 break
             if not chunk:
-                raise EOFError("pipe closed")
+                closed = True
+                break
             self._buf += chunk
         while b"\n" in self._buf:
             line, self._buf = self._buf.split(b"\n", 1)
             if line.strip():
                 self._msgs.append(json.loads(line))
+        if closed and not self._msgs:
+            raise EOFError("pipe closed")
 
     def poll(self, timeout: float = 0.0) -> bool:
         import select
 
         if not self._msgs:
-            try:
-                self._fill()
-            except EOFError:
-                if not self._msgs:
-                    raise
+            self._fill()
             if not self._msgs and timeout > 0 and select.select([self.rfd], [], [], timeout)[0]:
                 self._fill()
         return bool(self._msgs)

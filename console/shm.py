@@ -299,7 +299,8 @@ class FeatureRing(_Block):
         self._n[0] = n + k
 
     def latest(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The newest ``n`` samples (t, s_hat (n, 6), s_des (n, 6)), oldest first."""
+        """The newest ``n`` samples (t, s_hat (n, 6), s_des (n, 6)), oldest first; only those since
+        the clock last went back (a task reload restarts it), so that t always increases."""
         total = int(self._n[0])
         n = min(n, total, self.capacity - 1)  # leave one slot the writer may be filling
         idx = np.arange(total - n, total) % self.capacity
@@ -307,6 +308,9 @@ class FeatureRing(_Block):
         if int(self._n[0]) - (total - n) > self.capacity - 1:  # lapped while copying: drop stale
             lap = int(self._n[0]) - total
             d = d[lap:]
+        back = np.flatnonzero(d[1:, 0] < d[:-1, 0])
+        if back.size:
+            d = d[int(back[-1]) + 1:]
         return d[:, 0].copy(), d[:, 1:7].copy(), d[:, 7:13].copy()
 
 

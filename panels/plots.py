@@ -199,6 +199,16 @@ def steps_table(steps) -> str:
     return head + body
 
 
+def chart_scales(window_s: float) -> dict:
+    """x fixed to the window, ending at now; y from the data.
+
+    A fixed x range, not viser's auto range: viser keeps the user's zoom by carrying the x
+    range over from one data update to the next in proportion to the data's span, so a first
+    update of two samples 10 ms apart (a console just started) stretched every later window
+    by ~150x (the charts showed t - now up to +140 s)."""
+    return {"x": {"time": False, "range": (-float(window_s), 0.0)}, "y": {"auto": True}}
+
+
 def chart_series(name: str, used: bool) -> tuple:
     """The five series of one chart: time, the value, the setpoint (dashed) and the settle band's
     two edges (filled between); the setpoint's three hidden when the setpoint is unused."""
@@ -232,6 +242,7 @@ class PlotsPanel:
         self.mode = gui.add_dropdown("Plot drawing", PLOT_MODES, initial_value="auto",
                                      hint="charts; or one server-drawn image for a browser too slow for charts "
                                           "(auto: the image only when this browser lags badly)")
+        self.window.on_update(lambda _: self._rescale())
         self.charts = []
         self.notes = []
         empty = np.zeros(2)
@@ -242,7 +253,7 @@ class PlotsPanel:
                     uplot.Axis(label=unit, grid={"show": True}, size=56))
             h = gui.add_uplot((empty,) * 5, series, title=f"{TITLES[name]} [{unit}]",
                               bands=(uplot.Band(series=[4, 3], fill=COLOR_BAND),),
-                              scales={"x": {"time": False}, "y": {"auto": True}}, axes=axes,
+                              scales=chart_scales(float(self.window.value)), axes=axes,
                               legend={"show": True, "live": False}, cursor={"show": True}, height=CHART_H)
             self.charts.append(h)
             self.notes.append(gui.add_markdown(""))
@@ -261,6 +272,10 @@ class PlotsPanel:
         self._used = [True] * 6
         self._steps_version = -1
         self._slow_since = None
+
+    def _rescale(self) -> None:
+        for h in self.charts:
+            h.scales = chart_scales(float(self.window.value))
 
     def window_csv(self) -> tuple[str, bytes]:
         """File name and CSV of the samples the plots show (the selected window of the ring)."""

@@ -86,7 +86,7 @@ def test_teaching_console(console):
         for c in charts:
             assert len(c["axes"]) == 2 and c["axes"][0]["label"] == "t - now [s]", c
             assert all(a["grid"] for a in c["axes"]), c
-            assert c["xmax"] == pytest.approx(0.0, abs=0.5) and c["xmin"] < -1.0, c  # the last seconds up to now
+            assert c["xmax"] == 0.0 and c["xmin"] == -10.0, c  # the window's seconds up to now (default 10 s)
         assert any(c["title"].startswith("f [N]") for c in charts), charts
 
         # the law panel's numbers change

@@ -125,6 +125,22 @@ def test_feature_ring_wrap():
         fr.close()
 
 
+def test_feature_ring_keeps_only_the_current_clock_run():
+    """A task reload restarts the clock: the samples of the run before are not returned (the plots'
+    windows and step metrics assume t increases; a mixed window spanned hundreds of seconds)."""
+    fr = FeatureRing(create=True, capacity=100)
+    try:
+        for i in range(40):
+            fr.append(100.0 + i, np.zeros(6), np.zeros(6))
+        for i in range(5):
+            fr.append(0.01 * i, np.ones(6), np.ones(6))
+        t, s, _ = fr.latest(30)
+        np.testing.assert_allclose(t, 0.01 * np.arange(5))
+        assert s.shape == (5, 6) and np.all(s == 1)
+    finally:
+        fr.close()
+
+
 # -- the control process behind the rings --------------------------------------------------
 F = SHAT_NAMES.index("f")
 CLIENT = 7  # the browser (viser client id) the console tags each command with
