@@ -26,6 +26,9 @@ while the robot is in command mode.
 """
 from __future__ import annotations
 
+import socket
+import struct
+
 import numpy as np
 
 MSR_ID = 0x2006  # datagram id of a measurement (robot -> host)
@@ -168,3 +171,28 @@ def frame_to_pose(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def seq_delta(new: int, old: int) -> int:
     """Packets between two u16 sequence counters (1 = consecutive), across the wrap."""
     return (int(new) - int(old)) & 0xFFFF
+
+
+# -- arrival times of datagrams ---------------------------------------------------------------
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+_TIMESPEC = struct.Struct("@qq")
+ANCILLARY_SIZE = 64  # recvmsg's ancillary buffer: room for one struct timespec
+
+
+def enable_arrival_stamps(sock: socket.socket) -> bool:
+    """Ask the kernel to stamp each datagram's arrival (``SO_TIMESTAMPNS``); False if it cannot."""
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        return True
+    except OSError:
+        return False
+
+
+def arrival_time(ancillary) -> float | None:
+    """The kernel's arrival stamp (``time.time()`` seconds) in recvmsg's ancillary data, if any:
+    when the datagram reached the socket, however late its reader ran."""
+    for level, kind, data in ancillary:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
+            sec, ns = _TIMESPEC.unpack_from(data)
+            return sec + ns * 1e-9
+    return None

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import os
 import socket
-import struct
 import threading
 import time
 from dataclasses import dataclass
@@ -49,8 +48,6 @@ import pinocchio as pin
 from backends import fri_protocol as fp
 from console.backend import BackendError, RobotState
 
-SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
-_TS = struct.Struct("@qq")  # struct timespec
 RING = 1 << 16
 
 
@@ -90,11 +87,7 @@ class FriArm:
         self.flags = fp.FLAGS_JOINT_IMPEDANCE if params.mode == "joint" else fp.FLAGS_CART_IMPEDANCE
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            self.sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
-            self._kernel_ts = True
-        except OSError:
-            self._kernel_ts = False
+        self._kernel_ts = fp.enable_arrival_stamps(self.sock)
         try:
             self.sock.bind((params.host, params.port))
         except OSError as e:
@@ -177,18 +170,14 @@ class FriArm:
                 return False
             sock.settimeout(left)
             try:
-                n, anc, _, addr = sock.recvmsg_into([self._rx], 64)
+                n, anc, _, addr = sock.recvmsg_into([self._rx], fp.ANCILLARY_SIZE)
             except socket.timeout:
                 return False
             except OSError as e:
                 raise BackendError(f"FRI: socket error {e}") from None
             t_user = time.perf_counter()
             t_wall = time.time()
-            t_k = t_wall
-            for level, kind, data in anc:
-                if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= _TS.size:
-                    sec, ns = _TS.unpack_from(data)
-                    t_k = sec + ns * 1e-9
+            t_k = fp.arrival_time(anc) or t_wall
             why = fp.check_measurement(self._msr, n)
             if why:
                 self.bad += 1

@@ -667,14 +667,20 @@ class _Lines:
         return self._msgs.pop(0)
 
 
+SENSOR_RT_PRIORITY = 5  # SCHED_FIFO priority of the sensor process (the control loop runs at 10)
+
+
 def _sensor_process(params: WtsParams, shm_name: str, conn) -> None:
     """The child: WtsSensor with its reader thread; frames into shared memory, commands from the pipe."""
     import signal
     from multiprocessing import shared_memory
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:  # as the control loop: a short burst per frame, never starved by ordinary processes
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    try:  # real-time, below the control loop (10): a frame's parse waits for a 1 kHz answer,
+        # never the other way round (at equal priority, every 10th FRI answer missed its 0.8 ms
+        # while this process, the loop and the emulated KRC shared two cores), and is never
+        # starved by ordinary processes
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(SENSOR_RT_PRIORITY))
     except (OSError, AttributeError):
         pass
     try:  # the parent owns and unlinks the block (a spawned child shares its resource tracker)

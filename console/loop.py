@@ -292,9 +292,12 @@ class ControlLoop:
         self.last_frame: np.ndarray | None = None
         self._jog: tuple[np.ndarray, np.ndarray] | None = None
         self._stepped = False
-        # On a device clock the 50 Hz refresh of damping and null space runs after the command
-        # went out, so that it never lengthens the answer to a packet (§8).
+        # On a device clock a tick waits for the packet first and answers it before anything
+        # else: the 50 Hz refresh of damping and null space, a new tactile frame's features and
+        # servo step, and the control process's work between ticks all follow the command, so
+        # that they never lengthen the answer to a packet (§8); a frame moves x_des 1 ms later.
         self._defer = backend.paced_by_device
+        self._waits_first = False  # set after a device-clocked loop's first tick
         self.impedance.defer_slow = self._defer
         self.load_preset(preset)
 
@@ -516,15 +519,25 @@ class ControlLoop:
 
     def _tick(self) -> None:
         b = self.backend
+        failed = False
+        first = self._waits_first
+        if first:  # a device clock: wait for its packet first, so that whatever runs between
+            self._stepped = True  # ticks (publishing, commands) follows an answer
+            try:
+                b.step()
+            except BackendError as e:  # held and answered; the tick still reads its frame
+                self._backend_failed(str(e), e.latched)
+                failed = True
         st = b.read_state()
         kin = self.impedance.kinematics(st.q, st.qd)
-        if self.backend_error:  # the backend answers again: release its hold
+        if self.backend_error and not failed:  # the backend answers again: release its hold
             self.backend_error = ""
             if self.safety.state == HOLD and self.safety.reason.startswith("backend:"):
                 self.safety.release_hold()
         frame = b.poll_tactile()
         if frame is not None:
-            self._on_frame(st.t, frame.pressure, kin.p, kin.R)
+            if not self._defer:
+                self._on_frame(st.t, frame.pressure, kin.p, kin.R)
         elif (self.phase in ("servo", "approach") and not self.paused and self._last_frame_t is not None
               and st.t - self._last_frame_t > self.safety.limits.tactile_timeout_s):
             self.safety.hold(f"no tactile frame for {1e3 * (st.t - self._last_frame_t):.0f} ms",
@@ -551,9 +564,13 @@ class ControlLoop:
             self._command_pose()
         b.command_torque(tau)
         if self._defer:
+            if frame is not None:
+                self._on_frame(st.t, frame.pressure, kin.p, kin.R)
             self.impedance.after_command(st.q)
-        self._stepped = True
-        b.step()
+        if not first:  # the simulation's lockstep; a device's first tick (the driver still
+            self._stepped = True  # answers for itself while the loop's first tick warms up)
+            self._waits_first = self._defer
+            b.step()
 
     def _approach_step(self, t: float) -> None:
         """Advance the setpoint by one tick of approach speed (from where it is: a hold that

@@ -34,7 +34,7 @@ def _disk_verdict(rs):
 
 def _path_plot(rs, path, titles, suptitle):
     plt = _plt()
-    fig, axes = plt.subplots(1, len(rs), figsize=(3.2 * len(rs), 3.4))
+    fig, axes = plt.subplots(1, len(rs), figsize=(max(3.2 * len(rs), 5.0), 3.6))
     for ax, r, title in zip(np.atleast_1d(axes), rs, titles):
         m = _m(r)
         per = np.asarray(m.get("perimeter_mm") or np.zeros((0, 2)))
@@ -50,7 +50,7 @@ def _path_plot(rs, path, titles, suptitle):
         ax.set_xlabel("x (mm)")
     np.atleast_1d(axes)[0].set_ylabel("y (mm)")
     np.atleast_1d(axes)[0].legend(loc="lower left", fontsize=7)
-    fig.suptitle(suptitle)
+    fig.suptitle(suptitle, fontsize=10)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

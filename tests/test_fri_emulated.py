@@ -139,16 +139,24 @@ def fri_dropped(proc) -> bool:
     return "FRI" in proc.loop.safety.reason or not proc.backend.arm.commanding
 
 
+def link_troubles(arm) -> tuple:
+    """The driver's counts of link trouble: any change means the loop held for the link."""
+    d = arm.diagnostics()
+    return d["lost"], d["late"], d["timeouts"], d["faults"], d["krc_miss_counter"]
+
+
 def retried_on_link_loss(proc, segment, tries: int = 3) -> None:
     """Run ``segment`` (asserting what it tests) again from a recovered link when the FRI link
     itself dropped under it: a test of sensor faults or of jogging is not a test of this
     machine's scheduling (test_edge_servo_run_settles_like_the_simulation counts misses)."""
+    arm = proc.backend.arm
     for i in range(tries):
+        before = link_troubles(arm)
         try:
             segment()
             return
         except AssertionError:
-            if i == tries - 1 or not fri_dropped(proc):
+            if i == tries - 1 or not (fri_dropped(proc) or link_troubles(arm) != before):
                 raise
         proc.loop.set_paused(True)
         recover(proc)
@@ -207,6 +215,9 @@ def test_fault_holds_reports_and_rearms(rig, kind, args, reason, persists):
         assert not ok and "cannot re-arm" in msg and L.safety.latched
     if kind in ("truncate", "corrupt"):
         assert arm.bad - bad0 == args[0]  # dropped and counted, never a crash
+    t_end = time.monotonic() + 2.0  # a pulled cable: the KRC's MON shows once packets come back
+    while kind == "disconnect" and arm.diagnostics()["state"] != "MON" and time.monotonic() < t_end:
+        tick(proc, 10)
     d = arm.diagnostics()
     assert d["state"] == "MON" or kind in ("late", "loss", "truncate", "corrupt") and not persists
     assert np.abs(arm.state.q - q0).max() < 2e-3  # held where it was

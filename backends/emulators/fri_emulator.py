@@ -51,7 +51,7 @@ from backends.emulators.faults import FRI_FAULTS, WTS_FAULTS, Fault, FaultSchedu
 from console import robot
 from console.impedance import CartesianImpedance, ImpedanceParams
 
-ANSWER_DEADLINE_S = 0.0008  # into the cycle: later answers are misses
+ANSWER_DEADLINE_S = 0.0008  # after the measurement's send: answers arriving later are misses
 QUALITY_WINDOW = 100
 SWITCH_CYCLES = 50  # cycles of good quality with the host's request before CMD
 HOLD_K = 600.0  # Nm/rad, the KRC's own hold in MON
@@ -81,6 +81,7 @@ class FriEmulator:
         self.target = (host, port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((bind, bind_port))
+        fp.enable_arrival_stamps(self.sock)
         self.sock.setblocking(False)
         self.address = self.sock.getsockname()
         self.wts = wts
@@ -124,6 +125,7 @@ class FriEmulator:
         self.events: list[str] = []
         self.tau = np.zeros(7)
         self.max_late_s = 0.0
+        self.missed_at: list[int] = []  # the cycles (k) of the first answers missed in CMD
         self._debug = bool(os.environ.get("TACTILE_EMULATOR_DEBUG"))
         self.stop = False
 
@@ -247,17 +249,21 @@ class FriEmulator:
         return True
 
     def _receive(self, seq: int, deadline: float, t: float) -> bool:
-        """Wait for the answer to ``seq`` until ``deadline`` (perf_counter); True if it came."""
+        """Wait for the answer to ``seq`` until ``deadline`` (perf_counter); True if it came.
+
+        An answer is on time if it *arrived* by the deadline (the kernel's stamp), as at a real
+        KRC's network interface: this process running late (it shares the cores with the host)
+        is not the host's miss. A last look after the deadline takes what arrived before it."""
         clock = time.perf_counter
         t_sent = clock()
+        to_wall = time.time() - t_sent  # perf_counter -> the stamps' clock
         while True:
             left = deadline - clock()
-            if left <= 0 or not select.select([self.sock], [], [], left)[0]:
-                return False
+            ready = left > 0 and bool(select.select([self.sock], [], [], left)[0])
             got = False
             while True:  # drain: the answer, and any late ones for older packets
                 try:
-                    n, _ = self.sock.recvfrom_into(self.rx)
+                    n, anc, _, _ = self.sock.recvmsg_into([self.rx], fp.ANCILLARY_SIZE)
                 except (BlockingIOError, InterruptedError):
                     break
                 except OSError:
@@ -273,13 +279,23 @@ class FriEmulator:
                 if int(c["head"]["reflSeq"]) != seq:
                     self.stats["late_answers"] += 1
                     continue
+                now = clock()
+                stamp = fp.arrival_time(anc)
+                arrived = now if stamp is None else min(now, stamp - to_wall)
+                if arrived > deadline:
+                    self.stats["late_answers"] += 1
+                    continue
+                if arrived < now - 1e-4:
+                    self.stats["read_late"] += 1  # on time, but this process read it late
                 if self.n_lat < self.latency.size:
-                    self.latency[self.n_lat] = clock() - t_sent
+                    self.latency[self.n_lat] = arrived - t_sent
                     self.n_lat += 1
                 self._accept(c)
                 got = True
             if got:
                 return True
+            if not ready:
+                return False
 
     def _accept(self, c: np.ndarray) -> None:
         flags = int(c["cmd"]["cmdFlags"])
@@ -356,14 +372,16 @@ class FriEmulator:
         self._fill(t)
         self._send(t)
         c1 = clock()
-        # 0.8 ms into the cycle as scheduled, and at least 0.3 ms after the send: the emulator's
-        # own lateness is not the host's fault, and a late cycle does not wait its whole period
-        on_time = self._receive(self.seq & 0xFFFF, max(t_start + ANSWER_DEADLINE_S, c1 + 0.0003), t)
+        # 0.8 ms after the measurement went out, even when this cycle started late: the
+        # emulator's own lateness never shortens the host's time to answer
+        on_time = self._receive(self.seq & 0xFFFF, max(t_start, c1) + ANSWER_DEADLINE_S, t)
         c2 = clock()
         if not on_time:
             self.stats["missed"] += 1
             if self.state == fp.STATE_CMD:
                 self.stats["missed_in_cmd"] += 1
+                if len(self.missed_at) < 1000:
+                    self.missed_at.append(self.k)
         if self.state == fp.STATE_CMD:
             self.stats["cycles_in_cmd"] += 1
         if len(self.window) == self.window.maxlen and not self.window[0]:
@@ -445,7 +463,7 @@ class FriEmulator:
         for k in ("sent", "answered", "missed", "late_answers", "missed_in_cmd", "cycles_in_cmd", "bumpy_switches",
                   "flag_changes_refused"):
             out.setdefault(k, 0)
-        out.update(cycles=self.k, max_late_ms=round(self.max_late_s * 1e3, 3), state=fp.STATE_NAMES[self.state], mode=fp.MODE_NAMES[self.mode],
+        out.update(missed_at=self.missed_at, cycles=self.k, max_late_ms=round(self.max_late_s * 1e3, 3), state=fp.STATE_NAMES[self.state], mode=fp.MODE_NAMES[self.mode],
                    answer_p50_ms=round(float(np.percentile(lat, 50)) * 1e3, 4) if lat.size else None,
                    answer_p99_ms=round(float(np.percentile(lat, 99)) * 1e3, 4) if lat.size else None,
                    answer_max_ms=round(float(lat.max()) * 1e3, 4) if lat.size else None,
