@@ -56,6 +56,15 @@ def _plt():
     return plt
 
 
+def _save(fig, path: Path, title: str | None = None, **title_kw) -> None:
+    """Title, lay out, write and close a results figure."""
+    if title:
+        fig.suptitle(title, **title_kw)
+    fig.tight_layout()
+    fig.savefig(path)
+    _plt().close(fig)
+
+
 def _m(r: RunResult) -> dict:
     if not hasattr(r, "_metrics"):
         r._metrics = r.metrics()
@@ -83,10 +92,7 @@ def _edge_plot(rs, path):
         a.set_ylabel(lab)
     ax[0].legend(loc="upper right")
     ax[-1].set_xlabel("time (s)")
-    fig.suptitle("Edge servoing on a fixed rod (edge-contact paper Fig. 3)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path, "Edge servoing on a fixed rod (edge-contact paper Fig. 3)")
 
 
 # -- task A: alignment ----------------------------------------------------------------------------------
@@ -124,10 +130,7 @@ def _align_plot(rs, path):
     ax[1].axhline(0.0, color="grey", ls="--", lw=0.8)
     ax[1].set_xlabel("time (s)")
     ax[0].legend(loc="upper right")
-    fig.suptitle("Aligning with a bar shorter than the pad, 30 deg start (edge-contact paper Fig. 5)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path, "Aligning with a bar shorter than the pad, 30 deg start (edge-contact paper Fig. 5)")
 
 
 # -- task B: rod exploration ------------------------------------------------------------------------------
@@ -173,10 +176,7 @@ def _rod_plot(rs, path):
     ax[1].set_xlabel("world y (mm)")
     ax[1].set_ylabel("contact height (mm)")
     ax[1].set_title("contact point cloud (2.7 mm/s)")
-    fig.suptitle("Exploring a rod clamped at one end (edge-contact paper Fig. 6)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path, "Exploring a rod clamped at one end (edge-contact paper Fig. 6)")
 
 
 # -- task C: ellipse -------------------------------------------------------------------------------------
@@ -228,10 +228,7 @@ def _ellipse_plot(rs, path):
     ax[1].set_xlabel("mm")
     ax[1].legend(loc="upper right", fontsize=7)
     ax[1].set_title(f"{len(pts)} contact points")
-    fig.suptitle("Rolling an elliptic cylinder (edge-contact paper Fig. 7)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path, "Rolling an elliptic cylinder (edge-contact paper Fig. 7)")
 
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from console.results import Entry, Run, _m, _plt
+from console.results import Entry, Run, _m, _plt, _save
 
 DISK_GAINS = ((0.5, 1.0, 1.1), (1.0, 1.0, 2.3), (0.5, 0.5, 1.0), (1.0, 0.5, 0.7))  # g_r, g_theta, paper RMS mm
 DISK_S = 300.0  # simulated seconds at most: a circuit ends the run (about 140 s)
@@ -50,10 +50,7 @@ def _path_plot(rs, path, titles, suptitle):
         ax.set_xlabel("x (mm)")
     np.atleast_1d(axes)[0].set_ylabel("y (mm)")
     np.atleast_1d(axes)[0].legend(loc="lower left", fontsize=7)
-    fig.suptitle(suptitle, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path, suptitle, fontsize=10)
 
 
 def _disk_plot(rs, path):

@@ -3,7 +3,7 @@ simulated WTS-0614 and on the simulated Tekscan 4 x 4 film, with the same law an
 Registered in ``console/results.py`` ENTRIES."""
 from __future__ import annotations
 
-from console.results import Entry, Run, _m, _plt
+from console.results import Entry, Run, _m, _plt, _save
 
 LAYOUTS = ("wts0614", "tekscan-4x4")
 
@@ -35,10 +35,7 @@ def _plot(rs, path):
     ax[1].set_ylabel("S_m / S*_m - 1 (%)")
     ax[1].set_xlabel("time (s)")
     ax[0].legend(loc="lower right")
-    fig.suptitle("Barycentre servo on the Gaussian image: WTS-0614 and Tekscan 4 x 4 (same law, same gains)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path, "Barycentre servo on the Gaussian image: WTS-0614 and Tekscan 4 x 4 (same law, same gains)")
 
 
 ENTRIES = [

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from console.results import Entry, Run, _m, _plt
+from console.results import Entry, Run, _m, _plt, _save
 
 F = 2  # the force column of s_hat
 
@@ -59,10 +59,7 @@ def _terrain_plot(rs, path):
         ins.legend(fontsize=5, loc="upper left")
     ins.set_title("rails (mm)", fontsize=6)
     ins.tick_params(labelsize=5)
-    fig.suptitle("Rolling a cylinder over rugged terrain (ZMP paper 3.2.2, Fig. 5 f)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path, "Rolling a cylinder over rugged terrain (ZMP paper 3.2.2, Fig. 5 f)")
 
 
 # -- tray-balance ------------------------------------------------------------------------------------
@@ -94,10 +91,7 @@ def _tray_plot(rs, path):
     ax[2].set_xlabel("time (s)")
     ax[0].legend(loc="upper left", fontsize=7)
     ax[2].legend(loc="upper left", fontsize=7)
-    fig.suptitle("Keeping a hinged tray level as a mass crosses it (ZMP paper 3.2.3, Fig. 8 c)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path, "Keeping a hinged tray level as a mass crosses it (ZMP paper 3.2.3, Fig. 8 c)")
 
 
 # -- surface-follow ----------------------------------------------------------------------------------
@@ -133,10 +127,7 @@ def _surface_plot(rs, path):
     ax[1].set_ylabel("N")
     ax[1].set_ylim(0, 2 * rs[0].preset.values["force_n"])
     ax[1].legend(loc="lower right", fontsize=7)
-    fig.suptitle("Hybrid force/position surface following (surface-following paper, Fig. 4-5)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path, "Hybrid force/position surface following (surface-following paper, Fig. 4-5)")
 
 
 ENTRIES: list[Entry] = [

@@ -36,7 +36,7 @@ def _stored(task: str) -> tuple[dict, dict]:
 
 def tune_entry(task: str):
     """The report entry of the stored tune of ``task`` (an ``console.results.Entry``)."""
-    from console.results import Entry, Run, _m, _plt
+    from console.results import Entry, Run, _m, _plt, _save
 
     values, doc = _stored(task)
     seeds = tuple(doc.get("holdout_seeds") or DEFAULT_HOLDOUT)
@@ -92,10 +92,7 @@ def tune_entry(task: str):
         ax[1].set_ylabel("settle time (s)")
         ax[1].set_title("held-out seeds (not used in the search)", fontsize=9)
         ax[1].legend()
-        fig.suptitle(f"Tuning {task} on Ray Tune with Optuna: map of the search, defaults against the best values")
-        fig.tight_layout()
-        fig.savefig(path)
-        plt.close(fig)
+        _save(fig, path, f"Tuning {task} on Ray Tune with Optuna: map of the search, defaults against the best values")
 
     return Entry(f"tune-{task}", f"Tuned gains: {task}",
                  "the active-touch seed chose its gains by hand from four pairs (learning them is future work); "

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from console.jacobian import SHAT_NAMES
-from console.results import Entry, Run, _m, _plt
+from console.results import Entry, Run, _m, _plt, _save
 
 GREEN, RED, BLUE = "tab:green", "tab:red", "tab:blue"  # the seed's colours: desired, feedback, observer
 
@@ -56,10 +56,7 @@ def _step_plot(rs, path):
         a.set_ylabel(lab)
     ax[0].legend(loc="upper right", fontsize=7)
     ax[-1].set_xlabel("time (s)  (x: new setpoint, diamond: end of the transient, 5 % band)")
-    fig.suptitle("CoC/CoP and force step responses, P = diag(1,1,1,0,0,0) (ZMP paper Fig. 3)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path, "CoC/CoP and force step responses, P = diag(1,1,1,0,0,0) (ZMP paper Fig. 3)")
 
 
 # -- zmp-square-wave -----------------------------------------------------------------------------------------
@@ -102,10 +99,7 @@ def _wave_plot(rs, path):
     ax[1].plot(s["t"][sel], tilt[sel], color=BLUE, lw=1)
     ax[1].set_ylabel("pad tilt about {s}y (deg)")
     ax[1].set_xlabel("time (s)")
-    fig.suptitle("ZMP_x square wave on a foam block, P = diag(0,0,0,0,1,0), a1 = 1 (ZMP paper Fig. 4e)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path, "ZMP_x square wave on a foam block, P = diag(0,0,0,0,1,0), a1 = 1 (ZMP paper Fig. 4e)")
 
 
 # -- bar-explore -------------------------------------------------------------------------------------------------
@@ -162,10 +156,7 @@ def _bar_plot(rs, path):
     ax[1].set_ylabel("world x (mm)")
     ax[1].legend(loc="upper right", fontsize=7)
     ax[1].set_title(f"edge RMS {_fmt(_m(r)['edge_rms_mm'])} mm")
-    fig.suptitle("Exploring a metal bar: approach, align, switch to ZMP, slide (ZMP paper Fig. 6)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path, "Exploring a metal bar: approach, align, switch to ZMP, slide (ZMP paper Fig. 6)")
 
 
 ENTRIES: list[Entry] = [

@@ -190,14 +190,34 @@ def click(locator, timeout_ms: int = 2000) -> None:
 @pytest.fixture()
 def console():
     """A console of its own for every test (and every attempt): no state carried over."""
+    # The console's heartbeat watchdog (2 s) is tested in test_shm; here a console starved of
+    # the CPU by other work on the machine must not stop the arm mid-scenario. A heartbeat that
+    # stopped altogether would still stop it (after 30 s) and fail the scenario.
+    yield from serve_console(env=PATIENT_HEARTBEAT)
+
+
+PATIENT_HEARTBEAT = {"TACTILE_HEARTBEAT_TIMEOUT_S": "30"}
+
+
+def open_console(browser, console, *expect: str):
+    """A page on ``console`` once it shows the control lock, then each of ``expect`` (regexes)."""
+    page = browser.new_page(viewport=VIEWPORT)
+    page.set_default_timeout(PAGE_TIMEOUT_MS)
+    page.goto(console.url, timeout=PAGE_TIMEOUT_MS)
+    wait_text(page, "You hold the control lock")
+    for text in expect:
+        wait_text(page, text)
+    return page
+
+
+def serve_console(**kw):
+    """The body of a browser test's console fixture (``yield from``): skipped without Chromium;
+    the console (``bench.browser.ConsoleProcess(**kw)``) must exit cleanly after the test."""
     import os
 
     if not os.path.exists(CHROMIUM):
         pytest.skip(f"no Chromium at {CHROMIUM}")
-    # The console's heartbeat watchdog (2 s) is tested in test_shm; here a console starved of
-    # the CPU by other work on the machine must not stop the arm mid-scenario. A heartbeat that
-    # stopped altogether would still stop it (after 30 s) and fail the scenario.
-    c = ConsoleProcess(env={"TACTILE_HEARTBEAT_TIMEOUT_S": "30"})
+    c = ConsoleProcess(**kw)
     yield c
     code = c.stop()
     assert code == 0, f"console exit code {code}:\n{c.output()[-3000:]}"

@@ -23,8 +23,9 @@ import pytest
 pytest.importorskip("playwright.sync_api")
 from playwright.sync_api import sync_playwright  # noqa: E402
 
-from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
-from tests.test_console_browser import VIEWPORT, body, click, labelled_input, type_number, wait_text  # noqa: E402
+from bench.browser import launch  # noqa: E402
+from tests.test_console_browser import (body, click, labelled_input, open_console, serve_console,  # noqa: E402
+                                        type_number, wait_text)
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.flaky(reruns=1, reruns_delay=2)]
 
@@ -56,24 +57,13 @@ def load(page) -> None:
 
 @pytest.fixture(scope="module")
 def console():
-    import os
-
-    if not os.path.exists(CHROMIUM):
-        pytest.skip(f"no Chromium at {CHROMIUM}")
-    c = ConsoleProcess(task="edge-servo")
-    yield c
-    code = c.stop()
-    assert code == 0, f"console exit code {code}:\n{c.output()[-3000:]}"
+    yield from serve_console(task="edge-servo")
 
 
 def test_load_rod_explore_and_back(console):
     with sync_playwright() as p:
         browser = launch(p)
-        page = browser.new_page(viewport=VIEWPORT)
-        page.goto(console.url)
-        wait_text(page, "You hold the control lock", 60)
-        wait_text(page, r"3D scene v1: \d+ objects: .*\brod\b", 30)
-        wait_text(page, "task edge-servo", 30)
+        page = open_console(browser, console, r"3D scene v1: \d+ objects: .*\brod\b", "task edge-servo")
         assert "rod_seg_0" not in body(page)
 
         # rod-explore with a faster slide, from the Task panel

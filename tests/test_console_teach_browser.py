@@ -11,7 +11,6 @@ input is repeated until the page shows its effect (a software-rendered page may 
 """
 from __future__ import annotations
 
-import os
 import re
 
 import pytest
@@ -19,8 +18,8 @@ import pytest
 pytest.importorskip("playwright.sync_api")
 from playwright.sync_api import sync_playwright  # noqa: E402
 
-from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
-from tests.test_console_browser import (WAIT_S, Pages, body, click, f_des_is, p_cell, p_on,  # noqa: E402
+from bench.browser import launch  # noqa: E402
+from tests.test_console_browser import (serve_console, WAIT_S, Pages, body, click, f_des_is, p_cell, p_on,  # noqa: E402
                                         slider_number_input, type_number, until, wait_text)
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.flaky(reruns=1, reruns_delay=2)]  # one retry: a loaded machine can drop a first page load
@@ -41,12 +40,7 @@ STEP_ROW_RE = re.compile(r"\bf\s+([\d.]+)→7\.00 N\s+(\d+\.\d\d)\s")  # the ste
 
 @pytest.fixture()
 def console():
-    if not os.path.exists(CHROMIUM):
-        pytest.skip(f"no Chromium at {CHROMIUM}")
-    c = ConsoleProcess(env={"TACTILE_HEARTBEAT_TIMEOUT_S": "30"})
-    yield c
-    code = c.stop()
-    assert code == 0, f"console exit code {code}:\n{c.output()[-3000:]}"
+    yield from serve_console(env={"TACTILE_HEARTBEAT_TIMEOUT_S": "30"})
 
 
 def law_numbers(page) -> str:

@@ -16,7 +16,6 @@ import pytest
 
 from backends.lwr_fri import FriParams
 from backends.wts_serial import WtsParams
-from bench.browser import free_port
 from console.cli import backend_factory
 from console.shm import Channels, text
 from panels.bringup import bringup_text, diagnostics

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 import re
 from pathlib import Path
 
@@ -19,8 +18,8 @@ import pytest
 pytest.importorskip("playwright.sync_api")
 from playwright.sync_api import sync_playwright  # noqa: E402
 
-from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
-from tests.test_console_browser import (PAGE_TIMEOUT_MS, VIEWPORT, WAIT_S, body, click, f_des_is, until,  # noqa: E402
+from bench.browser import launch  # noqa: E402
+from tests.test_console_browser import (serve_console, PAGE_TIMEOUT_MS, VIEWPORT, WAIT_S, body, click, f_des_is, until,  # noqa: E402
                                         wait_text)
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
@@ -28,12 +27,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
 @pytest.fixture(scope="module")
 def console(tmp_path_factory):
-    if not os.path.exists(CHROMIUM):
-        pytest.skip(f"no Chromium at {CHROMIUM}")
-    c = ConsoleProcess(args=("--record-dir", str(tmp_path_factory.mktemp("recordings"))))
-    yield c
-    code = c.stop()
-    assert code == 0, f"console exit code {code}:\n{c.output()[-3000:]}"
+    yield from serve_console(args=("--record-dir", str(tmp_path_factory.mktemp("recordings"))))
 
 
 def test_record_params_and_csv_from_the_page(console, tmp_path):

@@ -10,7 +10,6 @@ command (a setpoint) is refused. Waits on the page's text, not on sleeps.
 """
 from __future__ import annotations
 
-import os
 import re
 
 import pytest
@@ -18,8 +17,8 @@ import pytest
 pytest.importorskip("playwright.sync_api")
 from playwright.sync_api import sync_playwright  # noqa: E402
 
-from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
-from tests.test_console_browser import (PAGE_TIMEOUT_MS, VIEWPORT, WAIT_S, body, click, heatmap_src,  # noqa: E402
+from bench.browser import launch  # noqa: E402
+from tests.test_console_browser import (open_console, serve_console, WAIT_S, body, click, heatmap_src,  # noqa: E402
                                         labelled_input, slider_number_input, type_number, until, wait_text)
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
@@ -40,12 +39,7 @@ def recording(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def console(recording):
-    if not os.path.exists(CHROMIUM):
-        pytest.skip(f"no Chromium at {CHROMIUM}")
-    c = ConsoleProcess(args=("--replay", str(recording)))
-    yield c
-    code = c.stop()
-    assert code == 0, f"console exit code {code}:\n{c.output()[-3000:]}"
+    yield from serve_console(args=("--replay", str(recording)))
 
 
 def replay_time(page) -> tuple[float, str]:
@@ -60,11 +54,7 @@ def test_replay_play_pause_scrub_recompute(console, recording):
     assert "control process" not in console.output()
     with sync_playwright() as p:
         browser = launch(p)
-        page = browser.new_page(viewport=VIEWPORT)
-        page.set_default_timeout(PAGE_TIMEOUT_MS)
-        page.goto(console.url, timeout=PAGE_TIMEOUT_MS)
-        wait_text(page, "You hold the control lock")
-        wait_text(page, r"Replay run\.mcap: 4\.00 s")
+        page = open_console(browser, console, r"Replay run\.mcap: 4\.00 s")
         t, state = replay_time(page)
         assert (t, state) == (0.0, "paused")
         assert page.locator("canvas").first.is_visible()

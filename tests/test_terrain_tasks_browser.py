@@ -10,8 +10,8 @@ import pytest
 pytest.importorskip("playwright.sync_api")
 from playwright.sync_api import sync_playwright  # noqa: E402
 
-from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
-from tests.test_console_browser import VIEWPORT, click, wait_text  # noqa: E402
+from bench.browser import launch  # noqa: E402
+from tests.test_console_browser import open_console, serve_console, click, wait_text  # noqa: E402
 from tests.test_console_tasks_browser import choose_task  # noqa: E402
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.flaky(reruns=1, reruns_delay=2)]
@@ -25,23 +25,13 @@ CASES = (
 
 @pytest.fixture
 def console():  # per test: a rerun starts from a fresh console on edge-servo
-    import os
-
-    if not os.path.exists(CHROMIUM):
-        pytest.skip(f"no Chromium at {CHROMIUM}")
-    c = ConsoleProcess(task="edge-servo")
-    yield c
-    code = c.stop()
-    assert code == 0, f"console exit code {code}:\n{c.output()[-3000:]}"
+    yield from serve_console(task="edge-servo")
 
 
 def test_terrain_tasks_load_and_show_their_estimates(console):
     with sync_playwright() as p:
         browser = launch(p)
-        page = browser.new_page(viewport=VIEWPORT)
-        page.goto(console.url)
-        wait_text(page, "You hold the control lock", 60)
-        wait_text(page, "task edge-servo", 30)
+        page = open_console(browser, console, "task edge-servo")
         for name, title, estimate in CASES:
             choose_task(page, name)
             click(page.get_by_role("button", name="Load task"), 3000)

@@ -13,9 +13,9 @@ pytest.importorskip("playwright.sync_api")
 from playwright.sync_api import Error as PlaywrightError  # noqa: E402
 from playwright.sync_api import sync_playwright  # noqa: E402
 
-from bench.browser import CHROMIUM, ConsoleProcess, launch  # noqa: E402
+from bench.browser import launch  # noqa: E402
 from console.params_file import load_params_file  # noqa: E402
-from tests.test_console_browser import (PAGE_TIMEOUT_MS, VIEWPORT, WAIT_S, body, click, labelled_input,  # noqa: E402
+from tests.test_console_browser import (open_console, serve_console, WAIT_S, body, click, labelled_input,  # noqa: E402
                                         type_number, until, wait_text)
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
@@ -23,13 +23,8 @@ pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
 @pytest.fixture()
 def console(tmp_path):
-    if not os.path.exists(CHROMIUM):
-        pytest.skip(f"no Chromium at {CHROMIUM}")
-    c = ConsoleProcess(task="edge-servo", env={"TACTILE_TUNE_DIR": str(tmp_path / "tunes"),
+    yield from serve_console(task="edge-servo", env={"TACTILE_TUNE_DIR": str(tmp_path / "tunes"),
                                                "RAY_USAGE_STATS_ENABLED": "0"})
-    yield c
-    code = c.stop()
-    assert code == 0, f"console exit code {code}:\n{c.output()[-3000:]}"
 
 
 TEXT_FIELDS = ("range of ", "Seeds")  # viser's text inputs: the label's "for" names no element
@@ -57,11 +52,7 @@ def _shows(page, label: str, value: str) -> bool:
 def test_tune_from_the_console(console, tmp_path):
     with sync_playwright() as p:
         browser = launch(p)
-        page = browser.new_page(viewport=VIEWPORT)
-        page.set_default_timeout(PAGE_TIMEOUT_MS)
-        page.goto(console.url, timeout=PAGE_TIMEOUT_MS)
-        wait_text(page, "You hold the control lock")
-        wait_text(page, r"phase: servo")
+        page = open_console(browser, console, r"phase: servo")
         until(page, lambda: "Search space of edge-servo" in body(page), WAIT_S, "no Tune section",
               act=lambda: page.get_by_text("Tune", exact=True).first.click(), retry_s=20.0)
 
