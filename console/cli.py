@@ -572,8 +572,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else argv
-    if not argv:
-        argv = ["serve"]
+    if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help")):
+        argv = ["serve", *argv]  # `tactile-console --port 8090` is `serve --port 8090`
     args = parser.parse_args(argv)
     if args.cmd is None:
         parser.print_help()

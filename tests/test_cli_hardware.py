@@ -7,6 +7,7 @@ from console.cli import main
 @pytest.mark.parametrize("argv,msg", [
     (["run", "--backend", "hardware"], "needs --wts-device"),
     (["serve", "--backend", "sensor-only"], "needs --wts-device"),
+    (["--backend", "sensor-only"], "needs --wts-device"),  # options alone: serve's
     (["run", "--backend", "sensor-only", "--wts-device", "/dev/null"], "needs the arm and the sensor"),
     (["run", "--backend", "arm-only"], "needs the arm and the sensor"),
     (["run", "--backend", "hardware", "--wts-device", "/dev/x", "--wts-threshold", "5000"], "0-4095"),
