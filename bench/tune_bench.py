@@ -9,7 +9,9 @@ imports, compiled-kernel caches), then the grid with at most 2, 1, 1 and 2 trial
 kept), so that a load that changes during the run hits both alike.
 "Plain" is the same 16 runs one after the other in this process (``run_task``, what a trial
 does without Ray), and once ``tactile-console run`` as a fresh process (interpreter start and
-imports included), the way an operator would run one by hand.
+imports included), the way an operator would run one by hand. "Machine ceiling": the same
+plain runs in one process alone and in two processes at once, without Ray, which bounds what a
+second worker can give on this machine.
 """
 from __future__ import annotations
 
@@ -24,6 +26,35 @@ import time
 from pathlib import Path
 
 GRID = {"kp_alpha": (0.1, 0.2, 0.3, 0.4), "ki_alpha": (0.25, 0.5, 1.0, 1.5)}
+
+
+CEILING_RUNS = 6
+
+
+def _plain_runs(task: str, duration: float, n: int) -> float:
+    """``n`` plain runs of ``task`` one after the other in this process (after a warm-up); wall s."""
+    from console.cli import backend_factory
+    from console.tune import evaluate
+
+    factory = backend_factory("sim")
+    evaluate(task, {}, [0], duration, "settle_time_s", factory)
+    t0 = time.perf_counter()
+    for i in range(n):
+        evaluate(task, {}, [i], duration, "settle_time_s", factory)
+    return time.perf_counter() - t0
+
+
+def machine_ceiling(task: str, duration: float) -> dict:
+    """What a second core gives the simulation itself, with no Ray: the same plain runs in one
+    process alone, then in each of two processes at once. Two simulations that slow each
+    other down (shared caches, memory bandwidth, a host's hyperthreads under the 2 vCPUs)
+    bound any 2-worker speed-up: at most 2 t_one / t_two."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(2) as pool:
+        one = pool.submit(_plain_runs, task, duration, CEILING_RUNS).result()
+        two = max(f.result() for f in [pool.submit(_plain_runs, task, duration, CEILING_RUNS) for _ in range(2)])
+    return {"runs": CEILING_RUNS, "one_s": one, "two_s": two, "speedup": 2.0 * one / two}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -58,6 +89,11 @@ def main(argv: list[str] | None = None) -> int:
                    check=True, capture_output=True, env=dict(os.environ, TACTILE_CONTROL_RT="0"))
     cli_run = time.perf_counter() - t0
 
+    ceiling = machine_ceiling(args.task, args.duration)
+    print(f"machine ceiling without Ray: {CEILING_RUNS} plain runs in one process {ceiling['one_s']:.1f} s, "
+          f"in each of two processes at once {ceiling['two_s']:.1f} s: at most {ceiling['speedup']:.2f}x from a "
+          f"second worker", flush=True)
+
     start_ray(None, 2)
     figures: dict[str, float] = {}
     trial_wall: dict[str, float] = {}
@@ -90,8 +126,9 @@ def main(argv: list[str] | None = None) -> int:
            "speedup": one / two, "plain_16_runs_s": plain, "plain_sim_wall_s": sim_wall,
            "overhead_per_trial_s": (one - plain) / 16.0, "cli_run_s": cli_run,
            "overhead_vs_cli_run_s": one / 16.0 - cli_run, "trial_runs_median_s": trial_wall, "cpus": os.cpu_count(), "load_before": load0,
-           "load_after": os.getloadavg()}
-    print(f"speed-up 2 workers / 1 worker: {out['speedup']:.2f}x (target >= 1.6x on 2 cores)")
+           "load_after": os.getloadavg(), "ceiling": ceiling}
+    print(f"speed-up 2 workers / 1 worker: {out['speedup']:.2f}x (target >= 1.6x on 2 cores; "
+          f"{out['speedup'] / ceiling['speedup']:.0%} of this machine's ceiling of {ceiling['speedup']:.2f}x)")
     print(f"plain: 16 runs in {plain:.1f} s in one process ({plain / 16:.2f} s each); "
           f"one `tactile-console run` process {cli_run:.1f} s")
     print(f"overhead per trial (1 worker) against the plain in-process run: {out['overhead_per_trial_s']:+.2f} s; "
