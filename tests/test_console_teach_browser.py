@@ -19,8 +19,8 @@ pytest.importorskip("playwright.sync_api")
 from playwright.sync_api import sync_playwright  # noqa: E402
 
 from bench.browser import launch  # noqa: E402
-from tests.test_console_browser import (serve_console, WAIT_S, Pages, body, click, f_des_is, p_cell, p_on,  # noqa: E402
-                                        slider_number_input, type_number, until, wait_text)
+from tests.test_console_browser import (WAIT_S, Pages, body, click, f_des_is, labelled_input, p_cell,  # noqa: E402
+                                        p_on, serve_console, slider_number_input, type_number, until, wait_text)
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.flaky(reruns=1, reruns_delay=2)]  # one retry: a loaded machine can drop a first page load
 
@@ -82,6 +82,13 @@ def test_teaching_console(console):
             assert all(a["grid"] for a in c["axes"]), c
             assert c["xmax"] == 0.0 and c["xmin"] == -10.0, c  # the window's seconds up to now (default 10 s)
         assert any(c["title"].startswith("f [N]") for c in charts), charts
+
+        def window_5s():
+            click(labelled_input(page, "Window [s]"), 3000)
+            click(page.get_by_role("option", name="5", exact=True).first, 3000)
+
+        until(page, lambda: six_charts() and all(c["xmin"] == -5.0 and c["xmax"] == 0.0 for c in charts), WAIT_S,
+              "the charts do not follow the 5 s window", act=window_5s, retry_s=10.0)
 
         # the law panel's numbers change
         seen: set[str] = set()
