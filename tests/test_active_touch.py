@@ -192,14 +192,13 @@ def test_disk_full_circuit_with_paper_gains():
 @pytest.mark.slow
 def test_volute_full_circuit_with_the_disks_gains():
     """The volute lamina (quarter turns of 20..50 mm, a straight step; docs/method.md §10 decision 26)
-    with the disk's gains and the straight-edge model: a full circuit, RMS at most the paper's 1.2 mm."""
+    with the disk's gains and the straight-edge model: a full circuit, RMS at most the paper's 1.2 mm
+    (measured 1.18, 1.14, 1.02 mm on seeds 0, 1, 2 with the volute's 2 mm step)."""
     res, m = _run("active-touch-volute", g_r=1.0, g_theta=0.5)
     assert m["completed"], m["turn_deg"]
     assert m["safety"]["state"] == "ok"
     assert len(m["perimeter_mm"]) > 100 and m["taps"] == len(m["path_mm"]) > 60
-    assert m["rms_error_mm"] <= 2.0, m["rms_error_mm"]  # measured 1.54 mm: guards against regressions
-    if m["rms_error_mm"] > 1.2:  # the issue's target, not met yet (docs/method.md §10 decision 26)
-        pytest.xfail(f"volute RMS {m['rms_error_mm']:.2f} mm > the paper's 1.2 mm (open: issue 10)")
+    assert m["rms_error_mm"] <= 1.2, m["rms_error_mm"]
 
 
 @pytest.mark.slow
