@@ -124,9 +124,12 @@ def test_lost_and_late_frames_leave_gaps_only(rig):
     d, s = rig()
     assert newest(s, 0.2) is not None
     n0 = s.frames
+    t0 = time.monotonic()
     d.fault("loss", 10)
     time.sleep(0.3)
-    assert 10 <= s.frames - n0 + 10 <= 32  # 10 frames missing, the rest arrived
+    sent = (time.monotonic() - t0) * 100.0  # frames the 100 Hz device sent meanwhile (a loaded sleep overshoots)
+    got = s.frames - n0
+    assert sent - 10 - 3 <= got <= sent - 10 + 2, (got, sent)  # 10 frames missing, the rest arrived
     d.fault("late", 120)
     time.sleep(0.06)
     assert s.diagnostics()["frame_age_ms"] > 40  # the loop's 50 ms watchdog will see the gap
