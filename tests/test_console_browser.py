@@ -19,7 +19,7 @@ from __future__ import annotations
 import re
 import time
 from contextlib import contextmanager
-from typing import Callable
+from typing import Any, Callable
 
 import pytest
 
@@ -199,11 +199,19 @@ def console():
 PATIENT_HEARTBEAT = {"TACTILE_HEARTBEAT_TIMEOUT_S": "30"}
 
 
-def open_console(browser, console, *expect: str):
-    """A page on ``console`` once it shows the control lock, then each of ``expect`` (regexes)."""
+def load_page(browser, url: str, watch: Callable[[Any], None] | None = None):
+    """A new page of the test viewport and timeouts, ``watch`` attached (listeners), on ``url``."""
     page = browser.new_page(viewport=VIEWPORT)
     page.set_default_timeout(PAGE_TIMEOUT_MS)
-    page.goto(console.url, timeout=PAGE_TIMEOUT_MS)
+    if watch is not None:
+        watch(page)
+    page.goto(url, timeout=PAGE_TIMEOUT_MS)
+    return page
+
+
+def open_console(browser, console, *expect: str):
+    """A page on ``console`` once it shows the control lock, then each of ``expect`` (regexes)."""
+    page = load_page(browser, console.url)
     wait_text(page, "You hold the control lock")
     for text in expect:
         wait_text(page, text)
@@ -232,14 +240,14 @@ class Pages:
         self.sockets: list[int] = []  # websockets each page opened (more than 1: it reconnected)
 
     def open(self, browser):
-        page = browser.new_page(viewport=VIEWPORT)
-        page.set_default_timeout(PAGE_TIMEOUT_MS)
         i = len(self.pages)
-        self.pages.append(page)
         self.sockets.append(0)
-        page.on("websocket", lambda ws: self.sockets.__setitem__(i, self.sockets[i] + 1))
-        page.goto(self.console.url, timeout=PAGE_TIMEOUT_MS)
-        return page
+
+        def watch(page):
+            self.pages.append(page)
+            page.on("websocket", lambda ws: self.sockets.__setitem__(i, self.sockets[i] + 1))
+
+        return load_page(browser, self.console.url, watch)
 
     @contextmanager
     def explained(self):
