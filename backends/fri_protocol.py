@@ -142,9 +142,51 @@ def decode_command(buf) -> np.ndarray:
     return _decode(buf, CMD_DTYPE, CMD_SIZE, CMD_ID, "command")
 
 
+def field_offset(dtype: np.dtype, path: str) -> tuple[int, np.dtype]:
+    """Byte offset and dtype of a nested field ("intf.state") of a record dtype."""
+    off = 0
+    for name in path.split("."):
+        dtype, o = dtype.fields[name][:2]
+        off += o
+    return off, dtype
+
+
+class Scalars:
+    """Scalar fields of a record read or written in one ``struct`` call (the driver's per-cycle
+    path; a structured field lookup and its conversion cost about a microsecond each). The
+    structured dtype above stays the reference: ``tests/test_protocols.py`` checks both agree."""
+
+    def __init__(self, dtype: np.dtype, paths: tuple[str, ...]):
+        fmt, pos = "<", 0
+        for path in paths:  # in the order of their offsets; the gaps become pad bytes
+            off, dt = field_offset(dtype, path)
+            if off < pos or dt.shape:
+                raise ValueError(f"{path}: not a scalar after the previous field")
+            fmt += (f"{off - pos}x" if off > pos else "") + dt.char
+            pos = off + dt.itemsize
+        self.struct = struct.Struct(fmt)
+        self.paths = paths
+
+    def unpack(self, buf) -> tuple:
+        return self.struct.unpack_from(buf)
+
+    def pack_into(self, buf, *values) -> None:
+        self.struct.pack_into(buf, 0, *values)
+
+
+# what the driver reads of every measurement, in offset order
+MSR_SCALARS = Scalars(MSR_DTYPE, ("head.sendSeq", "head.packetSize", "head.datagramId", "intf.state",
+                                  "intf.quality", "intf.desiredMsrSampleTime", "robot.control", "robot.error"))
+# what the driver writes into every command besides the vectors: sequence counters, then the
+# KRL ints 0 and 1 (the command request and mode of docs/bringup.md)
+CMD_SEQ = Scalars(CMD_DTYPE, ("head.sendSeq", "head.reflSeq"))
+CMD_KRL_OFFSET = field_offset(CMD_DTYPE, "krl.intData")[0]
+CMD_KRL = struct.Struct("<ii")
+
+
 def check_measurement(buf: np.ndarray, n: int) -> str:
     """'' if the first ``n`` bytes of a received ``MSR_DTYPE`` buffer are a measurement, else why
-    not (the driver's allocation-free check of a datagram received in place)."""
+    not (the reference of the driver's check on ``MSR_SCALARS``)."""
     if n != MSR_SIZE:
         return f"datagram of {n} bytes (a measurement has {MSR_SIZE})"
     h = buf["head"]

@@ -37,6 +37,7 @@ Rate limits on what is sent: ``addJntTrq`` changes by at most ``max_torque_step`
 from __future__ import annotations
 
 import os
+import select
 import socket
 import threading
 import time
@@ -44,11 +45,65 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from backends import fri_protocol as fp
 from console.backend import BackendError, RobotState
 
 RING = 1 << 16
+
+
+# -- the per-cycle arithmetic, compiled, each beside its numpy reference -------------------------
+def take_joints_ref(msr_q, msr_tau, q_prev, qd, inv_dt, alpha, first):
+    """(q, qd, tau) of a measurement: qd = alpha (q - q_prev) / dt + (1 - alpha) qd_prev (alpha = 1:
+    the plain finite difference over the measurements' sample time; the first one: qd = 0)."""
+    q = np.asarray(msr_q, float)
+    qd = np.zeros_like(q) if first else alpha * (q - q_prev) * inv_dt + (1.0 - alpha) * qd
+    return q, qd, np.asarray(msr_tau, float)
+
+
+@njit(cache=True)
+def take_joints(msr_q, msr_tau, q, q_prev, qd, out_q, out_tau, inv_dt, alpha, first):
+    """``take_joints_ref`` in place: q and out_q = msr_q, qd, out_tau = msr_tau; q_prev = q."""
+    for j in range(q.shape[0]):
+        v = float(msr_q[j])
+        if first:
+            qd[j] = 0.0
+        else:
+            qd[j] = alpha * (v - q_prev[j]) * inv_dt + (1.0 - alpha) * qd[j]
+        q[j] = v
+        out_q[j] = v
+        q_prev[j] = v
+        out_tau[j] = msr_tau[j]
+
+
+def limit_step_ref(tau, tau_sent, lim):
+    """The torque to send: tau_sent moved towards tau by at most lim per joint; (new, limited?)."""
+    step = np.asarray(tau, float) - tau_sent
+    return tau_sent + np.clip(step, -lim, lim), bool(np.abs(step).max() > lim)
+
+
+@njit(cache=True)
+def limit_step(tau, tau_sent, lim, out):
+    """``limit_step_ref`` in place: updates tau_sent, writes it into out (the command's
+    addJntTrq); True if some joint was limited."""
+    limited = False
+    for j in range(tau.shape[0]):
+        d = tau[j] - tau_sent[j]
+        if d > lim:
+            d, limited = lim, True
+        elif d < -lim:
+            d, limited = -lim, True
+        tau_sent[j] += d
+        out[j] = tau_sent[j]
+    return limited
+
+
+def warm_up() -> None:
+    """Load the compiled kernels before the first measurement is due."""
+    z7, f7 = np.zeros(7), np.zeros(7, np.float32)
+    take_joints(f7, f7, z7, z7.copy(), z7.copy(), z7.copy(), z7.copy(), 1000.0, 1.0, True)
+    limit_step(z7, z7.copy(), 1.0, f7)
 
 
 @dataclass
@@ -92,29 +147,32 @@ class FriArm:
             self.sock.bind((params.host, params.port))
         except OSError as e:
             raise BackendError(f"FRI: cannot listen on {params.host}:{params.port}: {e}") from None
+        self.sock.setblocking(False)  # waits are in select (_recv)
+        # Datagrams land in a scratch buffer and only an accepted measurement is copied into
+        # _rx, which the views below read: a corrupt datagram never overwrites the last good one.
+        self._scratch = bytearray(fp.MSR_SIZE + 64)
         self._rx = bytearray(fp.MSR_SIZE + 64)
+        self._scratch_msr, self._rx_msr = memoryview(self._scratch)[:fp.MSR_SIZE], memoryview(self._rx)[:fp.MSR_SIZE]
         self._msr = np.ndarray((), fp.MSR_DTYPE, buffer=self._rx)  # a view: parsed in place
+        warm_up()
         self._cmd = fp.new_command()
+        self._cmd["cmd"]["cmdFlags"] = self.flags  # constant (the KRC refuses a change in CMD)
         self._cmd_bytes = self._cmd.reshape(1).view(np.uint8)
+        self._scalars: tuple | None = None  # fp.MSR_SCALARS of the newest datagram
+        self._gains_sent = ""  # which joint stiffness/damping the command carries: run or hold
         # views on the fields used every cycle (a structured field lookup costs a microsecond)
         m, c = self._msr, self._cmd
-        self._m_seq = m["head"]["sendSeq"]
-        self._m_state, self._m_quality = m["intf"]["state"], m["intf"]["quality"]
-        self._m_ts = m["intf"]["desiredMsrSampleTime"]
-        self._m_control, self._m_error = m["robot"]["control"], m["robot"]["error"]
         self._m_q, self._m_tau = m["data"]["msrJntPos"], m["data"]["msrJntTrq"]
         self._m_cart = m["data"]["msrCartPos"]
-        self._c_send, self._c_refl = c["head"]["sendSeq"], c["head"]["reflSeq"]
-        self._c_krl = c["krl"]["intData"]
         cc = c["cmd"]
-        self._c_flags, self._c_jpos, self._c_trq = cc["cmdFlags"], cc["jntPos"], cc["addJntTrq"]
+        self._c_jpos, self._c_trq = cc["jntPos"], cc["addJntTrq"]
         self._c_jstiff, self._c_jdamp = cc["jntStiffness"], cc["jntDamping"]
         self._c_cart, self._c_cstiff, self._c_cdamp, self._c_ft = cc["cartPos"], cc["cartStiffness"], cc["cartDamping"], cc["addTcpFT"]
-        self._step = np.zeros(7)
         self.peer = None
         self.state = RobotState()
         self.q = np.zeros(7)
-        self._q_prev = None
+        self._q_prev = np.zeros(7)
+        self._q_first = True  # no previous measurement: no velocity yet
         self.pose = (np.zeros(3), np.eye(3))
         self._pose_cmd = None  # x_des from the loop (Cartesian mode)
         self._pose_sent = None
@@ -130,6 +188,7 @@ class FriArm:
         self.sample_time = 0.001
         self.request = 0  # intData[0] of our answers
         self.fault = ""  # latched reason, cleared by rearm()
+        self.fault_log: list[tuple[float, str]] = []  # (t, reason) of the first 100 faults
         self.waiting_since: float | None = None  # after a re-arm, until the KRC is in CMD
         self.cmd_timeout_s = params.cmd_timeout_s
         self.commanding = False  # in CMD in the mode we asked for, no fault
@@ -161,25 +220,31 @@ class FriArm:
 
     # -- receiving ---------------------------------------------------------------------------
     def _recv(self, timeout: float) -> bool:
-        """Receive the next measurement into ``self._msr``; False on timeout."""
-        sock = self.sock
-        t_end = time.perf_counter() + timeout
+        """Receive the next measurement into ``self._msr``; False on timeout. The socket is
+        non-blocking: a datagram already queued costs one system call, and the wait is a
+        ``select`` (microsecond timeouts; a socket timeout rounds up to whole milliseconds)."""
+        sock, clock = self.sock, time.perf_counter
+        t_end = clock() + timeout
+        rx, anc_size = [self._scratch], fp.ANCILLARY_SIZE
         while True:
-            left = t_end - time.perf_counter()
-            if left <= 0:
-                return False
-            sock.settimeout(left)
             try:
-                n, anc, _, addr = sock.recvmsg_into([self._rx], fp.ANCILLARY_SIZE)
-            except socket.timeout:
-                return False
+                n, anc, _, addr = sock.recvmsg_into(rx, anc_size)
+            except BlockingIOError:
+                left = t_end - clock()
+                if left <= 0:
+                    return False
+                try:
+                    select.select((sock,), (), (), left)
+                except OSError as e:
+                    raise BackendError(f"FRI: socket error {e}") from None
+                continue
             except OSError as e:
                 raise BackendError(f"FRI: socket error {e}") from None
-            t_user = time.perf_counter()
+            t_user = clock()
             t_wall = time.time()
             t_k = fp.arrival_time(anc) or t_wall
-            why = fp.check_measurement(self._msr, n)
-            if why:
+            sc = fp.MSR_SCALARS.unpack(self._scratch)
+            if n != fp.MSR_SIZE or sc[2] != fp.MSR_ID or sc[1] != fp.MSR_SIZE:
                 self.bad += 1
                 continue
             if self.peer is None:
@@ -187,17 +252,19 @@ class FriArm:
             elif addr != self.peer:
                 self.foreign += 1
                 continue
+            self._rx_msr[:] = self._scratch_msr
+            self._scalars = sc
             self._t_user = t_user
             self.t_rx = min(t_k, t_wall)
             return True
 
     def _process(self) -> str:
         """Take the new measurement into the state; returns a fault reason or ''."""
-        seq = int(self._m_seq)
+        seq, _, _, fri_state, quality, ts, control, error = self._scalars
         gap = 1
         why = ""
         if self.last_seq is not None:
-            gap = fp.seq_delta(seq, self.last_seq)
+            gap = (seq - self.last_seq) & 0xFFFF
             if gap == 0 or gap > 0x8000:
                 self.duplicates += 1
                 return "\0dup"
@@ -212,47 +279,34 @@ class FriArm:
         self.last_seq = seq
         self.received += 1
         self.answered = False
-        ts = float(self._m_ts)
         if 1e-4 <= ts <= 0.1:
             self.sample_time = ts
         self._ticks += gap
         st = self.state
         st.t = self._ticks * self.sample_time
-        q = self.q
-        q[:] = self._m_q
-        if self._q_prev is not None:
-            if self._alpha == 1.0:
-                np.subtract(q, self._q_prev, out=st.qd)
-                st.qd *= 1.0 / (gap * self.sample_time)
-            else:
-                raw = (q - self._q_prev) / (gap * self.sample_time)
-                st.qd[:] = self._alpha * raw + (1.0 - self._alpha) * st.qd
-            self._q_prev[:] = q
-        else:
-            self._q_prev = q.copy()
-        st.q[:] = q
-        st.tau[:] = self._m_tau
+        take_joints(self._m_q, self._m_tau, self.q, self._q_prev, st.qd, st.q, st.tau,
+                    1.0 / (gap * self.sample_time), self._alpha, self._q_first)
+        self._q_first = False
         prev_state = self.fri_state
-        self.fri_state = int(self._m_state)
-        self.quality = int(self._m_quality)
-        self.control = int(self._m_control)
-        self.error_flag = int(self._m_error)
-        if not why and self.error_flag:
-            why = f"robot error flag 0x{self.error_flag:04x}"
+        self.fri_state, self.quality, self.control, self.error_flag = fri_state, quality, control, error
+        if not why and error:
+            why = f"robot error flag 0x{error:04x}"
         if not why and self.commanding:
-            if self.fri_state != fp.STATE_CMD:
+            if fri_state != fp.STATE_CMD:
                 why = (f"FRI state changed {fp.STATE_NAMES.get(prev_state, prev_state)} -> "
-                       f"{fp.STATE_NAMES.get(self.fri_state, self.fri_state)}")
-            elif self.quality < self.p.min_quality:
-                why = f"FRI quality dropped to {fp.QUALITY_NAMES.get(self.quality, self.quality)}"
-            elif self.control != self.mode:
-                why = f"KRC in {fp.MODE_NAMES.get(self.control, self.control)} mode, expected {fp.MODE_NAMES[self.mode]}"
+                       f"{fp.STATE_NAMES.get(fri_state, fri_state)}")
+            elif quality < self.p.min_quality:
+                why = f"FRI quality dropped to {fp.QUALITY_NAMES.get(quality, quality)}"
+            elif control != self.mode:
+                why = f"KRC in {fp.MODE_NAMES.get(control, control)} mode, expected {fp.MODE_NAMES[self.mode]}"
         return why
 
     def _latch(self, why: str) -> None:
         if not self.fault:
             self.faults += 1
             self.fault = why
+            if len(self.fault_log) < 100:
+                self.fault_log.append((self.state.t, why))
             self._q_hold[:] = self.q
             self._pose_hold = self._measured_pose()
             self._tau_sent[:] = 0.0
@@ -268,33 +322,28 @@ class FriArm:
         if self.answered or self.peer is None:
             return
         self._send_seq = (self._send_seq + 1) & 0xFFFF
-        self._c_send[...] = self._send_seq
-        self._c_refl[...] = self._m_seq
-        krl = self._c_krl
-        krl[fp.KRL_INT_REQUEST_CMD] = self.request
-        krl[fp.KRL_INT_MODE] = self.mode
-        self._c_flags[...] = self.flags
+        buf = self._cmd_bytes
+        fp.CMD_SEQ.pack_into(buf, self._send_seq, self.last_seq)
+        fp.CMD_KRL.pack_into(buf, fp.CMD_KRL_OFFSET, self.request, self.mode)
         live = self.commanding and tau is not None
         if self.mode == fp.MODE_JNT_IMP:
+            gains = "hold" if self.fault else "run"
+            if gains != self._gains_sent:  # stiffness and damping change only with a fault
+                self._gains_sent = gains
+                k, z = (self.p.hold_stiffness, self.p.hold_damping) if self.fault else \
+                    (self.p.joint_stiffness, self.p.joint_damping)
+                self._c_jstiff[:], self._c_jdamp[:] = k, z
             if self.fault:
                 self._c_jpos[:] = self._q_hold
-                self._c_jstiff[:] = self.p.hold_stiffness
-                self._c_jdamp[:] = self.p.hold_damping
                 self._c_trq[:] = 0.0
             else:
                 self._c_jpos[:] = self._m_q
-                self._c_jstiff[:] = self.p.joint_stiffness
-                self._c_jdamp[:] = self.p.joint_damping
                 if live:
-                    step, lim = self._step, self.p.max_torque_step
-                    np.subtract(tau, self._tau_sent, out=step)
-                    if float(np.abs(step).max()) > lim:
-                        np.clip(step, -lim, lim, out=step)
+                    if limit_step(tau, self._tau_sent, self.p.max_torque_step, self._c_trq):
                         self.rate_limited += 1
-                    self._tau_sent += step
                 else:
                     self._tau_sent[:] = 0.0
-                self._c_trq[:] = self._tau_sent
+                    self._c_trq[:] = 0.0
         else:
             kt, kr, z = self._cart_gains
             if self.fault and self._pose_hold is not None:
@@ -309,7 +358,7 @@ class FriArm:
             self._c_cdamp[:] = z
             self._c_ft[:] = 0.0
         try:
-            self.sock.sendto(self._cmd_bytes, self.peer)
+            self.sock.sendto(buf, self.peer)
         except OSError as e:
             raise BackendError(f"FRI: cannot answer: {e}") from None
         t_user = time.perf_counter()
@@ -513,6 +562,7 @@ class FriArm:
             a, u = self.answer_times()
             try:
                 np.savez(out, kernel=a, user=u, received=self.received, answered=self.answers, lost=self.lost,
-                         late=self.late, faults=self.faults)
+                         late=self.late, faults=self.faults,
+                         fault_log=np.array([f"{t:.3f} s {why}" for t, why in self.fault_log], dtype=str))
             except OSError:
                 pass

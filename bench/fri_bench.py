@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     krc_stats = tmp / "krc.json"
     emu_log = open(tmp / "emulator.log", "w")
     emu = subprocess.Popen([sys.executable, "-m", "console", "emulate", "fri", "--port", str(port), "--wts",
-                            "--wts-link", link, "--stats", str(krc_stats), "--quiet"], cwd=ROOT,
+                            "--wts-link", link, "--stats", str(krc_stats)], cwd=ROOT,
                            stdout=subprocess.PIPE, stderr=emu_log, text=True)
     while "WTS-0614 on" not in (emu.stdout.readline() or "WTS-0614 on"):
         pass
@@ -114,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
                        "answer_ms": {q: round(float(np.percentile(k, v)), 4) for q, v in
                                      (("p50", 50), ("p99", 99), ("p99.9", 99.9))} | {"max": round(float(k.max()), 3)},
                        "python_ms": {"p50": round(float(np.percentile(u, 50)), 4), "p99": round(float(np.percentile(u, 99)), 4)},
-                       "over_0.3ms_share": float((k > 0.3).mean())}
+                       "over_0.3ms_share": float((k > 0.3).mean()),
+                       "fault_log": [str(f) for f in z["fault_log"]] if "fault_log" in z else []}
     if krc_stats.exists():
         s = json.loads(krc_stats.read_text())
         res["krc"] = {k: s.get(k) for k in ("sent", "answered", "missed", "missed_in_cmd", "cycles_in_cmd", "late_answers",
@@ -131,10 +132,15 @@ def main(argv: list[str] | None = None) -> int:
             w = res["websocket"]
             print(f"  websocket client: {w['messages']} messages, {w['bytes'] / 1e6:.1f} MB in {w['seconds']:.0f} s")
         print(f"  host: received {h['received']}, answered {h['answered']}, lost {h['lost']}, late {h['late']}, "
-              f"faults {h['faults']}")
+              f"faults {h['faults']}" + "".join(f"\n    fault at {f}" for f in h["fault_log"][:5]))
     if kr:
         print(f"  KRC (emulator): round trip p50 {kr['answer_p50_ms']} ms, p99 {kr['answer_p99_ms']} ms; "
               f"missed in CMD {kr['missed_in_cmd']} of {kr['cycles_in_cmd']}, late answers {kr['late_answers']}")
+    events = [ln.split("emulate fri:", 1)[-1].strip() for ln in (tmp / "emulator.log").read_text().splitlines()
+              if " -> " in ln]
+    if events:
+        res["krc_events"] = events
+        print("  KRC state changes: " + "; ".join(events[:6]))
     if a.json:
         a.json.write_text(json.dumps(res, indent=2))
     return 0 if code == 0 and h else 1

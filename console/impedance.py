@@ -34,7 +34,8 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from console import so3
+from console import chain, so3
+from console.chain import SerialChain, fk_jacobian, fk_jacobian_ref
 
 
 @dataclass
@@ -99,17 +100,15 @@ def impedance_torque_ref(p_des, R_des, p, R, J, xdot, K, D, Nt, q_post, k_null, 
 
 @njit(cache=True)
 def impedance_torque(p_des, R_des, p, R, J, xdot, K, D, Nt, q_post, k_null, d_null, q, qd, g,
-                     near_limits, q_lo, q_hi, k_limit, tau_max, err, wrench, tau0, tau):
-    """Eq. 1, compiled: fills err (x_des - x), wrench (K err - D xdot), tau0 (posture) and tau.
+                     near_limits, q_lo, q_hi, k_limit, tau_max, err, wrench, tau0, tau, Re):
+    """Eq. 1, compiled: fills err (x_des - x), wrench (K err - D xdot), tau0 (posture) and tau;
+    ``Re`` (3 x 3) is work space (R_des R^T).
 
     ``near_limits`` False skips the limit springs (no joint is within reach of its margin)."""
-    Re = np.empty((3, 3))
     so3.mmt(R_des, R, Re)
-    rot = np.empty(3)
-    so3.log3(Re, rot)
+    so3.log3(Re, err[3:])
     for i in range(3):
         err[i] = p_des[i] - p[i]
-        err[3 + i] = rot[i]
     for i in range(6):
         w = K[i] * err[i]
         for j in range(6):
@@ -135,10 +134,11 @@ def impedance_torque(p_des, R_des, p, R, J, xdot, K, D, Nt, q_post, k_null, d_nu
 def warm_up() -> None:
     """Load the compiled kernels before a paced loop starts (not as a late tick mid-run)."""
     so3.warm_up()
+    chain.warm_up()
     z3, z6, z7, I3 = np.zeros(3), np.zeros(6), np.zeros(7), np.eye(3)
     impedance_torque(z3, I3, z3, I3, np.zeros((6, 7)), z6, z6, np.zeros((6, 6)), np.zeros((7, 7)), z7,
                      0.0, 0.0, z7, z7, z7, False, z7, z7, 0.0, np.ones(7), np.zeros(6), np.zeros(6),
-                     np.zeros(7), np.zeros(7))
+                     np.zeros(7), np.zeros(7), np.zeros((3, 3)))
 
 
 class CartesianImpedance:
@@ -152,6 +152,11 @@ class CartesianImpedance:
         if not model.existFrame(frame):
             raise ValueError(f"frame {frame!r} not in the robot model")
         self.fid = model.getFrameId(frame)
+        try:
+            self._chain: SerialChain | None = SerialChain.from_model(model, self.fid)
+            self._chain_T = np.zeros((model.njoints - 1, 4, 4))
+        except ValueError:
+            self._chain = None
         self.params = params or ImpedanceParams()
         self.params.validate()
         nv = model.nv
@@ -170,6 +175,7 @@ class CartesianImpedance:
         self.tau = np.zeros(nv)
         self.wrench = np.zeros(6)  # commanded Cartesian wrench (before gravity), for monitoring
         self._err = np.zeros(6)
+        self._Re = np.zeros((3, 3))
         self._tau0 = np.zeros(nv)
         self._zero_g = np.zeros(nv)
         self._tick = 0
@@ -187,13 +193,15 @@ class CartesianImpedance:
         self._tick = 0  # refresh damping on the next tick
 
     def kinematics(self, q: np.ndarray, qd: np.ndarray) -> Kinematics:
-        """Forward kinematics, Jacobian and twist of {s} (one pass; call once per tick)."""
-        m, d, k = self.model, self.data, self.kin
-        pin.computeJointJacobians(m, d, q)
-        H = pin.updateFramePlacement(m, d, self.fid).homogeneous
-        k.J[:] = pin.getFrameJacobian(m, d, self.fid, pin.LOCAL_WORLD_ALIGNED)
-        k.p[:] = H[:3, 3]
-        k.R[:] = H[:3, :3]
+        """Forward kinematics, Jacobian and twist of {s} (one pass; call once per tick).
+
+        Compiled (``console/chain.py``, checked against Pinocchio there) when the model is a
+        chain of revolute-z joints, as the LWR 4+ is; through Pinocchio otherwise."""
+        k = self.kin
+        if self._chain is not None:
+            fk_jacobian(q, self._chain.M, self._chain.M_s, self._chain_T, k.p, k.R, k.J)
+        else:
+            k.p[:], k.R[:], k.J[:] = fk_jacobian_ref(self.model, self.data, self.fid, q)
         np.dot(k.J, qd, out=k.xdot)
         return k
 
@@ -226,7 +234,7 @@ class CartesianImpedance:
         impedance_torque(p_des, R_des, k.p, k.R, k.J, k.xdot, self.K, self.D, self.Nt,
                          self.q_posture, prm.k_null, prm.d_null, q, qd, g,
                          self._near_limits, self._q_lo, self._q_hi, prm.k_limit,
-                         self.tau_max, self._err, self.wrench, self._tau0, self.tau)
+                         self.tau_max, self._err, self.wrench, self._tau0, self.tau, self._Re)
         return self.tau
 
     def after_command(self, q: np.ndarray) -> None:

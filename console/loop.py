@@ -3,12 +3,16 @@
 One tick (``ControlLoop.tick``), every ``backend.dt`` = 1 ms:
 
     state  = backend.read_state()                       joint state
-    kin    = impedance.kinematics(q, qd)                 FK of {s} (Pinocchio, the controller's model)
+    kin    = impedance.kinematics(q, qd)                 FK of {s} (console/chain.py, compiled)
     frame  = backend.poll_tactile()                      new tactile image? (100 Hz)
       -> features (§3), s_hat = J_inv s (§4), task phase, servo law -> x_des (§5)
     safety.check(...)                                    force, workspace, joints, watchdog
     tau    = impedance.compute(q, qd, x_des)             eq. 1
     backend.command_torque(tau); backend.step()
+
+On a device clock (FRI, ``paced_by_device``) the tick starts with ``backend.step()`` (the wait
+for the robot's packet) and the frame is taken after ``command_torque``: the packet's answer
+carries only the state, the kinematics, safety and eq. 1 (§8).
 
 Phases: "approach" (guarded move along {s}z until the force exceeds the contact threshold),
 "servo" (the preset's phases in order), "hold" (safety or operator stop: pose frozen, tactile
@@ -41,6 +45,7 @@ from console import features as features_mod
 from console import gaussian_image as gaussian_image_mod
 from console import impedance as impedance_mod
 from console import robot
+from console import safety as safety_mod
 from console import servo as servo_mod
 from console.backend import Backend, BackendError
 from console.features import FeatureExtractor, FeatureParams, TactileFeatures
@@ -262,7 +267,7 @@ class ControlLoop:
                  gains: ServoGains | None = None, impedance: ImpedanceParams | None = None,
                  features: FeatureParams | None = None, safety: SafetyLimits | None = None,
                  history_s: float = 600.0):
-        for kernels in (features_mod, impedance_mod, servo_mod, gaussian_image_mod):
+        for kernels in (features_mod, impedance_mod, servo_mod, gaussian_image_mod, safety_mod):
             kernels.warm_up()  # load the compiled kernels now, not as a late tick mid-run
         self.backend = backend
         self.dt = backend.dt
@@ -534,15 +539,8 @@ class ControlLoop:
             self.backend_error = ""
             if self.safety.state == HOLD and self.safety.reason.startswith("backend:"):
                 self.safety.release_hold()
-        frame = b.poll_tactile()
-        if frame is not None:
-            if not self._defer:
-                self._on_frame(st.t, frame.pressure, kin.p, kin.R)
-        elif (self.phase in ("servo", "approach") and not self.paused and self._last_frame_t is not None
-              and st.t - self._last_frame_t > self.safety.limits.tactile_timeout_s):
-            self.safety.hold(f"no tactile frame for {1e3 * (st.t - self._last_frame_t):.0f} ms",
-                             clears_with_frames=True)
-            self._freeze()
+        if not self._defer:
+            self._take_frame(st.t, kin)
         if self.safety.state == OK and not self.paused and self.phase == "approach":
             self._approach_step(st.t)
         elif self.task_controller is not None and self.phase == "servo" and not self.holding:
@@ -563,14 +561,24 @@ class ControlLoop:
         if b.wants_pose:
             self._command_pose()
         b.command_torque(tau)
-        if self._defer:
-            if frame is not None:
-                self._on_frame(st.t, frame.pressure, kin.p, kin.R)
+        if self._defer:  # a device clock: the frame and the slow refresh once the command is out
+            self._take_frame(st.t, kin)
             self.impedance.after_command(st.q)
         if not first:  # the simulation's lockstep; a device's first tick (the driver still
             self._stepped = True  # answers for itself while the loop's first tick warms up)
             self._waits_first = self._defer
             b.step()
+
+    def _take_frame(self, t: float, kin) -> None:
+        """A new tactile frame's features and servo step, or the tactile watchdog's hold."""
+        frame = self.backend.poll_tactile()
+        if frame is not None:
+            self._on_frame(t, frame.pressure, kin.p, kin.R)
+        elif (self.phase in ("servo", "approach") and not self.paused and self._last_frame_t is not None
+              and t - self._last_frame_t > self.safety.limits.tactile_timeout_s):
+            self.safety.hold(f"no tactile frame for {1e3 * (t - self._last_frame_t):.0f} ms",
+                             clears_with_frames=True)
+            self._freeze()
 
     def _approach_step(self, t: float) -> None:
         """Advance the setpoint by one tick of approach speed (from where it is: a hold that

@@ -22,7 +22,33 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from numba import njit
+
 from console.states import ESTOP, HOLD, OK  # noqa: F401  (re-exported)
+
+
+@njit(cache=True)
+def within_limits(q, p, force, qd, has_qd, ws_min, ws_max, q_lo, q_hi, margin, qd_max, max_force):
+    """The per-tick check, compiled: False if the force, the workspace box, a joint's margin or
+    a joint's speed is violated, or anything is NaN (every comparison with NaN is False).
+    ``SafetyMonitor._describe`` (numpy) is its reference and says which limit."""
+    if not force <= max_force:
+        return False
+    for i in range(3):
+        if not ws_min[i] <= p[i] <= ws_max[i]:
+            return False
+    for j in range(q.shape[0]):
+        if not q_lo[j] + margin <= q[j] <= q_hi[j] - margin:
+            return False
+        if has_qd and not -qd_max[j] <= qd[j] <= qd_max[j]:
+            return False
+    return True
+
+
+def warm_up() -> None:
+    """Load the compiled check before a paced loop starts."""
+    z3, z7 = np.zeros(3), np.zeros(7)
+    within_limits(z7, z3, 0.0, z7, True, z3, z3, z7, z7, 0.0, z7, 1.0)
 
 
 @dataclass
@@ -49,9 +75,9 @@ class SafetyMonitor:
     _frames_clear: bool = False
 
     def __post_init__(self) -> None:
-        self._q_lo = np.asarray(self.q_min, float).tolist()
-        self._q_hi = np.asarray(self.q_max, float).tolist()
-        self._qd_max = np.asarray(self.qd_max, float).tolist()
+        self._q_lo = np.asarray(self.q_min, float).copy()
+        self._q_hi = np.asarray(self.q_max, float).copy()
+        self._qd_max = np.asarray(self.qd_max, float).copy()
 
     def trip(self, reason: str) -> None:
         """Emergency stop (latched until ``rearm``)."""
@@ -84,27 +110,12 @@ class SafetyMonitor:
         return True, "re-armed"
 
     def violation(self, q: np.ndarray, p: np.ndarray, force: float, qd: np.ndarray | None = None) -> str:
-        """The first limit violated by this state, or '' (runs every tick: plain floats, since
-        a numpy reduction costs more than the whole check on 7 + 7 + 3 numbers)."""
+        """The first limit violated by this state, or '' (every tick: one compiled check, and
+        the description only when it fails)."""
         lim = self.limits
-        m = lim.joint_margin_rad
-        ok = force <= lim.max_force_n  # False for NaN too: the slow path says why
-        if ok:
-            for v, lo, hi in zip(p.tolist(), lim.workspace_min.tolist(), lim.workspace_max.tolist()):
-                if not lo <= v <= hi:
-                    ok = False
-                    break
-        if ok:
-            for v, lo, hi in zip(q.tolist(), self._q_lo, self._q_hi):
-                if not lo + m <= v <= hi - m:
-                    ok = False
-                    break
-        if ok and qd is not None:
-            for v, vmax in zip(qd.tolist(), self._qd_max):
-                if not -vmax <= v <= vmax:
-                    ok = False
-                    break
-        if ok:
+        if within_limits(q, p, float(force), q if qd is None else qd, qd is not None,
+                         np.asarray(lim.workspace_min, float), np.asarray(lim.workspace_max, float),
+                         self._q_lo, self._q_hi, float(lim.joint_margin_rad), self._qd_max, float(lim.max_force_n)):
             return ""
         return self._describe(q, p, force, qd)
 

@@ -165,11 +165,16 @@ def test_commands_and_answers(rig):
     emu, proc = rig
     recover(proc)
     arm = proc.backend.arm
-    tick(proc, 500)
-    d = arm.diagnostics()
-    assert d["state"] == "CMD" and d["quality"] in ("GOOD", "PERFECT") and d["control"] == "joint impedance"
-    assert d["answered"] in (d["received"], d["received"] - 1)  # the newest may be in flight
-    assert d["lost"] == 0 or d["faults"] == 0
+
+    def healthy_500_cycles():
+        d0 = arm.diagnostics()
+        tick(proc, 500)
+        d = arm.diagnostics()
+        assert d["state"] == "CMD" and d["quality"] in ("GOOD", "PERFECT") and d["control"] == "joint impedance"
+        assert d["answered"] in (d["received"], d["received"] - 1)  # the newest may be in flight
+        assert (d["lost"], d["faults"]) == (d0["lost"], d0["faults"])
+
+    retried_on_link_loss(proc, healthy_500_cycles)
     assert proc.backend.compensates_gravity and proc.loop.impedance.params.gravity is False
     rec = published(proc)
     diag = diagnostics(rec)

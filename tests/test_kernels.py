@@ -47,7 +47,7 @@ def test_impedance_kernel_matches_reference():
     err, wrench, tau0, tau = np.zeros(6), np.zeros(6), np.zeros(7), np.zeros(7)
     for tau_max in (np.full(7, 1e6), np.full(7, 0.1)):  # free, then saturated
         impedance.impedance_torque(p_des + p, R_des, p, R, J, xdot, K, D, Nt, q_post, 20.0, 2.0, q, qd, g,
-                                   True, q_lo, q_hi, 200.0, tau_max, err, wrench, tau0, tau)
+                                   True, q_lo, q_hi, 200.0, tau_max, err, wrench, tau0, tau, np.zeros((3, 3)))
         want = impedance.impedance_torque_ref(p_des + p, R_des, p, R, J, xdot, K, D, Nt, q_post, 20.0, 2.0,
                                               q, qd, g, q_lo, q_hi, 200.0, tau_max)
         np.testing.assert_allclose(tau, want, atol=1e-9)
@@ -97,3 +97,59 @@ def test_servo_kernel_matches_reference_without_limits():
     np.testing.assert_allclose(kp_ref, want[2], atol=1e-12)
     np.testing.assert_allclose(kR_ref, want[3], atol=1e-12)
     np.testing.assert_allclose(i1, i2, atol=1e-15)
+
+
+def test_chain_kinematics_match_pinocchio():
+    """console/chain.py: pose and LOCAL_WORLD_ALIGNED Jacobian of {s} equal Pinocchio's, over the
+    joint ranges; the loop's kinematics use it."""
+    from console import chain, robot
+
+    m = robot.controller_model()
+    d = m.createData()
+    fid = m.getFrameId(robot.SENSOR_FRAME)
+    ch = chain.SerialChain.from_model(m, fid)
+    T, p, R, J = np.zeros((7, 4, 4)), np.zeros(3), np.zeros((3, 3)), np.zeros((6, 7))
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        q = rng.uniform(robot.Q_MIN, robot.Q_MAX)
+        chain.fk_jacobian(q, ch.M, ch.M_s, T, p, R, J)
+        p0, R0, J0 = chain.fk_jacobian_ref(m, d, fid, q)
+        np.testing.assert_allclose(p, p0, atol=1e-12)
+        np.testing.assert_allclose(R, R0, atol=1e-12)
+        np.testing.assert_allclose(J, J0, atol=1e-12)
+    imp = impedance.CartesianImpedance(m, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN, robot.Q_MAX, robot.Q_HOME)
+    assert imp._chain is not None
+    qd = rng.normal(size=7)
+    k = imp.kinematics(q, qd)
+    np.testing.assert_allclose(k.xdot, J0 @ qd, atol=1e-12)
+
+
+def test_chain_refuses_other_joints():
+    from console import chain
+
+    m = pin.buildSampleModelManipulator()  # revolute joints about other axes
+    with pytest.raises(ValueError, match="revolute-z"):
+        chain.SerialChain.from_model(m, m.nframes - 1)
+
+
+def test_safety_check_agrees_with_its_description():
+    """console/safety.py: the compiled per-tick check fails exactly when the numpy description
+    names a violated limit, NaN included."""
+    from console import robot
+    from console.safety import SafetyLimits, SafetyMonitor
+
+    mon = SafetyMonitor(SafetyLimits(max_force_n=20.0), robot.Q_MIN.copy(), robot.Q_MAX.copy(), robot.QD_MAX.copy())
+    rng = np.random.default_rng(2)
+    seen = set()
+    for k in range(3000):
+        q = rng.uniform(robot.Q_MIN - 0.1, robot.Q_MAX + 0.1) if k % 3 == 0 else rng.uniform(robot.Q_MIN * 0.9, robot.Q_MAX * 0.9)
+        p = rng.uniform([0.1, -0.6, 0.0], [1.0, 0.6, 0.9]) if k % 4 == 0 else np.array([0.5, 0.0, 0.3])
+        force = float(rng.uniform(0, 30)) if k % 5 == 0 else 3.0
+        qd = rng.normal(size=7) * (3.0 if k % 7 == 0 else 0.1)
+        if k % 50 == 0:
+            (q if k % 100 else qd)[k % 7] = np.nan
+        why = mon.violation(q, p, force, qd if k % 2 else None)
+        want = mon._describe(q, p, force, qd if k % 2 else None)
+        assert why == want
+        seen.add(why.split(" ")[0] if why else "")
+    assert {"", "force", "sensor", "joint", "non-finite"} <= seen

@@ -190,3 +190,28 @@ def test_cell_map_asymmetric_pattern():
     # a native 14 x 6 report (long side along x) lands the same way round
     wide = wp.CellMap(14, 6).to_array(flat)
     assert wide.shape == (6, 14) and wide[0, 1] == 1 and wide[1, 0] == 14
+
+
+def test_fri_scalar_structs_agree_with_the_dtypes():
+    """The driver's one-call reads and writes (fp.MSR_SCALARS, fp.CMD_SEQ, fp.CMD_KRL) land on the
+    same bytes as the structured dtypes."""
+    rng = np.random.default_rng(1)
+    raw = bytearray(rng.integers(0, 256, fp.MSR_SIZE, dtype=np.uint8).tobytes())
+    m = np.frombuffer(raw, fp.MSR_DTYPE, count=1)[0]
+    want = []
+    for path in fp.MSR_SCALARS.paths:
+        v = m
+        for name in path.split("."):
+            v = v[name]
+        want.append(v.item())
+    got = fp.MSR_SCALARS.unpack(raw)
+    np.testing.assert_array_equal(np.array(got, float), np.array(want, float))
+    c = fp.new_command()
+    buf = c.reshape(1).view(np.uint8)
+    fp.CMD_SEQ.pack_into(buf, 0xBEEF, 0x1234)
+    fp.CMD_KRL.pack_into(buf, fp.CMD_KRL_OFFSET, 1, fp.MODE_CART_IMP)
+    assert (int(c["head"]["sendSeq"]), int(c["head"]["reflSeq"])) == (0xBEEF, 0x1234)
+    assert c["krl"]["intData"][:2].tolist() == [1, fp.MODE_CART_IMP]
+    assert int(c["head"]["datagramId"]) == fp.CMD_ID  # untouched
+    with pytest.raises(ValueError, match="not a scalar"):
+        fp.Scalars(fp.MSR_DTYPE, ("data.msrJntPos",))

@@ -1,0 +1,90 @@
+"""The FRI host driver's per-cycle path on real datagrams over loopback UDP, without the emulator:
+the compiled kernels against their references, and a corrupt datagram that must not replace the
+last good measurement (backends/lwr_fri.py)."""
+import socket
+
+import numpy as np
+import pytest
+
+from backends import fri_protocol as fp
+from backends import lwr_fri
+from backends.lwr_fri import FriArm, FriParams
+from console.backend import BackendError
+
+
+def test_kernels_match_references():
+    rng = np.random.default_rng(0)
+    for alpha in (1.0, 0.3):
+        msr_q, msr_tau = rng.normal(size=7).astype(np.float32), rng.normal(size=7).astype(np.float32)
+        q_prev, qd0 = rng.normal(size=7), rng.normal(size=7)
+        q, qd, tau = lwr_fri.take_joints_ref(msr_q, msr_tau, q_prev, qd0, 1000.0, alpha, False)
+        q1, qp, qd1, oq, ot = np.zeros(7), q_prev.copy(), qd0.copy(), np.zeros(7), np.zeros(7)
+        lwr_fri.take_joints(msr_q, msr_tau, q1, qp, qd1, oq, ot, 1000.0, alpha, False)
+        np.testing.assert_allclose(qd1, qd, rtol=1e-12)
+        np.testing.assert_array_equal(q1, q)
+        np.testing.assert_array_equal(oq, q)
+        np.testing.assert_array_equal(qp, q)
+        np.testing.assert_array_equal(ot, tau)
+    for scale in (0.5, 5.0):
+        tau, sent = rng.normal(size=7) * scale, rng.normal(size=7)
+        want, limited = lwr_fri.limit_step_ref(tau, sent, 2.0)
+        out = np.zeros(7, np.float32)
+        s = sent.copy()
+        assert lwr_fri.limit_step(tau, s, 2.0, out) == limited
+        np.testing.assert_allclose(s, want, rtol=1e-12)
+        np.testing.assert_allclose(out, want, rtol=1e-6)
+
+
+def _measurement(seq: int, q: np.ndarray) -> bytes:
+    m = fp.new_measurement()
+    m["head"]["sendSeq"] = seq
+    m["intf"]["state"], m["intf"]["quality"] = fp.STATE_MON, fp.QUALITY_PERFECT
+    m["intf"]["desiredMsrSampleTime"] = 0.001
+    m["robot"]["control"] = fp.MODE_JNT_IMP
+    m["data"]["msrJntPos"] = q
+    m["data"]["msrCartPos"] = fp.pose_to_frame(np.array([0.1, 0.2, 0.3]), np.eye(3))
+    return fp.encode(m)
+
+
+@pytest.fixture
+def link():
+    krc = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    krc.bind(("127.0.0.1", 0))
+    krc.settimeout(1.0)
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    arm = FriArm(FriParams(host="127.0.0.1", port=port, timeout_s=0.02), lazy=True)
+    yield arm, krc, ("127.0.0.1", port)
+    arm._keeper_stop.set()
+    arm.sock.close()
+    krc.close()
+
+
+def test_answers_mirror_the_sequence_and_a_corrupt_datagram_keeps_the_last_good_one(link):
+    arm, krc, addr = link
+    q_good = np.linspace(0.1, 0.7, 7)
+    for seq in range(3):
+        krc.sendto(_measurement(100 + seq, q_good + 0.01 * seq), addr)
+        assert arm._recv(0.5)
+        arm._process()
+        arm._answer(None)
+        c = fp.decode_command(krc.recv(2048))
+        assert int(c["head"]["reflSeq"]) == 100 + seq
+        np.testing.assert_allclose(c["cmd"]["jntPos"], q_good + 0.01 * seq, atol=1e-6)
+        assert int(c["cmd"]["cmdFlags"]) == fp.FLAGS_JOINT_IMPEDANCE
+    assert arm.state.qd == pytest.approx(np.full(7, 10.0), rel=1e-3)  # 0.01 rad per 1 ms
+    bad = bytearray(_measurement(103, np.full(7, 9.0)))
+    bad[6:8] = b"\x05\x10"  # the datagram id of a command
+    krc.sendto(bytes(bad), addr)
+    krc.sendto(b"\x00" * 100, addr)
+    assert not arm._recv(0.05)  # nothing acceptable arrived
+    assert arm.bad == 2
+    np.testing.assert_allclose(arm._m_q, q_good + 0.02, atol=1e-6)  # the last good measurement
+    arm._connected, arm.commanding = True, True  # as after the connection and command mode
+    with pytest.raises(BackendError, match="no FRI measurement for 20 ms"):
+        arm.step()
+    np.testing.assert_allclose(arm._q_hold, q_good + 0.02, atol=1e-6)
+    p, R = arm._pose_hold
+    np.testing.assert_allclose(p, [0.1, 0.2, 0.3], atol=1e-6)
