@@ -125,6 +125,7 @@ class FriParams:
     max_cart_step_m: float = 0.0005  # per cycle (0.5 m/s)
     max_cart_step_rad: float = 0.005  # per cycle (5 rad/s)
     velocity_filter_hz: float = 0.0  # low-pass of the finite-difference joint velocity; 0 = none
+    spin_s: float = 0.0003  # poll the socket this long either side of a measurement's due time (SCHED_FIFO only)
 
     def __post_init__(self) -> None:
         if self.mode not in ("joint", "cartesian"):
@@ -155,6 +156,12 @@ class FriArm:
         self._scratch_msr, self._rx_msr = memoryview(self._scratch)[:fp.MSR_SIZE], memoryview(self._rx)[:fp.MSR_SIZE]
         self._msr = np.ndarray((), fp.MSR_DTYPE, buffer=self._rx)  # a view: parsed in place
         warm_up()
+        self._spin_s = float(os.environ.get("TACTILE_FRI_SPIN_US", params.spin_s * 1e6)) * 1e-6
+        try:  # polling at normal priority only loses the core to the scheduler's fairness
+            if os.sched_getscheduler(0) != os.SCHED_FIFO:
+                self._spin_s = 0.0
+        except (AttributeError, OSError):
+            self._spin_s = 0.0
         self._cmd = fp.new_command()
         self._cmd["cmd"]["cmdFlags"] = self.flags  # constant (the KRC refuses a change in CMD)
         self._cmd_bytes = self._cmd.reshape(1).view(np.uint8)
@@ -219,22 +226,35 @@ class FriArm:
             self._connect()
 
     # -- receiving ---------------------------------------------------------------------------
-    def _recv(self, timeout: float) -> bool:
+    def _recv(self, timeout: float, spin: bool = False) -> bool:
         """Receive the next measurement into ``self._msr``; False on timeout. The socket is
         non-blocking: a datagram already queued costs one system call, and the wait is a
-        ``select`` (microsecond timeouts; a socket timeout rounds up to whole milliseconds)."""
+        ``select`` (microsecond timeouts; a socket timeout rounds up to whole milliseconds).
+
+        ``spin`` (the control loop's wait, when ``spin_s`` > 0 and the process runs SCHED_FIFO):
+        from ``spin_s`` before the measurement is due (the previous one's kernel arrival stamp
+        + the sample time) until ``spin_s`` after, poll the socket instead of sleeping on it:
+        an idle core takes 50-200 us to wake up for a datagram on a virtual machine
+        (docs/performance.md). Outside that window the wait sleeps."""
         sock, clock = self.sock, time.perf_counter
-        t_end = clock() + timeout
+        now = clock()
+        t_end = now + timeout
+        spin_from = spin_until = t_end
+        if spin and self._spin_s > 0 and self.t_rx:
+            due = now + (self.t_rx + self.sample_time - time.time())  # the stamps' wall clock
+            spin_from, spin_until = due - self._spin_s, min(due + self._spin_s, t_end)
         rx, anc_size = [self._scratch], fp.ANCILLARY_SIZE
         while True:
             try:
                 n, anc, _, addr = sock.recvmsg_into(rx, anc_size)
             except BlockingIOError:
-                left = t_end - clock()
-                if left <= 0:
+                now = clock()
+                if now >= t_end:
                     return False
+                if spin_from <= now < spin_until:
+                    continue  # the measurement is due: poll
                 try:
-                    select.select((sock,), (), (), left)
+                    select.select((sock,), (), (), (min(spin_from, t_end) if now < spin_from else t_end) - now)
                 except OSError as e:
                     raise BackendError(f"FRI: socket error {e}") from None
                 continue
@@ -447,7 +467,7 @@ class FriArm:
         if not self.answered:
             self._answer(None)
         while True:
-            if not self._recv(self.p.timeout_s):
+            if not self._recv(self.p.timeout_s, spin=True):
                 self.timeouts += 1
                 self._latch(f"no FRI measurement for {self.p.timeout_s * 1e3:.0f} ms")
                 raise BackendError(self.fault, latched=True)

@@ -41,6 +41,7 @@ import numpy as np
 
 from backends import wts_protocol as wp
 from console.backend import BackendError, TactileFrame
+from console import rt
 from console.robot import CELL_SATURATION_N, N_COLS, N_ROWS
 
 DEFAULT_GAIN = CELL_SATURATION_N / wp.FULL_SCALE  # N per count: full scale = saturation
@@ -667,7 +668,7 @@ class _Lines:
         return self._msgs.pop(0)
 
 
-SENSOR_RT_PRIORITY = 5  # SCHED_FIFO priority of the sensor process (the control loop runs at 10)
+SENSOR_RT_PRIORITY = rt.SENSOR_PRIORITY  # SCHED_FIFO priority of the sensor process (below the loop's)
 
 
 def _sensor_process(params: WtsParams, shm_name: str, conn) -> None:

@@ -124,34 +124,18 @@ def hardware_options(args: argparse.Namespace) -> dict[str, Any]:
 
 @contextlib.contextmanager
 def _realtime_priority():
-    """A headless run on devices answers every 1 ms packet: SCHED_FIFO when allowed (as the
-    console's control process does), else nice -5; TACTILE_CONTROL_RT=0 disables it. The
-    process's own scheduling comes back when the run ends, so that an in-process caller (a test,
-    a script) and the processes it starts later are never left real-time."""
-    import os
+    """A headless run on devices answers every 1 ms packet: real-time scheduling as the console's
+    control process has (console/rt.py). The process's own scheduling comes back when the run
+    ends, so that an in-process caller (a test, a script) and the processes it starts later are
+    never left real-time."""
+    from console import rt
 
-    if os.environ.get("TACTILE_CONTROL_RT", "1") == "0" or not hasattr(os, "sched_getscheduler"):
-        yield
-        return
-    policy, param, nice = os.sched_getscheduler(0), os.sched_getparam(0), os.nice(0)
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-    except (OSError, AttributeError):
-        try:
-            os.nice(-5)
-        except OSError:
-            pass
+    saved = rt.saved_scheduling()
+    rt.enter_realtime()
     try:
         yield
     finally:
-        try:
-            os.sched_setscheduler(0, policy, param)
-        except OSError:
-            pass
-        try:
-            os.nice(nice - os.nice(0))  # lowering priority back is always allowed
-        except OSError:
-            pass
+        rt.restore(saved)
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:

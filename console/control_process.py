@@ -39,6 +39,7 @@ import numpy as np
 from console import commands
 from console.backend import BackendFactory
 from console.pacer import Pacer
+from console.rt import enter_realtime
 from console.shm import STATE_DTYPE, Channels, put_text
 from console.snapshot import fill_state
 from console.states import ESTOP
@@ -370,19 +371,7 @@ def main(names: dict[str, str], task: "str | TaskPreset", backend_factory: Backe
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the console stops us (quit / parent gone)
-    # Best effort: real-time scheduling (SCHED_FIFO) so a busy console or browser on the same
-    # cores cannot delay a tick; falls back to a raised nice level, then to nothing.
-    # TACTILE_CONTROL_RT=0 disables it. The kernel's RT throttling keeps the machine usable.
-    rt = os.environ.get("TACTILE_CONTROL_RT", "1") != "0"
-    try:
-        if not rt:
-            raise OSError
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-    except (OSError, AttributeError, PermissionError):
-        try:
-            os.nice(-5)
-        except (OSError, AttributeError):
-            pass
+    enter_realtime()  # SCHED_FIFO when permitted (console/rt.py)
     try:
         proc = ControlProcess(names, task, backend_factory, seed, parent_pid, conn)
     except Exception as e:
