@@ -11,8 +11,9 @@ One tick (``ControlLoop.tick``), every ``backend.dt`` = 1 ms:
     backend.command_torque(tau); backend.step()
 
 On a device clock (FRI, ``paced_by_device``) the tick starts with ``backend.step()`` (the wait
-for the robot's packet) and the frame is taken after ``command_torque``: the packet's answer
-carries only the state, the kinematics, safety and eq. 1 (§8).
+for the robot's packet), and the frame and the setpoint's motion (approach, task controller,
+jog) come after ``command_torque``: the packet's answer waits only for the state, the
+kinematics, safety and eq. 1, and x_des moves for the next tick (§8).
 
 Phases: "approach" (guarded move along {s}z until the force exceeds the contact threshold),
 "servo" (the preset's phases in order), "hold" (safety or operator stop: pose frozen, tactile
@@ -303,6 +304,9 @@ class ControlLoop:
         # that they never lengthen the answer to a packet (§8); a frame moves x_des 1 ms later.
         self._defer = backend.paced_by_device
         self._waits_first = False  # set after a device-clocked loop's first tick
+        self._pending_t: float | None = None  # a perceived frame's time, its servo step due next tick
+        self._pending_p, self._pending_R = np.zeros(3), np.eye(3)  # ... and the pose of its tick
+        self._edge = False
         self.impedance.defer_slow = self._defer
         self.load_preset(preset)
 
@@ -323,6 +327,7 @@ class ControlLoop:
         self.lost_count = 0
         self.servo_start_t: float | None = None
         self.frames = 0
+        self._pending_t = None
         self.max_force = 0.0
         self.max_true_force = 0.0
         self.paused = False
@@ -541,13 +546,7 @@ class ControlLoop:
                 self.safety.release_hold()
         if not self._defer:
             self._take_frame(st.t, kin)
-        if self.safety.state == OK and not self.paused and self.phase == "approach":
-            self._approach_step(st.t)
-        elif self.task_controller is not None and self.phase == "servo" and not self.holding:
-            self.task_controller.tick(st.t, kin.p, kin.R, self.x_des)
-            self.finished = self.task_controller.done
-        elif self._jog is not None and self.paused and self.safety.state == OK:
-            self._jog_step()
+            self._move_setpoint(st.t, kin)
         force = self.features.force if self.features is not None else 0.0
         prev = self.safety.state
         if self.safety.check(st.q, kin.p, force, st.qd) == ESTOP and prev != ESTOP:
@@ -561,19 +560,42 @@ class ControlLoop:
         if b.wants_pose:
             self._command_pose()
         b.command_torque(tau)
-        if self._defer:  # a device clock: the frame and the slow refresh once the command is out
-            self._take_frame(st.t, kin)
+        if self._defer:  # a device clock: the frame, the setpoint's motion for the next tick
+            self._take_frame(st.t, kin)  # and the slow refresh once the command is out
+            self._move_setpoint(st.t, kin)
             self.impedance.after_command(st.q)
         if not first:  # the simulation's lockstep; a device's first tick (the driver still
             self._stepped = True  # answers for itself while the loop's first tick warms up)
             self._waits_first = self._defer
             b.step()
 
+    def _move_setpoint(self, t: float, kin) -> None:
+        """x_des's motion of one tick: the guarded approach, a task controller, or a jog."""
+        if self.safety.state == OK and not self.paused and self.phase == "approach":
+            self._approach_step(t)
+        elif self.task_controller is not None and self.phase == "servo" and not self.holding:
+            self.task_controller.tick(t, kin.p, kin.R, self.x_des)
+            self.finished = self.task_controller.done
+        elif self._jog is not None and self.paused and self.safety.state == OK:
+            self._jog_step()
+
     def _take_frame(self, t: float, kin) -> None:
-        """A new tactile frame's features and servo step, or the tactile watchdog's hold."""
+        """A new tactile frame's features and servo step, or the tactile watchdog's hold.
+
+        On a device clock the step is split over two ticks, each after its packet's answer: the
+        frame's features now, its servo step at the next tick (with the pose of this one), so
+        that neither half delays the next packet's answer (§8)."""
+        if self._pending_t is not None:
+            t_frame, self._pending_t = self._pending_t, None
+            self._act(t_frame, self._pending_p, self._pending_R)
+            return  # the next frame comes 10 ticks later
         frame = self.backend.poll_tactile()
         if frame is not None:
-            self._on_frame(t, frame.pressure, kin.p, kin.R)
+            if not self._defer:
+                self._on_frame(t, frame.pressure, kin.p, kin.R)
+            elif self._perceive(t, frame.pressure):
+                self._pending_t = t
+                self._pending_p[:], self._pending_R[:] = kin.p, kin.R
         elif (self.phase in ("servo", "approach") and not self.paused and self._last_frame_t is not None
               and t - self._last_frame_t > self.safety.limits.tactile_timeout_s):
             self.safety.hold(f"no tactile frame for {1e3 * (t - self._last_frame_t):.0f} ms",
@@ -600,6 +622,13 @@ class ControlLoop:
         self.x_des.p += (pre.approach_speed_mm_s * 1e-3 * self.dt) * d
 
     def _on_frame(self, t: float, pressure: np.ndarray, p: np.ndarray, R: np.ndarray) -> None:
+        """One tactile frame: its features (``_perceive``), then the phase logic and the servo
+        law (``_act``)."""
+        if self._perceive(t, pressure):
+            self._act(t, p, R)
+
+    def _perceive(self, t: float, pressure: np.ndarray) -> bool:
+        """Features (§3) and s_hat (§4) of a frame; False for a bad frame (counted, held on)."""
         self._last_frame_t = t
         try:
             feats = self.extractor.extract(pressure)
@@ -607,7 +636,7 @@ class ControlLoop:
             self.safety.frame_bad(str(e))
             if self.safety.state == HOLD:
                 self._freeze()
-            return
+            return False
         self.safety.frame_ok()
         self.features = feats
         self.last_frame = pressure
@@ -616,13 +645,16 @@ class ControlLoop:
         tf = self.backend.truth().get("contact_force_n") if self.backend.is_simulation else None
         if tf is not None:
             self.max_true_force = max(self.max_true_force, tf)
-
-        edge = features_to_shat(feats, self.formation_mode, self.a1, self.a2, self.s_des, self._s, self.s_hat)
+        self._edge = features_to_shat(feats, self.formation_mode, self.a1, self.a2, self.s_des, self._s, self.s_hat)
         if self.gauss is not None:
             self._gaussian_source(pressure)
+        return True
 
+    def _act(self, t: float, p: np.ndarray, R: np.ndarray) -> None:
+        """The perceived frame's phase logic and servo step (§5), and its history row."""
+        feats = self.features
         if not self.holding:
-            self._advance(t, feats, edge, p, R)
+            self._advance(t, feats, self._edge, p, R)
         phase_code = PHASES.index("hold" if self.safety.state != OK else ("paused" if self.paused else self.phase))
         self.history.add(t, self.s_hat, self.s_des, self.P.matrix.any(axis=0), phase_code, self.phase_index,
                          feats.in_contact, p, R, self._s, self._spring_force(R))
