@@ -17,6 +17,10 @@ DURATION s of packets:
 - the KRC's view (the emulator's statistics): send to answer received (a round trip through
   both kernels), answers missed (not within 0.8 ms), late answers;
 - packets received and answered by the host (every one must be answered).
+
+Before the run it prints the machine's own floor (``machine_wake_up``): how long a blocked
+SCHED_FIFO process takes to wake for a datagram, and what the controller's kinematics and eq. 1
+cost after a 1 ms sleep against a tight loop.
 """
 from __future__ import annotations
 
@@ -52,6 +56,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
 
+    m = machine_wake_up()
+    print(f"machine, before the run: a blocked SCHED_FIFO receiver wakes for a datagram in p50 "
+          f"{m['udp_wake_up_ms']['p50']:.3f} / p99 {m['udp_wake_up_ms']['p99']:.3f} ms; kinematics + eq. 1 take "
+          f"{m['eq1_us_p50']['tight']:.0f} us in a tight loop, {m['eq1_us_p50']['after_1ms_sleep']:.0f} us after a 1 ms sleep",
+          flush=True)
     tmp = Path(tempfile.mkdtemp(prefix="fri-bench-"))
     port, link = _udp_port(), str(tmp / "ttyWTS")
     answers = tmp / "answers.npz"
@@ -65,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ["TACTILE_FRI_ANSWERS_OUT"] = str(answers)
     dev = ("--backend", "hardware", "--fri-host", "127.0.0.1", "--fri-port", str(port), "--wts-device", link,
            "--wts-calibration", str(tmp / "cal.json"))
-    res: dict = {"duration_s": a.duration, "client": "none" if a.no_browser else a.client}
+    res: dict = {"duration_s": a.duration, "client": "none" if a.no_browser else a.client, "machine": m}
     con = None
     code = 0
     try:
@@ -144,6 +153,78 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         a.json.write_text(json.dumps(res, indent=2))
     return 0 if code == 0 and h else 1
+
+
+_SENDER = """
+import os, socket, sys, time
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+except OSError:
+    pass
+s, port, n = socket.socket(socket.AF_INET, socket.SOCK_DGRAM), int(sys.argv[1]), int(sys.argv[2])
+t = time.perf_counter()
+for _ in range(n):
+    s.sendto(bytes(916), ("127.0.0.1", port))
+    t += 0.001
+    time.sleep(max(t - time.perf_counter(), 0.0))
+s.sendto(b"q", ("127.0.0.1", port))
+"""
+
+
+def machine_wake_up(seconds: float = 3.0) -> dict:
+    """The machine's own floor under the answer time, before the run: a SCHED_FIFO process blocked
+    on a UDP socket, woken by 916-byte datagrams at 1 kHz from another process (kernel stamp ->
+    recvmsg returns), and the same work (the controller's kinematics and eq. 1) after a 1 ms sleep
+    and in a tight loop: a virtual CPU that idles loses its caches."""
+    from backends import fri_protocol as fp
+    from console import robot
+    from console.impedance import CartesianImpedance
+
+    saved = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    except OSError:
+        pass
+    try:
+        r = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        r.bind(("127.0.0.1", 0))
+        fp.enable_arrival_stamps(r)
+        n = int(seconds * 1000)
+        snd = subprocess.Popen([sys.executable, "-c", _SENDER, str(r.getsockname()[1]), str(n)])
+        buf, lat = bytearray(2048), []
+        r.settimeout(5.0)
+        while True:
+            k, anc, _, _ = r.recvmsg_into([buf], fp.ANCILLARY_SIZE)
+            t = time.time()
+            if k == 1:
+                break
+            st = fp.arrival_time(anc)
+            if st is not None:
+                lat.append(t - st)
+        snd.wait(10)
+        r.close()
+        imp = CartesianImpedance(robot.controller_model(), robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN,
+                                 robot.Q_MAX, robot.Q_HOME)
+        q, qd = robot.Q_HOME.copy(), np.zeros(7)
+        work = {}
+        for name, pause in (("tight", 0.0), ("after_1ms_sleep", 0.001)):
+            ts = []
+            for _ in range(1500):
+                if pause:
+                    time.sleep(pause)
+                t0 = time.perf_counter()
+                k = imp.kinematics(q, qd)
+                imp.torque(q, qd, k.p, k.R)
+                ts.append(time.perf_counter() - t0)
+            work[name] = round(float(np.percentile(ts, 50)) * 1e6, 1)
+    finally:
+        try:
+            os.sched_setscheduler(0, *saved)
+        except OSError:
+            pass
+    w = np.array(lat[100:]) * 1e3
+    return {"udp_wake_up_ms": {"p50": round(float(np.percentile(w, 50)), 4), "p99": round(float(np.percentile(w, 99)), 4)},
+            "eq1_us_p50": work}
 
 
 def _websocket_client(url: str, seconds: float) -> dict:

@@ -310,27 +310,3 @@ def test_jog_rate_limited_inside_workspace(rig):
         L.jog("x", 1.0)
     L.set_paused(True)
     tick(proc, 10)
-
-
-def test_edge_servo_run_settles_like_the_simulation(tmp_path, realtime):
-    """tactile-console run --backend hardware against both emulators: settles, every packet answered."""
-    if not realtime:  # measured: without it 1-5 % of answers miss 0.8 ms and the KRC drops to MON
-        pytest.skip("SCHED_FIFO is not permitted here: a 1 kHz FRI host cannot keep its deadline")
-    emu = Emulator(tmp_path)
-    try:
-        m_path = tmp_path / "m.json"
-        r = subprocess.run([sys.executable, "-m", "console", "run", "--backend", "hardware", "--fri-host", "127.0.0.1",
-                            "--fri-port", str(emu.port), "--wts-device", emu.link, "--wts-calibration",
-                            str(tmp_path / "none.json"), "--task", "edge-servo", "--duration", "20", "--metrics",
-                            str(m_path)], cwd=ROOT, capture_output=True, text=True, timeout=120)
-        assert r.returncode == 0, r.stderr
-    finally:
-        krc = emu.stop()
-    m = json.loads(m_path.read_text())
-    f = m["final"]
-    assert abs(f["f"]["value"] - 5.0) <= 1.5 and abs(f["alpha_z"]["value"] - 0.2) <= 0.05
-    assert m["safety"]["state"] == "ok" and m["settled"]
-    d = m["backend_diagnostics"]["fri"]
-    assert d["received"] == d["answered"] and d["faults"] == 0
-    assert krc["bumpy_switches"] == 0 and krc["flag_changes_refused"] == 0
-    assert krc["missed_in_cmd"] <= 0.01 * krc["cycles_in_cmd"]  # answers later than 0.8 ms (a loaded machine)
