@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 
 from console.shm import SAFETY_CODES, text
+from panels.common import Text
 
 JOG_HZ = 4.0  # steps per second while a jog button is held
 JOG_BUTTONS = (("x", "+x"), ("x", "-x"), ("y", "+y"), ("y", "-y"), ("z", "+z"), ("z", "-z"),
@@ -93,8 +94,7 @@ class BringupPanel:
     def __init__(self, ctx):
         self.ctx = ctx
         gui = ctx.gui
-        self.md = gui.add_markdown("")
-        self._text = ""
+        self.md = Text(gui.add_markdown(""))
         self._caps = None
         with gui.add_folder("Sensor calibration", expand_by_default=False) as self.sensor_folder:
             b = gui.add_button("Tare (on the sensor)")
@@ -135,6 +135,4 @@ class BringupPanel:
             self.sensor_folder.visible = caps[1] and caps[2]
             self.jog_folder.visible = caps[0] and caps[2]
         t = bringup_text(rec)
-        if t != self._text:
-            self._text = t
-            self.md.content = t
+        self.md.show(t)

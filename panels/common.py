@@ -50,6 +50,20 @@ def _same(a: Any, b: Any) -> bool:
     return a == b
 
 
+class Text:
+    """A markdown or HTML widget whose content goes to the browsers only when it changed: every
+    assignment to ``content`` is a message to each of them, and panels refresh many times a second."""
+
+    def __init__(self, handle: Any):
+        self.handle = handle
+        self.text: str | None = None
+
+    def show(self, text: str) -> None:
+        if text != self.text:
+            self.text = text
+            self.handle.content = text
+
+
 class Bound:
     def __init__(self, handle: Any, apply: Callable[[Any], None], *, settle_s: float = 0.35,
                  hold_s: float = 0.8):

@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from console import estimators, task_metrics, terrain_metrics
-from panels.common import set_jpeg
+from panels.common import Text, set_jpeg
 
 MAX_FRAMES = 40_000  # buffered frames per task load; when full, every other one is dropped
 MAX_CLOUD = 5_000  # points drawn at most (decimated evenly over the run)
@@ -264,18 +264,15 @@ class EstimatesPanel:
         self.data = data
         self.scene_info = scene_info  # () -> text naming the 3D scene's objects
         gui = ctx.gui
-        self.info = gui.add_markdown("")
+        self.info = Text(gui.add_markdown(""))
         self.img = np.full((PLOT_H, PLOT_W, 3), 255, np.uint8)
         self.handle = gui.add_image(self.img, label="Stiffness along the slide", format="jpeg", jpeg_quality=80)
-        self._text = ""
         self._plotted = None
 
     def update(self, rec, now: float) -> None:
         text, stiff = self.data.summary()
         text = f"{text}  \n{self.scene_info()}"
-        if text != self._text:
-            self._text = text
-            self.info.content = text
+        self.info.show(text)
         key = id(stiff) if stiff is not None else None
         if key != self._plotted:
             self._plotted = key

@@ -13,6 +13,7 @@ import numpy as np
 from console.jacobian import SHAT_NAMES, TWIST_NAMES
 from console.presets import load_preset
 from console.shm import text
+from panels.common import Text
 
 
 def active_entries(P: np.ndarray) -> list[tuple[str, str]]:
@@ -24,7 +25,7 @@ class GuidePanel:
         self.ctx = ctx
         self.projection = projection
         gui = ctx.gui
-        self.md = gui.add_markdown("")
+        self.md = Text(gui.add_markdown(""))
         self.pause_each = gui.add_checkbox("Pause at each phase change", initial_value=False,
                                            hint="for a teacher: the simulation pauses when a new phase starts; "
                                                 "Start (Task panel) or Continue goes on")
@@ -34,7 +35,6 @@ class GuidePanel:
         self._task = None
         self._preset = None
         self._phase = None
-        self._text = ""
 
     def _load(self, task: str):
         if task != self._task:
@@ -74,6 +74,4 @@ class GuidePanel:
              f"{' (paused)' if rec['sim_paused'] else ''}  \n"
              f"{note or '(this phase has no explanation in its preset)'}  \n\n"
              f"Active P entries: {ptxt}  \nFeatures they use: {', '.join(feats) or 'none'}")
-        if t != self._text:
-            self._text = t
-            self.md.content = t
+        self.md.show(t)

@@ -17,6 +17,7 @@ import html
 import numpy as np
 
 from console.jacobian import ALPHA, SHAT_NAMES, TWIST_NAMES, UNITS, wrap_angle_error
+from panels.common import Text
 
 RAW_NAMES = ("CoP_x", "CoP_y", "f", "CoC_x", "CoC_y", "alpha_z")
 RAW_UNITS = ("mm", "mm", "N", "mm", "mm", "rad")
@@ -94,11 +95,8 @@ class LawPanel:
         gui.add_markdown("image &rarr; **s** &rarr; J_inv(a1, a2) &rarr; **s_hat** &rarr; "
                          "**e_s** = P (s_des - s_hat) &rarr; **u_s** = G (K_P e_s + K_I &int;e_s) in {s} "
                          "&rarr; **x_des** = x + Ad u_s (docs/method.md §3-§5). Highlighted: the features P uses.")
-        self.table = gui.add_html("")
-        self._text = ""
+        self.table = Text(gui.add_html(""))
 
     def update(self, rec, now: float) -> None:
         t = law_html(rec)
-        if t != self._text:
-            self._text = t
-            self.table.content = t
+        self.table.show(t)

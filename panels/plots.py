@@ -24,7 +24,7 @@ import numpy as np
 from console.jacobian import ALPHA, SHAT_NAMES, UNITS, wrap_angle_error
 from console.step_watch import DEFAULT_BANDS
 from panels.pacing import MIN_HZ
-from panels.common import set_jpeg
+from panels.common import Text, set_jpeg
 
 WINDOWS = ("5", "10", "30", "60")
 MAX_POINTS = 200  # a plot is a few hundred pixels wide
@@ -256,17 +256,16 @@ class PlotsPanel:
                               scales=chart_scales(float(self.window.value)), axes=axes,
                               legend={"show": True, "live": False}, cursor={"show": True}, height=CHART_H)
             self.charts.append(h)
-            self.notes.append(gui.add_markdown(""))
+            self.notes.append(Text(gui.add_markdown("")))
         self.handle = gui.add_image(data.strip.img, label="CoP_x, CoP_y, f, DZMP_x, DZMP_y, alpha_z (setpoints dashed)",
                                     format="jpeg", jpeg_quality=85, visible=False)
-        self.table = gui.add_markdown("")
+        self.table = Text(gui.add_markdown(""))
         self.download = gui.add_button("Download the visible window (CSV)", icon=None,
                                        hint="t, the six features and their setpoints of the window shown")
         self.download.on_click(lambda e: self._download())
         self._version = -1
         self._drawn = -1.0
         self._shown_mode = "charts"
-        self._texts = [""] * 7
         self.updates = 0
         self.bands = dict(DEFAULT_BANDS)
         self._used = [True] * 6
@@ -373,11 +372,5 @@ class PlotsPanel:
         for j, name in enumerate(SHAT_NAMES):
             unit = UNITS[name]
             st = steps.last(name) if steps is not None else None
-            t = f"{name}: {step_text(st, unit)}"
-            if t != self._texts[j]:
-                self._texts[j] = t
-                self.notes[j].content = t
-        t = steps_table(steps.steps) if steps is not None else ""
-        if t != self._texts[6]:
-            self._texts[6] = t
-            self.table.content = t
+            self.notes[j].show(f"{name}: {step_text(st, unit)}")
+        self.table.show(steps_table(steps.steps) if steps is not None else "")

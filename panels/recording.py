@@ -15,6 +15,7 @@ from __future__ import annotations
 import time
 
 from console.params_file import ParamsFileError, dump_params, params_from_record, parse_params
+from panels.common import Text
 
 
 def _size(n: int) -> str:
@@ -31,8 +32,7 @@ class RecordingPanel:
         self.start.on_click(lambda e: self._toggle(True))
         self.stop = gui.add_button("Stop recording", icon=None, visible=False)
         self.stop.on_click(lambda e: self._toggle(False))
-        self.info = gui.add_markdown("")
-        self._text = ""
+        self.info = Text(gui.add_markdown(""))
         self._active = None
         self._last = 0.0
 
@@ -70,9 +70,7 @@ class RecordingPanel:
             t = f"Recorded `{st['path']}`: {_size(st['bytes'])}, {st['duration_s']:.1f} s"
         else:
             t = f"Not recording (directory `{st['dir']}`)."
-        if t != self._text:
-            self._text = t
-            self.info.content = t
+        self.info.show(t)
 
 
 class ParamsPanel:

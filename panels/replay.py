@@ -16,7 +16,7 @@ import numpy as np
 from console.features import FeatureParams
 from console.jacobian import SHAT_NAMES, UNITS
 from console.replay import SPEEDS
-from panels.common import Bound
+from panels.common import Bound, Text
 
 def fmt(v: float, digits: int = 3) -> str:
     return f"{v:.{digits}f}" if math.isfinite(v) else "-"
@@ -50,7 +50,7 @@ class ReplayPanel:
                             lambda v: self._do(lambda: replay.seek(float(v))), settle_s=0.15, hold_s=0.5)
         self.speed = Bound(gui.add_dropdown("Replay speed", tuple(f"{s:g}x" for s in SPEEDS), initial_value="1x"),
                            lambda v: self._do(lambda: replay.set_speed(float(v.rstrip("x")))), settle_s=0.0)
-        self.status = gui.add_markdown("")
+        self.status = Text(gui.add_markdown(""))
         with gui.add_folder("Recompute features", expand_by_default=False):
             gui.add_markdown("Features of the recorded frames with other thresholds (docs/method.md section 3), "
                              "compared with the recorded features.")
@@ -65,7 +65,6 @@ class ReplayPanel:
             self.show = gui.add_checkbox("Show recomputed features in the console", initial_value=False)
             self.show.on_update(lambda e: self._show(e))
             self.compare = gui.add_markdown("")
-        self._text = ""
         self._cmp = ""
 
     def _do(self, fn) -> None:
@@ -110,9 +109,7 @@ class ReplayPanel:
         self.speed.sync(f"{r.speed:g}x")
         state = "playing" if r.playing else "paused"
         t = f"time **{r.time_s:.2f}** / {r.duration:.2f} s, **{state}** at {r.speed:g}x"
-        if t != self._text:
-            self._text = t
-            self.status.content = t
+        self.status.show(t)
         rc = r.recomputed
         if rc is None:
             return

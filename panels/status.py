@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from console.jacobian import SHAT_NAMES, UNITS
 from console.shm import CONTACT_CODES, PHASE_CODES, SAFETY_CODES, text
+from panels.common import Text
 
 HOTKEY = "escape"
 
@@ -54,9 +55,8 @@ class EstopBar:
             pass
         self.rearm = gui.add_button("Re-arm", color="yellow", visible=False)
         self.rearm.on_click(lambda e: ctx.send({"op": "rearm"}))
-        self.live = gui.add_markdown("")
+        self.live = Text(gui.add_markdown(""))
         self._safety = None
-        self._text = ""
 
     def update(self, rec, now: float) -> None:
         safety = SAFETY_CODES[int(rec["safety"])]
@@ -76,9 +76,7 @@ class EstopBar:
              f"CoP_x = {s[0]:+.2f} mm, CoP_y = {s[1]:+.2f} mm  \n"
              f"alpha_z = {s[5]:+.3f} rad, contact: {contact}, phase: {PHASE_CODES[int(rec['phase'])]}  \n"
              f"sensor at ({rec['p_s'][0] * 1e3:.2f}, {rec['p_s'][1] * 1e3:.2f}, {rec['p_s'][2] * 1e3:.2f}) mm")
-        if t != self._text:
-            self._text = t
-            self.live.content = t
+        self.live.show(t)
 
 
 PHASE_WORDS = {"approach": "approaching the object (guarded move along {s}z)", "servo": "servoing on the tactile features",
@@ -120,17 +118,14 @@ class StatusPanel:
     def __init__(self, ctx):
         self.ctx = ctx
         gui = ctx.gui
-        self.md = gui.add_markdown("")
+        self.md = Text(gui.add_markdown(""))
         with gui.add_folder("Diagnostics", expand_by_default=False):
             self.diag = gui.add_markdown("")
-        self._text = ""
         self._diag = ""
 
     def update(self, rec, now: float) -> None:
         t = people_text(rec)
-        if t != self._text:
-            self._text = t
-            self.md.content = t
+        self.md.show(t)
         age_ms = (now - float(rec["wall"])) * 1e3
         raw = lambda v: f"{v:.3f}"  # noqa: E731  (nan stays nan here: the raw values)
         d = (f"| | |\n|---|---|\n"

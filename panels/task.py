@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from console.presets import load_preset, preset_names
 from console.shm import PHASE_CODES, text
+from panels.common import Text
 
 
 class TaskPanel:
@@ -30,11 +31,10 @@ class TaskPanel:
         self.step.on_click(lambda e: ctx.send({"op": "step"}))
         self.reset = gui.add_button("Reset task")
         self.reset.on_click(lambda e: ctx.send({"op": "reset"}))
-        self.info = gui.add_markdown("")
+        self.info = Text(gui.add_markdown(""))
         self.select.on_update(lambda e: self._show_params(self.select.value))
         self._show_params(self.select.value)
         self._task = ""
-        self._text = ""
         self._paused = None
         self._title = ""
 
@@ -89,6 +89,4 @@ class TaskPanel:
         paused_txt = "  \nsimulation **paused**" if paused else ""
         t = (f"**{self._title}**  \nphase: **{phase}** ({text(rec['phase_name'])})"
              f"{paused_txt}  \nsim time {rec['t']:.2f} s")
-        if t != self._text:
-            self._text = t
-            self.info.content = t
+        self.info.show(t)

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from console.presets import load_preset
 from console.shm import text
+from panels.common import Text
 
 TUNE_DIR = Path(os.environ.get("TACTILE_TUNE_DIR", "tune-runs"))  # where the console's tunes write
 
@@ -92,7 +93,7 @@ class TunePanel:
         self.start.on_click(lambda e: self._start())
         self.stop = gui.add_button("Stop tune", hint="Ctrl-C to the tune: the finished trials are kept")
         self.stop.on_click(lambda e: self._stop())
-        self.status = gui.add_markdown("No tune yet.")
+        self.status = Text(gui.add_markdown("No tune yet."))
         self._map_mtime = 0.0
         self.apply = gui.add_button("Apply best values", disabled=True,
                                     hint="load the tune's best.toml: gains and impedance to the control process")
@@ -102,7 +103,6 @@ class TunePanel:
         self.map = gui.add_image(np.full((8, 8, 3), 255, np.uint8), label="objective over the parameters",
                                  format="png", visible=False)
         self._task = ""
-        self._text = ""
         self._last = 0.0
         self._rec = None
 
@@ -198,14 +198,13 @@ class TunePanel:
             return
         ok, msg = self.ctx.console.apply_params(p, self.ctx)
         if ok:
-            self.status.content = self._text + f"  \nApplying `{job.out / 'best.toml'}`: {msg}"
+            self.status.show((self.status.text or "") + f"  \nApplying `{job.out / 'best.toml'}`: {msg}")
         else:
             self._refuse(msg)
 
     def _refuse(self, msg: str) -> None:
         self.ctx.notify("Tune refused", msg)
-        self.status.content = f"**Refused:** {msg}"
-        self._text = ""
+        self.status.show(f"**Refused:** {msg}")
 
     # -- live -----------------------------------------------------------------------------------
     def update(self, rec, now: float, force: bool = False) -> None:
@@ -242,9 +241,7 @@ class TunePanel:
                          + " ".join(f"{float(v):.4g}" for v in r["ki"]) + f"; k_trans {float(r['k_trans']):.4g} N/m; "
                          f"rotation step {float(r['max_step_rad']):.4g} rad")
         t = "  \n".join(lines)
-        if t != self._text:
-            self._text = t
-            self.status.content = t
+        self.status.show(t)
         self.start.disabled = running
         self.stop.disabled = not running
         self.apply.disabled = running or not (job.out / "best.toml").exists()

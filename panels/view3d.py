@@ -30,6 +30,7 @@ import numpy as np
 from console import robot
 from console.robot import CELL_PITCH_M, N_COLS, N_ROWS
 from panels.pacing import DEFAULT_HZ, MAX_HZ, MIN_HZ, ScenePacer
+from panels.common import Text
 
 TRAIL_LEN = 150
 TRAIL_STEP_M = 0.001  # a new trail point only once the contact point moved 1 mm
@@ -368,8 +369,7 @@ class CameraPanel:
                                      hint="a browser that shows scene updates late (software 3D) gets fewer, "
                                           "so its panels stay live; other browsers keep theirs")
         self.auto.on_update(lambda e: pacer.set_auto(bool(self.auto.value)))
-        self.info = gui.add_markdown("")
-        self._text = ""
+        self.info = Text(gui.add_markdown(""))
         self.apply("Overview")
 
     def apply(self, name: str) -> None:
@@ -388,6 +388,4 @@ class CameraPanel:
 
     def update(self, rec, now: float) -> None:
         t = self.scene.pacer.describe(now)
-        if t != self._text:
-            self._text = t
-            self.info.content = t
+        self.info.show(t)
