@@ -77,13 +77,16 @@ def damping_and_projector(J: np.ndarray, Minv: np.ndarray, K: np.ndarray, zeta: 
     Lambda = (J M^-1 J^T)^-1; D = 2 zeta K^1/2 sqrtm(K^-1/2 Lambda K^-1/2) K^1/2;
     N^T = I - J^T Lambda J M^-1. A singular J gives a pseudo-inverse Lambda (no NaN).
     """
-    A = J @ Minv @ J.T
-    Lam = np.linalg.pinv(A, hermitian=True)
+    JM = J @ Minv
+    A = JM @ J.T
+    w, U = np.linalg.eigh(A)  # A is symmetric: its pseudo-inverse from one eigh (numpy's pinv rule)
+    keep = w > 1e-15 * max(float(w[-1]), 0.0)
+    Lam = (U * np.where(keep, 1.0 / np.where(keep, w, 1.0), 0.0)) @ U.T
     s = np.sqrt(K)
     mu, V = np.linalg.eigh(Lam / np.outer(s, s))
     root = (V * np.sqrt(np.clip(mu, 0.0, None))) @ V.T
     D = 2.0 * zeta * (s[:, None] * root * s[None, :])
-    Nt = np.eye(J.shape[1]) - J.T @ Lam @ J @ Minv
+    Nt = np.eye(J.shape[1]) - J.T @ Lam @ JM
     return D, Nt, Lam
 
 
@@ -176,6 +179,7 @@ class CartesianImpedance:
         self.wrench = np.zeros(6)  # commanded Cartesian wrench (before gravity), for monitoring
         self._err = np.zeros(6)
         self._Re = np.zeros((3, 3))
+        self._lower = np.tril_indices(nv, -1)
         self._tau0 = np.zeros(nv)
         self._zero_g = np.zeros(nv)
         self._tick = 0
@@ -207,8 +211,8 @@ class CartesianImpedance:
 
     def _refresh_slow(self, q: np.ndarray) -> None:
         """Damping, null-space projector and limit-spring activity (every ``slow_every`` ticks)."""
-        Minv = pin.computeMinverse(self.model, self.data, q)  # upper triangle is enough
-        Minv = np.triu(Minv) + np.triu(Minv, 1).T
+        Minv = pin.computeMinverse(self.model, self.data, q)  # the upper triangle only:
+        Minv[self._lower] = Minv.T[self._lower]  # mirror it
         self.D[:], self.Nt[:], self.Lambda[:] = damping_and_projector(self.kin.J, Minv, self.K, self.params.zeta)
         prm = self.params
         # Joints cannot travel 0.05 rad within one refresh period: evaluate the limit springs

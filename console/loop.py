@@ -561,9 +561,10 @@ class ControlLoop:
             self._command_pose()
         b.command_torque(tau)
         if self._defer:  # a device clock: the frame, the setpoint's motion for the next tick
-            self._take_frame(st.t, kin)  # and the slow refresh once the command is out
-            self._move_setpoint(st.t, kin)
-            self.impedance.after_command(st.q)
+            framed = self._take_frame(st.t, kin)  # and the slow refresh once the command is out,
+            self._move_setpoint(st.t, kin)  # on a tick without frame work (a tick or two later)
+            if not framed:
+                self.impedance.after_command(st.q)
         if not first:  # the simulation's lockstep; a device's first tick (the driver still
             self._stepped = True  # answers for itself while the loop's first tick warms up)
             self._waits_first = self._defer
@@ -579,8 +580,9 @@ class ControlLoop:
         elif self._jog is not None and self.paused and self.safety.state == OK:
             self._jog_step()
 
-    def _take_frame(self, t: float, kin) -> None:
-        """A new tactile frame's features and servo step, or the tactile watchdog's hold.
+    def _take_frame(self, t: float, kin) -> bool:
+        """A new tactile frame's features and servo step, or the tactile watchdog's hold; True
+        if a frame was worked on.
 
         On a device clock the step is split over two ticks, each after its packet's answer: the
         frame's features now, its servo step at the next tick (with the pose of this one), so
@@ -588,7 +590,7 @@ class ControlLoop:
         if self._pending_t is not None:
             t_frame, self._pending_t = self._pending_t, None
             self._act(t_frame, self._pending_p, self._pending_R)
-            return  # the next frame comes 10 ticks later
+            return True  # the next frame comes 10 ticks later
         frame = self.backend.poll_tactile()
         if frame is not None:
             if not self._defer:
@@ -596,11 +598,13 @@ class ControlLoop:
             elif self._perceive(t, frame.pressure):
                 self._pending_t = t
                 self._pending_p[:], self._pending_R[:] = kin.p, kin.R
-        elif (self.phase in ("servo", "approach") and not self.paused and self._last_frame_t is not None
-              and t - self._last_frame_t > self.safety.limits.tactile_timeout_s):
+            return True
+        if (self.phase in ("servo", "approach") and not self.paused and self._last_frame_t is not None
+                and t - self._last_frame_t > self.safety.limits.tactile_timeout_s):
             self.safety.hold(f"no tactile frame for {1e3 * (t - self._last_frame_t):.0f} ms",
                              clears_with_frames=True)
             self._freeze()
+        return False
 
     def _approach_step(self, t: float) -> None:
         """Advance the setpoint by one tick of approach speed (from where it is: a hold that

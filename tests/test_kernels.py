@@ -153,3 +153,26 @@ def test_safety_check_agrees_with_its_description():
         assert why == want
         seen.add(why.split(" ")[0] if why else "")
     assert {"", "force", "sensor", "joint", "non-finite"} <= seen
+
+
+def test_damping_and_projector_pseudo_inverse_matches_numpy_pinv():
+    """console/impedance.py: Lambda from one eigh equals numpy's pinv (hermitian), also at a
+    singular posture, and D and N^T follow."""
+    from console import robot
+
+    m = robot.controller_model()
+    d = m.createData()
+    imp = impedance.CartesianImpedance(m, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN, robot.Q_MAX, robot.Q_HOME)
+    rng = np.random.default_rng(4)
+    lower = np.tril_indices(7, -1)
+    for k in range(40):
+        q = np.zeros(7) if k == 0 else rng.uniform(robot.Q_MIN, robot.Q_MAX)  # q = 0: stretched out, singular
+        J = imp.kinematics(q, np.zeros(7)).J
+        Minv = pin.computeMinverse(m, d, q)
+        Minv[lower] = Minv.T[lower]
+        D, Nt, Lam = impedance.damping_and_projector(J, Minv, imp.K, 0.7)
+        A = J @ Minv @ J.T
+        Lam_ref = np.linalg.pinv(A, hermitian=True)
+        np.testing.assert_allclose(Lam, Lam_ref, atol=1e-9 * np.abs(Lam_ref).max())
+        np.testing.assert_allclose(Nt, np.eye(7) - J.T @ Lam_ref @ J @ Minv, atol=1e-9)
+        assert np.isfinite(D).all() and np.allclose(D, D.T, atol=1e-9)
