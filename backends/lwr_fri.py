@@ -28,8 +28,10 @@ On a fault the driver holds: it withdraws its command-mode request (the KRC then
 itself in MON) and, while the KRC is still in CMD, commands the posture of the moment with the
 hold stiffness and no added torque; ``step`` raises ``BackendError(latched=True)`` with the
 reason every cycle, so the loop holds and the console shows why. ``rearm`` is refused while
-the cause persists; after it the driver asks for CMD again and holds (not latched) until the
-KRC is there.
+the cause persists; after it (and at the start) the driver holds (not latched), asks for CMD
+once the KRC has reported PERFECT quality for ``request_after_s``, and holds until the KRC is
+there: answers missed while the loop started or a fault cleared would otherwise still count in
+the KRC's quality window during the first cycles of command mode.
 
 Rate limits on what is sent: ``addJntTrq`` changes by at most ``max_torque_step`` Nm per cycle,
 ``cartPos`` by at most ``max_cart_step_m`` / ``max_cart_step_rad`` per cycle.
@@ -125,6 +127,8 @@ class FriParams:
     max_cart_step_m: float = 0.0005  # per cycle (0.5 m/s)
     max_cart_step_rad: float = 0.005  # per cycle (5 rad/s)
     velocity_filter_hz: float = 0.0  # low-pass of the finite-difference joint velocity; 0 = none
+    request_after_s: float = 0.3  # ask for command mode once the KRC has reported PERFECT quality this long
+    request_anyway_s: float = 2.0  # ... or, after this long, at min_quality
     spin_s: float = 0.0003  # poll the socket this long either side of a measurement's due time (SCHED_FIFO only)
 
     def __post_init__(self) -> None:
@@ -197,6 +201,7 @@ class FriArm:
         self.fault = ""  # latched reason, cleared by rearm()
         self.fault_log: list[tuple[float, str]] = []  # (t, reason) of the first 100 faults
         self.waiting_since: float | None = None  # after a re-arm, until the KRC is in CMD
+        self._perfect_since: float | None = None  # while waiting: since when the KRC reports PERFECT
         self.cmd_timeout_s = params.cmd_timeout_s
         self.commanding = False  # in CMD in the mode we asked for, no fault
         self.answered = True
@@ -449,9 +454,30 @@ class FriArm:
         self._keeper_stop.set()
         self._keeper.join()
         self._keeper = None
-        self.request = 1
+        self._wait_for_command_mode(self.p.connect_timeout_s)
+
+    def _wait_for_command_mode(self, timeout_s: float) -> None:
+        """Hold, then ask for command mode once the link is clean (``_request_when_clean``)."""
+        self.request = 0
         self.waiting_since = time.monotonic()
-        self.cmd_timeout_s = self.p.connect_timeout_s
+        self._perfect_since: float | None = None
+        self.cmd_timeout_s = timeout_s
+
+    def _request_when_clean(self) -> None:
+        """Set the command-mode request once the KRC has reported PERFECT quality for
+        ``request_after_s`` (or ``min_quality`` after ``request_anyway_s``). The KRC's quality
+        covers its recent cycles: answers missed while the loop was starting (or while a fault
+        was being cleared) would still count against the first cycles in command mode, and a
+        few more there drop it back to MON."""
+        now = time.monotonic()
+        if self.quality == fp.QUALITY_PERFECT:
+            if self._perfect_since is None:
+                self._perfect_since = now
+        else:
+            self._perfect_since = None
+        clean = self._perfect_since is not None and now - self._perfect_since >= self.p.request_after_s
+        if clean or (now - self.waiting_since >= self.p.request_anyway_s and self.quality >= self.p.min_quality):
+            self.request = 1
 
     def read_state(self) -> RobotState:
         if not self._connected:
@@ -479,7 +505,9 @@ class FriArm:
         if self.fault:
             raise BackendError(self.fault, latched=True)
         if self.waiting_since is not None:
-            if self.fri_state == fp.STATE_CMD and self.control == self.mode:
+            if not self.request:
+                self._request_when_clean()
+            if self.fri_state == fp.STATE_CMD and self.control == self.mode and self.request:
                 self.waiting_since = None
                 self.commanding = True
                 self._tau_sent[:] = 0.0
@@ -489,6 +517,9 @@ class FriArm:
                             f"(state {fp.STATE_NAMES.get(self.fri_state)}, quality {fp.QUALITY_NAMES.get(self.quality)}, "
                             f"control {fp.MODE_NAMES.get(self.control)}, error 0x{self.error_flag:04x})")
                 raise BackendError(self.fault, latched=True)
+            elif not self.request:
+                raise BackendError(f"waiting for a clean FRI link before asking for command mode "
+                                   f"(quality {fp.QUALITY_NAMES.get(self.quality)})")
             else:
                 raise BackendError(f"waiting for FRI command mode (state {fp.STATE_NAMES.get(self.fri_state)}, "
                                    f"quality {fp.QUALITY_NAMES.get(self.quality)})")
@@ -513,10 +544,8 @@ class FriArm:
         if self.quality < self.p.min_quality:
             return False, f"FRI quality is {fp.QUALITY_NAMES.get(self.quality)} (needs {fp.QUALITY_NAMES[self.p.min_quality]})"
         self.fault = ""
-        self.request = 1
-        self.waiting_since = time.monotonic()
-        self.cmd_timeout_s = self.p.cmd_timeout_s
-        return True, "FRI: command mode requested"
+        self._wait_for_command_mode(self.p.cmd_timeout_s)
+        return True, "FRI: command mode requested once the link is clean"
 
     # -- reporting ---------------------------------------------------------------------------------
     def answer_times(self, last: int | None = None) -> tuple[np.ndarray, np.ndarray]:
