@@ -184,14 +184,14 @@ CMD_KRL_OFFSET = field_offset(CMD_DTYPE, "krl.intData")[0]
 CMD_KRL = struct.Struct("<ii")
 
 
-def check_measurement(buf: np.ndarray, n: int) -> str:
-    """'' if the first ``n`` bytes of a received ``MSR_DTYPE`` buffer are a measurement, else why
-    not (the reference of the driver's check on ``MSR_SCALARS``)."""
+def check_measurement(n: int, scalars: tuple) -> str:
+    """'' if a datagram of ``n`` bytes whose ``MSR_SCALARS`` are ``scalars`` is a measurement,
+    else why not (the driver's check of every datagram, without a structured lookup)."""
     if n != MSR_SIZE:
         return f"datagram of {n} bytes (a measurement has {MSR_SIZE})"
-    h = buf["head"]
-    if int(h["datagramId"]) != MSR_ID or int(h["packetSize"]) != MSR_SIZE:
-        return f"datagram id 0x{int(h['datagramId']):04x} size {int(h['packetSize'])} is not a measurement"
+    _, size, dgram_id = scalars[:3]
+    if dgram_id != MSR_ID or size != MSR_SIZE:
+        return f"datagram id 0x{dgram_id:04x} size {size} is not a measurement"
     return ""
 
 

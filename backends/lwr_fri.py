@@ -65,17 +65,17 @@ def take_joints_ref(msr_q, msr_tau, q_prev, qd, inv_dt, alpha, first):
 
 
 @njit(cache=True)
-def take_joints(msr_q, msr_tau, q, q_prev, qd, out_q, out_tau, inv_dt, alpha, first):
-    """``take_joints_ref`` in place: q and out_q = msr_q, qd, out_tau = msr_tau; q_prev = q."""
+def take_joints(msr_q, msr_tau, q, qd, out_q, out_tau, inv_dt, alpha, first):
+    """``take_joints_ref`` in place: q holds the previous measurement's joints on entry and
+    this one's on return (as out_q); qd, out_tau = msr_tau."""
     for j in range(q.shape[0]):
         v = float(msr_q[j])
         if first:
             qd[j] = 0.0
         else:
-            qd[j] = alpha * (v - q_prev[j]) * inv_dt + (1.0 - alpha) * qd[j]
+            qd[j] = alpha * (v - q[j]) * inv_dt + (1.0 - alpha) * qd[j]
         q[j] = v
         out_q[j] = v
-        q_prev[j] = v
         out_tau[j] = msr_tau[j]
 
 
@@ -104,7 +104,7 @@ def limit_step(tau, tau_sent, lim, out):
 def warm_up() -> None:
     """Load the compiled kernels before the first measurement is due."""
     z7, f7 = np.zeros(7), np.zeros(7, np.float32)
-    take_joints(f7, f7, z7, z7.copy(), z7.copy(), z7.copy(), z7.copy(), 1000.0, 1.0, True)
+    take_joints(f7, f7, z7, z7.copy(), z7.copy(), z7.copy(), 1000.0, 1.0, True)
     limit_step(z7, z7.copy(), 1.0, f7)
 
 
@@ -147,7 +147,7 @@ class FriArm:
         self.flags = fp.FLAGS_JOINT_IMPEDANCE if params.mode == "joint" else fp.FLAGS_CART_IMPEDANCE
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self._kernel_ts = fp.enable_arrival_stamps(self.sock)
+        fp.enable_arrival_stamps(self.sock)  # without them the answer time counts from recvmsg
         try:
             self.sock.bind((params.host, params.port))
         except OSError as e:
@@ -181,10 +181,8 @@ class FriArm:
         self._c_cart, self._c_cstiff, self._c_cdamp, self._c_ft = cc["cartPos"], cc["cartStiffness"], cc["cartDamping"], cc["addTcpFT"]
         self.peer = None
         self.state = RobotState()
-        self.q = np.zeros(7)
-        self._q_prev = np.zeros(7)
+        self.q = np.zeros(7)  # the newest measurement's joints (the previous one's while it is taken in)
         self._q_first = True  # no previous measurement: no velocity yet
-        self.pose = (np.zeros(3), np.eye(3))
         self._pose_cmd = None  # x_des from the loop (Cartesian mode)
         self._pose_sent = None
         self._cart_gains = (1000.0, 50.0, 0.7)
@@ -269,7 +267,7 @@ class FriArm:
             t_wall = time.time()
             t_k = fp.arrival_time(anc) or t_wall
             sc = fp.MSR_SCALARS.unpack(self._scratch)
-            if n != fp.MSR_SIZE or sc[2] != fp.MSR_ID or sc[1] != fp.MSR_SIZE:
+            if fp.check_measurement(n, sc):
                 self.bad += 1
                 continue
             if self.peer is None:
@@ -289,7 +287,7 @@ class FriArm:
         gap = 1
         why = ""
         if self.last_seq is not None:
-            gap = (seq - self.last_seq) & 0xFFFF
+            gap = fp.seq_delta(seq, self.last_seq)
             if gap == 0 or gap > 0x8000:
                 self.duplicates += 1
                 return "\0dup"
@@ -309,7 +307,7 @@ class FriArm:
         self._ticks += gap
         st = self.state
         st.t = self._ticks * self.sample_time
-        take_joints(self._m_q, self._m_tau, self.q, self._q_prev, st.qd, st.q, st.tau,
+        take_joints(self._m_q, self._m_tau, self.q, st.qd, st.q, st.tau,
                     1.0 / (gap * self.sample_time), self._alpha, self._q_first)
         self._q_first = False
         prev_state = self.fri_state
@@ -460,7 +458,7 @@ class FriArm:
         """Hold, then ask for command mode once the link is clean (``_request_when_clean``)."""
         self.request = 0
         self.waiting_since = time.monotonic()
-        self._perfect_since: float | None = None
+        self._perfect_since = None
         self.cmd_timeout_s = timeout_s
 
     def _request_when_clean(self) -> None:

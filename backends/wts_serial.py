@@ -40,8 +40,8 @@ from pathlib import Path
 import numpy as np
 
 from backends import wts_protocol as wp
-from console.backend import BackendError, TactileFrame
 from console import rt
+from console.backend import BackendError, TactileFrame
 from console.robot import CELL_SATURATION_N, N_COLS, N_ROWS
 
 DEFAULT_GAIN = CELL_SATURATION_N / wp.FULL_SCALE  # N per count: full scale = saturation
@@ -668,9 +668,6 @@ class _Lines:
         return self._msgs.pop(0)
 
 
-SENSOR_RT_PRIORITY = rt.SENSOR_PRIORITY  # SCHED_FIFO priority of the sensor process (below the loop's)
-
-
 def _sensor_process(params: WtsParams, shm_name: str, conn) -> None:
     """The child: WtsSensor with its reader thread; frames into shared memory, commands from the pipe."""
     import signal
@@ -681,7 +678,7 @@ def _sensor_process(params: WtsParams, shm_name: str, conn) -> None:
         # never the other way round (at equal priority, every 10th FRI answer missed its 0.8 ms
         # while this process, the loop and the emulated KRC shared two cores), and is never
         # starved by ordinary processes
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(SENSOR_RT_PRIORITY))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt.SENSOR_PRIORITY))
     except (OSError, AttributeError):
         pass
     try:  # the parent owns and unlinks the block (a spawned child shares its resource tracker)

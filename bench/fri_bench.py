@@ -180,11 +180,10 @@ def machine_wake_up(seconds: float = 3.0) -> dict:
     from console import robot
     from console.impedance import CartesianImpedance
 
-    saved = os.sched_getscheduler(0), os.sched_getparam(0)
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-    except OSError:
-        pass
+    from console import rt
+
+    saved = rt.saved_scheduling()
+    rt.enter_realtime()
     try:
         r = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         r.bind(("127.0.0.1", 0))
@@ -218,10 +217,7 @@ def machine_wake_up(seconds: float = 3.0) -> dict:
                 ts.append(time.perf_counter() - t0)
             work[name] = round(float(np.percentile(ts, 50)) * 1e6, 1)
     finally:
-        try:
-            os.sched_setscheduler(0, *saved)
-        except OSError:
-            pass
+        rt.restore(saved)
     w = np.array(lat[100:]) * 1e3
     return {"udp_wake_up_ms": {"p50": round(float(np.percentile(w, 50)), 4), "p99": round(float(np.percentile(w, 99)), 4)},
             "eq1_us_p50": work}

@@ -35,7 +35,6 @@ import pinocchio as pin
 from numba import njit
 
 from console import chain, so3
-from console.chain import SerialChain, fk_jacobian, fk_jacobian_ref
 
 
 @dataclass
@@ -156,7 +155,7 @@ class CartesianImpedance:
             raise ValueError(f"frame {frame!r} not in the robot model")
         self.fid = model.getFrameId(frame)
         try:
-            self._chain: SerialChain | None = SerialChain.from_model(model, self.fid)
+            self._chain: chain.SerialChain | None = chain.SerialChain.from_model(model, self.fid)
             self._chain_T = np.zeros((model.njoints - 1, 4, 4))
         except ValueError:
             self._chain = None
@@ -203,9 +202,9 @@ class CartesianImpedance:
         chain of revolute-z joints, as the LWR 4+ is; through Pinocchio otherwise."""
         k = self.kin
         if self._chain is not None:
-            fk_jacobian(q, self._chain.M, self._chain.M_s, self._chain_T, k.p, k.R, k.J)
+            chain.fk_jacobian(q, self._chain.M, self._chain.M_s, self._chain_T, k.p, k.R, k.J)
         else:
-            k.p[:], k.R[:], k.J[:] = fk_jacobian_ref(self.model, self.data, self.fid, q)
+            k.p[:], k.R[:], k.J[:] = chain.fk_jacobian_ref(self.model, self.data, self.fid, q)
         np.dot(k.J, qd, out=k.xdot)
         return k
 

@@ -301,11 +301,10 @@ class ControlLoop:
         # On a device clock a tick waits for the packet first and answers it before anything
         # else: the 50 Hz refresh of damping and null space, a new tactile frame's features and
         # servo step, and the control process's work between ticks all follow the command, so
-        # that they never lengthen the answer to a packet (§8); a frame moves x_des 1 ms later.
+        # that they never lengthen the answer to a packet (§8); a frame moves x_des 2 ms later.
         self._defer = backend.paced_by_device
         self._waits_first = False  # set after a device-clocked loop's first tick
-        self._pending_t: float | None = None  # a perceived frame's time, its servo step due next tick
-        self._pending_p, self._pending_R = np.zeros(3), np.eye(3)  # ... and the pose of its tick
+        self._pending_p, self._pending_R = np.zeros(3), np.eye(3)  # a perceived frame's pose (_take_frame)
         self._edge = False
         self.impedance.defer_slow = self._defer
         self.load_preset(preset)
@@ -327,7 +326,7 @@ class ControlLoop:
         self.lost_count = 0
         self.servo_start_t: float | None = None
         self.frames = 0
-        self._pending_t = None
+        self._pending_t: float | None = None  # a perceived frame's time, its servo step due next tick
         self.max_force = 0.0
         self.max_true_force = 0.0
         self.paused = False

@@ -215,3 +215,8 @@ def test_fri_scalar_structs_agree_with_the_dtypes():
     assert int(c["head"]["datagramId"]) == fp.CMD_ID  # untouched
     with pytest.raises(ValueError, match="not a scalar"):
         fp.Scalars(fp.MSR_DTYPE, ("data.msrJntPos",))
+    good = fp.encode(fp.new_measurement())
+    assert fp.check_measurement(fp.MSR_SIZE, fp.MSR_SCALARS.unpack(good)) == ""
+    assert "bytes" in fp.check_measurement(fp.MSR_SIZE - 1, fp.MSR_SCALARS.unpack(good))
+    wrong_id = good[:6] + b"\x05\x10" + good[8:]
+    assert "0x1005" in fp.check_measurement(fp.MSR_SIZE, fp.MSR_SCALARS.unpack(wrong_id))

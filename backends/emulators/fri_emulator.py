@@ -48,7 +48,7 @@ import pinocchio as pin
 
 from backends import fri_protocol as fp
 from backends.emulators.faults import FRI_FAULTS, WTS_FAULTS, Fault, FaultSchedule, parse_fault
-from console import robot
+from console import robot, rt
 from console.impedance import CartesianImpedance, ImpedanceParams
 
 ANSWER_DEADLINE_S = 0.0008  # after the measurement's send: answers arriving later are misses
@@ -534,7 +534,7 @@ def _realtime() -> None:
     if os.environ.get("TACTILE_EMULATOR_RT", "1") == "0":
         return
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt.LOOP_PRIORITY))
     except (OSError, AttributeError, PermissionError):
         try:
             os.nice(-5)
