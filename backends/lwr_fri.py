@@ -134,6 +134,10 @@ class FriParams:
     def __post_init__(self) -> None:
         if self.mode not in ("joint", "cartesian"):
             raise ValueError(f"FRI mode must be joint or cartesian, got {self.mode!r}")
+        for name, hi in (("spin_s", 0.001), ("request_after_s", 60.0), ("request_anyway_s", 60.0)):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0.0 <= v < hi):
+                raise ValueError(f"FRI {name} must be within [0, {hi:g}) s, got {v!r}")
 
 
 class FriArm:
@@ -145,6 +149,13 @@ class FriArm:
         self.p = params
         self.mode = fp.MODE_JNT_IMP if params.mode == "joint" else fp.MODE_CART_IMP
         self.flags = fp.FLAGS_JOINT_IMPEDANCE if params.mode == "joint" else fp.FLAGS_CART_IMPEDANCE
+        env = os.environ.get("TACTILE_FRI_SPIN_US")
+        try:
+            self._spin_s = params.spin_s if env is None else float(env) * 1e-6
+        except ValueError:
+            raise BackendError(f"FRI: TACTILE_FRI_SPIN_US must be microseconds, got {env!r}") from None
+        if not 0.0 <= self._spin_s < 0.001:
+            raise BackendError(f"FRI: the socket polling window must be within [0, 1000) us, got {self._spin_s * 1e6:g}")
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         fp.enable_arrival_stamps(self.sock)  # without them the answer time counts from recvmsg
@@ -160,7 +171,6 @@ class FriArm:
         self._scratch_msr, self._rx_msr = memoryview(self._scratch)[:fp.MSR_SIZE], memoryview(self._rx)[:fp.MSR_SIZE]
         self._msr = np.ndarray((), fp.MSR_DTYPE, buffer=self._rx)  # a view: parsed in place
         warm_up()
-        self._spin_s = float(os.environ.get("TACTILE_FRI_SPIN_US", params.spin_s * 1e6)) * 1e-6
         try:  # polling at normal priority only loses the core to the scheduler's fairness
             if os.sched_getscheduler(0) != os.SCHED_FIFO:
                 self._spin_s = 0.0

@@ -87,3 +87,15 @@ def test_answers_mirror_the_sequence_and_a_corrupt_datagram_keeps_the_last_good_
     np.testing.assert_allclose(arm._q_hold, q_good + 0.02, atol=1e-6)
     p, R = arm._pose_hold
     np.testing.assert_allclose(p, [0.1, 0.2, 0.3], atol=1e-6)
+
+
+def test_bad_polling_and_request_settings_are_refused(monkeypatch):
+    for kw in ({"spin_s": -1e-4}, {"spin_s": 0.002}, {"request_after_s": float("nan")}, {"request_anyway_s": -1.0}):
+        with pytest.raises(ValueError, match="must be within"):
+            FriParams(**kw)
+    monkeypatch.setenv("TACTILE_FRI_SPIN_US", "fast")
+    with pytest.raises(BackendError, match="microseconds"):
+        FriArm(FriParams(host="127.0.0.1", port=0), lazy=True)
+    monkeypatch.setenv("TACTILE_FRI_SPIN_US", "5000")
+    with pytest.raises(BackendError, match="polling window"):
+        FriArm(FriParams(host="127.0.0.1", port=0), lazy=True)
