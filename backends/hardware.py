@@ -17,9 +17,9 @@ import sys
 
 import numpy as np
 
-from console import robot
-from console.backend import Backend, RobotState, TactileFrame
-from console.pacer import Pacer
+from console.model import robot
+from console.runtime.backend import Backend, RobotState, TactileFrame
+from console.runtime.pacer import Pacer
 
 
 SWITCH_INTERVAL_S = 0.0002

@@ -50,7 +50,7 @@ import pinocchio as pin
 from numba import njit
 
 from backends import fri_protocol as fp
-from console.backend import BackendError, RobotState
+from console.runtime.backend import BackendError, RobotState
 
 RING = 1 << 16
 

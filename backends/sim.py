@@ -25,9 +25,9 @@ import numpy as np
 from backends import sim_sensor
 from backends.sim_model import scene_path
 from backends.sim_sensor import SensorParams, SimTactileSensor
-from console import robot
-from console.backend import Backend, RobotState, SceneObject, TactileFrame
-from console.layout import load_layout
+from console.model import robot
+from console.runtime.backend import Backend, RobotState, SceneObject, TactileFrame
+from console.model.layout import load_layout
 
 _KINDS = {
     mujoco.mjtGeom.mjGEOM_BOX: "box",
@@ -255,7 +255,7 @@ class SimBackend(Backend):
     def stage_costs(self, n: int = 3000) -> dict[str, float]:
         """Microseconds per call of the plant's own stages, on copies of the current state
         (``tactile-console bench``): one ``mj_step`` and one simulated tactile frame."""
-        from console.bench import cost_us
+        from console.runs.bench import cost_us
 
         d = mujoco.MjData(self.model)
         d.qpos[:], d.qvel[:], d.ctrl[:] = self.data.qpos, self.data.qvel, self.data.ctrl

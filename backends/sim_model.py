@@ -1,7 +1,7 @@
 """Plant-only parameters of the MuJoCo model: the rubber cover and the scenes (docs/method.md §11).
 
 ``static/build_models.py`` writes them into the MJCF; the simulated sensor and the tests read
-them here. The robot itself (kinematics, limits, inertia) is described in ``console/robot.py``.
+them here. The robot itself (kinematics, limits, inertia) is described in ``console/model/robot.py``.
 
 The rubber cover is the pad's only colliding geometry: ``COVER_TILES`` box tiles
 ``wts_cover_{a}_{b}`` over the active area (47.6 x 20.4 mm, 1 mm thick, outer face at
@@ -18,7 +18,7 @@ import os
 
 import numpy as np
 
-from console.robot import SCENE_DIR
+from console.model.robot import SCENE_DIR
 
 COVER_TILES = (4, 1)  # along {s}x, {s}y
 COVER_GEOMS = tuple(f"wts_cover_{a}_{b}" for a in range(COVER_TILES[0]) for b in range(COVER_TILES[1]))

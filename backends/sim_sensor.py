@@ -77,7 +77,7 @@ Random numbers come from one ``numpy.random.Generator`` seeded with ``SensorPara
 
 Row/column convention: array index [i, j], row i = 0..5 along {s}y, column j = 0..13 along
 {s}x, cell centre (x, y) = ((j - 6.5) * 3.4 mm, (i - 2.5) * 3.4 mm) in {s}
-(``console.robot.CELL_CENTERS_M``).
+(``console.model.robot.CELL_CENTERS_M``).
 
 Compiled kernels: every per-frame step is one numba kernel (``@njit(cache=True)``, no
 allocation, outputs into the caller's buffers), each with a numpy reference of the same
@@ -94,7 +94,7 @@ import numpy as np
 from numba import njit
 
 from backends.sim_model import COVER_GEOMS
-from console.robot import CELL_PITCH_M, CELL_X_M, CELL_Y_M, N_COLS, N_ROWS, PAD_BODY, SENSOR_FRAME
+from console.model.robot import CELL_PITCH_M, CELL_X_M, CELL_Y_M, N_COLS, N_ROWS, PAD_BODY, SENSOR_FRAME
 
 N_CELLS = N_ROWS * N_COLS
 SUB = 2  # samples per cell along each axis

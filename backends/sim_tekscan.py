@@ -31,8 +31,8 @@ import mujoco
 import numpy as np
 
 from backends import sim_sensor
-from console.layout import load_layout
-from console.robot import CELL_PITCH_M, N_COLS, N_ROWS, PAD_BODY, SENSOR_FRAME
+from console.model.layout import load_layout
+from console.model.robot import CELL_PITCH_M, N_COLS, N_ROWS, PAD_BODY, SENSOR_FRAME
 
 LAYOUT = load_layout("tekscan-4x4")
 SAMPLE_M = 0.85e-3  # indentation samples: 5 per sensel, 2 per WTS cell

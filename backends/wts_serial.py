@@ -40,9 +40,9 @@ from pathlib import Path
 import numpy as np
 
 from backends import wts_protocol as wp
-from console import rt
-from console.backend import BackendError, TactileFrame
-from console.robot import CELL_SATURATION_N, N_COLS, N_ROWS
+from console.runtime import rt
+from console.runtime.backend import BackendError, TactileFrame
+from console.model.robot import CELL_SATURATION_N, N_COLS, N_ROWS
 
 DEFAULT_GAIN = CELL_SATURATION_N / wp.FULL_SCALE  # N per count: full scale = saturation
 DEFAULT_CALIBRATION = os.path.join(os.environ.get("XDG_CONFIG_HOME", os.path.expanduser("~/.config")),

@@ -177,10 +177,10 @@ def machine_wake_up(seconds: float = 3.0) -> dict:
     recvmsg returns), and the same work (the controller's kinematics and eq. 1) after a 1 ms sleep
     and in a tight loop: a virtual CPU that idles loses its caches."""
     from backends import fri_protocol as fp
-    from console import robot
-    from console.impedance import CartesianImpedance
+    from console.model import robot
+    from console.law.impedance import CartesianImpedance
 
-    from console import rt
+    from console.runtime import rt
 
     saved = rt.saved_scheduling()
     rt.enter_realtime()

@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from console.gaussian_image import GaussianImageParams, GaussianImager
-from console.layout import load_layout
+from console.model.gaussian_image import GaussianImageParams, GaussianImager
+from console.model.layout import load_layout
 
 
 def frames(layout_name: str, count: int = 64) -> np.ndarray:

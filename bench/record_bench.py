@@ -45,10 +45,10 @@ def _stats(late: np.ndarray) -> dict:
 def micro(reps: int = 15) -> int:
     """The per-record costs, best of ``reps``: the headless hook, a tick, the conversion."""
     from console.cli import backend_factory
-    from console.loop import ControlLoop
-    from console.presets import load_preset
-    from console.record import Converter, LoopPublisher
-    from console.shm import RecordRing
+    from console.runtime.loop import ControlLoop
+    from console.tasks.presets import load_preset
+    from console.recording.record import Converter, LoopPublisher
+    from console.runtime.shm import RecordRing
 
     class Block:  # a ring nobody drains
         def __init__(self):
@@ -97,8 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     import viser
 
     from console.cli import backend_factory
-    from console.record import FoxgloveBridge
-    from console.shm import TIMING_CAPACITY, Channels
+    from console.recording.record import FoxgloveBridge
+    from console.runtime.shm import TIMING_CAPACITY, Channels
     from panels.server import Console, _start_control, _stop_control, pick_port
 
     if a.window * 1000 > TIMING_CAPACITY:

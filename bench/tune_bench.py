@@ -4,7 +4,7 @@ trial against plain runs (docs/performance.md, README "Performance").
     python -m bench.tune_bench [--duration 4] [--task edge-servo]
 
 The 16 trials are a 4 x 4 grid over kp_alpha and ki_alpha of edge-servo, one seed each, on one
-embedded Ray with 2 CPUs (``console.tune.start_ray``); first a warm-up of 2 trials (worker
+embedded Ray with 2 CPUs (``console.runs.tune.start_ray``); first a warm-up of 2 trials (worker
 imports, compiled-kernel caches), then the grid with at most 2, 1, 1 and 2 trials at a time (alternated; the faster run of each
 kept), so that a load that changes during the run hits both alike.
 "Plain" is the same 16 runs one after the other in this process (``run_task``, what a trial
@@ -34,7 +34,7 @@ CEILING_RUNS = 6
 def _plain_runs(task: str, duration: float, n: int) -> float:
     """``n`` plain runs of ``task`` one after the other in this process (after a warm-up); wall s."""
     from console.cli import backend_factory
-    from console.tune import evaluate
+    from console.runs.tune import evaluate
 
     factory = backend_factory("sim")
     evaluate(task, {}, [0], duration, "settle_time_s", factory)
@@ -65,9 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     from console.cli import backend_factory
-    from console.presets import load_preset
-    from console.tune import Progress, TuneSpec, evaluate, run_trials, start_ray
-    from console.tune_space import parse_param
+    from console.tasks.presets import load_preset
+    from console.runs.tune import Progress, TuneSpec, evaluate, run_trials, start_ray
+    from console.runs.tune_space import parse_param
 
     factory = backend_factory("sim")
     pre = load_preset(args.task)

@@ -34,7 +34,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from console.presets import load_params_toml, load_preset, parse_assignments, preset_names
+from console.tasks.presets import load_params_toml, load_preset, parse_assignments, preset_names
 
 BACKENDS = ("sim", "hardware", "sensor-only", "arm-only")
 HARDWARE = BACKENDS[1:]
@@ -125,10 +125,10 @@ def hardware_options(args: argparse.Namespace) -> dict[str, Any]:
 @contextlib.contextmanager
 def _realtime_priority():
     """A headless run on devices answers every 1 ms packet: real-time scheduling as the console's
-    control process has (console/rt.py). The process's own scheduling comes back when the run
+    control process has (console/runtime/rt.py). The process's own scheduling comes back when the run
     ends, so that an in-process caller (a test, a script) and the processes it starts later are
     never left real-time."""
-    from console import rt
+    from console.runtime import rt
 
     saved = rt.saved_scheduling()
     rt.enter_realtime()
@@ -266,7 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_tune_parser(sub, tasks: list[str]) -> None:
-    """``tune``: gain tuning and parameter sweeps on Ray Tune (console/tune.py)."""
+    """``tune``: gain tuning and parameter sweeps on Ray Tune (console/runs/tune.py)."""
     u = sub.add_parser("tune", help="tune a task's gains over many headless runs on Ray (Optuna search or --grid)")
     u.add_argument("--task", default="edge-servo", choices=tasks, help="task preset (%(choices)s)")
     u.add_argument("--param", action="append", default=[], metavar="NAME=LO:HI[:log]",
@@ -314,8 +314,8 @@ def _seed_list(text: str, flag: str) -> tuple[int, ...]:
 
 def cmd_tune(args: argparse.Namespace) -> int:
     """Everything checked before Ray starts: a bad --param exits 2 naming it and its range."""
-    from console.tune import TuneSpec, check_objective, tune_main
-    from console.tune_space import check_space, default_space, parse_param
+    from console.runs.tune import TuneSpec, check_objective, tune_main
+    from console.runs.tune_space import check_space, default_space, parse_param
 
     fixed = task_values(args)
     preset = load_preset(args.task, fixed)
@@ -344,7 +344,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         print(f"tactile-console tune: error: {e}", file=sys.stderr)
         return 1
     if args.results is not None and status == 0:
-        from console.results_tune import write_fragment
+        from console.runs.results_tune import write_fragment
 
         print(f"tune: report fragment {write_fragment(spec, args.results, backend_factory('sim'))}")
     return status
@@ -377,7 +377,7 @@ def _nonneg_float(text: str) -> float:
 
 
 def _add_params_option(p: argparse.ArgumentParser) -> None:
-    """``--params FILE.toml``: setpoints, P and switches, gains, impedance (console/params_file.py);
+    """``--params FILE.toml``: setpoints, P and switches, gains, impedance (console/runtime/params_file.py);
     its [task] table is for the task's own parameters."""
     if not any("--params" in a.option_strings for a in p._actions):
         p.add_argument("--params", type=Path, metavar="FILE.toml",
@@ -390,7 +390,7 @@ def _load_params(args: argparse.Namespace) -> dict | None:
     path = getattr(args, "params", None)
     if path is None:
         return None
-    from console.params_file import load_params_file
+    from console.runtime.params_file import load_params_file
 
     return load_params_file(path)
 
@@ -412,8 +412,8 @@ def _summary(m: dict) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from console.backend import BackendError
-    from console.runner import run_task
+    from console.runtime.backend import BackendError
+    from console.runs.runner import run_task
 
     if args.backend in ("sensor-only", "arm-only"):
         raise ValueError(f"run needs the arm and the sensor; --backend {args.backend} is for the console "
@@ -480,21 +480,21 @@ def cmd_tasks(args: argparse.Namespace) -> int:
 
 
 def cmd_results(args: argparse.Namespace) -> int:
-    from console.results import main as results_main
+    from console.runs.results import main as results_main
 
     return results_main(backend_factory("sim"), args.out, args.tasks)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from console.train import train
+    from console.runs.train import train
 
     train(args.task, args.out, backend_factory("sim"), reps=args.reps, seed=args.seed)
     return 0
 
 
 def cmd_calibrate(_: argparse.Namespace) -> int:
-    from console.calibration import calibrate_pad_compliance
-    from console.estimators import CALIBRATION_DIR
+    from console.runs.calibration import calibrate_pad_compliance
+    from console.law.estimators import CALIBRATION_DIR
 
     pc = calibrate_pad_compliance(backend_factory("sim"))
     path = CALIBRATION_DIR / "pad_compliance.json"
@@ -505,14 +505,14 @@ def cmd_calibrate(_: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from console.bench import main as bench_main
+    from console.runs.bench import main as bench_main
 
     return bench_main(backend_factory("sim"), args.duration)
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from console.export import check_signals, export_csv, signal_list
-    from console.playback import RecordingError
+    from console.recording.export import check_signals, export_csv, signal_list
+    from console.recording.playback import RecordingError
 
     names = None
     if args.signals:

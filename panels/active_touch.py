@@ -1,6 +1,6 @@
 """Active touch in the console: the live posterior, the decision per tap, the tapped path in 3D.
 
-The control process adds the tap controller's snapshot (``console/tapping.py``
+The control process adds the tap controller's snapshot (``console/tasks/tapping.py``
 ``TapController.snapshot``: tap points, the posterior over (r, theta), the recent decisions) to
 its estimates message whenever a tap ended (``ControlProcess.send_estimates``);
 ``ActiveTouchData`` (one for all browsers, fed by the console's pipe thread) keeps the newest.

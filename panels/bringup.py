@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 
-from console.shm import SAFETY_CODES, text
+from console.runtime.shm import SAFETY_CODES, text
 from panels.common import Text
 
 JOG_HZ = 4.0  # steps per second while a jog button is held

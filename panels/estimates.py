@@ -4,14 +4,14 @@ The control process sends the frames it recorded since its last message over the
 (``ControlProcess.send_estimates``, 2 Hz: time, preset step, contact, {s} origin, f, CoP in
 {g}); ``EstimateData`` (one for all browsers, fed by the console's pipe thread) keeps them in a
 bounded buffer per task load (reset when a task or scene is loaded) and runs the estimators of
-``console/estimators.py`` on it here, in the console process, never in the 1 kHz tick:
+``console/law/estimators.py`` on it here, in the console process, never in the 1 kHz tick:
 
 - the contact point cloud (every contact frame's CoP in {g}), drawn in 3D (``Scene3D.set_cloud``);
 - ``stiffness``: the stiffness profile k(position) along the slide once it started (every 2 s);
 - ``ellipse``: the reconstructed axes from the roll, drawn in 3D as a section at the object;
 - ``surface`` / ``tray`` / ``terrain``: the traced profile and its error against the scene's
   cylinder, the tray's centre of mass from the moment on the pad, the rolling force
-  (``console.terrain_metrics.live_lines``).
+  (``console.tasks.terrain_metrics.live_lines``).
 
 ``EstimatesPanel`` shows per browser a small stiffness-against-position plot (log k, OpenCV)
 and the numbers: "stiffness: N bins", points collected, k at start / end, ellipse axes.
@@ -26,7 +26,9 @@ from types import SimpleNamespace
 import cv2
 import numpy as np
 
-from console import estimators, task_metrics, terrain_metrics
+from console.law import estimators
+
+from console.tasks import task_metrics, terrain_metrics
 from panels.common import Text, set_jpeg
 
 MAX_FRAMES = 40_000  # buffered frames per task load; when full, every other one is dropped
@@ -36,7 +38,7 @@ PLOT_W, PLOT_H = 360, 150
 LEFT, RIGHT, TOP, BOTTOM = 48, 10, 18, 22
 BLUE, GREY, BLACK = (31, 119, 180), (200, 200, 200), (20, 20, 20)
 COLS = {"t": (), "step": (), "contact": (), "p": (3,), "f": (), "cop_g": (3,), "s_hat": (6,), "s_des": (6,)}
-ZMP_METRICS = ("steps", "square_wave", "bar_edge")  # the ZMP paper's tasks (console/task_metrics_zmp.py)
+ZMP_METRICS = ("steps", "square_wave", "bar_edge")  # the ZMP paper's tasks (console/tasks/task_metrics_zmp.py)
 DTYPES = {"step": np.int8, "contact": bool}
 
 
@@ -57,7 +59,7 @@ class EstimateData:
         self.ellipse: dict | None = None
         self.ellipse_msg = ""
         self.zmp: list[str] | None = None  # lines of the ZMP paper's estimates
-        self.task_lines: list[str] = []  # roll-terrain, tray-balance, surface-follow (console/terrain_metrics.py)
+        self.task_lines: list[str] = []  # roll-terrain, tray-balance, surface-follow (console/tasks/terrain_metrics.py)
         self.estimated_version = -1
         self._last_estimate = 0.0
         self.estimate_ms = 0.0
@@ -173,7 +175,7 @@ class EstimateData:
     def _zmp(series, cfg, facts, metrics) -> list[str] | None:
         """Live lines of the ZMP paper's estimates: the last setpoint steps' responses, the square
         wave's reach and hold per half-period, the bar's point cloud against its true edge."""
-        from console import task_metrics_zmp as z
+        from console.tasks import task_metrics_zmp as z
 
         lines = []
         if "steps" in metrics:

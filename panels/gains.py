@@ -1,15 +1,15 @@
 """Gains: K_P and K_I per twist axis, impedance stiffness and damping ratio, step limits.
 
 Inputs carry no browser-side limits on purpose: the control process validates every value
-(``ServoGains.validate``, ``ImpedanceParams.validate``, ``console.commands``) and refuses an
+(``ServoGains.validate``, ``ImpedanceParams.validate``, ``console.runtime.commands``) and refuses an
 out-of-range one with a message naming the allowed range; the widget then returns to the
 live value.
 """
 from __future__ import annotations
 
-from console.impedance import ImpedanceParams
-from console.jacobian import TWIST_NAMES
-from console.servo import GAIN_LIMITS
+from console.law.impedance import ImpedanceParams
+from console.model.jacobian import TWIST_NAMES
+from console.law.servo import GAIN_LIMITS
 from panels.common import Bound
 
 UNITS_KP = {"x": "mm/unit", "y": "mm/unit", "z": "mm/N", "w_x": "rad/unit", "w_y": "rad/unit", "w_z": "rad/rad"}

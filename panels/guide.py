@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from console.jacobian import SHAT_NAMES, TWIST_NAMES
-from console.presets import load_preset
-from console.shm import text
+from console.model.jacobian import SHAT_NAMES, TWIST_NAMES
+from console.tasks.presets import load_preset
+from console.runtime.shm import text
 from panels.common import Text
 
 

@@ -8,12 +8,12 @@ looking at the pad's sensing face from the object; one scale in x and y, so a la
 with its real geometry.
 
 - **Raw cells** (the default, every browser): the layout the state record names
-  (``console.snapshot.layout_of``): the WTS-0614's 6 x 14 cells of 3.4 mm at 24 px a cell
+  (``console.runtime.snapshot.layout_of``): the WTS-0614's 6 x 14 cells of 3.4 mm at 24 px a cell
   (the rate-critical default, drawn as before), the Tekscan's 4 x 4 over 17 x 17 mm, any grid
   the same way; a layout of taxels (the BioTac's 19 electrodes) as one disc per taxel at its
   position (radius half the distance to its nearest neighbour).
 - **Gaussian image** (a browser's choice, pixel size 2.5, 1 or 0.5 mm): the frame's image by
-  ``console.gaussian_image.GaussianImager`` computed here, in the console process, from the
+  ``console.model.gaussian_image.GaussianImager`` computed here, in the console process, from the
   published frame; its pixels drawn at the raw view's scale, the taxel centres as grey dots, the
   barycentre (S_x, S_y) as a green cross in a ring. Rendered only while a browser shows it.
 
@@ -32,12 +32,12 @@ import time
 import cv2
 import numpy as np
 
-from console.features import FeatureParams
-from console.gaussian_image import GaussianImageParams, GaussianImager
-from console.layout import WTS0614, SensorLayout
-from console.robot import CELL_PITCH_M, N_COLS, N_ROWS
-from console.shm import CONTACT_CODES
-from console.snapshot import frame_of, layout_of
+from console.model.features import FeatureParams
+from console.model.gaussian_image import GaussianImageParams, GaussianImager
+from console.model.layout import WTS0614, SensorLayout
+from console.model.robot import CELL_PITCH_M, N_COLS, N_ROWS
+from console.runtime.shm import CONTACT_CODES
+from console.runtime.snapshot import frame_of, layout_of
 from panels.common import set_jpeg
 
 CELL_PX = 24  # the WTS-0614's cells
@@ -362,7 +362,7 @@ class HeatmapRenderer:
         return buf.tobytes() if ok else None
 
     def render_record(self, rec) -> bytes:
-        """Render the state record's frame (``console.shm.STATE_DTYPE``) on its layout."""
+        """Render the state record's frame (``console.runtime.shm.STATE_DTYPE``) on its layout."""
         return self.render(frame_of(rec), rec["cop"], rec["coc"], float(rec["alpha"]), bool(rec["contact"]),
                            CONTACT_CODES[int(rec["contact_kind"])], int(rec["frames"]), float(rec["force"]),
                            layout_of(rec))

@@ -16,7 +16,7 @@ import html
 
 import numpy as np
 
-from console.jacobian import ALPHA, SHAT_NAMES, TWIST_NAMES, UNITS, wrap_angle_error
+from console.model.jacobian import ALPHA, SHAT_NAMES, TWIST_NAMES, UNITS, wrap_angle_error
 from panels.common import Text
 
 RAW_NAMES = ("CoP_x", "CoP_y", "f", "CoC_x", "CoC_y", "alpha_z")

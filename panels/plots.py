@@ -1,8 +1,8 @@
 """Feature plots: CoP_x, CoP_y, f, ZMP_x, ZMP_y, alpha_z against time, each a uPlot chart with
 axes, grid and units, the setpoint dashed and the settle band (setpoint +- the preset's band)
-shaded; beside each chart the live value and the last step response (``console.step_watch``),
+shaded; beside each chart the live value and the last step response (``console.tasks.step_watch``),
 and a table of the last steps. Rolling window 5 / 10 / 30 / 60 s; pause (freeze) per browser;
-the visible window downloads as CSV (``console.export.window_csv``).
+the visible window downloads as CSV (``console.recording.export.window_csv``).
 
 The data come from the feature ring in shared memory (one sample per tactile frame, 100 Hz).
 ``PlotData`` builds each window once per refresh for all browsers, decimated to at most
@@ -21,8 +21,8 @@ import time
 import cv2
 import numpy as np
 
-from console.jacobian import ALPHA, SHAT_NAMES, UNITS, wrap_angle_error
-from console.step_watch import DEFAULT_BANDS
+from console.model.jacobian import ALPHA, SHAT_NAMES, UNITS, wrap_angle_error
+from console.tasks.step_watch import DEFAULT_BANDS
 from panels.pacing import MIN_HZ
 from panels.common import Text, set_jpeg
 
@@ -278,7 +278,7 @@ class PlotsPanel:
 
     def window_csv(self) -> tuple[str, bytes]:
         """File name and CSV of the samples the plots show (the selected window of the ring)."""
-        from console.export import window_csv
+        from console.recording.export import window_csv
 
         w = float(self.window.value)
         t, s, d = self.data.ring.latest(int(w * self.data.rate) + 10)

@@ -23,7 +23,7 @@ import html
 
 import numpy as np
 
-from console.jacobian import ALLOWED_ENTRIES, SHAT_NAMES, TWIST_NAMES
+from console.model.jacobian import ALLOWED_ENTRIES, SHAT_NAMES, TWIST_NAMES
 from panels.common import Bound
 
 FORMATION = ("auto", "point", "edge")

@@ -1,12 +1,12 @@
 """Recording and parameter files (docs/recording.md).
 
-- Record: buttons that start / stop recording the session to MCAP (``console.record``) in
+- Record: buttons that start / stop recording the session to MCAP (``console.recording.record``) in
   the console's recording directory (``serve --record DIR``; default ``./recordings``), and
   a status line: file, size, duration, messages, or the error that stopped it (full disk,
   unwritable directory). Recording runs in the console process from the shared-memory
   record ring and never touches the control loop. Needs the control lock to start or stop.
 - Parameters: "Save parameters" downloads the live setpoints, P and switches, gains and
-  impedance as TOML (``console.params_file``); "Load parameters" uploads one, which is
+  impedance as TOML (``console.runtime.params_file``); "Load parameters" uploads one, which is
   validated first (a bad file is refused with the line and the field at fault) and then
   applied table by table through the control process.
 """
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 
-from console.params_file import ParamsFileError, dump_params, params_from_record, parse_params
+from console.runtime.params_file import ParamsFileError, dump_params, params_from_record, parse_params
 from panels.common import Text
 
 

@@ -1,6 +1,6 @@
 """Replay: play / pause, scrub and speed of a recording shown in the console, and features
 recomputed from the recorded frames with other thresholds, compared with the recorded ones
-(``console.replay``; docs/recording.md).
+(``console.recording.replay``; docs/recording.md).
 
 The replay is shared by every browser (one replay clock, like the one live arm); the controls
 need the control lock. The time slider follows the replay and seeks when the operator lets go
@@ -13,9 +13,9 @@ from dataclasses import fields
 
 import numpy as np
 
-from console.features import FeatureParams
-from console.jacobian import SHAT_NAMES, UNITS
-from console.replay import SPEEDS
+from console.model.features import FeatureParams
+from console.model.jacobian import SHAT_NAMES, UNITS
+from console.recording.replay import SPEEDS
 from panels.common import Bound, Text
 
 def fmt(v: float, digits: int = 3) -> str:

@@ -3,20 +3,20 @@
     serve(host, port, task, backend_factory, backend_name, seed, *, record_dir, record,
           foxglove_port, foxglove_host, params, replay) -> exit code
 
-- starts the control process ('spawn') with its shared-memory channels (``console.shm``) and
+- starts the control process ('spawn') with its shared-memory channels (``console.runtime.shm``) and
   waits for the scene description it sends over a pipe;
 - starts the viser server, builds the panels for every browser that connects, and keeps one
   control lock: the first browser (or whoever presses "Take control") operates, the others
   are view-only and told so; EMERGENCY STOP works from every browser;
 - a publisher thread (``PUBLISH_HZ``) reads the state record, renders the heatmap once per
   tactile frame, updates each browser's panels and each browser's 3D scene at that browser's
-  own pace (``panels.pacing``), and measures every setpoint step (``console.step_watch``);
+  own pace (``panels.pacing``), and measures every setpoint step (``console.tasks.step_watch``);
 - a reply thread delivers accepted / refused messages to the browser that sent the command;
 - a heartbeat thread stamps the shared heartbeat the control process watches;
-- a recorder tap thread (``console.record.Tap``) reads every state record from the shared
+- a recorder tap thread (``console.recording.record.Tap``) reads every state record from the shared
   record ring and feeds the MCAP file while recording (Record button, ``--record DIR``) and
   the Foxglove bridge (``--foxglove``), with every operator command in the event log;
-- with ``--replay run.mcap`` there is no control process: ``console.replay.Replay`` writes
+- with ``--replay run.mcap`` there is no control process: ``console.recording.replay.Replay`` writes
   the recorded state into the same shared memory, and the Replay panel drives it.
 
 Nothing here can stall the control loop: commands go into a shared-memory ring that the
@@ -38,9 +38,9 @@ from typing import Any
 
 import numpy as np
 
-from console import control_process
-from console.backend import BackendFactory
-from console.shm import Channels
+from console.runtime import control_process
+from console.runtime.backend import BackendFactory
+from console.runtime.shm import Channels
 
 PUBLISH_HZ = 40.0  # heatmap at up to 40 frames/s
 PLOT_EVERY = 4  # publisher cycles per plot data refresh (10 Hz; each browser redraws at its own pace)
@@ -101,11 +101,11 @@ class ClientUI:
         self.lockbar = status.LockBar(self)
         self.estop = status.EstopBar(self)
         extra = []
-        if console.replay is not None:
+        if console.recording.replay is not None:
             from panels.replay import ReplayPanel
 
             with gui.add_folder("Replay"):
-                self.replay = ReplayPanel(self, console.replay)
+                self.replay = ReplayPanel(self, console.recording.replay)
             extra.append(self.replay)
         self.heatmap = heatmap.HeatmapPanel(self, console.heatmap)
         self.setpoints = setpoints.SetpointsPanel(self)
@@ -126,7 +126,7 @@ class ClientUI:
         with gui.add_folder("Estimates"):
             self.estimates = estimates.EstimatesPanel(self, console.estimates, console.scene3d.scene_info)
         with gui.add_folder("Active touch"):
-            self.active_touch = ActiveTouchPanel(self, console.active_touch)
+            self.active_touch = ActiveTouchPanel(self, console.tasks.active_touch)
         extra.append(self.active_touch)
         with gui.add_folder("Status"):
             self.status = status.StatusPanel(self)
@@ -216,13 +216,13 @@ class ClientUI:
 
 class Console:
     """The console process's state: browsers and the control lock, the publisher, the recorder
-    tap (``console.record.Tap``: recording to MCAP and the Foxglove bridge, fed from the shared
-    record ring), the replay (``console.replay.Replay``) when one is shown instead of a live loop."""
+    tap (``console.recording.record.Tap``: recording to MCAP and the Foxglove bridge, fed from the shared
+    record ring), the replay (``console.recording.replay.Replay``) when one is shown instead of a live loop."""
 
     def __init__(self, server, ch: Channels, proc, conn, scene: list[dict], *, task: str = "",
                  record_dir: str | os.PathLike | None = None, bridge=None, replay=None,
                  session: dict | None = None):
-        from console.record import RingSource, Tap, ring_timing
+        from console.recording.record import RingSource, Tap, ring_timing
         from panels.estimates import EstimateData
         from panels.heatmap import HeatmapRenderer
         from panels.plots import PlotData
@@ -253,9 +253,9 @@ class Console:
         self.stop = threading.Event()
         self.heatmap = HeatmapRenderer()
         self.plot_data = PlotData(ch.features)
-        from console.step_watch import StepWatch
+        from console.tasks.step_watch import StepWatch
 
-        self.steps = StepWatch()  # step responses of every setpoint step (console.step_watch)
+        self.steps = StepWatch()  # step responses of every setpoint step (console.tasks.step_watch)
         self.bands: dict[str, float] = dict(self.steps.bands)
         self._bands_task = None
         self.scene3d = Scene3D(server, scene)
@@ -284,9 +284,9 @@ class Console:
         for t in self.threads:
             t.start()
 
-    # -- recording (console.record) --------------------------------------------------------
+    # -- recording (console.recording.record) --------------------------------------------------------
     def task_name(self) -> str:
-        from console.shm import text
+        from console.runtime.shm import text
 
         return (text(self.rec["task"]) if self.rec is not None else "") or self.task or "session"
 
@@ -295,7 +295,7 @@ class Console:
 
     def start_recording(self, origin: str = "console", path: str | os.PathLike | None = None) -> str | None:
         """Start recording to a new file in ``record_dir`` (or ``path``); returns an error or None."""
-        from console.record import McapSink, RecordError, default_record_name
+        from console.recording.record import McapSink, RecordError, default_record_name
 
         if not self.can_record:
             return "recording is off while replaying a recording"
@@ -358,7 +358,7 @@ class Console:
                         messages=sink.messages)
         return dict(base, active=False, **self.last_record)
 
-    # -- parameter files (console.params_file) ----------------------------------------------------
+    # -- parameter files (console.runtime.params_file) ----------------------------------------------------
     def apply_params(self, p: dict, ui: "ClientUI | None" = None) -> tuple[bool, str]:
         """Send a validated parameter file's tables to the control process (``op: params``),
         setpoints with P first; ``ui`` None = the command line (``--params``)."""
@@ -565,8 +565,8 @@ class Console:
     def _task_bands(self, rec, clients) -> None:
         """The settle bands of the task running (its preset's ``bands``), for the charts and
         the step responses; the step responses start over with a new task."""
-        from console.presets import load_preset
-        from console.shm import text
+        from console.tasks.presets import load_preset
+        from console.runtime.shm import text
 
         task = text(rec["task"])
         if task == self._bands_task:
@@ -682,14 +682,14 @@ def serve(host: str, port: int, task: str, backend_factory: BackendFactory | Non
     ``backend_factory(scene, seed)`` builds the plant in the control process (picklable: the
     command line passes a ``functools.partial`` of its own module-level factory).
     ``record``: start recording to ``record_dir`` at once (the Record button toggles it);
-    ``foxglove_port``: stream live to the Foxglove app (``console.record.FoxgloveBridge``);
-    ``params``: a parameter file (``console.params_file``) applied once the loop runs;
+    ``foxglove_port``: stream live to the Foxglove app (``console.recording.record.FoxgloveBridge``);
+    ``params``: a parameter file (``console.runtime.params_file``) applied once the loop runs;
     ``replay``: show this recording instead of a live loop (no control process, no physics)."""
-    from console.presets import load_preset
+    from console.tasks.presets import load_preset
 
     rec = None
     if replay is not None:
-        from console.playback import RecordingError, load_recording
+        from console.recording.playback import RecordingError, load_recording
 
         try:
             rec = load_recording(replay)
@@ -716,7 +716,7 @@ def serve(host: str, port: int, task: str, backend_factory: BackendFactory | Non
     ch = Channels()
     proc = parent_conn = beating = player = bridge = None
     if rec is not None:
-        from console.replay import Replay
+        from console.recording.replay import Replay
 
         scene = rec.scene()
         player = Replay(rec, ch).start()
@@ -727,7 +727,7 @@ def serve(host: str, port: int, task: str, backend_factory: BackendFactory | Non
             return 1
         proc, parent_conn, scene, beating = started
     if foxglove_port is not None:
-        from console.record import FoxgloveBridge, RecordError
+        from console.recording.record import FoxgloveBridge, RecordError
 
         if not _is_loopback(foxglove_host):
             print(f"tactile-console: WARNING: the Foxglove bridge binds {foxglove_host}: anyone who can reach it "

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import math
 
-from console.jacobian import SHAT_NAMES, UNITS
-from console.presets import SETPOINT_RANGES
+from console.model.jacobian import SHAT_NAMES, UNITS
+from console.tasks.presets import SETPOINT_RANGES
 from panels.common import Bound
 
 LABELS = {"CoP_x": "CoP_x", "CoP_y": "CoP_y", "f": "f", "ZMP_x": "ZMP_x", "ZMP_y": "ZMP_y", "alpha_z": "alpha_z"}

@@ -6,8 +6,8 @@ Escape (viser's command palette hotkeys; not while typing in a text field).
 """
 from __future__ import annotations
 
-from console.jacobian import SHAT_NAMES, UNITS
-from console.shm import CONTACT_CODES, PHASE_CODES, SAFETY_CODES, text
+from console.model.jacobian import SHAT_NAMES, UNITS
+from console.runtime.shm import CONTACT_CODES, PHASE_CODES, SAFETY_CODES, text
 from panels.common import Text
 
 HOTKEY = "escape"

@@ -7,8 +7,8 @@ value names the parameter and its range) and rebuilds the plant when the scene c
 """
 from __future__ import annotations
 
-from console.presets import load_preset, preset_names
-from console.shm import PHASE_CODES, text
+from console.tasks.presets import load_preset, preset_names
+from console.runtime.shm import PHASE_CODES, text
 from panels.common import Text
 
 

@@ -22,8 +22,8 @@ import threading
 import time
 from pathlib import Path
 
-from console.presets import load_preset
-from console.shm import text
+from console.tasks.presets import load_preset
+from console.runtime.shm import text
 from panels.common import Text
 
 TUNE_DIR = Path(os.environ.get("TACTILE_TUNE_DIR", "tune-runs"))  # where the console's tunes write
@@ -142,7 +142,7 @@ class TunePanel:
         if not self.ctx.has_control():
             self.ctx.notify("View only", "Starting a tune needs the control lock: press 'Take control'.", color="yellow")
             return
-        from console.tune_space import check_space, parse_param
+        from console.runs.tune_space import check_space, parse_param
 
         task = self._task
         params = self._params()
@@ -185,7 +185,7 @@ class TunePanel:
         job.stop()
 
     def _apply(self) -> None:
-        from console.params_file import ParamsFileError, load_params_file
+        from console.runtime.params_file import ParamsFileError, load_params_file
 
         job = job_of(self.ctx.console)
         if job is None or not (job.out / "best.toml").exists():

@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from console import robot
-from console.robot import CELL_PITCH_M, N_COLS, N_ROWS
+from console.model import robot
+from console.model.robot import CELL_PITCH_M, N_COLS, N_ROWS
 from panels.pacing import DEFAULT_HZ, MAX_HZ, MIN_HZ, ScenePacer
 from panels.common import Text
 

@@ -29,13 +29,13 @@ import numpy as np
 import pinocchio as pin
 
 from backends import sim_model as S
-from console import robot as L
+from console.model import robot as L
 from backends.sim import SimBackend
 from backends.sim_sensor import SensorParams, SimTactileSensor
-from console.loop import ControlLoop
-from console.presets import load_preset
+from console.runtime.loop import ControlLoop
+from console.tasks.presets import load_preset
 from console.cli import backend_factory
-from console.runner import run_task
+from console.runs.runner import run_task
 
 
 SENSOR: dict = {}  # key=value overrides from the command line

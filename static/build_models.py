@@ -9,7 +9,7 @@ Writes (next to this file):
   scenes/*.xml             floor, table and the objects of each task (SCENES), include ../lwr4plus.xml
 
 and prints a home configuration found by numerical IK (copy it into
-console/robot.py::Q_HOME when the geometry changes; tests/test_models.py checks it).
+console/model/robot.py::Q_HOME when the geometry changes; tests/test_models.py checks it).
 
 Frame layout (both files):
   body/link ``lwr_link_i`` has its origin on joint i's axis, z along that axis; joint i+1 sits at
@@ -31,13 +31,13 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))  # the repository root: the one table lives in the packages
 
-from console import robot as R  # noqa: E402  (robot and sensor description)
+from console.model import robot as R  # noqa: E402  (robot and sensor description)
 from backends import sim_model as S  # noqa: E402  (plant-only parameters: cover, scenes)
 
 PI = math.pi
 
 # --------------------------------------------------------------------------------------
-# The one parameter table: console/robot.py (robot, pad) and backends/sim_model.py (plant)
+# The one parameter table: console/model/robot.py (robot, pad) and backends/sim_model.py (plant)
 # --------------------------------------------------------------------------------------
 DH_D, DH_ALPHA, FLANGE_D = R.DH_D, R.DH_ALPHA, R.FLANGE_D
 DEG = PI / 180.0

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from console.active_touch import (N_BINS, R_CLASSES_MM, THETA_CLASSES_DEG, LikelihoodModel, Perception, PolicyParams,
+from console.tasks.active_touch import (N_BINS, R_CLASSES_MM, THETA_CLASSES_DEG, LikelihoodModel, Perception, PolicyParams,
                                   round_to_class, train_model)
-from console.presets import load_preset
-from console.tapping import DEFAULT_MODEL, TapController, resolve_model_path
+from console.tasks.presets import load_preset
+from console.tasks.tapping import DEFAULT_MODEL, TapController, resolve_model_path
 
 ROOT = Path(__file__).resolve().parent.parent
 N_S, N_D = 6, 4
@@ -172,7 +172,7 @@ def test_task_parameters_and_bad_model_are_clear_errors(tmp_path):
 # -- closed loop on the simulation ---------------------------------------------------------------
 def _run(task, **values):
     from console.cli import backend_factory
-    from console.runner import run_task
+    from console.runs.runner import run_task
 
     res = run_task(load_preset(task, values), 300.0, backend_factory("sim"))
     return res, res.metrics()
@@ -211,7 +211,7 @@ def test_ridge_circle_full_turn():
 def test_training_runs_and_writes_a_model(tmp_path):
     """A short training (the 20 x 9 grid once) gives a model that perceives its own taps."""
     from console.cli import backend_factory
-    from console.train import train
+    from console.runs.train import train
 
     lines = []
     m = train("active-touch-disk", tmp_path / "m.npz", backend_factory("sim"), reps=1, progress=lines.append)
@@ -261,8 +261,8 @@ def test_console_stream_carries_taps_and_panel_draws_them():
     tap; the console's ActiveTouchData keeps it; the panel draws the posterior and the decisions."""
     from types import SimpleNamespace
 
-    from console.control_process import ControlProcess
-    from console.loop import History
+    from console.runtime.control_process import ControlProcess
+    from console.runtime.loop import History
     from panels.active_touch import ActiveTouchData, decisions_text, draw_posterior
 
     pre = load_preset("active-touch-disk")

@@ -89,7 +89,7 @@ def test_the_check_sees_every_kind_of_import(tmp_path):
     (tmp_path / "console" / "plain.py").write_text("import backends.sim as b\n")
     (tmp_path / "console" / "dyn.py").write_text("import importlib\nm = importlib.import_module('panels.status')\n")
     (tmp_path / "backends" / "rel.py").write_text("from ..panels import status\n")
-    (tmp_path / "backends" / "fine.py").write_text("from console.backend import Backend\nfrom . import sim_model\n")
+    (tmp_path / "backends" / "fine.py").write_text("from console.runtime.backend import Backend\nfrom . import sim_model\n")
     assert sorted(violations(tmp_path)) == sorted([
         "backends/rel.py:1 imports panels",
         "backends/rel.py:1 imports panels.status",

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from console.cli import backend_factory
-from console.runner import run_task
+from console.runs.runner import run_task
 
 pytestmark = pytest.mark.slow
 
@@ -40,7 +40,7 @@ def test_edge_turns_by_the_commanded_angle(runs):
     sensor frame turned by -0.2 rad about its normal."""
     loop = runs[0].loop
     import pinocchio as pin
-    from console import robot as L
+    from console.model import robot as L
 
     R = loop.impedance.kin.R
     turn = pin.log3(L.HOME_SENSOR_ROT.T @ R)

@@ -7,8 +7,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from console.control_process import ESTIMATES_MAX_ROWS, ControlProcess
-from console.loop import History
+from console.runtime.control_process import ESTIMATES_MAX_ROWS, ControlProcess
+from console.runtime.loop import History
 from panels import estimates
 from panels.estimates import EstimateData
 

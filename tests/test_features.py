@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from console.features import FeatureExtractor, extract
-from console.layout import WTS0614, SensorLayout
+from console.model.features import FeatureExtractor, extract
+from console.model.layout import WTS0614, SensorLayout
 
 PITCH = 3.4
 

@@ -9,7 +9,7 @@ import pytest
 from backends import fri_protocol as fp
 from backends import lwr_fri
 from backends.lwr_fri import FriArm, FriParams
-from console.backend import BackendError
+from console.runtime.backend import BackendError
 
 
 def test_kernels_match_references():

@@ -17,7 +17,7 @@ import pytest
 from backends.lwr_fri import FriParams
 from backends.wts_serial import WtsParams
 from console.cli import backend_factory
-from console.shm import Channels, text
+from console.runtime.shm import Channels, text
 from panels.bringup import bringup_text, diagnostics
 
 # Real time on a shared 2-core machine: a test that lost packets to another process's load
@@ -90,7 +90,7 @@ def realtime():
 
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory, realtime):
-    from console.control_process import ControlProcess
+    from console.runtime.control_process import ControlProcess
 
     tmp = tmp_path_factory.mktemp("fri")
     emu = Emulator(tmp)

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from console.cli import backend_factory, make_backend
-from console.gaussian_image import GaussianImager
-from console.presets import load_preset
-from console.runner import run_task
+from console.model.gaussian_image import GaussianImager
+from console.tasks.presets import load_preset
+from console.runs.runner import run_task
 
 
 def test_layout_parameter_picks_the_simulated_sensor():

@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from console.gaussian_image import GaussianImageParams, GaussianImager, knn_weights
-from console.layout import LAYOUT_DIR, WTS0614, LayoutError, SensorLayout, layout_names, load_layout
+from console.model.gaussian_image import GaussianImageParams, GaussianImager, knn_weights
+from console.model.layout import LAYOUT_DIR, WTS0614, LayoutError, SensorLayout, layout_names, load_layout
 
 GRIDS = ("wts0614", "tekscan-4x4")
 

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from console.gaussian_image import GaussianImageParams, GaussianImager
-from console.layout import WTS0614, load_layout
-from console.shm import STATE_DTYPE
-from console.snapshot import put_frame
+from console.model.gaussian_image import GaussianImageParams, GaussianImager
+from console.model.layout import WTS0614, load_layout
+from console.runtime.shm import STATE_DTYPE
+from console.runtime.snapshot import put_frame
 from panels.heatmap import BAR_W, CELL_PX, GAMMA, HeatmapRenderer
 
 

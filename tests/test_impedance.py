@@ -5,8 +5,8 @@ import pinocchio as pin
 import pytest
 
 from backends.sim import SimBackend
-from console import robot
-from console.impedance import CartesianImpedance, ImpedanceParams
+from console.model import robot
+from console.law.impedance import CartesianImpedance, ImpedanceParams
 
 POSTURES = {
     "home": robot.Q_HOME,

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from console.jacobian import ALLOWED_ENTRIES, SHAT_NAMES, Projection, j_inv, transform_features
+from console.model.jacobian import ALLOWED_ENTRIES, SHAT_NAMES, Projection, j_inv, transform_features
 
 S = np.array([1.0, 2.0, 5.0, 1.5, 2.5, 0.2])  # CoP_x, CoP_y, f, CoC_x, CoC_y, alpha
 
@@ -22,7 +22,7 @@ def test_jinv_switches():
 def test_both_switch_mechanisms_give_the_same_motion():
     # ZMP paper: P[ZMP_x, w_y] with a1 = 0;  edge-contact paper: P[CoP_x, w_y]. The signed error
     # G o e_s that drives the w_y row is the same (docs/method.md §4), and so is the y row's.
-    from console.servo import SIGN_MATRIX
+    from console.law.servo import SIGN_MATRIX
 
     s_des = np.array([0.0, 0.0, 5.0, 0.0, 0.0, 0.0])
     for zmp, cop, row in ((("ZMP_x", "w_y"), ("CoP_x", "w_y"), 4), (("ZMP_y", "w_x"), ("CoP_y", "w_x"), 3),

@@ -3,9 +3,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from console import features, impedance, servo, so3
-from console.jacobian import Projection
-from console.servo import SIGN_MATRIX
+from console.model import features, so3
+
+from console.law import impedance, servo
+from console.model.jacobian import Projection
+from console.law.servo import SIGN_MATRIX
 
 
 def random_rotations(n, seed=0):
@@ -100,9 +102,9 @@ def test_servo_kernel_matches_reference_without_limits():
 
 
 def test_chain_kinematics_match_pinocchio():
-    """console/chain.py: pose and LOCAL_WORLD_ALIGNED Jacobian of {s} equal Pinocchio's, over the
+    """console/model/chain.py: pose and LOCAL_WORLD_ALIGNED Jacobian of {s} equal Pinocchio's, over the
     joint ranges; the loop's kinematics use it."""
-    from console import chain, robot
+    from console.model import chain, robot
 
     m = robot.controller_model()
     d = m.createData()
@@ -125,7 +127,7 @@ def test_chain_kinematics_match_pinocchio():
 
 
 def test_chain_refuses_other_joints():
-    from console import chain
+    from console.model import chain
 
     m = pin.buildSampleModelManipulator()  # revolute joints about other axes
     with pytest.raises(ValueError, match="revolute-z"):
@@ -133,10 +135,10 @@ def test_chain_refuses_other_joints():
 
 
 def test_safety_check_agrees_with_its_description():
-    """console/safety.py: the compiled per-tick check fails exactly when the numpy description
+    """console/law/safety.py: the compiled per-tick check fails exactly when the numpy description
     names a violated limit, NaN included."""
-    from console import robot
-    from console.safety import SafetyLimits, SafetyMonitor
+    from console.model import robot
+    from console.law.safety import SafetyLimits, SafetyMonitor
 
     mon = SafetyMonitor(SafetyLimits(max_force_n=20.0), robot.Q_MIN.copy(), robot.Q_MAX.copy(), robot.QD_MAX.copy())
     rng = np.random.default_rng(2)
@@ -156,9 +158,9 @@ def test_safety_check_agrees_with_its_description():
 
 
 def test_damping_and_projector_pseudo_inverse_matches_numpy_pinv():
-    """console/impedance.py: Lambda from one eigh equals numpy's pinv (hermitian), also at a
+    """console/law/impedance.py: Lambda from one eigh equals numpy's pinv (hermitian), also at a
     singular posture, and D and N^T follow."""
-    from console import robot
+    from console.model import robot
 
     m = robot.controller_model()
     d = m.createData()

@@ -11,12 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from console import commands
-from console.backend import Backend, BackendError
+from console.runtime import commands
+from console.runtime.backend import Backend, BackendError
 from console.cli import make_backend
-from console.jacobian import SHAT_NAMES
-from console.loop import ControlLoop
-from console.presets import load_preset
+from console.model.jacobian import SHAT_NAMES
+from console.runtime.loop import ControlLoop
+from console.tasks.presets import load_preset
 
 F = SHAT_NAMES.index("f")
 

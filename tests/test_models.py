@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from console import robot as L
+from console.model import robot as L
 from backends import sim_model as S
 
 

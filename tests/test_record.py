@@ -47,7 +47,7 @@ def _factory():
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     """A 4 s edge-servo run recorded headless: (RunResult, path)."""
-    from console.runner import run_task
+    from console.runs.runner import run_task
 
     path = tmp_path_factory.mktemp("rec") / "run.mcap"
     res = run_task("edge-servo", 4.0, _factory(), seed=0, record=path)
@@ -59,7 +59,7 @@ def recorded(tmp_path_factory):
 def test_headless_recording_reads_back_with_mcap(recorded):
     from mcap.reader import make_reader
 
-    from console.record import SCHEMAS, TOPICS
+    from console.recording.record import SCHEMAS, TOPICS
 
     res, path = recorded
     assert res.record["lost_records"] == 0
@@ -148,7 +148,7 @@ def test_export_csv_matches_live_run(recorded, tmp_path):
 
 DRIVER = textwrap.dedent("""
     import sys, time
-    import console.record as R
+    import console.recording.record as R
 
     orig = R.LoopPublisher.__call__
     last = [-1.0]
@@ -195,7 +195,7 @@ def _run_until(path: Path, t_kill: float, whole_group: bool) -> float:
 
 @pytest.mark.slow
 def test_sigkill_loses_at_most_the_last_second(tmp_path):
-    from console.playback import load_recording
+    from console.recording.playback import load_recording
 
     path = tmp_path / "killed.mcap"
     t_kill = _run_until(path, 3.0, whole_group=True)
@@ -230,8 +230,8 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
 def test_unwritable_path_and_full_disk_are_clear_errors(tmp_path, monkeypatch):
     import errno
 
-    import console.record as R
-    from console.shm import RecordRing
+    import console.recording.record as R
+    from console.runtime.shm import RecordRing
 
     with pytest.raises(R.RecordError, match="cannot record to /proc/no-such-dir/run.mcap: "):
         R.McapSink("/proc/no-such-dir/run.mcap")
@@ -305,9 +305,9 @@ approach_speed = 8
 
 
 def test_params_file_round_trip_and_apply(tmp_path):
-    from console.loop import ControlLoop
-    from console.params_file import apply_params, dump_params, load_params_file, parse_params
-    from console.presets import load_preset
+    from console.runtime.loop import ControlLoop
+    from console.runtime.params_file import apply_params, dump_params, load_params_file, parse_params
+    from console.tasks.presets import load_preset
 
     f = tmp_path / "p.toml"
     f.write_text(GOOD)
@@ -326,9 +326,9 @@ def test_params_file_round_trip_and_apply(tmp_path):
     assert sorted(loop.P.entries()) == sorted([("CoP_y", "y"), ("f", "z"), ("alpha_z", "w_z")])
 
     # what a live record shows saves as a file that loads back to the same values
-    from console.params_file import params_from_record
-    from console.shm import STATE_DTYPE
-    from console.snapshot import fill_state
+    from console.runtime.params_file import params_from_record
+    from console.runtime.shm import STATE_DTYPE
+    from console.runtime.snapshot import fill_state
 
     r = np.zeros((), STATE_DTYPE)
     fill_state(r, loop, loop.backend, -1)
@@ -351,7 +351,7 @@ def test_params_file_round_trip_and_apply(tmp_path):
     (GOOD.replace("f = 6.0", "f = 6.0 N"), "p.toml line 3: not valid TOML"),
 ])
 def test_bad_params_file_is_refused_with_line_and_field(tmp_path, text, message):
-    from console.params_file import ParamsFileError, load_params_file
+    from console.runtime.params_file import ParamsFileError, load_params_file
 
     f = tmp_path / "p.toml"
     f.write_text(text)
@@ -372,7 +372,7 @@ def test_bad_params_file_on_the_command_line(tmp_path):
 
 def _records(n: int = 60):
     """Synthetic state records of a loop at 250 Hz."""
-    from console.shm import STATE_DTYPE
+    from console.runtime.shm import STATE_DTYPE
 
     out = []
     for i in range(n):
@@ -388,8 +388,8 @@ def _records(n: int = 60):
 
 def test_foxglove_bridge_advertises_and_streams():
     websockets = pytest.importorskip("websockets")
-    from console.record import FoxgloveBridge, RingSource, Tap, TOPICS
-    from console.shm import RecordRing
+    from console.recording.record import FoxgloveBridge, RingSource, Tap, TOPICS
+    from console.runtime.shm import RecordRing
 
     ring = RecordRing.local()
     bridge = FoxgloveBridge("127.0.0.1", 0)
@@ -444,8 +444,8 @@ def test_console_records_from_the_shared_ring_and_logs_commands(tmp_path):
     with who sent them, EMERGENCY STOP among them."""
     import viser
 
-    from console.playback import load_recording
-    from console.shm import Channels
+    from console.recording.playback import load_recording
+    from console.runtime.shm import Channels
     from panels.server import Console, _start_control, _stop_control
 
     ch = Channels()
@@ -486,7 +486,7 @@ def test_console_records_from_the_shared_ring_and_logs_commands(tmp_path):
 @pytest.mark.slow
 def test_recording_console_killed_keeps_all_but_the_last_second(tmp_path):
     from bench.browser import ConsoleProcess
-    from console.playback import load_recording
+    from console.recording.playback import load_recording
 
     c = ConsoleProcess(args=("--record", str(tmp_path)))
     try:
@@ -513,7 +513,7 @@ def test_recording_console_killed_keeps_all_but_the_last_second(tmp_path):
 
 
 def test_record_ring_every_record_once_and_laps_counted():
-    from console.shm import STATE_DTYPE, FeatureRing, RecordRing
+    from console.runtime.shm import STATE_DTYPE, FeatureRing, RecordRing
 
     ring = RecordRing.local(capacity=16)
     r = np.zeros((), STATE_DTYPE)
@@ -549,8 +549,8 @@ def test_sinks_come_and_go_while_the_tap_writes(tmp_path):
     import faulthandler
     import threading
 
-    import console.record as R
-    from console.shm import RecordRing
+    import console.recording.record as R
+    from console.runtime.shm import RecordRing
 
     ring = RecordRing.local()
     recs = _records(250)

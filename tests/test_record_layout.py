@@ -1,5 +1,5 @@
-"""Recordings keep the tactile layout (issue 10; console/snapshot.py, console/record.py,
-console/playback.py, console/replay.py, console/export.py; docs/recording.md).
+"""Recordings keep the tactile layout (issue 10; console/runtime/snapshot.py, console/recording/record.py,
+console/recording/playback.py, console/recording/replay.py, console/recording/export.py; docs/recording.md).
 
 - the state record carries the layout's name and shape; a frame of another layout goes flat
   into the slot and folds back exactly (``frame_of``, ``layout_of``); a record without a
@@ -33,8 +33,8 @@ def _env():
 
 
 def _record(i: int, frame: np.ndarray, layout: str) -> np.ndarray:
-    from console.shm import STATE_DTYPE
-    from console.snapshot import put_frame
+    from console.runtime.shm import STATE_DTYPE
+    from console.runtime.snapshot import put_frame
 
     r = np.zeros((), STATE_DTYPE)
     r["t"], r["epoch"], r["ticks"], r["frames"] = 0.004 * i, 1.7e9 + 0.004 * i, 4 * i, i + 1
@@ -44,8 +44,8 @@ def _record(i: int, frame: np.ndarray, layout: str) -> np.ndarray:
 
 
 def test_state_record_carries_the_layout():
-    from console.shm import STATE_DTYPE
-    from console.snapshot import frame_of, layout_of, put_frame
+    from console.runtime.shm import STATE_DTYPE
+    from console.runtime.snapshot import frame_of, layout_of, put_frame
 
     r = np.zeros((), STATE_DTYPE)
     assert layout_of(r).name == "wts0614" and frame_of(r).shape == (6, 14)  # a record of before layouts
@@ -67,7 +67,7 @@ def test_state_record_carries_the_layout():
 
 
 def _write(path: Path, records) -> None:
-    from console.record import Converter, McapSink
+    from console.recording.record import Converter, McapSink
 
     conv, sink = Converter(), McapSink(path, session={"task": "test"})
     for r in records:
@@ -77,8 +77,8 @@ def _write(path: Path, records) -> None:
 
 @pytest.mark.parametrize("layout, shape", [("tekscan-4x4", (4, 4)), ("biotac", (1, 19)), ("wts0614", (6, 14))])
 def test_recording_reads_frames_back_in_their_layout(tmp_path, layout, shape):
-    from console.playback import load_recording
-    from console.snapshot import frame_of, layout_of
+    from console.recording.playback import load_recording
+    from console.runtime.snapshot import frame_of, layout_of
 
     rng = np.random.default_rng(0)
     frames = [rng.uniform(0, 3, shape) for _ in range(20)]
@@ -95,10 +95,10 @@ def test_recording_reads_frames_back_in_their_layout(tmp_path, layout, shape):
 
 def test_recording_whose_layout_changed(tmp_path):
     """A task loaded in the console changed the sensor: each frame keeps its own shape."""
-    from console.playback import load_recording
-    from console.replay import recompute
-    from console.features import FeatureParams
-    from console.snapshot import frame_of, layout_of
+    from console.recording.playback import load_recording
+    from console.recording.replay import recompute
+    from console.model.features import FeatureParams
+    from console.runtime.snapshot import frame_of, layout_of
 
     frames = [np.full((6, 14), 0.2)] * 5 + [np.full((4, 4), 0.5)] * 5
     names = ["wts0614"] * 5 + ["tekscan-4x4"] * 5
@@ -117,8 +117,8 @@ def test_recording_whose_layout_changed(tmp_path):
 def tekscan_run(tmp_path_factory):
     """A 4 s gaussian-barycenter run on the simulated Tekscan, recorded headless."""
     from console.cli import backend_factory
-    from console.presets import load_preset
-    from console.runner import run_task
+    from console.tasks.presets import load_preset
+    from console.runs.runner import run_task
 
     path = tmp_path_factory.mktemp("rec") / "tekscan.mcap"
     res = run_task(load_preset("gaussian-barycenter", {"layout": "tekscan-4x4"}), 4.0, backend_factory("sim"),
@@ -129,11 +129,11 @@ def tekscan_run(tmp_path_factory):
 
 @pytest.mark.slow
 def test_tekscan_run_recorded_replayed_and_exported_in_4_by_4(tekscan_run, tmp_path):
-    from console.features import FeatureParams
-    from console.playback import load_recording
-    from console.replay import Replay, recompute
-    from console.shm import Channels
-    from console.snapshot import frame_of, layout_of
+    from console.model.features import FeatureParams
+    from console.recording.playback import load_recording
+    from console.recording.replay import Replay, recompute
+    from console.runtime.shm import Channels
+    from console.runtime.snapshot import frame_of, layout_of
 
     res, path = tekscan_run
     assert res.loop.backend.layout.name == "tekscan-4x4" and res.loop.features.in_contact

@@ -31,8 +31,8 @@ def console(tmp_path_factory):
 
 
 def test_record_params_and_csv_from_the_page(console, tmp_path):
-    from console.params_file import parse_params
-    from console.playback import load_recording
+    from console.runtime.params_file import parse_params
+    from console.recording.playback import load_recording
 
     with sync_playwright() as p:
         browser = launch(p)

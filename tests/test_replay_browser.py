@@ -29,7 +29,7 @@ TIME_RE = re.compile(r"time (\d+\.\d\d) / (\d+\.\d\d) s, (playing|paused) at ([\
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     from console.cli import backend_factory
-    from console.runner import run_task
+    from console.runs.runner import run_task
 
     path = tmp_path_factory.mktemp("replay") / "run.mcap"
     res = run_task("edge-servo", 4.0, backend_factory("sim"), seed=0, record=path)
@@ -48,7 +48,7 @@ def replay_time(page) -> tuple[float, str]:
 
 
 def test_replay_play_pause_scrub_recompute(console, recording):
-    from console.playback import load_recording
+    from console.recording.playback import load_recording
 
     rec = load_recording(recording)
     assert "control process" not in console.output()

@@ -5,8 +5,8 @@ import pytest
 
 from backends.sim import SimBackend
 from backends.sim_sensor import SensorParams
-from console.loop import ControlLoop
-from console.presets import load_preset
+from console.runtime.loop import ControlLoop
+from console.tasks.presets import load_preset
 
 pytestmark = pytest.mark.slow
 
@@ -118,8 +118,8 @@ def test_refused_operator_commands_change_nothing(servoing):
 
 
 def test_monitor_trips_on_speed_and_non_finite_state():
-    from console import robot as L
-    from console.safety import SafetyMonitor
+    from console.model import robot as L
+    from console.law.safety import SafetyMonitor
 
     mon = SafetyMonitor(q_min=L.Q_MIN, q_max=L.Q_MAX, qd_max=L.QD_MAX)
     q, p = L.Q_HOME.copy(), np.array([0.55, 0.0, 0.13])

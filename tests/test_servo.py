@@ -3,8 +3,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from console.jacobian import Projection
-from console.servo import ServoGains, TactileServo
+from console.model.jacobian import Projection
+from console.law.servo import ServoGains, TactileServo
 
 NAN = np.nan
 
@@ -106,7 +106,7 @@ def test_gain_validation():
 @pytest.mark.parametrize("des, meas, want", [(1.50, -1.55, -0.0916), (-1.50, 1.55, 0.0916), (0.2, 0.1, 0.1),
                                               (1.5707, -1.5707, -0.0002), (-1.2, 1.3, 0.6416)])
 def test_edge_angle_error_wraps_modulo_pi(des, meas, want):
-    from console.jacobian import feature_difference, wrap_angle_error
+    from console.model.jacobian import feature_difference, wrap_angle_error
 
     assert float(wrap_angle_error(des - meas)) == pytest.approx(want, abs=1e-3)
     servo = TactileServo()

@@ -13,11 +13,11 @@ import time
 import numpy as np
 import pytest
 
-from console import control_process
+from console.runtime import control_process
 from console.cli import backend_factory
-from console.control_process import ControlProcess
-from console.jacobian import SHAT_NAMES, TWIST_NAMES
-from console.shm import (PHASE_CODES, SAFETY_CODES, STATE_DTYPE, Channels, FeatureRing, SlotRing, StateBlock,
+from console.runtime.control_process import ControlProcess
+from console.model.jacobian import SHAT_NAMES, TWIST_NAMES
+from console.runtime.shm import (PHASE_CODES, SAFETY_CODES, STATE_DTYPE, Channels, FeatureRing, SlotRing, StateBlock,
                          put_text, text)
 
 

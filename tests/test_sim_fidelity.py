@@ -8,13 +8,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from console import robot as L
+from console.model import robot as L
 from backends.sim import MISMATCH_BODIES, MISMATCH_PRESETS, PlantMismatch, SimBackend
 from backends.sim_sensor import SensorParams
-from console.loop import ControlLoop
-from console.presets import load_preset
+from console.runtime.loop import ControlLoop
+from console.tasks.presets import load_preset
 from console.cli import backend_factory
-from console.runner import run_task
+from console.runs.runner import run_task
 
 
 def _inertials(b):

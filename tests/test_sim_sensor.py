@@ -5,7 +5,7 @@ import pytest
 
 from backends import sim_model as SM
 from backends import sim_sensor as S
-from console import robot as L
+from console.model import robot as L
 from backends.sim_sensor import SensorParams, SimTactileSensor
 
 # no noise, drift, hysteresis, quantisation or latency: the frame is the true image through
@@ -497,7 +497,7 @@ def test_warm_up_and_no_console_import():
     names = {a.name for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)) for a in n.names}
     mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
     # the plant reads the neutral robot description only, never the controller's modules
-    assert {str(x) for x in names | mods if str(x).startswith("console")} <= {"console.robot"}
+    assert {str(x) for x in names | mods if str(x).startswith("console")} <= {"console.model.robot"}
 
 
 def test_elliptic_cylinder_distance_is_exact_on_the_axes():

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from console.cli import backend_factory
-from console.estimators import ellipse_from_rolling, rolling_contact_curve, step_response
-from console.presets import load_preset, task_params
-from console.runner import run_task
+from console.law.estimators import ellipse_from_rolling, rolling_contact_curve, step_response
+from console.tasks.presets import load_preset, task_params
+from console.runs.runner import run_task
 
 ROOT = Path(__file__).resolve().parent.parent
 

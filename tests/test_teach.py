@@ -1,5 +1,5 @@
 """Unit tests of the teaching console's parts without a browser (issue 13): step responses
-detected from the feature stream (console.step_watch), the per-browser pace of the 3D scene
+detected from the feature stream (console.tasks.step_watch), the per-browser pace of the 3D scene
 (panels.pacing), the P grid (panels.projection), the law panel (panels.law) and the plain-words
 status (panels.status)."""
 from __future__ import annotations
@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from console.jacobian import ALLOWED_ENTRIES, SHAT_NAMES, TWIST_NAMES, Projection
-from console.shm import STATE_DTYPE
-from console.step_watch import StepWatch
+from console.model.jacobian import ALLOWED_ENTRIES, SHAT_NAMES, TWIST_NAMES, Projection
+from console.runtime.shm import STATE_DTYPE
+from console.tasks.step_watch import StepWatch
 
 
 def _first_order(t, t_step, y0, y1, tau):

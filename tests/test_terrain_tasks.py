@@ -13,10 +13,10 @@ from backends.sim import SimBackend
 from backends.sim_scripts import TrayScript, for_scene
 from backends.sim_sensor import SensorParams, SimTactileSensor
 from console.cli import make_backend
-from console.hybrid import HybridExplorer, HybridSpec
-from console.presets import PRESET_DIR, TaskPreset, load_preset
-from console.runner import run_task
-from console.terrain_metrics import live_lines, path_length_mm, surface_profile_error_mm
+from console.law.hybrid import HybridExplorer, HybridSpec
+from console.tasks.presets import PRESET_DIR, TaskPreset, load_preset
+from console.runs.runner import run_task
+from console.tasks.terrain_metrics import live_lines, path_length_mm, surface_profile_error_mm
 
 TASKS = ("roll-terrain", "tray-balance", "surface-follow")
 
@@ -256,7 +256,7 @@ def test_live_estimates_of_a_run(task, line):
     import re
     from types import SimpleNamespace
 
-    from console.control_process import ControlProcess
+    from console.runtime.control_process import ControlProcess
     from panels.estimates import EstimateData
 
     pre = load_preset(task)

@@ -1,6 +1,6 @@
 """roll-terrain, tray-balance and surface-follow from the browser: each is chosen in the Task
 panel's dropdown and loaded, the Task panel shows its title, and the Estimates panel shows its
-live estimate line (``console.terrain_metrics.live_lines``: the traced profile and its error,
+live estimate line (``console.tasks.terrain_metrics.live_lines``: the traced profile and its error,
 the tray's grasp point and the mass estimated from the moment on the pad, the rolling force).
 Waits are on what the page shows, as in tests/test_console_tasks_browser.py."""
 from __future__ import annotations

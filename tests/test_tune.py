@@ -1,4 +1,4 @@
-"""The tune command (console/tune.py): search spaces refused before anything starts, a real small
+"""The tune command (console/runs/tune.py): search spaces refused before anything starts, a real small
 tune on an embedded Ray and on a local Ray cluster started with ``ray start --head``, Ctrl-C
 keeping the finished trials, and the best parameter file read back by ``run --params``."""
 from __future__ import annotations
@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 
 from console.cli import main
-from console.params_file import load_params_file
-from console.presets import load_preset
-from console.tune_space import default_space, parse_param
+from console.runtime.params_file import load_params_file
+from console.tasks.presets import load_preset
+from console.runs.tune_space import default_space, parse_param
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -82,7 +82,7 @@ def test_spaces():
 def test_failed_run_is_not_a_number():
     """A run too short to settle is a failed trial with its reason, not a number."""
     from console.cli import backend_factory
-    from console.tune import evaluate
+    from console.runs.tune import evaluate
 
     res = evaluate("edge-servo", {"kp_alpha": 0.2}, [0], 2.4, "settle_time_s", backend_factory("sim"))
     assert res["failed"] and res["objective"] is None and "never settled" in res["reason"]
@@ -91,9 +91,9 @@ def test_failed_run_is_not_a_number():
 def test_best_file_round_trip(tmp_path):
     """best.toml: [task] with the tuned task parameters, [gains] and [impedance] they give, plus the
     console parameters; load_params_file reads it back unchanged."""
-    from console.params_file import dump_params
-    from console.tune import TuneSpec
-    from console.tune_report import best_params
+    from console.runtime.params_file import dump_params
+    from console.runs.tune import TuneSpec
+    from console.runs.tune_report import best_params
 
     pre = load_preset("edge-servo")
     space = [parse_param("kp_alpha=0.05:1", pre), parse_param("stiffness_n_m=300:3000", pre),

@@ -14,7 +14,7 @@ from playwright.sync_api import Error as PlaywrightError  # noqa: E402
 from playwright.sync_api import sync_playwright  # noqa: E402
 
 from bench.browser import launch  # noqa: E402
-from console.params_file import load_params_file  # noqa: E402
+from console.runtime.params_file import load_params_file  # noqa: E402
 from tests.test_console_browser import (open_console, serve_console, WAIT_S, body, click, labelled_input,  # noqa: E402
                                         type_number, until, wait_text)
 

@@ -10,7 +10,7 @@ from backends import wts_protocol as wp
 from backends.emulators.faults import Fault
 from backends.emulators.wts_emulator import EmulatedWts, pattern
 from backends.wts_serial import Calibration, WtsParams, WtsSensor
-from console.backend import BackendError
+from console.runtime.backend import BackendError
 
 
 class Device:
@@ -213,8 +213,8 @@ def test_gain_calibration_refused_without_a_plate(rig):
 def test_sensor_only_backend_runs_the_loop_paused(rig):
     """sensor-only: the same ControlLoop, no arm; frames reach the features, nothing moves."""
     from backends.hardware import HardwareBackend
-    from console.loop import ControlLoop
-    from console.presets import load_preset
+    from console.runtime.loop import ControlLoop
+    from console.tasks.presets import load_preset
 
     d, s = rig()
     b = HardwareBackend(None, s)

@@ -10,10 +10,10 @@ import pytest
 from backends import sim_model as S
 from backends.sim_truth import scene_facts
 from console.cli import backend_factory
-from console.jacobian import SHAT_NAMES
-from console.presets import load_preset
-from console.runner import run_task
-from console.task_metrics_zmp import distance_to_segment, half_periods, moving_mean, step_list
+from console.model.jacobian import SHAT_NAMES
+from console.tasks.presets import load_preset
+from console.runs.runner import run_task
+from console.tasks.task_metrics_zmp import distance_to_segment, half_periods, moving_mean, step_list
 
 ZMP = SHAT_NAMES.index("ZMP_x")
 

@@ -48,8 +48,9 @@ import pinocchio as pin
 
 from backends import fri_protocol as fp
 from backends.emulators.faults import FRI_FAULTS, WTS_FAULTS, Fault, FaultSchedule, parse_fault
-from console import robot, rt
-from console.impedance import CartesianImpedance, ImpedanceParams
+from console.model import robot
+from console.runtime import rt
+from console.law.impedance import CartesianImpedance, ImpedanceParams
 
 ANSWER_DEADLINE_S = 0.0008  # after the measurement's send: answers arriving later are misses
 QUALITY_WINDOW = 100
@@ -92,7 +93,7 @@ class FriEmulator:
         self.model = robot.controller_model()
         self.data = self.model.createData()
         self.fid = self.model.getFrameId(robot.SENSOR_FRAME)
-        from console import impedance as impedance_mod
+        from console.law import impedance as impedance_mod
 
         impedance_mod.warm_up()  # the compiled eq. 1 of Cartesian mode, loaded now, not at the switch to CMD
         self.cart = CartesianImpedance(self.model, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN, robot.Q_MAX,
@@ -405,7 +406,7 @@ class FriEmulator:
         self.seq += 1
 
     def run(self, duration_s: float | None = None, stats_path: str | None = None) -> dict:
-        from console import pacer as pacer_mod
+        from console.runtime import pacer as pacer_mod
 
         pacer = pacer_mod.Pacer(self.dt)
         # Sleep, never spin: the emulator shares 2 cores with the console it serves, and a real

@@ -30,7 +30,7 @@ import numpy as np
 
 from backends import wts_protocol as wp
 from backends.emulators.faults import WTS_FAULTS, Fault, FaultSchedule, parse_fault
-from console.robot import CELL_CENTERS_M, CELL_SATURATION_N, N_COLS, N_ROWS
+from console.model.robot import CELL_CENTERS_M, CELL_SATURATION_N, N_COLS, N_ROWS
 
 NEWTON_PER_COUNT = CELL_SATURATION_N / wp.FULL_SCALE
 GAIN_UNITY = 128

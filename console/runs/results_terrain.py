@@ -1,0 +1,149 @@
+"""Results entries of roll-terrain, tray-balance and surface-follow (docs/results.md, docs/method.md §6).
+
+``ENTRIES`` is appended to ``console.runs.results.ENTRIES``; each runs its task on the simulation,
+states the paper's figure beside ours with a verdict, and draws a plot like the paper's.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from console.runs.results import Entry, Run, _m, _plt, _save
+
+F = 2  # the force column of s_hat
+
+
+def _log(r):
+    return r.loop.backend.ground_truth("log") or {}
+
+
+# -- roll-terrain ------------------------------------------------------------------------------------
+def _terrain_verdict(rs):
+    z, n = _m(rs[0]), _m(rs[1])
+    ok = (z["force_rms_error_n"] < n["force_rms_error_n"] and z["max_tilt_deg"] < n["max_tilt_deg"])
+    return ok, (f"with ZMP: force RMS error {z['force_rms_error_n']:.2f} N (true force {z['force_rms_error_true_n']:.2f} N), "
+                f"max tilt {z['max_tilt_deg']:.2f} deg, {z['contact_losses']} contact losses; without: "
+                f"{n['force_rms_error_n']:.2f} N ({n['force_rms_error_true_n']:.2f} N), {n['max_tilt_deg']:.2f} deg, "
+                f"{n['contact_losses']} contact losses (the cylinder's axis tilts up to "
+                f"{max(z['max_cylinder_tilt_deg'], n['max_cylinder_tilt_deg']):.1f} deg)")
+
+
+def _lean_deg(r):
+    s, log = r.loop.history.series(), _log(r)
+    i = np.clip(np.searchsorted(log["t"], s["t"] + 1e-9) - 1, 0, len(log["t"]) - 1)
+    axis = np.stack([log[k][i] for k in ("axis_x", "axis_y", "axis_z")], axis=1)
+    return s, np.degrees(np.arcsin(np.clip(np.sum(axis * s["R"][:, :, 2], axis=1), -1, 1))), \
+        np.degrees(np.arcsin(np.clip(axis[:, 2], -1, 1)))
+
+
+def _terrain_plot(rs, path):
+    plt = _plt()
+    fig, ax = plt.subplots(3, 1, figsize=(6.4, 6.4), sharex=True)
+    for r, lab, c in ((rs[1], "without ZMP (w_x held)", "tab:red"), (rs[0], "with ZMP: P[ZMP_y, w_x]", "k")):
+        s, lean, cyl = _lean_deg(r)
+        f = np.where(s["contact"], s["s_hat"][:, F], 0.0)
+        ax[0].plot(s["t"], f, color=c, lw=0.8, label=lab)
+        ax[1].plot(s["t"], lean, color=c, lw=1, label=lab)
+        ax[2].plot(s["t"], cyl, color=c, lw=1, label=lab)
+    ax[0].axhline(rs[0].preset.values["force_n"], color="grey", ls="--", lw=0.8)
+    ax[0].set_ylabel("f (N)")
+    ax[1].set_ylabel("pad vs cylinder\naxis (deg)")
+    ax[2].set_ylabel("cylinder axis\ntilt (deg)")
+    ax[2].set_xlabel("time (s)")
+    ax[0].legend(loc="lower left", fontsize=7)
+    ins = ax[2].inset_axes([0.03, 0.08, 0.26, 0.34])
+    prof = (rs[0].loop.backend.ground_truth("scene") or {}).get("rail_profile_m")
+    if prof:
+        y = np.asarray(prof["y"])
+        for side, c in (("+x", "tab:blue"), ("-x", "tab:green")):
+            ins.plot(1e3 * y, 1e3 * np.asarray(prof[side]), color=c, lw=1, label=f"{side} end")
+        ins.legend(fontsize=5, loc="upper left")
+    ins.set_title("rails (mm)", fontsize=6)
+    ins.tick_params(labelsize=5)
+    _save(fig, path, "Rolling a cylinder over rugged terrain (ZMP paper 3.2.2, Fig. 5 f)")
+
+
+# -- tray-balance ------------------------------------------------------------------------------------
+def _tray_verdict(rs):
+    m, b = _m(rs[0]), _m(rs[1])
+    ok = m["max_tilt_deg"] is not None and m["max_tilt_deg"] <= 1.0 and m["contact_kept"]
+    return ok, (f"max tilt {m['max_tilt_deg']:.2f} deg (roll {m['max_roll_deg']:.2f}, pitch {m['max_pitch_deg']:.2f}) "
+                f"while the mass crosses {m['mass_travel_mm']:.0f} mm; the grasp point moved {m['grasp_travel_mm']:.1f} mm "
+                f"along the tray; with the grasp point not servoed (K_P = K_I = 0) the tray tips "
+                f"{b['max_tilt_deg']:.1f} deg")
+
+
+def _tray_plot(rs, path):
+    plt = _plt()
+    fig, ax = plt.subplots(3, 1, figsize=(6.4, 6.0), sharex=True)
+    for r, lab, c in ((rs[1], "grasp not servoed", "tab:red"), (rs[0], "grasp follows CoP_y", "k")):
+        s, log = r.loop.history.series(), _log(r)
+        ax[0].plot(s["t"], 1e3 * s["p"][:, 0], color=c, lw=1.2, label=f"grasp point, {lab}")
+        ax[2].plot(log["t"], log["tilt_deg"], color=c, lw=1, label=lab)
+        ax[1].plot(s["t"], np.where(s["contact"], s["s_hat"][:, 1], np.nan), color=c, lw=0.8, label=lab)
+    log = _log(rs[0])
+    ax[0].plot(log["t"], log["mass_x_mm"] + 1e3 * rs[0].loop.history.series()["p"][0, 0], "--", color="tab:blue",
+               lw=1, label="the mass")
+    ax[0].set_ylabel("{g}x (mm)")
+    ax[1].set_ylabel("CoP_y (mm)")
+    ax[2].set_ylabel("tray tilt (deg)")
+    ax[2].axhline(1.0, color="grey", ls=":", lw=0.8)
+    ax[2].set_ylim(0, 3)
+    ax[2].set_xlabel("time (s)")
+    ax[0].legend(loc="upper left", fontsize=7)
+    ax[2].legend(loc="upper left", fontsize=7)
+    _save(fig, path, "Keeping a hinged tray level as a mass crosses it (ZMP paper 3.2.3, Fig. 8 c)")
+
+
+# -- surface-follow ----------------------------------------------------------------------------------
+def _surface_verdict(rs):
+    a, b = _m(rs[0]), _m(rs[1])
+    ok = a["contact_kept"] and b["contact_kept"] and a["profile_error_rms_mm"] <= 1.0
+    return ok, (f"analog: contact kept {a['contact_kept']}, profile error {a['profile_error_rms_mm']:.2f} mm RMS "
+                f"(mean {a['profile_error_mean_mm']:+.2f} mm: the cover's compression), normal force RMS error "
+                f"{a['normal_force_rms_error_n']:.2f} N (true force), path {a['path_length_mm']:.0f} mm; binary: "
+                f"contact kept {b['contact_kept']}, profile error {b['profile_error_rms_mm']:.2f} mm RMS, normal force "
+                f"RMS error {b['normal_force_rms_error_n']:.2f} N (open loop), path {b['path_length_mm']:.0f} mm")
+
+
+def _surface_plot(rs, path):
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(9.5, 3.8))
+    facts = rs[0].loop.backend.ground_truth("scene")
+    c, R = np.asarray(facts["surface_axis_point"]), facts["surface_radius_m"]
+    y = np.linspace(-0.05, 0.05, 200)
+    ax[0].plot(1e3 * y, 1e3 * (c[2] + np.sqrt(R * R - y * y)), "k-", lw=1.2, label="true surface")
+    for r, lab, col in ((rs[0], "analog cells", "tab:blue"), (rs[1], "binary cells", "tab:orange")):
+        s = r.loop.history.series()
+        sel = np.isin(s["step"], [1, 2]) & s["contact"] & (s["phase"] == 1)
+        p = s["cop_g"][sel]
+        ax[0].plot(1e3 * p[:, 1], 1e3 * p[:, 2], ".", ms=1.5, color=col, label=f"traced, {lab}")
+        log = _log(r)
+        ax[1].plot(log["t"], log["contact_force_n"], color=col, lw=0.8, label=f"true normal force, {lab}")
+    ax[1].axhline(rs[0].preset.values["force_n"], color="k", ls="--", lw=0.8, label="f_des")
+    ax[0].set_xlabel("{g}y (mm)")
+    ax[0].set_ylabel("{g}z (mm)")
+    ax[0].legend(loc="lower center", fontsize=7)
+    ax[1].set_xlabel("time (s)")
+    ax[1].set_ylabel("N")
+    ax[1].set_ylim(0, 2 * rs[0].preset.values["force_n"])
+    ax[1].legend(loc="lower right", fontsize=7)
+    _save(fig, path, "Hybrid force/position surface following (surface-following paper, Fig. 4-5)")
+
+
+ENTRIES: list[Entry] = [
+    Entry("roll-terrain", "Roll a cylinder over rugged terrain (ZMP feature on / off)",
+          "rolling over rugged terrain is smoother with the ZMP feature (Fig. 5 f); no numbers",
+          [Run("roll-terrain", 22.0, {"use_zmp": True}, label="with ZMP"),
+           Run("roll-terrain", 22.0, {"use_zmp": False}, label="without ZMP")],
+          _terrain_verdict, _terrain_plot, ("roll-terrain",)),
+    Entry("tray-balance", "Keep a hinged tray level as a mass crosses it",
+          "the grasp point adapts along y as the centre of mass moves from A to B; the tray stays horizontal (Fig. 8)",
+          [Run("tray-balance", 22.0), Run("tray-balance", 22.0, {"kp_grasp": 0.0, "ki_grasp": 0.0}, label="grasp fixed")],
+          _tray_verdict, _tray_plot, ("tray-balance",)),
+    Entry("surface-follow", "Surface following, hybrid force/position (analog and binary cells)",
+          "force along the normal through J^T, an exploratory step through J^-1 each cycle at about 80 Hz; "
+          "a binary (on/off) sensor with the force open loop; no measured figures (the finger was being built)",
+          [Run("surface-follow", 20.0, {"binary_sensor": False}, label="analog"),
+           Run("surface-follow", 20.0, {"binary_sensor": True}, label="binary")],
+          _surface_verdict, _surface_plot, ("surface-follow",)),
+]

@@ -1,0 +1,174 @@
+"""Results entries of the ZMP paper's experiments (docs/results.md; ZMP paper sections 3.1 and 3.2.1):
+the CoC and force step responses, the ZMP_x square wave on foam, the bar exploration.
+``console.runs.results.ENTRIES`` takes ``ENTRIES`` from here; the metrics are ``console/tasks/task_metrics_zmp.py``'s.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from console.model.jacobian import SHAT_NAMES
+from console.runs.results import Entry, Run, _m, _plt, _save
+
+GREEN, RED, BLUE = "tab:green", "tab:red", "tab:blue"  # the seed's colours: desired, feedback, observer
+
+
+def _fmt(v, spec=".2f", none="n/a"):
+    return none if v is None else format(v, spec)
+
+
+# -- step-coc-force ------------------------------------------------------------------------------------
+STEP_MAX_OVERSHOOT_PCT = 5.0
+
+
+def _steps_ok(m: dict) -> bool:
+    st = m.get("steps") or []
+    return (len(st) == m.get("steps_expected", -1) and not m["contact_lost"]
+            and all(s["overshoot_pct"] is not None and s["overshoot_pct"] < STEP_MAX_OVERSHOOT_PCT
+                    and s["rise_time_s"] is not None and s["settling_time_s"] is not None for s in st))
+
+
+def _step_verdict(rs):
+    m = _m(rs[0])
+    unit = {"CoP_x": "mm", "CoP_y": "mm", "f": "N"}
+    parts = [f"{s['feature']} {s['size']:+g} {unit[s['feature']]}: rise {_fmt(s['rise_time_s'])} s, overshoot "
+             f"{_fmt(s['overshoot_pct'], '.1f')} %, settling {_fmt(s['settling_time_s'])} s, e_ss "
+             f"{_fmt(s['steady_state_error'], '+.2f')}" for s in m.get("steps") or []]
+    lost = "contact lost" if m["contact_lost"] else "contact kept"
+    return _steps_ok(m), f"{lost}; max overshoot {_fmt(m.get('max_overshoot_pct'), '.1f')} %; " + "; ".join(parts)
+
+
+def _step_plot(rs, path):
+    plt = _plt()
+    m, s = _m(rs[0]), rs[0].loop.history.series()
+    sel = s["contact"]
+    fig, ax = plt.subplots(3, 1, figsize=(6.4, 6), sharex=True)
+    for a, name, lab in zip(ax, ("CoP_x", "CoP_y", "f"), ("CoP_x (mm)", "CoP_y (mm)", "f (N)")):
+        c = SHAT_NAMES.index(name)
+        a.plot(s["t"][sel], s["s_des"][sel, c], color=GREEN, lw=1.2, label="desired")
+        a.plot(s["t"][sel], s["s_hat"][sel, c], color=RED, lw=0.8, label="feedback")
+        for st in m.get("steps") or []:
+            if st["feature"] != name:
+                continue
+            a.plot(st["t_step_s"], s["s_des"][np.searchsorted(s["t"], st["t_step_s"]), c], "kx", ms=6)
+            if st["settling_time_s"] is not None:
+                te = st["t_step_s"] + st["settling_time_s"]
+                a.plot(te, s["s_des"][np.searchsorted(s["t"], te), c], "kD", ms=4, mfc="none")
+        a.set_ylabel(lab)
+    ax[0].legend(loc="upper right", fontsize=7)
+    ax[-1].set_xlabel("time (s)  (x: new setpoint, diamond: end of the transient, 5 % band)")
+    _save(fig, path, "CoC/CoP and force step responses, P = diag(1,1,1,0,0,0) (ZMP paper Fig. 3)")
+
+
+# -- zmp-square-wave -----------------------------------------------------------------------------------------
+WAVE_REACH_S = 1.0
+WAVE_HOLD_MM = 0.5
+
+
+def _wave_ok(m: dict) -> bool:
+    full = [h for h in m.get("half_periods") or [] if h["complete"]]
+    return (len(full) >= 2 and not m["contact_lost"] and m["reach_time_max_s"] is not None
+            and m["reach_time_max_s"] <= WAVE_REACH_S and m["hold_error_max"] is not None
+            and m["hold_error_max"] <= WAVE_HOLD_MM)
+
+
+def _wave_verdict(rs):
+    m = _m(rs[0])
+    full = [h for h in m.get("half_periods") or [] if h["complete"]]
+    v = rs[0].preset.values
+    per = ", ".join(f"{h['reach_s']:.2f}" if h["reach_s"] is not None else "never" for h in full)
+    return _wave_ok(m), (f"+-{v['amplitude_mm']:g} mm every {v['period_s'] / 2:g} s: {len(full)} jumps, each level "
+                         f"reached (within {WAVE_HOLD_MM} mm) after {per} s (max {_fmt(m['reach_time_max_s'])} s), "
+                         f"then held within {_fmt(m['hold_error_max'])} mm (100 ms means; RMS "
+                         f"{_fmt(float(np.mean([h['hold_rms_error'] for h in full])) if full else None)} mm); "
+                         f"rise time (10-90 %) {_fmt(m['rise_time_s'])} s; tracking RMS error per half-period "
+                         f"{_fmt(m['tracking_rms_error'])} mm (frames, jumps included); "
+                         f"{'contact lost' if m['contact_lost'] else 'contact kept'}")
+
+
+def _wave_plot(rs, path):
+    plt = _plt()
+    s = rs[0].loop.history.series()
+    c = SHAT_NAMES.index("ZMP_x")
+    sel = s["contact"] & (s["step"] == 1)
+    fig, ax = plt.subplots(2, 1, figsize=(6.4, 4.6), sharex=True)
+    ax[0].plot(s["t"][sel], s["s_des"][sel, c], color=GREEN, lw=1.2, label="desired")
+    ax[0].plot(s["t"][sel], s["s_hat"][sel, c], color=RED, lw=0.8, label="feedback")
+    ax[0].set_ylabel("ZMP_x = CoC_x - CoP_x (mm)")
+    ax[0].legend(loc="upper right", fontsize=7)
+    tilt = np.degrees(np.arctan2(s["R"][:, 2, 0], -s["R"][:, 2, 2]))
+    ax[1].plot(s["t"][sel], tilt[sel], color=BLUE, lw=1)
+    ax[1].set_ylabel("pad tilt about {s}y (deg)")
+    ax[1].set_xlabel("time (s)")
+    _save(fig, path, "ZMP_x square wave on a foam block, P = diag(0,0,0,0,1,0), a1 = 1 (ZMP paper Fig. 4e)")
+
+
+# -- bar-explore -------------------------------------------------------------------------------------------------
+BAR_MAX_RMS_MM = 2.0
+
+
+def _bar_ok(m: dict) -> bool:
+    return bool(m["phases_completed"]) and m["edge_rms_mm"] is not None and m["edge_rms_mm"] <= BAR_MAX_RMS_MM \
+        and not m["contact_lost"]
+
+
+def _bar_verdict(rs):
+    m, r = _m(rs[0]), rs[0]
+    s = r.loop.history.series()
+    at = [f"{_phase_time(s, i):.1f} s" for i in range(len(r.preset.phases))]
+    return _bar_ok(m), (f"{len(m['phases_reached']) - 1} of {len(r.preset.phases)} preset phases after the approach "
+                        f"(II at {at[0]}, III at {at[1]}, IV at {at[2]}, end at {at[3]}); slid "
+                        f"{m['slide_travel_mm']:.0f} mm along the bar; {m['cloud_points']} contact points within "
+                        f"{_fmt(m['edge_rms_mm'])} mm RMS (max {_fmt(m.get('edge_max_mm'))} mm) of the bar's true top "
+                        f"edge; {'contact lost' if m['contact_lost'] else 'contact kept'}")
+
+
+def _phase_time(s, step: int) -> float:
+    idx = np.nonzero((s["step"] == step) & (s["phase"] != 0))[0]
+    return float(s["t"][idx[0]]) if idx.size else float("nan")
+
+
+def _bar_plot(rs, path):
+    from console.law.estimators import contact_point_cloud
+
+    plt = _plt()
+    r = rs[0]
+    s = r.loop.history.series()
+    facts = r.loop.backend.ground_truth("scene") or {}
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    tilt = np.degrees(np.arctan2(s["R"][:, 2, 0], -s["R"][:, 2, 2]))
+    ax[0].plot(s["t"], tilt, color=BLUE, lw=1, label="pad tilt about {s}y (deg)")
+    ax[0].plot(s["t"], np.where(s["contact"], s["s_hat"][:, 2], np.nan), color=RED, lw=0.8, label="f (N)")
+    ax[0].plot(s["t"], (s["p"][:, 1] - s["p"][0, 1]) * 1e2, color="k", lw=0.8, label="travel along world y (cm)")
+    names = ["I", "II", "III", "IV", "end"]
+    marks = [0.0] + [_phase_time(s, i) for i in range(len(r.preset.phases))]
+    for t, n in zip(marks, names):
+        if np.isfinite(t):
+            ax[0].axvline(t, color="grey", ls="--", lw=0.7)
+            ax[0].text(t, ax[0].get_ylim()[1] * 0.95, f" {n}", fontsize=8, va="top")
+    ax[0].set_xlabel("time (s)")
+    ax[0].legend(loc="center right", fontsize=7)
+    pts = contact_point_cloud(s, r.preset.task.get("bar_edge", {}).get("cloud_steps"))
+    ax[1].plot(pts[:, 1] * 1e3, pts[:, 0] * 1e3, ".", color="gold", ms=2, label=f"contact point cloud ({len(pts)})")
+    if "bar_top_edge_m" in facts:
+        a, b = (np.asarray(v) * 1e3 for v in facts["bar_top_edge_m"])
+        ax[1].plot([a[1], b[1]], [a[0], b[0]], "k-", lw=1, label="true top edge of the bar")
+    ax[1].set_xlabel("world y (mm)")
+    ax[1].set_ylabel("world x (mm)")
+    ax[1].legend(loc="upper right", fontsize=7)
+    ax[1].set_title(f"edge RMS {_fmt(_m(r)['edge_rms_mm'])} mm")
+    _save(fig, path, "Exploring a metal bar: approach, align, switch to ZMP, slide (ZMP paper Fig. 6)")
+
+
+ENTRIES: list[Entry] = [
+    Entry("step-coc-force", "CoC and force step responses (P = diag(1,1,1,0,0,0))",
+          "CoC and force controlled at once; the response is over-damped, no overshoot that could lose the contact "
+          "(Fig. 3 a-c)",
+          [Run("step-coc-force", 22.0)], _step_verdict, _step_plot, ("step-coc-force",)),
+    Entry("zmp-square-wave", "ZMP_x square wave on a deformable foam",
+          "the controller follows the desired ZMP_x given by a square wave (Fig. 4e); P = diag(0,0,0,0,1,0), a1 = 1",
+          [Run("zmp-square-wave", 17.0)], _wave_verdict, _wave_plot, ("zmp-square-wave",)),
+    Entry("bar-explore", "Explore a metal bar: phases I-IV",
+          "approach, align on CoC_x, switch to ZMP_x, slide along the bar; the recorded cloud of contact points "
+          "reconstructs the bar (Fig. 6)",
+          [Run("bar-explore", 22.0)], _bar_verdict, _bar_plot, ("bar-explore",)),
+]

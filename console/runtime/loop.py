@@ -1,0 +1,819 @@
+"""The control loop: 1 kHz Cartesian impedance, 100 Hz tactile servo, task phases, safety.
+
+One tick (``ControlLoop.tick``), every ``backend.dt`` = 1 ms:
+
+    state  = backend.read_state()                       joint state
+    kin    = impedance.kinematics(q, qd)                 FK of {s} (console/model/chain.py, compiled)
+    frame  = backend.poll_tactile()                      new tactile image? (100 Hz)
+      -> features (§3), s_hat = J_inv s (§4), task phase, servo law -> x_des (§5)
+    safety.check(...)                                    force, workspace, joints, watchdog
+    tau    = impedance.compute(q, qd, x_des)             eq. 1
+    backend.command_torque(tau); backend.step()
+
+On a device clock (FRI, ``paced_by_device``) the tick starts with ``backend.step()`` (the wait
+for the robot's packet), and the frame and the setpoint's motion (approach, task controller,
+jog) come after ``command_torque``: the packet's answer waits only for the state, the
+kinematics, safety and eq. 1, and x_des moves for the next tick (§8).
+
+Phases: "approach" (guarded move along {s}z until the force exceeds the contact threshold),
+"servo" (the preset's phases in order), "hold" (safety or operator stop: pose frozen, tactile
+command zeroed), "paused" (operator: pose frozen). Losing contact while servoing returns to a
+guarded approach from where the arm is.
+
+Operator commands (``set_setpoint``, ``set_projection``, ...) are validated here and raise
+``ValueError`` with a message; a refused command changes nothing.
+
+A backend that raises ``BackendError`` (lost link, device error) puts the loop on hold with the
+error as the reason; the tick goes on (the hold commands the measured pose) and the hold clears
+once the backend answers again, or, for a latched error (a hardware fault, §9), once the
+operator re-arms and the backend agrees (``Backend.rearm``).
+
+On hardware the loop runs unchanged: a backend whose robot compensates gravity
+(``compensates_gravity``) gets eq. 1 without g(q); one that closes the impedance loop itself
+(``wants_pose``) also gets x_des with the stiffness every tick (``command_pose``). While paused
+the operator may jog x_des in small Cartesian steps (``jog``), rate-limited and inside the
+workspace box (§9). Section numbers (§) are those of docs/method.md.
+"""
+from __future__ import annotations
+
+import gc
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from console.model import features as features_mod
+from console.model import gaussian_image as gaussian_image_mod
+from console.law import impedance as impedance_mod
+from console.model import robot
+from console.law import safety as safety_mod
+from console.law import servo as servo_mod
+from console.runtime.backend import Backend, BackendError
+from console.model.features import FeatureExtractor, FeatureParams, TactileFeatures
+from console.model.gaussian_image import GaussianImageParams, GaussianImager
+from console.law.hybrid import HybridExplorer
+from console.law.impedance import CartesianImpedance, ImpedanceParams
+from console.model.jacobian import SHAT_NAMES, TWIST_NAMES, transform_features
+from console.runtime.pacer import Pacer
+from console.tasks.presets import SETPOINT_RANGES, TaskPreset, check_setpoint
+from console.law.safety import SafetyLimits, SafetyMonitor
+from console.law.servo import SIGN_MATRIX, Pose, ServoGains, TactileServo
+from console.model.so3 import exp3_ref as so3_exp
+from console.model.so3 import log3_ref as so3_log
+from console.law.states import ESTOP, FORMATION_MODES, HOLD, OK, PHASES
+from console.tasks.tapping import make_task_controller
+from pinocchio import exp3 as pin_exp3, log3 as pin_log3
+LOST_FRAMES = 5  # consecutive no-contact frames (50 ms) while servoing that count as a lost contact
+JOG_AXES = ("x", "y", "z", "rx", "ry", "rz")  # in {g}
+JOG_MAX_STEP = (5.0, 0.05)  # mm, rad per jog command
+JOG_SPEED = (0.01, 0.1)  # m/s, rad/s: how fast x_des moves to a jog target
+
+
+def formation_of(feats: TactileFeatures, mode: str) -> str:
+    """The contact formation the loop acts on: the features' own ("auto") or the operator's."""
+    if not feats.in_contact:
+        return "none"
+    return feats.formation if mode == "auto" else mode
+
+
+def features_to_shat(feats: TactileFeatures, mode: str, a1: int, a2: int, s_des: np.ndarray,
+                     s: np.ndarray, out: np.ndarray) -> bool:
+    """s = (CoP, f, CoC, alpha) of one frame, then s_hat = J_inv s into ``out`` (docs/method.md
+    §4); returns whether the frame counts as an edge. Also used by the replay to recompute
+    s_hat from recorded frames."""
+    s[0], s[1], s[2] = feats.cop[0], feats.cop[1], feats.force
+    s[3], s[4], s[5] = feats.coc[0], feats.coc[1], feats.alpha
+    edge = formation_of(feats, mode) == "edge"
+    # J_inv switches: the phase's a1/a2 apply once an edge is seen (ZMP paper: a1 = 0 until
+    # the edge is long enough to measure); forced by the operator's formation mode.
+    transform_features(s, a1 if edge else 0, a2 if edge else 0, out=out)
+    if not edge:  # alpha_z is defined only for an elongated contact: no error from it
+        out[5] = s_des[5] if np.isfinite(s_des[5]) else 0.0
+    return edge
+
+
+@dataclass
+class TimingStats:
+    """Compute time of each tick (and lateness when paced to the wall clock), bounded ring."""
+
+    capacity: int = 200_000
+    compute_s: np.ndarray = field(init=False)
+    late_s: np.ndarray = field(init=False)
+    n: int = 0
+    overruns: int = 0  # ticks that started more than one period late
+
+    def __post_init__(self) -> None:
+        self.compute_s = np.zeros(self.capacity)
+        self.late_s = np.zeros(self.capacity)
+
+    def add(self, compute: float, late: float, period: float) -> None:
+        i = self.n % self.capacity
+        self.compute_s[i] = compute
+        self.late_s[i] = late
+        self.n += 1
+        if late > period:
+            self.overruns += 1
+
+    def summary(self) -> dict[str, float]:
+        k = min(self.n, self.capacity)
+        if k == 0:
+            return {"ticks": 0}
+        c, l = self.compute_s[:k], self.late_s[:k]
+        return {
+            "ticks": self.n,
+            "compute_mean_us": float(c.mean() * 1e6),
+            "compute_p99_us": float(np.percentile(c, 99) * 1e6),
+            "compute_max_us": float(c.max() * 1e6),
+            "late_p99_ms": float(np.percentile(l, 99) * 1e3),
+            "late_max_ms": float(l.max() * 1e3),
+            "overruns": self.overruns,
+        }
+
+
+@dataclass
+class History:
+    """Per tactile frame: time, s_hat, setpoint, active columns, phase; preallocated."""
+
+    capacity: int
+    t: np.ndarray = field(init=False)
+    s_hat: np.ndarray = field(init=False)
+    s_des: np.ndarray = field(init=False)
+    active: np.ndarray = field(init=False)
+    phase: np.ndarray = field(init=False)  # index into PHASES
+    step: np.ndarray = field(init=False)  # index of the preset's phase
+    contact: np.ndarray = field(init=False)
+    p: np.ndarray = field(init=False)  # measured {s} origin in {g}, m
+    R: np.ndarray = field(init=False)  # measured {s} axes in {g} (columns x, y, z)
+    cop_g: np.ndarray = field(init=False)  # the CoP as a point in {g}, m (NaN without contact)
+    s: np.ndarray = field(init=False)  # the raw features s = (CoP_x, CoP_y, f, CoC_x, CoC_y, alpha_z)
+    f_imp: np.ndarray = field(init=False)  # the impedance's spring force pressing along {s}z, N
+    n: int = 0
+
+    def __post_init__(self) -> None:
+        c = self.capacity
+        self.t = np.zeros(c)
+        self.s_hat = np.zeros((c, 6))
+        self.s_des = np.full((c, 6), np.nan)
+        self.active = np.zeros((c, 6), dtype=bool)
+        self.phase = np.zeros(c, dtype=np.int8)
+        self.step = np.zeros(c, dtype=np.int8)
+        self.contact = np.zeros(c, dtype=bool)
+        self.p = np.zeros((c, 3))
+        self.R = np.zeros((c, 3, 3))
+        self.cop_g = np.full((c, 3), np.nan)
+        self.s = np.zeros((c, 6))
+        self.f_imp = np.zeros(c)
+
+    def _arrays(self) -> tuple[np.ndarray, ...]:
+        return (self.t, self.s_hat, self.s_des, self.active, self.phase, self.step, self.contact,
+                self.p, self.R, self.cop_g, self.s, self.f_imp)
+
+    def add(self, t: float, s_hat: np.ndarray, s_des: np.ndarray, active: np.ndarray,
+            phase: int, step: int, contact: bool, p: np.ndarray, R: np.ndarray, s: np.ndarray,
+            f_imp: float = 0.0) -> None:
+        if self.n >= self.capacity:  # keep the newest: shift by half (rare, bounded memory)
+            h = self.capacity // 2
+            for a in self._arrays():
+                a[:h] = a[self.n - h:self.n]
+            self.n = h
+        i = self.n
+        self.t[i] = t
+        self.s_hat[i] = s_hat
+        self.s_des[i] = s_des
+        self.active[i] = active
+        self.phase[i] = phase
+        self.step[i] = step
+        self.contact[i] = contact
+        self.p[i] = p
+        self.R[i] = R
+        self.s[i] = s
+        self.f_imp[i] = f_imp
+        if contact:  # CoP in {g}: p + R (CoP_x, CoP_y, 0) mm
+            for k in range(3):
+                self.cop_g[i, k] = p[k] + 1e-3 * (R[k, 0] * s[0] + R[k, 1] * s[1])
+        else:
+            self.cop_g[i] = np.nan
+        self.n += 1
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The recorded series (copies of the filled part), for estimators and metrics."""
+        n = self.n
+        return {"t": self.t[:n].copy(), "s_hat": self.s_hat[:n].copy(), "s_des": self.s_des[:n].copy(),
+                "active": self.active[:n].copy(), "phase": self.phase[:n].copy(), "step": self.step[:n].copy(),
+                "contact": self.contact[:n].copy(), "p": self.p[:n].copy(), "R": self.R[:n].copy(),
+                "cop_g": self.cop_g[:n].copy(), "s": self.s[:n].copy(), "f_imp": self.f_imp[:n].copy()}
+
+
+LIFT_CLEARANCE_M = 0.015  # a move to the start pose passes this far above the higher of its ends
+
+
+def lift_over(p0: np.ndarray, p1: np.ndarray, s: float, clearance: float) -> np.ndarray:
+    """A point of the free-space move from p0 to p1 at progress s in [0, 1]: up to
+    ``clearance`` above the higher end (first third), across (second), down to p1 (last),
+    each leg smooth (cosine), so the pad never sweeps through an object between the two."""
+    top = max(p0[2], p1[2]) + clearance
+    leg, k = min(int(s * 3.0), 2), (s * 3.0) % 1.0 if s < 1.0 else 1.0
+    a = 0.5 - 0.5 * np.cos(np.pi * k)
+    if leg == 0:
+        return np.array([p0[0], p0[1], p0[2] + a * (top - p0[2])])
+    if leg == 1:
+        return np.array([p0[0] + a * (p1[0] - p0[0]), p0[1] + a * (p1[1] - p0[1]), top])
+    return np.array([p1[0], p1[1], top + a * (p1[2] - top)])
+
+
+def gaussian_params(preset: TaskPreset) -> GaussianImageParams:
+    """The preset's Gaussian image settings (``"gaussian": {"pixel_mm", "k", "mu"}``, §7)."""
+    spec = dict(preset.gaussian)
+    bad = sorted(set(spec) - {"pixel_mm", "k", "mu", "sigma_floor"})
+    if bad:
+        raise ValueError(f"preset {preset.name}: gaussian.{bad[0]} unknown; valid: pixel_mm, k, mu, sigma_floor")
+    prm = GaussianImageParams(pixel_mm=float(spec.get("pixel_mm", 2.5)), k=int(spec.get("k", 5)),
+                              sigma_floor=float(spec.get("sigma_floor", 0.5)),
+                              mu_mm_per_grey=float(spec.get("mu", 0.05)))
+    prm.validate()
+    return prm
+
+
+def preset_gains(preset: TaskPreset) -> ServoGains:
+    """The default servo gains with the preset's overrides (``"gains": {"kp": {"x": 0.02}, ...}``)."""
+    g = ServoGains()
+    spec = preset.gains
+    for key in ("kp", "ki"):
+        for axis, v in (spec.get(key) or {}).items():
+            if axis not in TWIST_NAMES:
+                raise ValueError(f"preset {preset.name}: gains.{key} names unknown axis {axis!r}")
+            getattr(g, key)[TWIST_NAMES.index(axis)] = float(v)
+    for key in ("max_step_mm", "max_step_rad", "max_offset_mm", "max_offset_rad"):
+        if key in spec:
+            setattr(g, key, float(spec[key]))
+    g.validate()
+    return g
+
+
+def preset_impedance(preset: TaskPreset) -> ImpedanceParams:
+    """The default impedance with the preset's overrides (``"impedance": {"k_trans": 1500}``)."""
+    bad = [k for k in preset.impedance if k not in ImpedanceParams.LIMITS]
+    if bad:
+        raise ValueError(f"preset {preset.name}: impedance names unknown key(s) {bad}; "
+                         f"valid: {', '.join(ImpedanceParams.LIMITS)}")
+    p = replace(ImpedanceParams(), **preset.impedance)
+    p.validate()
+    return p
+
+
+class ControlLoop:
+    """Owns the controller state and runs ticks against a backend."""
+
+    def __init__(self, backend: Backend, preset: TaskPreset, *,
+                 gains: ServoGains | None = None, impedance: ImpedanceParams | None = None,
+                 features: FeatureParams | None = None, safety: SafetyLimits | None = None,
+                 history_s: float = 600.0):
+        for kernels in (features_mod, impedance_mod, servo_mod, gaussian_image_mod, safety_mod):
+            kernels.warm_up()  # load the compiled kernels now, not as a late tick mid-run
+        self.backend = backend
+        self.dt = backend.dt
+        self.model = robot.controller_model()
+        if impedance is None:
+            impedance = preset_impedance(preset)
+        if backend.compensates_gravity:  # the KRC adds g(q) itself: do not add it twice
+            impedance = replace(impedance, gravity=False)
+        self.impedance = CartesianImpedance(
+            self.model, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN,
+            robot.Q_MAX, robot.Q_HOME, impedance)
+        self.servo = TactileServo(gains if gains is not None else preset_gains(preset),
+                                  dt=1.0 / backend.tactile_rate_hz)
+        self.extractor = FeatureExtractor(layout=backend.layout, params=features or FeatureParams())
+        self.gauss: GaussianImager | None = None  # the §7 feature source, built for a preset that uses it
+        self.gauss_features = np.zeros(3)  # S_x, S_y (mm), S_m (grey levels) of the last frame
+        limits = safety or SafetyLimits(max_force_n=preset.max_force_n)
+        self.safety = SafetyMonitor(limits, robot.Q_MIN.copy(), robot.Q_MAX.copy(), robot.QD_MAX.copy())
+        self.timing = TimingStats()
+        self.history = History(int(history_s * backend.tactile_rate_hz) + 16)
+        self.hybrid = HybridExplorer(rate_hz=backend.tactile_rate_hz)  # phases with "hybrid" (surface-follow)
+        self.x_des = Pose()
+        self.backend_error = ""  # the message of the last BackendError, until the backend answers
+        self.s_hat = np.zeros(6)
+        self._s = np.zeros(6)
+        self.features: TactileFeatures | None = None
+        self.last_frame: np.ndarray | None = None
+        self._jog: tuple[np.ndarray, np.ndarray] | None = None
+        self._stepped = False
+        # On a device clock a tick waits for the packet first and answers it before anything
+        # else: the 50 Hz refresh of damping and null space, a new tactile frame's features and
+        # servo step, and the control process's work between ticks all follow the command, so
+        # that they never lengthen the answer to a packet (§8); a frame moves x_des 2 ms later.
+        self._defer = backend.paced_by_device
+        self._waits_first = False  # set after a device-clocked loop's first tick
+        self._pending_p, self._pending_R = np.zeros(3), np.eye(3)  # a perceived frame's pose (_take_frame)
+        self._edge = False
+        self.impedance.defer_slow = self._defer
+        self.load_preset(preset)
+
+    # -- task state ----------------------------------------------------------------------
+    def load_preset(self, preset: TaskPreset) -> None:
+        """Start ``preset`` from the backend's current state (approach phase)."""
+        self.preset = preset
+        self.gauss = None
+        if any(ph.features == "gaussian" for ph in preset.phases):
+            self.gauss = GaussianImager(self.backend.layout, gaussian_params(preset))
+        self.task_controller = make_task_controller(preset, self.dt)  # tapping (active touch), else None
+        self.finished = False  # the task controller is done: headless runs stop early
+        self.safety.limits.max_force_n = preset.max_force_n
+        self.phase_index = 0
+        self._apply_phase(backend_time=self.backend.read_state().t)
+        self.contact_lost = False
+        self.lost_events: list[float] = []
+        self.lost_count = 0
+        self.servo_start_t: float | None = None
+        self.frames = 0
+        self._pending_t: float | None = None  # a perceived frame's time, its servo step due next tick
+        self.max_force = 0.0
+        self.max_true_force = 0.0
+        self.paused = False
+        self._last_frame_t = None
+        st = self.backend.read_state()
+        kin = self.impedance.kinematics(st.q, st.qd)
+        self.x_des.assign(kin.p, kin.R)
+        self._start_approach(st.t, kin.p, kin.R)
+
+    def _apply_phase(self, backend_time: float) -> None:
+        ph = self.preset.phases[self.phase_index]
+        self.s_des = ph.s_des.copy()
+        self.P = ph.P.copy()
+        self.a1, self.a2 = ph.a1, ph.a2
+        self.formation_mode = ph.formation
+        self.phase_name = ph.name
+        self.feature_source = ph.features
+        self.servo.accumulate[:] = [axis in ph.integrate for axis in TWIST_NAMES]
+        self._phase_t0 = backend_time
+        self._phase_p0: np.ndarray | None = None  # set at the phase's first servo frame (with _phase_t0)
+        self._slide_pending = ph.slide is not None
+        self.hybrid.configure(ph.hybrid)
+
+    def _start_approach(self, t: float, p: np.ndarray, R: np.ndarray) -> None:
+        """Guarded approach from (p, R): first to the preset's start pose (in free space, only
+        the first time), then along {s}z until the contact force exceeds its threshold."""
+        self.phase = "approach"
+        self.hybrid.stop()
+        self._approach_t0 = t
+        st = self.preset.start
+        self._move_from = (p.copy(), R.copy())
+        if self.servo_start_t is None and not st.is_identity:
+            R1 = R @ pin_exp3(np.radians(st.rot_deg))
+            p1 = p + 1e-3 * np.asarray(st.offset_mm)
+            self._move_to, self._move_s = (p1, R1), st.duration_s
+        else:
+            self._move_to, self._move_s = (p.copy(), R.copy()), 0.0
+        self._approach_p0 = self._move_to[0].copy()
+        self._approach_dir = self._move_to[1][:, 2].copy()  # {s}z in {g}: towards the object
+
+    def _start_servo(self, t: float, p: np.ndarray, R: np.ndarray, bumpless: bool = False) -> None:
+        """Servo from the setpoint (p, R); ``bumpless`` keeps pressing as the approach did."""
+        self.phase = "servo"
+        self.servo.reset(p, R, bumpless=bumpless)
+        if self.servo_start_t is None:
+            self.servo_start_t = t
+
+    # -- operator commands (validated; a refused command changes nothing) ------------------
+    def set_setpoint(self, name: str, value: float) -> None:
+        v = check_setpoint(name, value)  # raises for unknown names and out-of-range values
+        self.s_des[SHAT_NAMES.index(name)] = v
+
+    def set_projection(self, feature: str, axis: str, on: bool) -> None:
+        """Toggle P[feature, axis]. A feature switched on without a setpoint keeps its
+        current value as setpoint (it holds where it is)."""
+        self.P.set(feature, axis, on)  # raises for disallowed or conflicting entries
+        i = SHAT_NAMES.index(feature)
+        if on and not np.isfinite(self.s_des[i]):
+            lo, hi = SETPOINT_RANGES[feature]
+            self.s_des[i] = float(np.clip(self.s_hat[i], lo, hi))
+
+    def set_switches(self, a1: int | None = None, a2: int | None = None) -> None:
+        for name, v in (("a1", a1), ("a2", a2)):
+            if v is not None and v not in (0, 1):
+                raise ValueError(f"{name} must be 0 or 1, got {v!r}")
+        self.a1 = self.a1 if a1 is None else int(a1)
+        self.a2 = self.a2 if a2 is None else int(a2)
+
+    def set_formation_mode(self, mode: str) -> None:
+        if mode not in FORMATION_MODES:
+            raise ValueError(f"formation mode must be one of {', '.join(FORMATION_MODES)}, got {mode!r}")
+        self.formation_mode = mode
+
+    def emergency_stop(self, reason: str = "operator EMERGENCY STOP") -> None:
+        self.safety.trip(reason)
+        self._freeze()
+
+    def rearm(self) -> tuple[bool, str]:
+        ok, why = self.backend.rearm()
+        if not ok:
+            return False, f"cannot re-arm: {why}"
+        st = self.backend.read_state()
+        kin = self.impedance.kinematics(st.q, st.qd)
+        ok, msg = self.safety.rearm(st.q, kin.p, self.features.force if self.features else 0.0, st.qd)
+        if ok:
+            self.x_des.assign(kin.p, kin.R)
+            if self._in_contact():
+                self._start_servo(st.t, kin.p, kin.R)
+            else:
+                self._start_approach(st.t, kin.p, kin.R)
+        return ok, msg
+
+    def jog(self, axis: str, step: float) -> str:
+        """Move x_des by ``step`` (mm, or rad for rx/ry/rz) along/about an axis of {g}; only while
+        paused and not holding. The setpoint moves there at ``JOG_SPEED`` (rate limit)."""
+        if axis not in JOG_AXES:
+            raise ValueError(f"unknown jog axis {axis!r}; valid: {', '.join(JOG_AXES)}")
+        rot = axis.startswith("r")
+        lim = JOG_MAX_STEP[rot]
+        try:
+            v = float(step)
+        except (TypeError, ValueError):
+            raise ValueError(f"jog step must be a number, got {step!r}") from None
+        if not (np.isfinite(v) and 0 < abs(v) <= lim):
+            raise ValueError(f"jog step must be within +-{lim:g} {'rad' if rot else 'mm'} and not 0, got {step!r}")
+        if self.safety.state != OK:
+            raise ValueError(f"cannot jog while holding ({self.safety.reason}); re-arm first")
+        if not self.paused:
+            raise ValueError("jog only while paused: press Pause first")
+        p, R = (self._jog[0].copy(), self._jog[1].copy()) if self._jog else (self.x_des.p.copy(), self.x_des.R.copy())
+        k = JOG_AXES.index(axis) % 3
+        if rot:
+            w = np.zeros(3)
+            w[k] = v
+            R = so3_exp(w) @ R
+        else:
+            p[k] += v * 1e-3
+            lim_lo, lim_hi = self.safety.limits.workspace_min, self.safety.limits.workspace_max
+            if not np.all((lim_lo + 0.01 <= p) & (p <= lim_hi - 0.01)):
+                raise ValueError(f"jog target {np.round(p * 1e3, 1).tolist()} mm is outside the workspace box "
+                                 "(less 10 mm)")
+        self._jog = (p, R)
+        return f"jog {axis} {v:+g} {'rad' if rot else 'mm'}"
+
+    def _jog_step(self) -> None:
+        p_t, R_t = self._jog
+        d = p_t - self.x_des.p
+        n = float(np.linalg.norm(d))
+        vmax = JOG_SPEED[0] * self.dt
+        self.x_des.p[:] = p_t if n <= vmax else self.x_des.p + d * (vmax / n)
+        w = so3_log(R_t @ self.x_des.R.T)
+        a = float(np.linalg.norm(w))
+        amax = JOG_SPEED[1] * self.dt
+        if a > 1e-12:
+            self.x_des.R[:] = R_t if a <= amax else so3_exp(w * (amax / a)) @ self.x_des.R
+        if n <= vmax and a <= amax:
+            self._jog = None
+
+    def set_paused(self, paused: bool) -> None:
+        self._jog = None
+        if paused and not self.paused:
+            self._freeze()
+        if not paused and self.paused:
+            st = self.backend.read_state()
+            kin = self.impedance.kinematics(st.q, st.qd)
+            if self.phase == "servo":
+                self.servo.reset(kin.p, kin.R)
+            else:
+                self._start_approach(st.t, kin.p, kin.R)
+        self.paused = paused
+
+    def _freeze(self) -> None:
+        self._jog = None
+        self.hybrid.stop()
+        st = self.backend.read_state()
+        kin = self.impedance.kinematics(st.q, st.qd)
+        self.x_des.assign(kin.p, kin.R)
+        self.servo.reset(kin.p, kin.R)
+
+    def _in_contact(self) -> bool:
+        return self.features is not None and self.features.in_contact
+
+    @property
+    def holding(self) -> bool:
+        return self.safety.state != OK or self.paused
+
+    # -- the tick ---------------------------------------------------------------------------
+    def tick(self) -> None:
+        """One control period; a ``BackendError`` holds the pose and is reported, never raised."""
+        self._stepped = False
+        try:
+            self._tick()
+        except BackendError as e:
+            self._backend_failed(str(e), e.latched)
+
+    def _backend_failed(self, msg: str, latched: bool = False) -> None:
+        """Hold; answer the device with the hold torque, and step unless the failing call was
+        the tick's own step (a device-clocked step fails after its next cycle began: one tick
+        is still one cycle)."""
+        self.backend_error = msg
+        self._jog = None
+        self.safety.hold(f"backend: {msg}", latched=latched, replace=True)
+        try:  # hold where the arm is, if the state can still be read
+            st = self.backend.read_state()
+            kin = self.impedance.kinematics(st.q, st.qd)
+            self.x_des.assign(kin.p, kin.R)
+            self.servo.reset(kin.p, kin.R)
+            if self.backend.wants_pose:
+                self._command_pose()
+            self.backend.command_torque(self.impedance.torque(st.q, st.qd, kin.p, kin.R))
+            if not self._stepped:
+                self.backend.step()
+        except BackendError:
+            pass
+
+    def _command_pose(self) -> None:
+        ip = self.impedance.params
+        self.backend.command_pose(self.x_des.p, self.x_des.R, ip.k_trans, ip.k_rot, ip.zeta)
+
+    def _tick(self) -> None:
+        b = self.backend
+        failed = False
+        first = self._waits_first
+        if first:  # a device clock: wait for its packet first, so that whatever runs between
+            self._stepped = True  # ticks (publishing, commands) follows an answer
+            try:
+                b.step()
+            except BackendError as e:  # held and answered; the tick still reads its frame
+                self._backend_failed(str(e), e.latched)
+                failed = True
+        st = b.read_state()
+        kin = self.impedance.kinematics(st.q, st.qd)
+        if self.backend_error and not failed:  # the backend answers again: release its hold
+            self.backend_error = ""
+            if self.safety.state == HOLD and self.safety.reason.startswith("backend:"):
+                self.safety.release_hold()
+        if not self._defer:
+            self._take_frame(st.t, kin)
+            self._move_setpoint(st.t, kin)
+        force = self.features.force if self.features is not None else 0.0
+        prev = self.safety.state
+        if self.safety.check(st.q, kin.p, force, st.qd) == ESTOP and prev != ESTOP:
+            self.x_des.assign(kin.p, kin.R)
+            self.servo.reset(kin.p, kin.R)
+        hyb = self.hybrid.engaged and self.safety.state == OK and not self.paused and self.phase == "servo"
+        p_des = self.hybrid.position_setpoint(kin.p, self.x_des.p) if hyb else self.x_des.p
+        tau = self.impedance.torque(st.q, st.qd, p_des, self.x_des.R)
+        if hyb:  # the normal force through J^T (docs/method.md §6, surface-follow)
+            self.hybrid.add_force(tau, kin.J, self.impedance.tau_max)
+        if b.wants_pose:
+            self._command_pose()
+        b.command_torque(tau)
+        if self._defer:  # a device clock: the frame, the setpoint's motion for the next tick
+            framed = self._take_frame(st.t, kin)  # and the slow refresh once the command is out,
+            self._move_setpoint(st.t, kin)  # on a tick without frame work (a tick or two later)
+            if not framed:
+                self.impedance.after_command(st.q)
+        if not first:  # the simulation's lockstep; a device's first tick (the driver still
+            self._stepped = True  # answers for itself while the loop's first tick warms up)
+            self._waits_first = self._defer
+            b.step()
+
+    def _move_setpoint(self, t: float, kin) -> None:
+        """x_des's motion of one tick: the guarded approach, a task controller, or a jog."""
+        if self.safety.state == OK and not self.paused and self.phase == "approach":
+            self._approach_step(t)
+        elif self.task_controller is not None and self.phase == "servo" and not self.holding:
+            self.task_controller.tick(t, kin.p, kin.R, self.x_des)
+            self.finished = self.task_controller.done
+        elif self._jog is not None and self.paused and self.safety.state == OK:
+            self._jog_step()
+
+    def _take_frame(self, t: float, kin) -> bool:
+        """A new tactile frame's features and servo step, or the tactile watchdog's hold; True
+        if a frame was worked on.
+
+        On a device clock the step is split over two ticks, each after its packet's answer: the
+        frame's features now, its servo step at the next tick (with the pose of this one), so
+        that neither half delays the next packet's answer (§8)."""
+        if self._pending_t is not None:
+            t_frame, self._pending_t = self._pending_t, None
+            self._act(t_frame, self._pending_p, self._pending_R)
+            return True  # the next frame comes 10 ticks later
+        frame = self.backend.poll_tactile()
+        if frame is not None:
+            if not self._defer:
+                self._on_frame(t, frame.pressure, kin.p, kin.R)
+            elif self._perceive(t, frame.pressure):
+                self._pending_t = t
+                self._pending_p[:], self._pending_R[:] = kin.p, kin.R
+            return True
+        if (self.phase in ("servo", "approach") and not self.paused and self._last_frame_t is not None
+                and t - self._last_frame_t > self.safety.limits.tactile_timeout_s):
+            self.safety.hold(f"no tactile frame for {1e3 * (t - self._last_frame_t):.0f} ms",
+                             clears_with_frames=True)
+            self._freeze()
+        return False
+
+    def _approach_step(self, t: float) -> None:
+        """Advance the setpoint by one tick of approach speed (from where it is: a hold that
+        reset it to the measured pose never makes it jump)."""
+        pre = self.preset
+        el = t - self._approach_t0
+        if el < self._move_s:  # to the start pose, over the top: up, across, down
+            (p0, R0), (p1, R1) = self._move_from, self._move_to
+            self.x_des.p[:] = lift_over(p0, p1, el / self._move_s, LIFT_CLEARANCE_M)
+            a = 0.5 - 0.5 * np.cos(np.pi * el / self._move_s)
+            self.x_des.R[:] = R0 @ pin_exp3(a * pin_log3(R0.T @ R1))
+            return
+        d = self._approach_dir
+        travel = float(np.dot(self.x_des.p - self._approach_p0, d))
+        if travel > pre.approach_max_travel_mm * 1e-3:
+            self.safety.hold(f"no contact within {pre.approach_max_travel_mm:.0f} mm of approach")
+            self._freeze()
+            return
+        self.x_des.p += (pre.approach_speed_mm_s * 1e-3 * self.dt) * d
+
+    def _on_frame(self, t: float, pressure: np.ndarray, p: np.ndarray, R: np.ndarray) -> None:
+        """One tactile frame: its features (``_perceive``), then the phase logic and the servo
+        law (``_act``)."""
+        if self._perceive(t, pressure):
+            self._act(t, p, R)
+
+    def _perceive(self, t: float, pressure: np.ndarray) -> bool:
+        """Features (§3) and s_hat (§4) of a frame; False for a bad frame (counted, held on)."""
+        self._last_frame_t = t
+        try:
+            feats = self.extractor.extract(pressure)
+        except ValueError as e:  # a bad frame: keep the last setpoint, count it
+            self.safety.frame_bad(str(e))
+            if self.safety.state == HOLD:
+                self._freeze()
+            return False
+        self.safety.frame_ok()
+        self.features = feats
+        self.last_frame = pressure
+        self.frames += 1
+        self.max_force = max(self.max_force, feats.force)
+        tf = self.backend.truth().get("contact_force_n") if self.backend.is_simulation else None
+        if tf is not None:
+            self.max_true_force = max(self.max_true_force, tf)
+        self._edge = features_to_shat(feats, self.formation_mode, self.a1, self.a2, self.s_des, self._s, self.s_hat)
+        if self.gauss is not None:
+            self._gaussian_source(pressure)
+        return True
+
+    def _act(self, t: float, p: np.ndarray, R: np.ndarray) -> None:
+        """The perceived frame's phase logic and servo step (§5), and its history row."""
+        feats = self.features
+        if not self.holding:
+            self._advance(t, feats, self._edge, p, R)
+        phase_code = PHASES.index("hold" if self.safety.state != OK else ("paused" if self.paused else self.phase))
+        self.history.add(t, self.s_hat, self.s_des, self.P.matrix.any(axis=0), phase_code, self.phase_index,
+                         feats.in_contact, p, R, self._s, self._spring_force(R))
+
+    def _advance(self, t: float, feats: TactileFeatures, edge: bool, p: np.ndarray, R: np.ndarray) -> None:
+        """Phase logic and the servo law for one frame (not while holding)."""
+        if self.phase == "approach":
+            if feats.force > self.preset.contact_force_n:
+                self._start_servo(t, self.x_des.p, self.x_des.R, bumpless=True)
+                if self.task_controller is not None:
+                    self.task_controller.start(t, p, R, self.x_des)
+            return
+        if self.task_controller is not None:  # the task controller moves the arm (tapping)
+            self.task_controller.on_frame(t, self.last_frame)
+            return
+        if not feats.in_contact:
+            self.lost_count += 1
+            if self.lost_count >= LOST_FRAMES:  # contact lost: guarded approach from here
+                self.contact_lost = True
+                self.lost_events.append(t)
+                self._start_approach(t, p, R)
+            return
+        self.lost_count = 0
+        ph = self.preset.phases[self.phase_index]
+        if self._phase_p0 is None:  # the phase's first servo frame: its time and travel start here
+            self._phase_p0 = p.copy()
+            self._phase_t0 = t
+            self._latch(ph)
+        if self._phase_done(ph, t, edge, p) and self.phase_index + 1 < len(self.preset.phases):
+            self.phase_index += 1
+            self._apply_phase(t)
+            self._phase_p0 = p.copy()
+            self.servo.reset(self.x_des.p, self.x_des.R, bumpless=True)
+            ph = self.preset.phases[self.phase_index]
+            if self.gauss is not None:  # s_hat from the new phase's feature source
+                features_to_shat(feats, self.formation_mode, self.a1, self.a2, self.s_des, self._s, self.s_hat)
+                self._gaussian_source(self.last_frame)
+            self._latch(ph)
+        if ph.slide is not None and self._slide_pending:
+            self._start_slide(ph)
+        if ph.wave is not None:  # a setpoint that moves with time (square or triangle wave)
+            self.s_des[SHAT_NAMES.index(ph.wave.feature)] = ph.wave.value(t - self._phase_t0)
+        if ph.hybrid is not None:  # the surface-following paper's safety rule: the phase's position limits
+            why = self.hybrid.outside_limits(p)
+            if why:
+                self.safety.hold(f"phase {ph.name!r}: {why}")
+                self._freeze()
+                return
+        try:
+            x = self.servo.update(self.s_hat, self.s_des, self.P, p, R)
+        except ValueError as e:  # e.g. an active feature without a setpoint: hold, say why
+            self.safety.hold(str(e))
+            self._freeze()
+            return
+        if ph.hybrid is not None:  # translation from the hybrid law, rotation from the servo
+            self.x_des.assign(self.hybrid.update(feats.force, p, R), x.R)
+            return
+        self.x_des.assign(x.p, x.R)
+
+    def _gaussian_source(self, pressure: np.ndarray) -> None:
+        """The Gaussian image's features of this frame (docs/method.md §7); in a phase whose
+        feature source is "gaussian" they replace s_hat's CoP_x, CoP_y and f columns by S_x,
+        S_y (mm) and mu S_m (mm): the barycentre servo is the same PI law (§5) on them."""
+        g = self.gauss_features
+        self.gauss.features(pressure, g)
+        if self.feature_source == "gaussian":
+            self.s_hat[0], self.s_hat[1], self.s_hat[2] = g[0], g[1], self.gauss.params.mu_mm_per_grey * g[2]
+
+    def _latch(self, ph) -> None:
+        """A phase's ``latch`` setpoints take the measured value (the Gaussian-image paper's
+        taught target: the image of a contact the operator or a first phase made)."""
+        for name in ph.latch:
+            i = SHAT_NAMES.index(name)
+            self.s_des[i] = self.s_hat[i]
+
+    def _start_slide(self, ph) -> None:
+        """The setpoint offset that makes an accumulating row slide at the phase's speed:
+        the row moves by K_P G e per servo tick, so e = v / (rate K_P G) (docs/method.md §5),
+        taken from where the contact is when the phase begins."""
+        sl = ph.slide
+        r, c = TWIST_NAMES.index(sl["axis"]), SHAT_NAMES.index(sl["feature"])
+        kp = float(self.servo.gains.kp[r])
+        if kp <= 0.0:
+            raise ValueError(f"sliding along {sl['axis']} needs K_P > 0 on that row")
+        e = sl["speed_mm_s"] / (self.backend.tactile_rate_hz * kp * SIGN_MATRIX[r, c])
+        lo, hi = SETPOINT_RANGES[sl["feature"]]
+        self.s_des[c] = float(np.clip(self.s_hat[c] + e, lo, hi))
+        self._slide_pending = False
+
+    def _spring_force(self, R: np.ndarray) -> float:
+        """The impedance's commanded force along {s}z (N): at rest, the force pressing the object
+        (docs/method.md §5, eq. 1), a force reference that needs no sensor."""
+        w = self.impedance.wrench
+        return float(w[0] * R[0, 2] + w[1] * R[1, 2] + w[2] * R[2, 2])
+
+    def _phase_done(self, ph, t: float, edge: bool, p: np.ndarray) -> bool:
+        """The phase's ``until`` condition (docs/method.md §6)."""
+        u = ph.until
+        if u is None:
+            return False
+        if u == "edge":
+            return edge
+        if "edge" in u:
+            c, f = u["edge"], self.features
+            return (edge and abs(f.alpha) <= float(c.get("max_alpha_rad", np.pi / 2))
+                    and f.n_cells >= int(c.get("min_cells", 0)))
+        if "time_s" in u:
+            return t - self._phase_t0 >= u["time_s"]
+        return float(np.linalg.norm(p - self._phase_p0)) * 1e3 >= u["travel_mm"]
+
+    def _formation(self, feats: TactileFeatures) -> str:
+        return formation_of(feats, self.formation_mode)
+
+    # -- running ------------------------------------------------------------------------------
+    def run(self, duration_s: float, realtime: bool = False, hook=None, hook_every: int = 4) -> None:
+        """Run ``duration_s`` of backend time, as fast as possible or paced to the wall clock.
+
+        ``hook()``, if given, is called after every ``hook_every``-th tick, outside the timed
+        tick (a recorder copying the state, ``console.recording.record.LoopPublisher``)."""
+        n = int(round(duration_s / self.dt))
+        period = self.dt
+        clock, tick, record = time.perf_counter, self.tick, self.timing.add
+        if not realtime and hook is None and not self.backend.paced_by_device:  # lockstep, as fast as possible
+            for _ in range(n):
+                start = clock()
+                tick()
+                record(clock() - start, 0.0, period)
+                if self.finished:  # a task controller that is done ends a headless run
+                    break
+            return
+        gc_was_on = gc.isenabled()
+        gc.disable()  # a full collection can pause for milliseconds: young generation once a second
+        if not realtime:  # as fast as possible with a hook, or the device's packets set the clock
+            for i in range(n):
+                if i % 1000 == 500:
+                    gc.collect(0)
+                start = clock()
+                tick()
+                record(clock() - start, 0.0, period)
+                if hook is not None and i % hook_every == 0:
+                    hook()
+                if self.finished:
+                    break
+            if gc_was_on:
+                gc.enable()
+            return
+        pacer = Pacer(period)
+        for i in range(n):
+            if i % 1000 == 500:
+                gc.collect(0)
+            late = pacer.wait()
+            start = clock()
+            tick()
+            record(clock() - start, late, period)
+            if hook is not None and i % hook_every == 0:
+                hook()
+            pacer.done()
+        if gc_was_on:
+            gc.enable()

@@ -1,0 +1,113 @@
+"""One state record (``console.runtime.shm.STATE_DTYPE``) from a running loop: the part of a record that
+the loop and its backend know (README: architecture).
+
+The control process publishes it every 4 ticks into the shared state block; a headless run
+that records (``console.runs.runner``) fills the same record at the same rate into a local record
+ring. So the console, the recorder and the Foxglove bridge read one format whichever way the
+loop runs. The caller fills what only it knows: ``wall``, ``epoch``, ``seq``, ``ticks``,
+``sim_paused``, ``overruns``, the rate and lateness statistics, ``param_version``,
+``last_cmd_id``, ``scene_version`` and ``message``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from console.model.layout import SensorLayout, layout_for
+from console.runtime.shm import CONTACT_CODES, FORMATION_CODES, PHASE_CODES, SAFETY_CODES, STATE_DTYPE, put_text, text
+from console.law.states import OK
+
+FRAME_CELLS = int(np.prod(STATE_DTYPE["pressure"].shape))  # cells the record's frame slot holds (84)
+_WTS_SHAPE = tuple(STATE_DTYPE["pressure"].shape)
+
+
+def put_frame(r: np.ndarray, frame: np.ndarray, layout: str) -> None:
+    """The frame and its layout into the record: a 6 x 14 frame as it is; a frame of another
+    layout (the Tekscan 4 x 4, the BioTac's 1 x 19) flat into the slot, its cells first, the
+    rest 0, with ``layout_shape`` saying how many and how to fold them (``frame_of``)."""
+    fr = np.asarray(frame)
+    rows, cols = fr.shape if fr.ndim == 2 else (1, fr.size)
+    if fr.shape == _WTS_SHAPE:
+        r["pressure"] = fr
+    else:
+        if fr.size > FRAME_CELLS:
+            raise ValueError(f"layout {layout!r}: {fr.size} taxels do not fit the state record's "
+                             f"{FRAME_CELLS} cells")
+        slot = r["pressure"].reshape(-1)
+        slot[:fr.size] = fr.reshape(-1)
+        slot[fr.size:] = 0.0
+    if (int(r["layout_shape"][0]), int(r["layout_shape"][1])) != (rows, cols):
+        r["layout_shape"] = (rows, cols)
+    if text(r["layout"]) != layout:
+        put_text(r, "layout", layout)
+
+
+def frame_shape(r: np.ndarray) -> tuple[int, int]:
+    """(rows, cols) of the record's frame; (6, 14) for a record that names no layout."""
+    rows, cols = int(r["layout_shape"][0]), int(r["layout_shape"][1])
+    return (rows, cols) if rows * cols else _WTS_SHAPE
+
+
+def frame_of(r: np.ndarray) -> np.ndarray:
+    """The record's tactile frame in its layout's shape (a view of the slot, no copy)."""
+    shape = frame_shape(r)
+    p = r["pressure"]
+    if shape == _WTS_SHAPE:
+        return p
+    return p.reshape(-1)[:shape[0] * shape[1]].reshape(shape)
+
+
+def layout_of(r: np.ndarray) -> SensorLayout:
+    """The layout of the record's frame (``console.model.layout.layout_for`` its name and shape)."""
+    return layout_for(text(r["layout"]), *frame_shape(r))
+
+
+def fill_state(r: np.ndarray, loop, backend, frames_seen: int) -> int:
+    """Fill ``r`` (a 0-d STATE_DTYPE array) from ``loop`` and ``backend``; the tactile image and
+    the features only when the loop processed a new frame since ``frames_seen``. Returns the
+    loop's frame count (the next call's ``frames_seen``)."""
+    L = loop
+    st = backend.read_state()
+    kin = L.impedance.kin
+    r["t"] = st.t
+    r["frames"] = L.frames
+    r["q"] = st.q
+    r["qd"] = st.qd
+    r["tau"] = st.tau
+    r["p_s"] = kin.p
+    r["R_s"] = kin.R
+    r["p_des"] = L.x_des.p
+    r["R_des"] = L.x_des.R
+    if L.frames != frames_seen and L.last_frame is not None:
+        frames_seen = L.frames
+        put_frame(r, L.last_frame, backend.layout.name)
+        ft = L._last_frame_t
+        r["frame_t"] = ft if ft is not None else math.nan
+        f = L.features
+        if f is not None:
+            r["cop"], r["coc"], r["alpha"], r["force"] = f.cop, f.coc, f.alpha, f.force
+            r["contact"] = f.in_contact
+            r["contact_kind"] = CONTACT_CODES.index(f.formation) if f.formation in CONTACT_CODES else 0
+        if backend.is_simulation:
+            r["true_force"] = backend.truth().get("contact_force_n", 0.0)
+    r["s_hat"] = L.s_hat
+    r["s_des"] = L.s_des
+    r["P"] = L.P.matrix
+    r["e_s"], r["u_s"] = L.servo.e_s, L.servo.u_s
+    r["phase_index"], r["phase_count"] = L.phase_index, len(L.preset.phases)
+    r["a1"], r["a2"] = L.a1, L.a2
+    r["formation_mode"] = FORMATION_CODES.index(L.formation_mode)
+    safety = L.safety.state
+    r["safety"] = SAFETY_CODES.index(safety)
+    r["phase"] = PHASE_CODES.index("hold" if safety != OK else ("paused" if L.paused else L.phase))
+    g = L.servo.gains
+    r["kp"], r["ki"] = g.kp, g.ki
+    r["max_step_mm"], r["max_step_rad"] = g.max_step_mm, g.max_step_rad
+    ip = L.impedance.params
+    r["k_trans"], r["k_rot"], r["zeta"] = ip.k_trans, ip.k_rot, ip.zeta
+    put_text(r, "task", L.preset.name)
+    put_text(r, "phase_name", L.phase_name)
+    put_text(r, "backend", backend.name)
+    put_text(r, "reason", L.safety.reason)
+    return frames_seen

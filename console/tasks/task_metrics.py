@@ -1,0 +1,205 @@
+"""Per-task metrics of a run, beside the common ones of ``RunResult.metrics`` (docs/method.md §6).
+
+Each preset names its metrics in ``task.metrics``; each is computed here from the run's
+recorded series with the estimators of ``console/law/estimators.py``, and compared with ground
+truth the backend measures independently (``Backend.ground_truth``; None on hardware).
+
+- ``force_error_n`` (every task): RMS of f - f_des over the servo frames where f is servoed.
+- ``alignment``: ``aligned`` and ``final_misalignment_deg`` (task A).
+- ``stiffness``: ``stiffness_profile`` = position, estimate and truth along the rod (task B).
+- ``ellipse``: ``ellipse_axes_mm`` = [major, minor] full axes, with the truth (task C).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from console.law import estimators
+from console.model.jacobian import SHAT_NAMES
+from console.law.states import PHASES
+
+F = SHAT_NAMES.index("f")
+SERVO = PHASES.index("servo")
+ALIGN_MAX_ZMP_MM = 0.5
+ALIGN_MAX_DEG = 3.0
+FINAL_S = 1.0
+
+
+def force_error_n(series: dict[str, np.ndarray]) -> float | None:
+    sel = (series["phase"] == SERVO) & series["active"][:, F] & np.isfinite(series["s_des"][:, F])
+    if not sel.any():
+        return None
+    e = series["s_hat"][sel, F] - series["s_des"][sel, F]
+    return float(np.sqrt(np.mean(e * e)))
+
+
+def _final(series: dict[str, np.ndarray]) -> np.ndarray:
+    t = series["t"]
+    return t >= t[-1] - FINAL_S
+
+
+def alignment(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Aligned: an edge contact at the end of the run, |DZMP_x| = |CoC_x - CoP_x| < 0.5 mm (mean
+    of the last second), the pad's x axis within 3 deg of the object's axis (ground truth), and
+    no safety stop. The misalignment is the angle between {s}x and the object's axis."""
+    loop, cfg = result.loop, result.preset.task
+    fin = _final(series) & series["contact"]
+    zmp = float(np.mean(series["s"][fin, 3] - series["s"][fin, 0])) if fin.any() else math.nan
+    pose = loop.backend.ground_truth("body_pose", body=cfg.get("object_body", ""))
+    mis = None
+    if pose is not None:
+        axis = pose[1] @ np.asarray(cfg.get("object_axis", [0.0, 1.0, 0.0]), float)
+        x_s = series["R"][-1][:, 0]
+        mis = float(np.degrees(np.arccos(min(1.0, abs(float(axis @ x_s)) / np.linalg.norm(axis)))))
+    edge = loop.features is not None and loop.features.formation == "edge"
+    aligned = bool(edge and fin.any() and abs(zmp) < ALIGN_MAX_ZMP_MM and loop.safety.state == "ok"
+                   and (mis is None or mis < ALIGN_MAX_DEG))
+    return {"aligned": aligned, "final_misalignment_deg": mis, "final_zmp_x_mm": zmp}
+
+
+def stiffness(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
+    cfg = result.preset.task.get("stiffness", {})
+    try:
+        prof = estimators.stiffness_profile(series, tuple(cfg.get("probe_steps", (0, 1))),
+                                            int(cfg.get("slide_step", 2)), estimators.PadCompliance.load())
+    except ValueError as e:
+        return {"stiffness_profile": None, "stiffness_error": str(e)}
+    f_slide = result.preset.values.get("force_n", 5.0)
+    truth = result.loop.backend.ground_truth("stiffness", points=prof["points_g"], force_n=f_slide)
+    out = {"position_mm": prof["position_mm"].tolist(), "estimate_n_per_mm": prof["estimate_n_per_mm"].tolist(),
+           "truth_n_per_mm": None if truth is None else np.asarray(truth).tolist()}
+    m: dict[str, Any] = {"stiffness_profile": out, "stiffness_start_n_per_mm": prof["k0_n_per_mm"],
+                         "explored_mm": float(prof["position_mm"][-1] + 5.0) if len(prof["position_mm"]) else 0.0}
+    if truth is not None and len(truth):
+        err = np.abs(prof["estimate_n_per_mm"] - truth) / np.asarray(truth)
+        m["stiffness_within_10pct_share"] = float(np.mean(err <= 0.10))
+    return m
+
+
+def ellipse(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
+    cfg = result.preset.task.get("ellipse", {})
+    facts = result.loop.backend.ground_truth("scene") or {}
+    table_z = facts.get("table_top_z", cfg.get("table_top_z"))
+    steps = cfg.get("steps")
+    pts = estimators.contact_point_cloud(series, steps)
+    m: dict[str, Any] = {"ellipse_axes_mm": None}
+    if table_z is None or len(pts) < 20:
+        return m
+    axis = np.asarray(cfg.get("roll_axis_g", [0.0, 1.0, 0.0]), float)  # the rolling direction in {g}
+    # The pad presses into the object at the working force: its face sits lower than the object's
+    # top. The first touch of the guarded approach sees the top unloaded; the lowest contacts of the
+    # roll (lying flat, pressed) are lower by the sink, which is put back on every point.
+    first = np.nonzero(series["contact"])[0]
+    flat = pts[:, 2] <= pts[:, 2].min() + 2e-5
+    sink = float(series["cop_g"][first[0], 2] - np.median(pts[flat, 2])) if first.size else 0.0
+    m["pad_sink_mm"] = 1e3 * sink
+    try:
+        est = estimators.ellipse_from_rolling(pts @ axis, pts[:, 2] + max(sink, 0.0) - table_z)
+    except ValueError as e:
+        m["ellipse_error"] = str(e)
+        return m
+    m["ellipse_axes_mm"] = [est["major_mm"], est["minor_mm"]]
+    m["ellipse_perimeter_mm"] = est["perimeter_mm"]
+    if "ellipse_axes_m" in facts:
+        true = [1e3 * v for v in facts["ellipse_axes_m"]]
+        m["ellipse_axes_true_mm"] = true
+        m["ellipse_axes_error_pct"] = [100.0 * abs(e - t) / t for e, t in zip(m["ellipse_axes_mm"], true)]
+    return m
+
+
+BARY_BAND_MM = 0.5  # |S_y - S*_y| at convergence (the servo's band)
+BARY_MAG_PCT = 10.0  # |S_m - S*_m| / S*_m at convergence
+
+
+def gaussian_barycenter(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The barycentre servo on the Gaussian image (docs/method.md §7): in the last second of
+    its phase, the mean S_y against S*_y and S_m against the taught S*_m; ``converged`` when
+    both are within their bands (0.5 mm, 10 %) with no safety stop and no lost contact."""
+    loop = result.loop
+    mu = loop.gauss.params.mu_mm_per_grey if loop.gauss is not None else math.nan
+    idx = [i for i, ph in enumerate(result.preset.phases) if ph.features == "gaussian"]
+    sel = np.isin(series["step"], idx) & (series["phase"] == SERVO) & series["contact"]
+    out: dict[str, Any] = {"layout": loop.backend.layout.name, "converged": False}
+    if not sel.any():
+        return out
+    t = series["t"]
+    fin = sel & (t >= t[-1] - FINAL_S)
+    if not fin.any():
+        return out
+    sy, sy_des = float(np.mean(series["s_hat"][fin, 1])), float(np.mean(series["s_des"][fin, 1]))
+    sm, sm_des = float(np.mean(series["s_hat"][fin, 2])) / mu, float(np.mean(series["s_des"][fin, 2])) / mu
+    err_y, err_m = abs(sy - sy_des), 100.0 * abs(sm - sm_des) / sm_des if sm_des > 0 else math.inf
+    e = np.abs(series["s_hat"][sel, 1] - series["s_des"][sel, 1])
+    bad = np.nonzero(e > BARY_BAND_MM)[0]
+    ts = t[sel]
+    conv_t = None if e[-1] > BARY_BAND_MM else float(ts[bad[-1] + 1] - ts[0]) if bad.size else 0.0
+    out.update({"S_y_mm": sy, "S_y_target_mm": sy_des, "S_m": sm, "S_m_target": sm_des,
+                "barycenter_error_mm": err_y, "magnitude_error_pct": err_m, "converge_time_s": conv_t,
+                "converged": bool(err_y <= BARY_BAND_MM and err_m <= BARY_MAG_PCT and loop.safety.state == "ok"
+                                  and not loop.contact_lost)})
+    return out
+
+
+METRICS = {"alignment": alignment, "stiffness": stiffness, "ellipse": ellipse,
+           "gaussian-barycenter": gaussian_barycenter}
+def polyline_distance(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Distance of each point (n, 2) to a polyline (m, 2), vectorized over points and segments."""
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    L2 = np.maximum((ab * ab).sum(1), 1e-18)
+    ap = points[:, None, :] - a[None]
+    u = np.clip((ap * ab[None]).sum(2) / L2[None], 0.0, 1.0)
+    d = ap - u[..., None] * ab[None]
+    return np.sqrt((d * d).sum(2)).min(axis=1)
+
+
+def active_touch(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The tapped path against the true perimeter (active-touch tasks, docs/method.md §6b):
+    ``path_mm`` = the {s} origin at the bottom of every tap (x, y in {g}, mm); ``rms_error_mm`` =
+    RMS distance of those points to the object's edge or ridge line (the scene's geometry);
+    ``turn_deg`` = the angle the taps swept about the object's centre; ``completed`` = at least
+    one full turn (360 deg) without a safety stop; ``taps``; ``decisions`` (angle decisions)."""
+    ctl = result.loop.task_controller
+    snap = ctl.snapshot() if ctl is not None else {"points_m": np.zeros((0, 3))}
+    pts = np.asarray(snap["points_m"], float).reshape(-1, 3)[:, :2]
+    facts = result.loop.backend.ground_truth("scene") or {}
+    m: dict[str, Any] = {"taps": int(len(pts)), "path_mm": (1e3 * pts).round(3).tolist(), "completed": False,
+                         "rms_error_mm": None, "turn_deg": 0.0, "flips": snap.get("flips", 0)}
+    if ctl is not None:
+        m["decisions"] = sum(1 for d in ctl.log.decisions if d.theta_dec_deg is not None)
+    line = facts.get("perimeter_xy_m")
+    if line is None or len(pts) == 0:
+        return m
+    line = np.asarray(line, float)
+    err = polyline_distance(pts, line)
+    c = np.asarray(facts["centre_xy_m"], float)
+    ang = np.unwrap(np.arctan2(pts[:, 1] - c[1], pts[:, 0] - c[0]))
+    turn = float(np.degrees(abs(ang[-1] - ang[0]))) if len(ang) > 1 else 0.0
+    m.update(rms_error_mm=float(1e3 * np.sqrt(np.mean(err * err))), max_error_mm=float(1e3 * err.max()),
+             turn_deg=turn, completed=bool(turn >= 360.0 and result.loop.safety.state == "ok"),
+             perimeter_mm=(1e3 * line).round(3).tolist())
+    return m
+
+
+METRICS["active_touch"] = active_touch
+
+from console.tasks import terrain_metrics  # noqa: E402  (roll-terrain, tray-balance, surface-follow)
+
+METRICS.update(terrain_metrics.METRICS)
+
+
+def task_metrics(result) -> dict[str, Any]:
+    """The preset's own metrics and the force error, for the metrics JSON."""
+    series = result.loop.history.series()
+    out: dict[str, Any] = {"force_error_n": force_error_n(series) if series["t"].size else None}
+    for name in result.preset.task.get("metrics", []):
+        if name not in METRICS:
+            raise ValueError(f"preset {result.preset.name}: unknown metric {name!r}; valid: {', '.join(METRICS)}")
+        out.update(METRICS[name](result, series))
+    return out
+
+from console.tasks.task_metrics_zmp import METRICS as _ZMP_METRICS  # noqa: E402  (the ZMP paper's tasks)
+
+METRICS.update(_ZMP_METRICS)
