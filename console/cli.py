@@ -344,9 +344,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
         print(f"tactile-console tune: error: {e}", file=sys.stderr)
         return 1
     if args.results is not None and status == 0:
-        from console.runs.results_tune import write_fragment
+        from console.runs.results import write_tune_fragment
 
-        print(f"tune: report fragment {write_fragment(spec, args.results, backend_factory('sim'))}")
+        print(f"tune: report fragment {write_tune_fragment(spec, args.results, backend_factory('sim'))}")
     return status
 
 

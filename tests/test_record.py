@@ -306,7 +306,8 @@ approach_speed = 8
 
 def test_params_file_round_trip_and_apply(tmp_path):
     from console.runtime.loop import ControlLoop
-    from console.runtime.params_file import apply_params, dump_params, load_params_file, parse_params
+    from console.runtime.commands import apply_params
+    from console.runtime.params_file import dump_params, load_params_file, parse_params
     from console.tasks.presets import load_preset
 
     f = tmp_path / "p.toml"

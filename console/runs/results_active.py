@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from console.runs.results import Entry, Run, _m, _plt, _save
+from console.runs.report import Entry, Run, metrics_of, pyplot, save_figure
 
 DISK_GAINS = ((0.5, 1.0, 1.1), (1.0, 1.0, 2.3), (0.5, 0.5, 1.0), (1.0, 0.5, 0.7))  # g_r, g_theta, paper RMS mm
 DISK_S = 300.0  # simulated seconds at most: a circuit ends the run (about 140 s)
@@ -25,18 +25,18 @@ def _fmt(m: dict) -> str:
 
 
 def _disk_verdict(rs):
-    parts = [f"(g_r, g_theta) = ({gr:g}, {gt:g}): {_fmt(_m(r))} [paper {p:g} mm]"
+    parts = [f"(g_r, g_theta) = ({gr:g}, {gt:g}): {_fmt(metrics_of(r))} [paper {p:g} mm]"
              for (gr, gt, p), r in zip(DISK_GAINS, rs)]
-    best = _m(rs[-1])
+    best = metrics_of(rs[-1])
     ok = bool(best["completed"] and best["rms_error_mm"] is not None and best["rms_error_mm"] <= 0.7)
     return ok, "; ".join(parts)
 
 
 def _path_plot(rs, path, titles, suptitle):
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(rs), figsize=(max(3.2 * len(rs), 5.0), 3.6))
     for ax, r, title in zip(np.atleast_1d(axes), rs, titles):
-        m = _m(r)
+        m = metrics_of(r)
         per = np.asarray(m.get("perimeter_mm") or np.zeros((0, 2)))
         pts = np.asarray(m["path_mm"]).reshape(-1, 2)
         if len(per):
@@ -50,7 +50,7 @@ def _path_plot(rs, path, titles, suptitle):
         ax.set_xlabel("x (mm)")
     np.atleast_1d(axes)[0].set_ylabel("y (mm)")
     np.atleast_1d(axes)[0].legend(loc="lower left", fontsize=7)
-    _save(fig, path, suptitle, fontsize=10)
+    save_figure(fig, path, suptitle, fontsize=10)
 
 
 def _disk_plot(rs, path):
@@ -59,7 +59,7 @@ def _disk_plot(rs, path):
 
 
 def _ridge_verdict(rs):
-    ms = [_m(r) for r in rs]
+    ms = [metrics_of(r) for r in rs]
     ok = all(m["completed"] for m in ms)
     return ok, f"circle: {_fmt(ms[0])}; spiral: {_fmt(ms[1])}"
 
@@ -72,7 +72,7 @@ VOLUTE_PAPER_RMS_MM = 1.2
 
 
 def _volute_verdict(rs):
-    m = _m(rs[0])
+    m = metrics_of(rs[0])
     ok = bool(m["completed"] and m["rms_error_mm"] is not None and m["rms_error_mm"] <= VOLUTE_PAPER_RMS_MM)
     de = rs[0].preset.task.get("active_touch", {}).get("de_mm", "?")
     return ok, (f"(g_r, g_theta) = (1, 0.5), step {de} mm (the disk's: 3 mm; docs/method.md §10, item 26): "

@@ -3,7 +3,7 @@ simulated WTS-0614 and on the simulated Tekscan 4 x 4 film, with the same law an
 Registered in ``console/runs/results.py`` ENTRIES."""
 from __future__ import annotations
 
-from console.runs.results import Entry, Run, _m, _plt, _save
+from console.runs.report import Entry, Run, metrics_of, pyplot, save_figure
 
 LAYOUTS = ("wts0614", "tekscan-4x4")
 
@@ -11,7 +11,7 @@ LAYOUTS = ("wts0614", "tekscan-4x4")
 def _verdict(rs):
     parts, ok = [], True
     for r in rs:
-        m = _m(r)
+        m = metrics_of(r)
         ok &= bool(m.get("converged"))
         t = m.get("converge_time_s")
         parts.append(f"{m['layout']}: S_y {m.get('S_y_mm', float('nan')):+.2f} mm (target 0), S_m within "
@@ -21,7 +21,7 @@ def _verdict(rs):
 
 
 def _plot(rs, path):
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(2, 1, figsize=(6, 4.5), sharex=True)
     for r in rs:
         s = r.loop.history.series()
@@ -35,7 +35,7 @@ def _plot(rs, path):
     ax[1].set_ylabel("S_m / S*_m - 1 (%)")
     ax[1].set_xlabel("time (s)")
     ax[0].legend(loc="lower right")
-    _save(fig, path, "Barycentre servo on the Gaussian image: WTS-0614 and Tekscan 4 x 4 (same law, same gains)")
+    save_figure(fig, path, "Barycentre servo on the Gaussian image: WTS-0614 and Tekscan 4 x 4 (same law, same gains)")
 
 
 ENTRIES = [

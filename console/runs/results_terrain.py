@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from console.runs.results import Entry, Run, _m, _plt, _save
+from console.runs.report import Entry, Run, metrics_of, pyplot, save_figure
 
 F = 2  # the force column of s_hat
 
@@ -18,7 +18,7 @@ def _log(r):
 
 # -- roll-terrain ------------------------------------------------------------------------------------
 def _terrain_verdict(rs):
-    z, n = _m(rs[0]), _m(rs[1])
+    z, n = metrics_of(rs[0]), metrics_of(rs[1])
     ok = (z["force_rms_error_n"] < n["force_rms_error_n"] and z["max_tilt_deg"] < n["max_tilt_deg"])
     return ok, (f"with ZMP: force RMS error {z['force_rms_error_n']:.2f} N (true force {z['force_rms_error_true_n']:.2f} N), "
                 f"max tilt {z['max_tilt_deg']:.2f} deg, {z['contact_losses']} contact losses; without: "
@@ -36,7 +36,7 @@ def _lean_deg(r):
 
 
 def _terrain_plot(rs, path):
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(3, 1, figsize=(6.4, 6.4), sharex=True)
     for r, lab, c in ((rs[1], "without ZMP (w_x held)", "tab:red"), (rs[0], "with ZMP: P[ZMP_y, w_x]", "k")):
         s, lean, cyl = _lean_deg(r)
@@ -59,12 +59,12 @@ def _terrain_plot(rs, path):
         ins.legend(fontsize=5, loc="upper left")
     ins.set_title("rails (mm)", fontsize=6)
     ins.tick_params(labelsize=5)
-    _save(fig, path, "Rolling a cylinder over rugged terrain (ZMP paper 3.2.2, Fig. 5 f)")
+    save_figure(fig, path, "Rolling a cylinder over rugged terrain (ZMP paper 3.2.2, Fig. 5 f)")
 
 
 # -- tray-balance ------------------------------------------------------------------------------------
 def _tray_verdict(rs):
-    m, b = _m(rs[0]), _m(rs[1])
+    m, b = metrics_of(rs[0]), metrics_of(rs[1])
     ok = m["max_tilt_deg"] is not None and m["max_tilt_deg"] <= 1.0 and m["contact_kept"]
     return ok, (f"max tilt {m['max_tilt_deg']:.2f} deg (roll {m['max_roll_deg']:.2f}, pitch {m['max_pitch_deg']:.2f}) "
                 f"while the mass crosses {m['mass_travel_mm']:.0f} mm; the grasp point moved {m['grasp_travel_mm']:.1f} mm "
@@ -73,7 +73,7 @@ def _tray_verdict(rs):
 
 
 def _tray_plot(rs, path):
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(3, 1, figsize=(6.4, 6.0), sharex=True)
     for r, lab, c in ((rs[1], "grasp not servoed", "tab:red"), (rs[0], "grasp follows CoP_y", "k")):
         s, log = r.loop.history.series(), _log(r)
@@ -91,12 +91,12 @@ def _tray_plot(rs, path):
     ax[2].set_xlabel("time (s)")
     ax[0].legend(loc="upper left", fontsize=7)
     ax[2].legend(loc="upper left", fontsize=7)
-    _save(fig, path, "Keeping a hinged tray level as a mass crosses it (ZMP paper 3.2.3, Fig. 8 c)")
+    save_figure(fig, path, "Keeping a hinged tray level as a mass crosses it (ZMP paper 3.2.3, Fig. 8 c)")
 
 
 # -- surface-follow ----------------------------------------------------------------------------------
 def _surface_verdict(rs):
-    a, b = _m(rs[0]), _m(rs[1])
+    a, b = metrics_of(rs[0]), metrics_of(rs[1])
     ok = a["contact_kept"] and b["contact_kept"] and a["profile_error_rms_mm"] <= 1.0
     return ok, (f"analog: contact kept {a['contact_kept']}, profile error {a['profile_error_rms_mm']:.2f} mm RMS "
                 f"(mean {a['profile_error_mean_mm']:+.2f} mm: the cover's compression), normal force RMS error "
@@ -106,7 +106,7 @@ def _surface_verdict(rs):
 
 
 def _surface_plot(rs, path):
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(9.5, 3.8))
     facts = rs[0].loop.backend.ground_truth("scene")
     c, R = np.asarray(facts["surface_axis_point"]), facts["surface_radius_m"]
@@ -127,7 +127,7 @@ def _surface_plot(rs, path):
     ax[1].set_ylabel("N")
     ax[1].set_ylim(0, 2 * rs[0].preset.values["force_n"])
     ax[1].legend(loc="lower right", fontsize=7)
-    _save(fig, path, "Hybrid force/position surface following (surface-following paper, Fig. 4-5)")
+    save_figure(fig, path, "Hybrid force/position surface following (surface-following paper, Fig. 4-5)")
 
 
 ENTRIES: list[Entry] = [

@@ -14,12 +14,15 @@ Two steps, both re-runnable:
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
 
 from console.model.paths import DOCS_DIR
+from console.runs.report import Entry, Run, metrics_of, pyplot, save_figure
+from console.runs.trial import TuneSpec
+from console.runs.tune_report import plot_map
+from console.runs.tune_space import ParamSpace
 from console.tasks.presets import load_params_toml
 
 DOCS_RESULTS = DOCS_DIR / "results"
@@ -27,19 +30,17 @@ MIN_GAIN = 0.20  # the tuned values settle at least 20 % faster than the default
 DEFAULT_HOLDOUT = (3, 4, 5)
 
 
-def _stored(task: str) -> tuple[dict, dict]:
-    """(best values, tune document) stored for ``task``; empty if the tune was not run."""
-    toml, js = DOCS_RESULTS / f"tune-{task}.toml", DOCS_RESULTS / f"tune-{task}.json"
+def _stored(task: str, where: Path = DOCS_RESULTS) -> tuple[dict, dict]:
+    """(best values, tune document) stored for ``task`` in ``where``; empty if the tune was not run."""
+    toml, js = where / f"tune-{task}.toml", where / f"tune-{task}.json"
     values = load_params_toml(toml) if toml.exists() else {}
     doc = json.loads(js.read_text()) if js.exists() else {}
     return values, doc
 
 
-def tune_entry(task: str):
-    """The report entry of the stored tune of ``task`` (an ``console.runs.results.Entry``)."""
-    from console.runs.results import Entry, Run, _m, _plt, _save
-
-    values, doc = _stored(task)
+def tune_entry(task: str, where: Path = DOCS_RESULTS) -> Entry:
+    """The report entry of the tune of ``task`` stored in ``where``."""
+    values, doc = _stored(task, where)
     seeds = tuple(doc.get("holdout_seeds") or DEFAULT_HOLDOUT)
     duration = float(doc.get("duration_s", 6.0))
     runs = ([Run(task, duration, {}, seed=s, label=f"defaults, seed {s}") for s in seeds]
@@ -49,9 +50,9 @@ def tune_entry(task: str):
     def verdict(rs):
         if not values:
             return False, f"no stored tune: run `tactile-console tune --task {task} --results docs`"
-        d = [_m(r)["settle_time_s"] for r in rs[:n]]
-        t = [_m(r)["settle_time_s"] for r in rs[n:]]
-        lost = sum(_m(r)["contact_lost"] for r in rs[n:])
+        d = [metrics_of(r)["settle_time_s"] for r in rs[:n]]
+        t = [metrics_of(r)["settle_time_s"] for r in rs[n:]]
+        lost = sum(metrics_of(r)["contact_lost"] for r in rs[n:])
         if any(v is None for v in d + t):
             return False, f"a run did not settle (defaults {d}, tuned {t})"
         md, mt = float(np.median(d)), float(np.median(t))
@@ -70,11 +71,7 @@ def tune_entry(task: str):
                     f"--duration {duration:g}`")
 
     def plot(rs, path):
-        from console.runs.tune import TuneSpec
-        from console.runs.tune_report import plot_map
-        from console.runs.tune_space import ParamSpace
-
-        plt = _plt()
+        plt = pyplot()
         fig, ax = plt.subplots(1, 2, figsize=(12, 4.6), gridspec_kw={"width_ratios": [2.2, 1]})
         if doc.get("trials"):
             space = [ParamSpace(s["name"], s["lo"], s["hi"], s["log"], tuple(s["values"]), s["integer"],
@@ -84,8 +81,8 @@ def tune_entry(task: str):
                      title=f"tune of {task}: {len(doc['trials'])} trials, settle time (median of seeds "
                            f"{', '.join(map(str, doc['seeds']))})")
         x = np.arange(n)
-        d = [_m(r)["settle_time_s"] or np.nan for r in rs[:n]]
-        t = [_m(r)["settle_time_s"] or np.nan for r in rs[n:]]
+        d = [metrics_of(r)["settle_time_s"] or np.nan for r in rs[:n]]
+        t = [metrics_of(r)["settle_time_s"] or np.nan for r in rs[n:]]
         ax[1].bar(x - 0.2, d, 0.4, label="defaults", color="0.6")
         ax[1].bar(x + 0.2, t, 0.4, label="tuned", color="tab:red")
         ax[1].set_xticks(x)
@@ -93,7 +90,7 @@ def tune_entry(task: str):
         ax[1].set_ylabel("settle time (s)")
         ax[1].set_title("held-out seeds (not used in the search)", fontsize=9)
         ax[1].legend()
-        _save(fig, path, f"Tuning {task} on Ray Tune with Optuna: map of the search, defaults against the best values")
+        save_figure(fig, path, f"Tuning {task} on Ray Tune with Optuna: map of the search, defaults against the best values")
 
     return Entry(f"tune-{task}", f"Tuned gains: {task}",
                  "the active-touch seed chose its gains by hand from four pairs (learning them is future work); "
@@ -104,21 +101,3 @@ def tune_entry(task: str):
 def entries() -> list:
     """The entries ``console/runs/results.py`` registers."""
     return [tune_entry("edge-servo")]
-
-
-def write_fragment(spec, docs: Path, backend_factory) -> Path:
-    """After ``tune --results DOCS``: store the tune beside the report and run its entry."""
-    from console.runs import results
-
-    if spec.task != "edge-servo":
-        raise ValueError(f"no results entry for a tune of {spec.task}; valid: edge-servo")
-    dest = docs / "results"
-    dest.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(spec.out / "best.toml", dest / f"tune-{spec.task}.toml")
-    shutil.copyfile(spec.out / "trials.json", dest / f"tune-{spec.task}.json")
-    global DOCS_RESULTS
-    DOCS_RESULTS = dest
-    fresh = tune_entry(spec.task)
-    results.ENTRIES[:] = [fresh if e.name == fresh.name else e for e in results.ENTRIES]
-    results.main(backend_factory, docs, [fresh.name])
-    return dest / f"{fresh.name}.md"

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from console.model.jacobian import SHAT_NAMES
-from console.runs.results import Entry, Run, _m, _plt, _save
+from console.runs.report import Entry, Run, metrics_of, pyplot, save_figure
 
 GREEN, RED, BLUE = "tab:green", "tab:red", "tab:blue"  # the seed's colours: desired, feedback, observer
 
@@ -28,7 +28,7 @@ def _steps_ok(m: dict) -> bool:
 
 
 def _step_verdict(rs):
-    m = _m(rs[0])
+    m = metrics_of(rs[0])
     unit = {"CoP_x": "mm", "CoP_y": "mm", "f": "N"}
     parts = [f"{s['feature']} {s['size']:+g} {unit[s['feature']]}: rise {_fmt(s['rise_time_s'])} s, overshoot "
              f"{_fmt(s['overshoot_pct'], '.1f')} %, settling {_fmt(s['settling_time_s'])} s, e_ss "
@@ -38,8 +38,8 @@ def _step_verdict(rs):
 
 
 def _step_plot(rs, path):
-    plt = _plt()
-    m, s = _m(rs[0]), rs[0].loop.history.series()
+    plt = pyplot()
+    m, s = metrics_of(rs[0]), rs[0].loop.history.series()
     sel = s["contact"]
     fig, ax = plt.subplots(3, 1, figsize=(6.4, 6), sharex=True)
     for a, name, lab in zip(ax, ("CoP_x", "CoP_y", "f"), ("CoP_x (mm)", "CoP_y (mm)", "f (N)")):
@@ -56,7 +56,7 @@ def _step_plot(rs, path):
         a.set_ylabel(lab)
     ax[0].legend(loc="upper right", fontsize=7)
     ax[-1].set_xlabel("time (s)  (x: new setpoint, diamond: end of the transient, 5 % band)")
-    _save(fig, path, "CoC/CoP and force step responses, P = diag(1,1,1,0,0,0) (ZMP paper Fig. 3)")
+    save_figure(fig, path, "CoC/CoP and force step responses, P = diag(1,1,1,0,0,0) (ZMP paper Fig. 3)")
 
 
 # -- zmp-square-wave -----------------------------------------------------------------------------------------
@@ -72,7 +72,7 @@ def _wave_ok(m: dict) -> bool:
 
 
 def _wave_verdict(rs):
-    m = _m(rs[0])
+    m = metrics_of(rs[0])
     full = [h for h in m.get("half_periods") or [] if h["complete"]]
     v = rs[0].preset.values
     per = ", ".join(f"{h['reach_s']:.2f}" if h["reach_s"] is not None else "never" for h in full)
@@ -86,7 +86,7 @@ def _wave_verdict(rs):
 
 
 def _wave_plot(rs, path):
-    plt = _plt()
+    plt = pyplot()
     s = rs[0].loop.history.series()
     c = SHAT_NAMES.index("ZMP_x")
     sel = s["contact"] & (s["step"] == 1)
@@ -99,7 +99,7 @@ def _wave_plot(rs, path):
     ax[1].plot(s["t"][sel], tilt[sel], color=BLUE, lw=1)
     ax[1].set_ylabel("pad tilt about {s}y (deg)")
     ax[1].set_xlabel("time (s)")
-    _save(fig, path, "ZMP_x square wave on a foam block, P = diag(0,0,0,0,1,0), a1 = 1 (ZMP paper Fig. 4e)")
+    save_figure(fig, path, "ZMP_x square wave on a foam block, P = diag(0,0,0,0,1,0), a1 = 1 (ZMP paper Fig. 4e)")
 
 
 # -- bar-explore -------------------------------------------------------------------------------------------------
@@ -112,7 +112,7 @@ def _bar_ok(m: dict) -> bool:
 
 
 def _bar_verdict(rs):
-    m, r = _m(rs[0]), rs[0]
+    m, r = metrics_of(rs[0]), rs[0]
     s = r.loop.history.series()
     at = [f"{_phase_time(s, i):.1f} s" for i in range(len(r.preset.phases))]
     return _bar_ok(m), (f"{len(m['phases_reached']) - 1} of {len(r.preset.phases)} preset phases after the approach "
@@ -130,7 +130,7 @@ def _phase_time(s, step: int) -> float:
 def _bar_plot(rs, path):
     from console.law.estimators import contact_point_cloud
 
-    plt = _plt()
+    plt = pyplot()
     r = rs[0]
     s = r.loop.history.series()
     facts = r.loop.backend.ground_truth("scene") or {}
@@ -155,8 +155,8 @@ def _bar_plot(rs, path):
     ax[1].set_xlabel("world y (mm)")
     ax[1].set_ylabel("world x (mm)")
     ax[1].legend(loc="upper right", fontsize=7)
-    ax[1].set_title(f"edge RMS {_fmt(_m(r)['edge_rms_mm'])} mm")
-    _save(fig, path, "Exploring a metal bar: approach, align, switch to ZMP, slide (ZMP paper Fig. 6)")
+    ax[1].set_title(f"edge RMS {_fmt(metrics_of(r)['edge_rms_mm'])} mm")
+    save_figure(fig, path, "Exploring a metal bar: approach, align, switch to ZMP, slide (ZMP paper Fig. 6)")
 
 
 ENTRIES: list[Entry] = [

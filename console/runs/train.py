@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import time
 from pathlib import Path
 from typing import Callable
@@ -103,8 +102,3 @@ def train(task: str, out: str | Path, backend_factory: BackendFactory, reps: int
         f"{meta['wall_s']} s wall")
     return model
 
-
-if __name__ == "__main__":  # pragma: no cover
-    from console.cli import main
-
-    sys.exit(main(["train", *sys.argv[1:]]))

@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 
 from console.runtime.params_file import dump_params
+from console.runs.report import FIGURE_DPI
+from console.runs.trial import OBJECTIVES, build
 
 FIG_COLUMNS = ("settle_time_s", "force_error_n", "rms_error_mm", "max_force_n", "contact_lost", "wall_s")
 
@@ -35,7 +37,6 @@ def best_trial(trials: list[dict], mode: str) -> dict | None:
 
 def best_params(spec, values: dict[str, Any]) -> dict[str, Any]:
     """The parameter-file content of ``values`` (task parameters plus the gains and impedance)."""
-    from console.runs.tune import build
     from console.runs.tune_space import split
 
     preset, g, imp = build(spec.task, values, spec.fixed)
@@ -174,7 +175,7 @@ def plot_map(path: Path | None, spec, trials: list[dict], defaults: dict[str, An
         return
     fig.suptitle(head)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=FIGURE_DPI)
     plt.close(fig)
 
 
@@ -190,8 +191,6 @@ def holdout_table(spec, holdout: dict[str, dict] | None) -> list[str]:
     """Markdown rows: default and best values on each held-out seed, medians and the change."""
     if not holdout:
         return []
-    from console.runs.tune import OBJECTIVES
-
     unit = OBJECTIVES[spec.objective][1]
     d, b = holdout["defaults"], holdout["best"]
     lines = [f"| held-out seed | {spec.objective}, defaults | {spec.objective}, best | contact lost (defaults / best) |",
@@ -217,8 +216,6 @@ def improvement(spec, holdout: dict[str, dict] | None) -> float | None:
 
 
 def summary_lines(spec, trials: list[dict], defaults: dict[str, Any], holdout: dict | None) -> list[str]:
-    from console.runs.tune import OBJECTIVES
-
     unit = OBJECTIVES[spec.objective][1]
     best = best_trial(trials, spec.mode)
     failed = sum(t["failed"] for t in trials)

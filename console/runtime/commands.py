@@ -16,6 +16,10 @@ import numpy as np
 
 from console.model.jacobian import TWIST_NAMES, UNITS
 from console.law.servo import ServoGains
+from console.law.states import FORMATION_MODES
+from console.model.jacobian import SHAT_NAMES, Projection
+from console.runtime.params_file import KEYS
+from console.tasks.presets import SETPOINT_RANGES, check_setpoint
 
 
 
@@ -117,8 +121,6 @@ def apply(loop, cmd: dict[str, Any]) -> str:
     if op == "impedance":
         return set_impedance(loop, k_trans=cmd.get("k_trans"), k_rot=cmd.get("k_rot"), zeta=cmd.get("zeta"))
     if op == "params":  # tables of a parameter file (console.runtime.params_file), applied together or not at all
-        from console.runtime.params_file import apply_params
-
         tables = {k: cmd[k] for k in ("setpoints", "projection", "gains", "impedance") if k in cmd}
         if not tables:
             raise ValueError("params: no setpoints, projection, gains or impedance table")
@@ -127,4 +129,55 @@ def apply(loop, cmd: dict[str, Any]) -> str:
     raise ValueError(f"unknown command {op!r}")
 
 
-__all__ = ["apply", "set_gains", "set_impedance", "check_gains", "check_impedance"]
+# -- applying ----------------------------------------------------------------------------------------
+def apply_params(loop, p: dict[str, Any]) -> dict[str, Any]:
+    """Apply the tables of ``p`` (as ``console.runtime.params_file.load_params_file`` returns them) to a ``ControlLoop``:
+    all checked first, then applied, so a refused table (ValueError) changes nothing. Returns
+    what was applied (for the event log); ``task`` is left to the task's own code."""
+    sp, pr, g, im = p.get("setpoints"), p.get("projection"), p.get("gains"), p.get("impedance")
+    s_des = loop.s_des.copy()
+    if sp is not None:
+        for i, n in enumerate(SHAT_NAMES):
+            v = sp.get(n)
+            s_des[i] = math.nan if v is None else check_setpoint(n, v)
+    entries = None
+    if pr is not None and "entries" in pr:
+        entries = [tuple(e) for e in pr["entries"]]
+        cand = Projection.from_entries(entries)  # raises for disallowed / conflicting entries
+        for f in cand.active_features():
+            i = SHAT_NAMES.index(f)
+            if not math.isfinite(s_des[i]):
+                if sp is not None:
+                    raise ValueError(f"active P entry {f} needs a setpoint")
+                lo, hi = SETPOINT_RANGES[f]  # as ControlLoop.set_projection: hold where it is
+                s_des[i] = float(np.clip(loop.s_hat[i], lo, hi))
+    if pr is not None:
+        for k in ("a1", "a2"):
+            if k in pr and pr[k] not in (0, 1):
+                raise ValueError(f"{k} must be 0 or 1, got {pr[k]!r}")
+        if "formation" in pr and pr["formation"] not in FORMATION_MODES:
+            raise ValueError(f"formation must be one of {', '.join(FORMATION_MODES)}, got {pr['formation']!r}")
+    if g is not None:  # validated on a copy by the same code as the console's gains command
+        check_gains(loop, **{k: g[k] for k in KEYS["gains"] if k in g})
+    if im is not None:
+        check_impedance(loop, **{k: im[k] for k in KEYS["impedance"] if k in im})
+    # -- everything checked: apply
+    loop.s_des[:] = s_des
+    if entries is not None:
+        for f, a in loop.P.entries():
+            if (f, a) not in entries:
+                loop.P.set(f, a, False)
+        for f, a in entries:
+            loop.P.set(f, a, True)
+    if pr is not None:
+        loop.set_switches(pr.get("a1"), pr.get("a2"))
+        if "formation" in pr:
+            loop.set_formation_mode(pr["formation"])
+    if g is not None:
+        set_gains(loop, **{k: g[k] for k in KEYS["gains"] if k in g})
+    if im is not None:
+        set_impedance(loop, **{k: im[k] for k in KEYS["impedance"] if k in im})
+    return {k: p[k] for k in ("source", "setpoints", "projection", "gains", "impedance") if k in p}
+
+
+__all__ = ["apply", "apply_params", "set_gains", "set_impedance", "check_gains", "check_impedance"]

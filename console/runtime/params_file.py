@@ -33,7 +33,7 @@ everything with the ranges the loop itself enforces and raises ``ParamsFileError
 file, the line and the field ("params.toml line 7: gains.kp must have 6 numbers"); a refused
 file changes nothing. ``dump_params`` writes the format back (a small writer for this flat
 schema: no dependency for writing TOML), ``params_from_record`` takes the values from a live
-state record, ``apply_params`` applies them to a ``ControlLoop``.
+state record; ``console.runtime.commands.apply_params`` applies them to a ``ControlLoop``.
 """
 from __future__ import annotations
 
@@ -307,56 +307,3 @@ def params_from_record(rec) -> dict[str, Any]:
                   "max_step_mm": float(rec["max_step_mm"]), "max_step_rad": float(rec["max_step_rad"])},
         "impedance": {"k_trans": float(rec["k_trans"]), "k_rot": float(rec["k_rot"]), "zeta": float(rec["zeta"])},
     }
-
-
-# -- applying ----------------------------------------------------------------------------------------
-def apply_params(loop, p: dict[str, Any]) -> dict[str, Any]:
-    """Apply the tables of ``p`` (as ``load_params_file`` returns them) to a ``ControlLoop``:
-    all checked first, then applied, so a refused table (ValueError) changes nothing. Returns
-    what was applied (for the event log); ``task`` is left to the task's own code."""
-    from console.runtime import commands
-
-    sp, pr, g, im = p.get("setpoints"), p.get("projection"), p.get("gains"), p.get("impedance")
-    s_des = loop.s_des.copy()
-    if sp is not None:
-        for i, n in enumerate(SHAT_NAMES):
-            v = sp.get(n)
-            s_des[i] = math.nan if v is None else check_setpoint(n, v)
-    entries = None
-    if pr is not None and "entries" in pr:
-        entries = [tuple(e) for e in pr["entries"]]
-        cand = Projection.from_entries(entries)  # raises for disallowed / conflicting entries
-        for f in cand.active_features():
-            i = SHAT_NAMES.index(f)
-            if not math.isfinite(s_des[i]):
-                if sp is not None:
-                    raise ValueError(f"active P entry {f} needs a setpoint")
-                lo, hi = SETPOINT_RANGES[f]  # as ControlLoop.set_projection: hold where it is
-                s_des[i] = float(np.clip(loop.s_hat[i], lo, hi))
-    if pr is not None:
-        for k in ("a1", "a2"):
-            if k in pr and pr[k] not in (0, 1):
-                raise ValueError(f"{k} must be 0 or 1, got {pr[k]!r}")
-        if "formation" in pr and pr["formation"] not in FORMATION_MODES:
-            raise ValueError(f"formation must be one of {', '.join(FORMATION_MODES)}, got {pr['formation']!r}")
-    if g is not None:  # validated on a copy by the same code as the console's gains command
-        commands.check_gains(loop, **{k: g[k] for k in KEYS["gains"] if k in g})
-    if im is not None:
-        commands.check_impedance(loop, **{k: im[k] for k in KEYS["impedance"] if k in im})
-    # -- everything checked: apply
-    loop.s_des[:] = s_des
-    if entries is not None:
-        for f, a in loop.P.entries():
-            if (f, a) not in entries:
-                loop.P.set(f, a, False)
-        for f, a in entries:
-            loop.P.set(f, a, True)
-    if pr is not None:
-        loop.set_switches(pr.get("a1"), pr.get("a2"))
-        if "formation" in pr:
-            loop.set_formation_mode(pr["formation"])
-    if g is not None:
-        commands.set_gains(loop, **{k: g[k] for k in KEYS["gains"] if k in g})
-    if im is not None:
-        commands.set_impedance(loop, **{k: im[k] for k in KEYS["impedance"] if k in im})
-    return {k: p[k] for k in ("source", "setpoints", "projection", "gains", "impedance") if k in p}

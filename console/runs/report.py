@@ -1,0 +1,64 @@
+"""The building blocks of the results report (docs/results.md): a run, an entry, the figures.
+
+An ``Entry`` runs one or more ``Run``s of a task, judges them against the paper (``verdict``) and
+draws a plot like the paper's (``plot``); ``console/runs/results.py`` runs the entries that the
+``results_*`` modules define. Every figure goes through ``pyplot``/``save_figure`` (one style, one dpi).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from console.runs.runner import RunResult
+
+FIGURE_DPI = 110  # every figure of the report and of a tune's map
+
+
+@dataclass
+class Run:
+    task: str
+    duration_s: float
+    values: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+    label: str = ""
+
+
+@dataclass
+class Entry:
+    """One row of the report: runs, the paper's figure, a verdict and a plot."""
+
+    name: str
+    title: str
+    paper: str  # what the paper reports
+    runs: list[Run]
+    verdict: Callable[[list[RunResult]], tuple[bool, str]]  # (passed, our figure as text)
+    plot: Callable[[list[RunResult], Path], None] | None = None
+    tasks: tuple[str, ...] = ()
+
+
+def pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.rcParams.update({"figure.dpi": FIGURE_DPI, "font.size": 9, "axes.grid": True, "grid.alpha": 0.3,
+                         "figure.titlesize": 10})
+    return plt
+
+
+def save_figure(fig, path: Path, title: str | None = None, **title_kw) -> None:
+    """Title, lay out, write and close a results figure."""
+    if title:
+        fig.suptitle(title, **title_kw)
+    fig.tight_layout()
+    fig.savefig(path)
+    pyplot().close(fig)
+
+
+def metrics_of(r: RunResult) -> dict:
+    """A run's metrics, computed once (the verdict and the plot of an entry both read them)."""
+    if not hasattr(r, "_metrics"):
+        r._metrics = r.metrics()
+    return r._metrics
