@@ -314,7 +314,8 @@ def _seed_list(text: str, flag: str) -> tuple[int, ...]:
 
 def cmd_tune(args: argparse.Namespace) -> int:
     """Everything checked before Ray starts: a bad --param exits 2 naming it and its range."""
-    from console.runs.tune import TuneSpec, check_objective, tune_main
+    from console.runs.trial import check_objective
+    from console.runs.tune import TuneSpec, tune_main
     from console.runs.tune_space import check_space, default_space, parse_param
 
     fixed = task_values(args)

@@ -329,3 +329,35 @@ def test_function_local_imports_say_why():
     """An import inside a function hides a circle unless it loads something optional or heavy
     lazily; those say so in a ``# lazy: why`` comment on the line or the one above."""
     assert unexplained_local_imports() == []
+
+
+# -- every from-import names something that exists (function-local ones too) -----------------
+def unresolved_from_imports(root: Path = ROOT) -> list[str]:
+    """``from project.mod import name`` where ``mod`` fails to import or has no ``name``: a
+    function-local one only fails when its function first runs, so it is checked here."""
+    import importlib  # lazy: only this check imports every module of the project
+
+    bad = []
+    for pkg in PRIVATE_CHECKED:
+        for path in sorted((root / pkg).rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if not (isinstance(node, ast.ImportFrom) and node.module and not node.level
+                        and node.module.split(".")[0] in PACKAGES + ("bench",)):
+                    continue
+                try:
+                    mod = importlib.import_module(node.module)
+                except Exception as e:  # noqa: BLE001 - reported, whatever it is
+                    bad.append(f"{path.relative_to(root)}:{node.lineno} {node.module}: {e}")
+                    continue
+                for a in node.names:
+                    if a.name == "*" or hasattr(mod, a.name):
+                        continue
+                    try:
+                        importlib.import_module(f"{node.module}.{a.name}")
+                    except ImportError:
+                        bad.append(f"{path.relative_to(root)}:{node.lineno} {node.module} has no {a.name}")
+    return bad
+
+
+def test_every_from_import_resolves():
+    assert unresolved_from_imports() == []

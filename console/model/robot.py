@@ -27,6 +27,7 @@ import math
 import os
 
 import numpy as np
+import pinocchio as pin
 
 from console.model import paths
 from console.model.layout import WTS0614
@@ -99,8 +100,6 @@ HOME_SENSOR_ROT = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 def controller_model():
     """The controller's Pinocchio model of the arm: the URDF plus the rotor inertia."""
-    import pinocchio as pin
-
     model = pin.buildModelFromUrdf(URDF_PATH)
     model.armature[:] = JOINT_ARMATURE
     return model

@@ -16,6 +16,7 @@ from typing import Callable
 import numpy as np
 
 from console.runtime.backend import BackendFactory
+from console.model.gaussian_image import GaussianImageParams, GaussianImager
 from console.runs.runner import run_task
 
 
@@ -46,7 +47,6 @@ def stage_costs(backend_factory: BackendFactory, n: int = 3000) -> dict[str, flo
         "impedance torque (per tick)": cost_us(lambda: imp.torque(q, qd, p, R), n),
         "safety check (per tick)": cost_us(lambda: loop.safety.violation(q, p, 5.0), n),
     }
-    from console.model.gaussian_image import GaussianImageParams, GaussianImager
 
     gim, g3 = GaussianImager(b.layout, GaussianImageParams(pixel_mm=0.5)), np.zeros(3)
     costs["gaussian image 0.5 mm (per frame)"] = cost_us(lambda: gim.features(frame, g3), n)

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from console.law.estimators import contact_point_cloud
 from console.runs.report import Entry, Run, metrics_of, pyplot, save_figure
 
 # -- edge servo ---------------------------------------------------------------------------------------
@@ -142,7 +143,6 @@ def _roll_force_dev(r):
 
 
 def _ellipse_plot(rs, path):
-    from console.law.estimators import contact_point_cloud
 
     plt = pyplot()
     m = metrics_of(rs[0])

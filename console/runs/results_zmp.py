@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from console.law.estimators import contact_point_cloud
 from console.model.jacobian import SHAT_NAMES
 from console.runs.report import Entry, Run, metrics_of, pyplot, save_figure
 
@@ -128,7 +129,6 @@ def _phase_time(s, step: int) -> float:
 
 
 def _bar_plot(rs, path):
-    from console.law.estimators import contact_point_cloud
 
     plt = pyplot()
     r = rs[0]

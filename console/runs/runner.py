@@ -17,6 +17,9 @@ from typing import Any
 import numpy as np
 
 from console.runtime.backend import BackendFactory
+from console.recording.record import HeadlessRecorder
+from console.runtime.commands import apply_params
+from console.runtime.control_process import scene_description
 from console.law.impedance import ImpedanceParams
 from console.model.jacobian import ALPHA, SHAT_NAMES, feature_difference, wrap_angle_error
 from console.runtime.loop import ControlLoop
@@ -133,8 +136,6 @@ def run_task(task: str | TaskPreset, duration_s: float, backend_factory: Backend
     loop = ControlLoop(backend, preset, gains=gains, impedance=impedance, history_s=duration_s + 1.0)
     applied = None
     if params:
-        from console.runtime.params_file import apply_params
-
         applied = apply_params(loop, params)
     recorder, info = None, {}
     if record is not None:  # the recorder process reports its errors on stderr as they happen
@@ -154,8 +155,6 @@ def run_task(task: str | TaskPreset, duration_s: float, backend_factory: Backend
 
 
 def _start_recording(loop, preset, seed, realtime, path: Path, applied):
-    from console.runtime.control_process import scene_description
-    from console.recording.record import HeadlessRecorder
 
     backend = loop.backend
     session = {"source": "headless run", "task": preset.name, "backend": backend.name,

@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 
 from console.runtime.backend import BackendFactory
+from console.runtime.loop import preset_gains, preset_impedance
+from console.runs.runner import run_task
 from console.model.jacobian import SHAT_NAMES, TWIST_NAMES
 from console.tasks.presets import load_preset
 from console.law.states import PHASES
@@ -114,7 +116,6 @@ def run_figures(result, objective: str) -> dict[str, Any]:
 def build(task: str, values: dict[str, Any], fixed: dict[str, Any] | None = None):
     """(preset, gains, impedance) of a trial's values: task parameters through the preset, the
     console's gains and impedance overriding the preset's."""
-    from console.runtime.loop import preset_gains, preset_impedance
 
     base = load_preset(task)
     o = split(values, base.params)
@@ -136,7 +137,6 @@ def evaluate(task: str, values: dict[str, Any], seeds: list[int], duration_s: fl
              factory: BackendFactory, fixed: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run ``task`` with ``values`` once per seed; the trial's record (objective = median over
     the seeds, None when any run failed)."""
-    from console.runs.runner import run_task
 
     t0 = time.perf_counter()
     runs = []

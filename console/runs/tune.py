@@ -31,6 +31,8 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
+import signal
 import sys
 import tempfile
 import time
@@ -40,6 +42,8 @@ import numpy as np
 
 from console.runtime.backend import BackendFactory
 from console.tasks.presets import load_preset
+from console.runs import tune_report
+from console.runs.tune_report import plot_map
 from console.runs.trial import FIGURES, OBJECTIVES, TuneSpec, evaluate
 from console.runs.tune_space import default_values
 
@@ -108,8 +112,6 @@ class Progress:
             f.write(json.dumps(trial, default=float) + "\n")
         self.write()
         if time.monotonic() - self._map_t >= MAP_EVERY_S:  # the map while it runs (the console shows it)
-            from console.runs.tune_report import plot_map
-
             self._map_t = time.monotonic()
             try:
                 plot_map(self.spec.out / "map.png", self.spec, self.trials, self.defaults)
@@ -220,8 +222,7 @@ def run_trials(spec: TuneSpec, factory: BackendFactory, concurrency: int, progre
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        import shutil
-
+    
         shutil.rmtree(storage, ignore_errors=True)
     return not interrupted and len(progress.trials) >= progress.total
 
@@ -241,10 +242,6 @@ def holdout_runs(spec: TuneSpec, factory: BackendFactory, best: dict[str, Any], 
 def tune_main(spec: TuneSpec, factory: BackendFactory, stream=sys.stdout) -> int:
     """The ``tune`` command: search, then the report (``console/runs/tune_report.py``). 0 on success,
     130 when interrupted (the finished trials are written), 1 if no trial succeeded."""
-    import signal
-
-    from console.runs import tune_report
-
     spec.out.mkdir(parents=True, exist_ok=True)
     total = n_trials(spec)
     progress = Progress(spec, total, stream)

@@ -24,6 +24,7 @@ import numpy as np
 from console.runtime.params_file import dump_params
 from console.runs.report import FIGURE_DPI
 from console.runs.trial import OBJECTIVES, build
+from console.runs.tune_space import split
 
 FIG_COLUMNS = ("settle_time_s", "force_error_n", "rms_error_mm", "max_force_n", "contact_lost", "wall_s")
 
@@ -37,7 +38,6 @@ def best_trial(trials: list[dict], mode: str) -> dict | None:
 
 def best_params(spec, values: dict[str, Any]) -> dict[str, Any]:
     """The parameter-file content of ``values`` (task parameters plus the gains and impedance)."""
-    from console.runs.tune_space import split
 
     preset, g, imp = build(spec.task, values, spec.fixed)
     task = {**spec.fixed, **split(values, preset.params).task}

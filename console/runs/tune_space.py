@@ -31,6 +31,7 @@ import numpy as np
 from console.law.impedance import ImpedanceParams
 from console.model.jacobian import TWIST_NAMES
 from console.runtime.params_file import MAX_STEP
+from console.runtime.loop import preset_gains, preset_impedance
 from console.tasks.presets import TaskPreset
 from console.law.servo import GAIN_LIMITS
 
@@ -196,7 +197,6 @@ def check_space(space: list[ParamSpace]) -> None:
 
 def default_values(preset: TaskPreset, space: list[ParamSpace]) -> dict[str, float]:
     """Each searched parameter's value when nobody tunes it (the preset's, the loop's)."""
-    from console.runtime.loop import preset_gains, preset_impedance
 
     g, imp = preset_gains(preset), preset_impedance(preset)
     out: dict[str, float] = {}

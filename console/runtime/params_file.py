@@ -51,6 +51,7 @@ from console.model.jacobian import SHAT_NAMES, TWIST_NAMES, UNITS, Projection
 from console.tasks.presets import SETPOINT_RANGES, check_setpoint
 from console.law.servo import GAIN_LIMITS
 from console.law.states import FORMATION_MODES
+from console.runtime.shm import FORMATION_CODES
 
 SECTIONS = ("setpoints", "projection", "gains", "impedance", "task")
 KEYS = {
@@ -294,7 +295,6 @@ def dump_params(p: dict[str, Any], header: str = "tactile-console parameters") -
 
 def params_from_record(rec) -> dict[str, Any]:
     """The parameters a state record (``console.runtime.shm.STATE_DTYPE``) shows."""
-    from console.runtime.shm import FORMATION_CODES
 
     P = np.asarray(rec["P"])
     s_des = np.asarray(rec["s_des"], float)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -35,6 +36,7 @@ import numpy as np
 from console.model.paths import STATIC_DIR
 from console.model.jacobian import SHAT_NAMES, TWIST_NAMES, Projection
 from console.law.states import FORMATION_MODES
+from console.law.hybrid import HybridSpec
 
 FEATURE_SOURCES = ("cells", "gaussian")  # what fills s_hat for the servo (docs/method.md §3, §7)
 PRESET_DIR = STATIC_DIR / "presets"
@@ -156,7 +158,6 @@ def load_params_toml(path: str | Path) -> dict[str, Any]:
     """Task parameters from a TOML file: its ``[task]`` table (``name`` there names the task).
 
     ``ValueError`` with the file and line for a malformed file."""
-    import tomllib
 
     p = Path(path)
     try:
@@ -281,8 +282,7 @@ class Phase:
             slide = {"feature": feat, "axis": axis, "speed_mm_s": float(slide["speed_mm_s"])}
         hybrid = None
         if d.get("hybrid") is not None:
-            from console.law.hybrid import HybridSpec
-
+        
             hybrid = HybridSpec.from_dict(d["hybrid"], d.get("name", "servo"))
         return cls(d.get("name", "servo"), s, P, int(d.get("a1", 1)), int(d.get("a2", 1)),
                    formation, until, integrate, wave, slide, d.get("note", ""), source, latch, hybrid)
