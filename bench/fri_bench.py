@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.browser import ROOT, ConsoleProcess, launch
+from console.runtime import rt
 
 
 def _udp_port() -> int:
@@ -155,10 +156,10 @@ def main(argv: list[str] | None = None) -> int:
     return 0 if code == 0 and h else 1
 
 
-_SENDER = """
+_SENDER = f"""
 import os, socket, sys, time
 try:
-    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param({rt.LOOP_PRIORITY}))
 except OSError:
     pass
 s, port, n = socket.socket(socket.AF_INET, socket.SOCK_DGRAM), int(sys.argv[1]), int(sys.argv[2])

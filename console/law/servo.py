@@ -61,6 +61,8 @@ for (_f, _a), _s in ENTRY_SIGN.items():
 
 # Range checks of the tunable values (also used by the console to refuse bad input).
 GAIN_LIMITS = {"kp": (0.0, 5.0), "ki": (0.0, 20.0)}
+# The most an operator, a parameter file or a tune may set as step limits (per servo tick).
+MAX_STEP = {"max_step_mm": 5.0, "max_step_rad": 0.1}
 
 
 

@@ -30,10 +30,9 @@ import numpy as np
 
 from console.law.impedance import ImpedanceParams
 from console.model.jacobian import TWIST_NAMES
-from console.runtime.params_file import MAX_STEP
 from console.runtime.loop import preset_gains, preset_impedance
 from console.tasks.presets import TaskPreset
-from console.law.servo import GAIN_LIMITS
+from console.law.servo import GAIN_LIMITS, MAX_STEP
 
 GRID_DEFAULT_POINTS = 3  # --grid without --param: three values of each declared tunable parameter
 

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from console.model.jacobian import TWIST_NAMES, UNITS
-from console.law.servo import ServoGains
+from console.law.servo import MAX_STEP, ServoGains
 from console.law.states import FORMATION_MODES
 from console.model.jacobian import SHAT_NAMES, Projection
 from console.runtime.params_file import KEYS
@@ -55,8 +55,9 @@ def check_gains(loop, *, kp=None, ki=None, max_step_mm=None, max_step_rad=None, 
         max_step_mm=g.max_step_mm if max_step_mm is None else _num(max_step_mm, "max_step_mm"),
         max_step_rad=g.max_step_rad if max_step_rad is None else _num(max_step_rad, "max_step_rad"),
         max_offset_mm=g.max_offset_mm, max_offset_rad=g.max_offset_rad)
-    if cand.max_step_mm > 5.0 or cand.max_step_rad > 0.1:
-        raise ValueError(f"step limits must be at most 5 mm and 0.1 rad per servo tick, got "
+    if cand.max_step_mm > MAX_STEP["max_step_mm"] or cand.max_step_rad > MAX_STEP["max_step_rad"]:
+        raise ValueError(f"step limits must be at most {MAX_STEP['max_step_mm']:g} mm and "
+                         f"{MAX_STEP['max_step_rad']:g} rad per servo tick, got "
                          f"{cand.max_step_mm:g} mm and {cand.max_step_rad:g} rad")
     return cand
 

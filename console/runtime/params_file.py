@@ -49,7 +49,7 @@ import numpy as np
 from console.law.impedance import ImpedanceParams
 from console.model.jacobian import SHAT_NAMES, TWIST_NAMES, UNITS, Projection
 from console.tasks.presets import SETPOINT_RANGES, check_setpoint
-from console.law.servo import GAIN_LIMITS
+from console.law.servo import GAIN_LIMITS, MAX_STEP
 from console.law.states import FORMATION_MODES
 from console.runtime.shm import FORMATION_CODES
 
@@ -60,7 +60,6 @@ KEYS = {
     "gains": ("kp", "ki", "max_step_mm", "max_step_rad"),
     "impedance": ("k_trans", "k_rot", "zeta"),
 }
-MAX_STEP = {"max_step_mm": 5.0, "max_step_rad": 0.1}  # console.runtime.commands.set_gains' bounds
 UNUSED = "-"
 
 
