@@ -30,6 +30,7 @@ import contextlib
 import functools
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -164,11 +165,11 @@ def _build(name: str, options: dict, scene: str, seed: int | None, scene_options
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse that exits with status 2 and a one-line message (no traceback)."""
+    """argparse that exits with status 2 and one line: the error and where the help is (the
+    usage block of a subcommand runs to a dozen lines and buries the message)."""
 
     def error(self, message: str) -> None:  # noqa: D401
-        self.print_usage(sys.stderr)
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _positive_float(text: str) -> float:
@@ -218,7 +219,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_hardware_args(s)
 
     e = sub.add_parser("emulate", help="emulated devices: a KRC over FRI (fri) or a WTS-0614 on a pty (wts)",
-                       add_help=False)
+                       add_help=False, epilog="each device's own options: emulate fri --help, emulate wts --help")
+    # after the device, --help is the emulator's (the remainder); before it, this parser's
+    e.add_argument("-h", "--help", action="help", help="show this help message and exit")
     e.add_argument("device", choices=("fri", "wts"), help="fri: the KRC on the MuJoCo plant; wts: the sensor alone")
     e.add_argument("args", nargs=argparse.REMAINDER, help="the emulator's options (emulate fri --help)")
     s.add_argument("--record", type=Path, metavar="DIR",
@@ -567,7 +570,13 @@ def main(argv: list[str] | None = None) -> int:
                 "results": cmd_results, "calibrate": cmd_calibrate, "train": cmd_train, "emulate": cmd_emulate, "export": cmd_export,
                 "tune": cmd_tune}
     try:
-        return handlers[args.cmd](args)
+        code = handlers[args.cmd](args)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+        return code
+    except BrokenPipeError:  # `tactile-console tasks --params | head`: the reader has what it wanted
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # the interpreter's final flush must not fail again
+        return 0
     except ValueError as e:  # bad input that got past argparse: a message, no traceback
         print(f"tactile-console: error: {e}", file=sys.stderr)
         return 2

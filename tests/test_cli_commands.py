@@ -1,0 +1,73 @@
+"""Every documented command answers --help, a bad flag costs one line, a pipe closed early is
+not an error: what a newcomer types first, run as they would (subprocesses of the installed
+interpreter, from the repository's root)."""
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+SUBCOMMANDS = ("run", "serve", "bench", "tasks", "results", "train", "calibrate", "emulate", "export", "tune")
+
+
+def documented_modules() -> list[str]:
+    """The ``python -m X`` of the README and docs/ that are this repository's (not pip, pytest)."""
+    found = set()
+    for doc in DOCS:
+        found |= set(re.findall(r"python -m ((?:console|bench|backends|panels|scripts)[\w.]*)", doc.read_text()))
+    return sorted(found)
+
+
+def run(*argv: str, pipe_to_head: bool = False) -> subprocess.CompletedProcess:
+    if pipe_to_head:  # the reader closes after one line, as `| head -1` does
+        p = subprocess.Popen([sys.executable, *argv], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        p.stdout.readline()
+        p.stdout.close()
+        err = p.stderr.read().decode()
+        return subprocess.CompletedProcess(argv, p.wait(timeout=60), "", err)
+    return subprocess.run([sys.executable, *argv], cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+
+def test_the_docs_name_the_entry_points():
+    mods = documented_modules()
+    assert "console" in mods and "console.results" in mods and "bench.screenshots" in mods
+
+
+@pytest.mark.parametrize("module", documented_modules())
+def test_every_documented_python_m_answers_help(module):
+    r = run("-m", module, "--help")
+    assert r.returncode == 0, r.stderr
+    assert "usage:" in r.stdout
+
+
+@pytest.mark.parametrize("sub", SUBCOMMANDS)
+def test_every_subcommand_answers_help_alone(sub):
+    r = run("-m", "console", sub, "--help")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith(f"usage: tactile-console {sub}")
+
+
+def test_emulate_help_names_the_devices_and_forwards_theirs():
+    r = run("-m", "console", "emulate", "--help")
+    assert r.returncode == 0 and "fri" in r.stdout and "wts" in r.stdout
+    r = run("-m", "console", "emulate", "fri", "--help")
+    assert r.returncode == 0 and "emulate fri" in r.stdout and "--port" in r.stdout
+
+
+@pytest.mark.parametrize("argv", [("run", "--bogus"), ("run", "--task", "no-such-task"), ("serve", "--port", "x")])
+def test_a_bad_flag_is_one_line(argv):
+    r = run("-m", "console", *argv)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "error:" in lines[0] and "--help" in lines[0], r.stderr
+
+
+def test_a_pipe_closed_early_is_not_a_traceback():
+    r = run("-m", "console", "tasks", "--params", pipe_to_head=True)
+    assert r.returncode == 0
+    assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr, r.stderr
