@@ -237,8 +237,3 @@ def gaussian_image(readings: np.ndarray, layout: SensorLayout | str, pixel_mm: f
     """The Gaussian image of ``readings`` on ``layout`` (a copy), docs/method.md §7."""
     return imager(layout, GaussianImageParams(pixel_mm=pixel_mm, k=k)).image(readings).copy()
 
-
-def barycentre_features(readings: np.ndarray, layout: SensorLayout | str, pixel_mm: float = 2.5,
-                        k: int = 5) -> GaussianFeatures:
-    """(S_x, S_y, S_m) of the Gaussian image of ``readings`` on ``layout``."""
-    return imager(layout, GaussianImageParams(pixel_mm=pixel_mm, k=k)).features_of(readings)

@@ -212,10 +212,6 @@ def default_values(preset: TaskPreset, space: list[ParamSpace]) -> dict[str, flo
     return out
 
 
-def in_space(s: ParamSpace, v: float) -> bool:
-    return v in s.values if s.values else (s.lo <= v <= s.hi)
-
-
 @dataclass
 class Overrides:
     """A trial's values split into the task's parameters and the console's (gains, impedance)."""
