@@ -236,4 +236,3 @@ def imager(layout: SensorLayout | str, params: GaussianImageParams | None = None
 def gaussian_image(readings: np.ndarray, layout: SensorLayout | str, pixel_mm: float = 2.5, k: int = 5) -> np.ndarray:
     """The Gaussian image of ``readings`` on ``layout`` (a copy), docs/method.md §7."""
     return imager(layout, GaussianImageParams(pixel_mm=pixel_mm, k=k)).image(readings).copy()
-
