@@ -88,10 +88,6 @@ def fv(v):
     return " ".join(f(x) for x in v)
 
 
-def cell_center(i, j):
-    return ((j - (N_COLS - 1) / 2.0) * CELL_PITCH, (i - (N_ROWS - 1) / 2.0) * CELL_PITCH)
-
-
 PAD_COM = (0.0, 0.0, SENSOR_Z / 2.0)
 PAD_INERTIA = box_inertia(PAD_MASS, HOUSING[0], HOUSING[1], SENSOR_Z)
 

@@ -71,10 +71,6 @@ class ParamSpace:
         """The name as a Ray Tune config key (no dots)."""
         return self.name.replace(".", "__")
 
-    @property
-    def is_range(self) -> bool:
-        return not self.values
-
     def text(self) -> str:
         if self.values:
             return f"{self.name} in {{{', '.join(f'{v:g}' for v in self.values)}}}"

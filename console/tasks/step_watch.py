@@ -42,10 +42,6 @@ class Step:
     steady_state_error: float | None = None
     done: bool = False
 
-    def as_dict(self) -> dict:
-        return {k: getattr(self, k) for k in ("feature", "t_step", "y0", "y1", "band", "rise_time_s",
-                                              "overshoot_pct", "settling_time_s", "steady_state_error", "done")}
-
 
 class StepWatch:
     """Detects setpoint steps in the feature stream and measures the responses."""
