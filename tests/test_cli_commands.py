@@ -71,3 +71,60 @@ def test_a_pipe_closed_early_is_not_a_traceback():
     r = run("-m", "console", "tasks", "--params", pipe_to_head=True)
     assert r.returncode == 0
     assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr, r.stderr
+
+
+# -- the docs name only files that exist --------------------------------------------------------
+PATH_RE = re.compile(r"`((?:console|backends|panels|bench|static|docs|scripts|tests|\.ci)/[^`\s]*)`")
+MODULE_RE = re.compile(r"`((?:console|backends|panels|bench)(?:\.[a-z_][a-z0-9_]*)+)")
+
+
+def _expand(pattern: str) -> list[str]:
+    """``a/{b,c}.json`` -> ``a/b.json``, ``a/c.json``."""
+    m = re.search(r"\{([^{}]*)\}", pattern)
+    if not m:
+        return [pattern]
+    return [x for alt in m.group(1).split(",") for x in _expand(pattern[:m.start()] + alt + pattern[m.end():])]
+
+
+def missing_paths() -> list[str]:
+    bad = []
+    for doc in [*DOCS, ROOT / "pyproject.toml"]:
+        text = doc.read_text()
+        for ref in PATH_RE.findall(text) + re.findall(r"#.*?((?:console|backends|panels)/[\w/]+\.py)", text):
+            ref = re.sub(r"<[^>]*>", "*", ref.split("::")[0].split(":")[0].rstrip(".,;)"))  # <name>: any
+            for path in _expand(ref):
+                if not (any(ROOT.glob(path)) if "*" in path else (ROOT / path).exists()):
+                    bad.append(f"{doc.name}: {ref}")
+    return sorted(set(bad))
+
+
+def missing_modules() -> list[str]:
+    """Dotted names like ``console.runtime.loop`` or ``console.runtime.loop.ControlLoop``: the
+    longest module prefix must exist, and the rest must be a name in it."""
+    import importlib  # lazy: only this check imports the modules the docs name
+
+    bad = []
+    for doc in DOCS:
+        for ref in set(MODULE_RE.findall(doc.read_text())):
+            parts = ref.split(".")
+            for i in range(len(parts), 0, -1):
+                try:
+                    obj = importlib.import_module(".".join(parts[:i]))
+                except ImportError:
+                    continue
+                for name in parts[i:]:
+                    obj = getattr(obj, name, None)
+                if obj is None:
+                    bad.append(f"{doc.name}: {ref}")
+                break
+            else:
+                bad.append(f"{doc.name}: {ref}")
+    return sorted(set(bad))
+
+
+def test_the_docs_name_only_files_that_exist():
+    assert missing_paths() == []
+
+
+def test_the_docs_name_only_modules_that_exist():
+    assert missing_modules() == []
