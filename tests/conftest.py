@@ -3,7 +3,9 @@
 A console, Chromium, an emulator or a Ray worker left behind by one module loads the 2-core
 machine for every later module; the real-time tests (the emulated FRI link answers within
 0.8 ms) then fail for a reason that is not theirs. After each module, processes the suite
-started that are still alive are named in a warning and killed."""
+started that are still alive are named in a warning and killed. "Started by the suite" is read
+from the environment every child inherits (``TACTILE_TEST_SUITE``, even for an orphan), so a
+second suite or a developer's console beside this one is left alone."""
 from __future__ import annotations
 
 import os
@@ -13,13 +15,18 @@ import warnings
 
 import pytest
 
+from console.runtime import rt
+
+SUITE_MARK = f"TACTILE_TEST_SUITE={os.getpid()}".encode()
+os.environ["TACTILE_TEST_SUITE"] = str(os.getpid())  # inherited by everything the suite starts
+
 # what the suite starts: browsers, consoles and emulators (python -m console ...), Ray
 MARKERS = ("chromium", "chrome_crashpad", "headless_shell", "-m console", "console.cli", "backends.",
            "ray::", "raylet", "gcs_server", "ray/_private", "dashboard")
 
 
 def _ours() -> dict[int, str]:
-    """Live processes whose command line names something the suite starts, but not this one."""
+    """Live processes this suite started whose command line names something it starts."""
     me = os.getpid()
     out = {}
     for d in os.listdir("/proc"):
@@ -28,6 +35,9 @@ def _ours() -> dict[int, str]:
         try:
             with open(f"/proc/{d}/cmdline", "rb") as f:
                 cmd = f.read().replace(b"\0", b" ").decode("utf-8", "replace").strip()
+            with open(f"/proc/{d}/environ", "rb") as f:
+                if SUITE_MARK not in f.read().split(b"\0"):
+                    continue
             with open(f"/proc/{d}/stat") as f:
                 if f.read().rsplit(")", 1)[1].split()[0] == "Z":  # a zombie is already gone
                     continue
@@ -72,7 +82,7 @@ def _realtime_permitted() -> str:
         return f"unknown ({e})"
     if pid == 0:  # try it in a child, which then exits: this process keeps its scheduling
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt.LOOP_PRIORITY))
             os._exit(0)
         except OSError:
             os._exit(1)
