@@ -47,7 +47,8 @@ def micro(reps: int = 15) -> int:
     from console.cli import backend_factory
     from console.runtime.loop import ControlLoop
     from console.tasks.presets import load_preset
-    from console.recording.record import Converter, LoopPublisher
+    from console.recording.convert import Converter
+    from console.recording.headless import LoopPublisher
     from console.runtime.shm import RecordRing
 
     class Block:  # a ring nobody drains
@@ -97,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     import viser
 
     from console.cli import backend_factory
-    from console.recording.record import FoxgloveBridge
+    from console.recording.sinks import FoxgloveBridge
     from console.runtime.shm import TIMING_CAPACITY, Channels
     from panels.server import Console, _start_control, _stop_control, pick_port
 

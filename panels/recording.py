@@ -1,6 +1,6 @@
 """Recording and parameter files (docs/recording.md).
 
-- Record: buttons that start / stop recording the session to MCAP (``console.recording.record``) in
+- Record: buttons that start / stop recording the session to MCAP (``console.recording.sinks``) in
   the console's recording directory (``serve --record DIR``; default ``./recordings``), and
   a status line: file, size, duration, messages, or the error that stopped it (full disk,
   unwritable directory). Recording runs in the console process from the shared-memory

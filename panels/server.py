@@ -13,7 +13,7 @@
   own pace (``panels.pacing``), and measures every setpoint step (``console.tasks.step_watch``);
 - a reply thread delivers accepted / refused messages to the browser that sent the command;
 - a heartbeat thread stamps the shared heartbeat the control process watches;
-- a recorder tap thread (``console.recording.record.Tap``) reads every state record from the shared
+- a recorder tap thread (``console.recording.tap.Tap``) reads every state record from the shared
   record ring and feeds the MCAP file while recording (Record button, ``--record DIR``) and
   the Foxglove bridge (``--foxglove``), with every operator command in the event log;
 - with ``--replay run.mcap`` there is no control process: ``console.recording.replay.Replay`` writes
@@ -216,13 +216,13 @@ class ClientUI:
 
 class Console:
     """The console process's state: browsers and the control lock, the publisher, the recorder
-    tap (``console.recording.record.Tap``: recording to MCAP and the Foxglove bridge, fed from the shared
+    tap (``console.recording.tap.Tap``: recording to MCAP and the Foxglove bridge, fed from the shared
     record ring), the replay (``console.recording.replay.Replay``) when one is shown instead of a live loop."""
 
     def __init__(self, server, ch: Channels, proc, conn, scene: list[dict], *, task: str = "",
                  record_dir: str | os.PathLike | None = None, bridge=None, replay=None,
                  session: dict | None = None):
-        from console.recording.record import RingSource, Tap, ring_timing
+        from console.recording.tap import RingSource, Tap, ring_timing
         from panels.estimates import EstimateData
         from panels.heatmap import HeatmapRenderer
         from panels.plots import PlotData
@@ -284,7 +284,7 @@ class Console:
         for t in self.threads:
             t.start()
 
-    # -- recording (console.recording.record) --------------------------------------------------------
+    # -- recording (console.recording.sinks) ---------------------------------------------------------
     def task_name(self) -> str:
         from console.runtime.shm import text
 
@@ -295,7 +295,7 @@ class Console:
 
     def start_recording(self, origin: str = "console", path: str | os.PathLike | None = None) -> str | None:
         """Start recording to a new file in ``record_dir`` (or ``path``); returns an error or None."""
-        from console.recording.record import McapSink, RecordError, default_record_name
+        from console.recording.sinks import McapSink, RecordError, default_record_name
 
         if not self.can_record:
             return "recording is off while replaying a recording"
@@ -682,7 +682,7 @@ def serve(host: str, port: int, task: str, backend_factory: BackendFactory | Non
     ``backend_factory(scene, seed)`` builds the plant in the control process (picklable: the
     command line passes a ``functools.partial`` of its own module-level factory).
     ``record``: start recording to ``record_dir`` at once (the Record button toggles it);
-    ``foxglove_port``: stream live to the Foxglove app (``console.recording.record.FoxgloveBridge``);
+    ``foxglove_port``: stream live to the Foxglove app (``console.recording.sinks.FoxgloveBridge``);
     ``params``: a parameter file (``console.runtime.params_file``) applied once the loop runs;
     ``replay``: show this recording instead of a live loop (no control process, no physics)."""
     from console.tasks.presets import load_preset
@@ -727,7 +727,7 @@ def serve(host: str, port: int, task: str, backend_factory: BackendFactory | Non
             return 1
         proc, parent_conn, scene, beating = started
     if foxglove_port is not None:
-        from console.recording.record import FoxgloveBridge, RecordError
+        from console.recording.sinks import FoxgloveBridge, RecordError
 
         if not _is_loopback(foxglove_host):
             print(f"tactile-console: WARNING: the Foxglove bridge binds {foxglove_host}: anyone who can reach it "

@@ -59,7 +59,7 @@ def recorded(tmp_path_factory):
 def test_headless_recording_reads_back_with_mcap(recorded):
     from mcap.reader import make_reader
 
-    from console.recording.record import SCHEMAS, TOPICS
+    from console.recording.schema import SCHEMAS, TOPICS
 
     res, path = recorded
     assert res.record["lost_records"] == 0
@@ -148,9 +148,9 @@ def test_export_csv_matches_live_run(recorded, tmp_path):
 
 DRIVER = textwrap.dedent("""
     import sys, time
-    import console.recording.record as R
+    from console.recording.headless import LoopPublisher
 
-    orig = R.LoopPublisher.__call__
+    orig = LoopPublisher.__call__
     last = [-1.0]
 
     def hook(self):  # print the simulated time every 50 ms of it (the test's witness of progress)
@@ -160,7 +160,7 @@ DRIVER = textwrap.dedent("""
             last[0] = t
             print(f"t={t:.3f}", flush=True)
 
-    R.LoopPublisher.__call__ = hook
+    LoopPublisher.__call__ = hook
     from console.cli import main
     sys.exit(main(["run", "--duration", "60", "--record", sys.argv[1]]))
 """)
@@ -230,18 +230,19 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
 def test_unwritable_path_and_full_disk_are_clear_errors(tmp_path, monkeypatch):
     import errno
 
-    import console.recording.record as R
+    from console.recording.sinks import McapSink, RecordError, WatchedFile
+    from console.recording.tap import RingSource, Tap
     from console.runtime.shm import RecordRing
 
-    with pytest.raises(R.RecordError, match="cannot record to /proc/no-such-dir/run.mcap: "):
-        R.McapSink("/proc/no-such-dir/run.mcap")
+    with pytest.raises(RecordError, match="cannot record to /proc/no-such-dir/run.mcap: "):
+        McapSink("/proc/no-such-dir/run.mcap")
     if os.path.exists("/dev/full"):
-        with pytest.raises(R.RecordError, match="recording to /dev/full failed: no space left on the device"):
-            R.McapSink("/dev/full")
+        with pytest.raises(RecordError, match="recording to /dev/full failed: no space left on the device"):
+            McapSink("/dev/full")
 
     # the disk fills while recording: the tap reports it, drops the file and goes on
     budget = [200_000]
-    real_write = R._File.write
+    real_write = WatchedFile.write
 
     def write(self, b):
         budget[0] -= len(b)
@@ -251,11 +252,11 @@ def test_unwritable_path_and_full_disk_are_clear_errors(tmp_path, monkeypatch):
             raise e
         return real_write(self, b)
 
-    monkeypatch.setattr(R._File, "write", write)
+    monkeypatch.setattr(WatchedFile, "write", write)
     ring = RecordRing.local()
     errors = []
-    tap = R.Tap(R.RingSource(ring), on_error=lambda sink, msg: errors.append(msg))
-    sink = R.McapSink(tmp_path / "full.mcap")
+    tap = Tap(RingSource(ring), on_error=lambda sink, msg: errors.append(msg))
+    sink = McapSink(tmp_path / "full.mcap")
     tap.add_sink(sink)
     for _ in range(40):
         for r in _records(50):
@@ -389,7 +390,9 @@ def _records(n: int = 60):
 
 def test_foxglove_bridge_advertises_and_streams():
     websockets = pytest.importorskip("websockets")
-    from console.recording.record import FoxgloveBridge, RingSource, Tap, TOPICS
+    from console.recording.schema import TOPICS
+    from console.recording.sinks import FoxgloveBridge
+    from console.recording.tap import RingSource, Tap
     from console.runtime.shm import RecordRing
 
     ring = RecordRing.local()
@@ -550,7 +553,8 @@ def test_sinks_come_and_go_while_the_tap_writes(tmp_path):
     import faulthandler
     import threading
 
-    import console.recording.record as R
+    from console.recording.sinks import FoxgloveBridge, McapSink
+    from console.recording.tap import RingSource, Tap
     from console.runtime.shm import RecordRing
 
     ring = RecordRing.local()
@@ -570,11 +574,11 @@ def test_sinks_come_and_go_while_the_tap_writes(tmp_path):
     try:
         feeder = threading.Thread(target=feed, daemon=True)
         feeder.start()
-        tap = R.Tap(R.RingSource(ring), poll_s=0.005).start()
-        bridge = R.FoxgloveBridge("127.0.0.1", 0)
+        tap = Tap(RingSource(ring), poll_s=0.005).start()
+        bridge = FoxgloveBridge("127.0.0.1", 0)
         tap.add_sink(bridge)
         for k in range(60):
-            s = R.McapSink(tmp_path / f"{k % 3}.mcap")
+            s = McapSink(tmp_path / f"{k % 3}.mcap")
             tap.add_sink(s)
             time.sleep(0.03)
             tap.remove_sink(s)

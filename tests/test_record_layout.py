@@ -1,4 +1,4 @@
-"""Recordings keep the tactile layout (issue 10; console/runtime/snapshot.py, console/recording/record.py,
+"""Recordings keep the tactile layout (issue 10; console/runtime/snapshot.py, console/recording/convert.py,
 console/recording/playback.py, console/recording/replay.py, console/recording/export.py; docs/recording.md).
 
 - the state record carries the layout's name and shape; a frame of another layout goes flat
@@ -67,7 +67,8 @@ def test_state_record_carries_the_layout():
 
 
 def _write(path: Path, records) -> None:
-    from console.recording.record import Converter, McapSink
+    from console.recording.convert import Converter
+    from console.recording.sinks import McapSink
 
     conv, sink = Converter(), McapSink(path, session={"task": "test"})
     for r in records:

@@ -1,2 +1,2 @@
-"""Recordings: the MCAP writer and reader, the Foxglove bridge, export and replay (docs/recording.md).
-Imports console.runtime (its records) and the layers below it."""
+"""Recordings (docs/recording.md): the format (schema), records -> messages (convert), MCAP and Foxglove sinks,
+the tap, the headless recorder, reading back (playback), export, replay. Imports console.runtime and below."""

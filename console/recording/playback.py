@@ -1,7 +1,7 @@
 """Reading recordings back: an MCAP file -> arrays per channel, state records at any time, signals
 for export (docs/recording.md).
 
-``load_recording(path)`` reads a file written by ``console.recording.record`` with the ``mcap`` package's
+``load_recording(path)`` reads a file written by ``console.recording.sinks`` with the ``mcap`` package's
 streaming reader, record by record, so a file whose writer was killed (no summary, a chunk cut
 short) reads up to its last complete chunk; ``Recording.truncated`` says so.
 
@@ -21,10 +21,13 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+from mcap.exceptions import McapError
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
 
 from console.model.jacobian import SHAT_NAMES, TWIST_NAMES
-from console.recording.record import TOPICS, quat_to_matrix
 from console.model.layout import WTS0614, SensorLayout, layout_for
+from console.recording.schema import TOPICS, quat_to_matrix
 from console.runtime.shm import CONTACT_CODES, FORMATION_CODES, PHASE_CODES, SAFETY_CODES, STATE_DTYPE, put_text
 from console.runtime.snapshot import put_frame
 
@@ -277,10 +280,6 @@ class Recording:
 
 
 def _read(path: Path, topics: set[str] | None):
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader
-
     channels: dict[int, str] = {}
     series: dict[str, Series] = {}
     meta: dict[str, dict[str, str]] = {}

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -199,8 +200,6 @@ class Replay:
                 self._publish()
                 self._commands()
             except Exception:
-                import traceback
-
                 traceback.print_exc()
             self.stop_ev.wait(self.period)
 

@@ -4,7 +4,7 @@
 runs for a duration (as fast as possible or paced to the wall clock), and returns a
 ``RunResult`` whose ``metrics()`` is the JSON the CLI writes
 (``tactile-console run --metrics out.json``). With ``record=path`` the run is recorded to MCAP
-(``console.recording.record``: a hook copies one state record every 4 ticks, a thread writes them).
+(``console.recording.headless``: a hook copies one state record every 4 ticks, a thread writes them).
 """
 from __future__ import annotations
 
@@ -155,7 +155,7 @@ def run_task(task: str | TaskPreset, duration_s: float, backend_factory: Backend
 
 def _start_recording(loop, preset, seed, realtime, path: Path, applied):
     from console.runtime.control_process import scene_description
-    from console.recording.record import HeadlessRecorder
+    from console.recording.headless import HeadlessRecorder
 
     backend = loop.backend
     session = {"source": "headless run", "task": preset.name, "backend": backend.name,

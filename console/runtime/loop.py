@@ -776,7 +776,7 @@ class ControlLoop:
         """Run ``duration_s`` of backend time, as fast as possible or paced to the wall clock.
 
         ``hook()``, if given, is called after every ``hook_every``-th tick, outside the timed
-        tick (a recorder copying the state, ``console.recording.record.LoopPublisher``)."""
+        tick (a recorder copying the state, ``console.recording.headless.LoopPublisher``)."""
         n = int(round(duration_s / self.dt))
         period = self.dt
         clock, tick, record = time.perf_counter, self.tick, self.timing.add
