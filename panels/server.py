@@ -101,11 +101,11 @@ class ClientUI:
         self.lockbar = status.LockBar(self)
         self.estop = status.EstopBar(self)
         extra = []
-        if console.recording.replay is not None:
+        if console.replay is not None:
             from panels.replay import ReplayPanel
 
             with gui.add_folder("Replay"):
-                self.replay = ReplayPanel(self, console.recording.replay)
+                self.replay = ReplayPanel(self, console.replay)
             extra.append(self.replay)
         self.heatmap = heatmap.HeatmapPanel(self, console.heatmap)
         self.setpoints = setpoints.SetpointsPanel(self)
@@ -126,7 +126,7 @@ class ClientUI:
         with gui.add_folder("Estimates"):
             self.estimates = estimates.EstimatesPanel(self, console.estimates, console.scene3d.scene_info)
         with gui.add_folder("Active touch"):
-            self.active_touch = ActiveTouchPanel(self, console.tasks.active_touch)
+            self.active_touch = ActiveTouchPanel(self, console.active_touch)
         extra.append(self.active_touch)
         with gui.add_folder("Status"):
             self.status = status.StatusPanel(self)

@@ -155,7 +155,7 @@ def run_task(task: str | TaskPreset, duration_s: float, backend_factory: Backend
 
 def _start_recording(loop, preset, seed, realtime, path: Path, applied):
     from console.runtime.control_process import scene_description
-    from console.recording.headless import HeadlessRecorder
+    from console.recording.record import HeadlessRecorder
 
     backend = loop.backend
     session = {"source": "headless run", "task": preset.name, "backend": backend.name,
