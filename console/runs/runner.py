@@ -4,7 +4,7 @@
 runs for a duration (as fast as possible or paced to the wall clock), and returns a
 ``RunResult`` whose ``metrics()`` is the JSON the CLI writes
 (``tactile-console run --metrics out.json``). With ``record=path`` the run is recorded to MCAP
-(``console.recording.record``: a hook copies one state record every 4 ticks, a thread writes them).
+(``console.recording.headless``: a hook copies one state record every 4 ticks, a thread writes them).
 """
 from __future__ import annotations
 
