@@ -21,7 +21,6 @@ from console.recording.sinks import FLUSH_S, FoxgloveBridge, McapSink, RecordErr
 from console.recording.tap import POLL_S, RingSource, Tap, ring_timing
 from console.runtime.shm import STATE_DTYPE
 
-_File = WatchedFile  # the name the file class had before the split (not part of the interface)
 
 __all__ = ["TOPICS", "SCHEMAS", "Converter", "McapSink", "RecordError", "RingSource", "Tap", "STATE_DTYPE",
            "default_record_name", "ring_timing", "projection_entries", "quat_to_matrix",

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from console.runtime.backend import BackendFactory
-from console.recording.record import HeadlessRecorder
+from console.recording.headless import HeadlessRecorder
 from console.runtime.commands import apply_params
 from console.runtime.control_process import scene_description
 from console.law.impedance import ImpedanceParams
