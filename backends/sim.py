@@ -17,17 +17,24 @@ directions come from ``numpy.random.default_rng(seed)`` drawn in link order.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
 
-from backends import sim_sensor
+from backends import sim_scripts, sim_truth
 from backends.sim_model import scene_path
-from backends.sim_sensor import SensorParams, SimTactileSensor
+from backends.sim_scene import apply_scene_options
+from backends.sim_tekscan import SimTekscanSensor, TekscanParams
+from backends.sim_wts import SensorParams, SimTactileSensor, warm_up
 from console.model import robot
-from console.runtime.backend import Backend, RobotState, SceneObject, TactileFrame
 from console.model.layout import load_layout
+from console.runtime.backend import Backend, RobotState, TactileFrame
+from console.runtime.timing import cost_us
+from console.runtime.truth import SceneObject, Truth
+
+__all__ = ["MISMATCH_BODIES", "MISMATCH_PRESETS", "PlantMismatch", "SimBackend", "apply_scene_options",
+           "mismatch_names", "resolve_mismatch"]
 
 _KINDS = {
     mujoco.mjtGeom.mjGEOM_BOX: "box",
@@ -115,7 +122,9 @@ def resolve_mismatch(mismatch: "str | PlantMismatch | None") -> PlantMismatch | 
                      "(or a PlantMismatch, or None)")
 
 
-class SimBackend(Backend):
+class SimBackend(Backend, Truth):
+    """The plant (``Backend``) and its ground truth (``Truth``, console/runtime/truth.py)."""
+
     name = "sim"
     is_simulation = True
 
@@ -128,7 +137,7 @@ class SimBackend(Backend):
         self.model = mujoco.MjModel.from_xml_path(scene_path(scene))  # raises for unknown scenes
         self.scene_options = dict(scene_options or {})
         apply_scene_options(self.model, self.scene_options)
-        sim_sensor.warm_up()
+        warm_up()
         self.data = mujoco.MjData(self.model)
         self.mismatch_table: list[dict] = []
         if self.mismatch is not None:  # the plant's inertial parameters, not the controller's
@@ -139,28 +148,23 @@ class SimBackend(Backend):
         sensor_opts = {k.partition(".")[2]: v for k, v in self.scene_options.items()
                        if k.startswith("sensor.") and k != "sensor.layout"}
         if sensor_opts:  # a scene's own sensor settings (e.g. sensor.match_moments = 0)
-            from dataclasses import replace as _replace
-
             valid = set(SensorParams.__dataclass_fields__)
             bad = sorted(set(sensor_opts) - valid)
             if bad:
                 raise ValueError(f"scene option sensor.{bad[0]}: not a sensor parameter; valid: {', '.join(sorted(valid))}")
-            self.sensor_params = _replace(self.sensor_params, **{
+            self.sensor_params = replace(self.sensor_params, **{
                 k: type(getattr(self.sensor_params, k))(v) for k, v in sensor_opts.items()})
         layout = str(self.scene_options.get("sensor.layout", "wts0614"))
         if layout == "wts0614":
             self.sensor = SimTactileSensor(self.model, self.sensor_params)
         elif layout == "tekscan-4x4":  # the second sensor model: a Tekscan film under the same cover
-            from backends.sim_tekscan import SimTekscanSensor, TekscanParams
-
             self.sensor = SimTekscanSensor(self.model, TekscanParams(rate_hz=self.sensor_params.rate_hz,
                                                                      seed=self.sensor_params.seed))
         else:
             raise ValueError(f"scene option sensor.layout = {layout!r}: no simulated sensor; "
                              "valid: wts0614, tekscan-4x4")
         self.layout = load_layout(layout)
-        from backends import sim_scripts  # the scene's own motion and per-frame truth (tray mass, ...)
-
+        # the scene's own motion and per-frame truth (tray mass, ...)
         self.script = sim_scripts.for_scene(scene, self.model, {
             k.partition(".")[2]: v for k, v in self.scene_options.items() if k.startswith("script.")})
         self.tactile_rate_hz = float(self.sensor_params.rate_hz)
@@ -233,30 +237,10 @@ class SimBackend(Backend):
         self._seq += 1
         self._pending = TactileFrame(float(self.data.time), self._seq, p)
 
-    def ground_truth(self, what: str, **query):
-        """``"body_pose"`` (body=name) -> (position, rotation matrix) now; ``"stiffness"``
-        (points = (n, 3) contact points in {g}, force_n) -> N/mm under a rigid probe at each
-        point (``backends/sim_truth.py``); ``"scene"`` -> the scene's plant parameters."""
-        from backends import sim_truth
-
-        if what == "body_pose":
-            b = self.model.body(query["body"]).id
-            return self.data.xpos[b].copy(), self.data.xmat[b].reshape(3, 3).copy()
-        if what == "stiffness":
-            return sim_truth.probe_stiffness(self.scene, np.asarray(query["points"], float),
-                                             float(query.get("force_n", 5.0)), self.scene_options)
-        if what == "scene":
-            return sim_truth.scene_facts(self.scene)
-        if what == "log":  # the scene script's per-frame truth (backends/sim_scripts.py)
-            return None if self.script is None else self.script.log()
-        return None
-
     # -- benchmark -------------------------------------------------------------------------
     def stage_costs(self, n: int = 3000) -> dict[str, float]:
         """Microseconds per call of the plant's own stages, on copies of the current state
         (``tactile-console bench``): one ``mj_step`` and one simulated tactile frame."""
-        from console.runs.bench import cost_us
-
         d = mujoco.MjData(self.model)
         d.qpos[:], d.qvel[:], d.ctrl[:] = self.data.qpos, self.data.qvel, self.data.ctrl
         mujoco.mj_forward(self.model, d)
@@ -270,7 +254,23 @@ class SimBackend(Backend):
         return {"mj_step (per tick)": cost_us(mj_step, n),
                 "sensor sample (per frame)": cost_us(lambda: self.sensor.sample(live, 1.0), n // 3)}
 
-    # -- views -----------------------------------------------------------------------------
+    # -- Truth -----------------------------------------------------------------------------
+    def ground_truth(self, what: str, **query):
+        """``"body_pose"`` (body=name) -> (position, rotation matrix) now; ``"stiffness"``
+        (points = (n, 3) contact points in {g}, force_n) -> N/mm under a rigid probe at each
+        point (``backends/sim_truth.py``); ``"scene"`` -> the scene's plant parameters."""
+        if what == "body_pose":
+            b = self.model.body(query["body"]).id
+            return self.data.xpos[b].copy(), self.data.xmat[b].reshape(3, 3).copy()
+        if what == "stiffness":
+            return sim_truth.probe_stiffness(self.scene, np.asarray(query["points"], float),
+                                             float(query.get("force_n", 5.0)), self.scene_options)
+        if what == "scene":
+            return sim_truth.scene_facts(self.scene)
+        if what == "log":  # the scene script's per-frame truth (backends/sim_scripts.py)
+            return None if self.script is None else self.script.log()
+        return None
+
     def truth(self) -> dict[str, float]:
         """The force pressing the pad at the last tactile frame (before sensor effects) and
         its centre of pressure in {s} (the contact forces' and that of their elastic part)."""
@@ -303,63 +303,6 @@ class SimBackend(Backend):
                                    tuple(float(v) for v in _mat_to_quat(self.data.geom_xmat[g])),
                                    tuple(float(v) for v in m.geom_rgba[g]), body))
         return out
-
-
-def apply_scene_options(model: mujoco.MjModel, options: dict) -> None:
-    """Change a scene before a run: ``"<body>.x_mm"``, ``.y_mm``, ``.z_mm`` (added to the
-    body's position in its parent) and ``"<body>.yaw_deg"`` (turned about the parent's z); a
-    body with a free joint moves through its initial joint position instead.
-    ``"<joint prefix>*.stiffness_scale"`` scales the stiffness of the joints whose names start
-    with the prefix, and their armature alike (the same natural frequency, so the same step
-    stays stable): e.g. ``rod_hinge_*.stiffness_scale = 30`` makes the cantilever nearly rigid.
-    ``"<geom prefix>*.friction"`` sets the sliding friction of those geoms: e.g.
-    ``wts_cover_*.friction = 1.5`` is the bare rubber cover (the default 0.3 is the plastic film
-    the ZMP paper put over it in all but its rolling experiments); ``.solref`` / ``.solimp``
-    (lists) set those geoms' contact law (the simulated sensor reads the cover's own)."""
-    for key, value in options.items():
-        body, _, what = key.partition(".")
-        if body in ("sensor", "script"):  # the simulated sensor's / the scene script's: SimBackend reads them
-            continue
-        if body.endswith("*") and what in ("friction", "solref", "solimp"):
-            gs = [g for g in range(model.ngeom) if model.geom(g).name.startswith(body[:-1])]
-            if not gs:
-                raise ValueError(f"scene option {key!r}: no geom named {body}")
-            if what == "friction":
-                if not float(value) > 0:
-                    raise ValueError(f"scene option {key!r}: friction must be positive")
-                model.geom_friction[gs, 0] = float(value)
-            else:
-                v = np.asarray(value, float).ravel()
-                arr = model.geom_solref if what == "solref" else model.geom_solimp
-                if v.size != arr.shape[1]:
-                    raise ValueError(f"scene option {key!r}: {what} takes {arr.shape[1]} numbers")
-                arr[gs] = v
-            continue
-        if body.endswith("*") and what == "stiffness_scale":
-            js = [j for j in range(model.njnt) if model.joint(j).name.startswith(body[:-1])]
-            if not js or not float(value) > 0:
-                raise ValueError(f"scene option {key!r}: no joint named {body} or a scale that is not positive")
-            for j in js:
-                model.jnt_stiffness[j] *= float(value)
-                model.dof_armature[model.jnt_dofadr[j]] *= float(value)
-            continue
-        try:
-            b = model.body(body).id
-        except KeyError:
-            raise ValueError(f"scene option {key!r}: the scene has no body {body!r}") from None
-        jnt = model.body_jntadr[b]
-        free = jnt >= 0 and model.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_FREE
-        pos = model.qpos0[model.jnt_qposadr[jnt]:][:3] if free else model.body_pos[b]
-        quat = model.qpos0[model.jnt_qposadr[jnt] + 3:][:4] if free else model.body_quat[b]
-        if what in ("x_mm", "y_mm", "z_mm"):
-            pos["xyz".index(what[0])] += 1e-3 * float(value)
-        elif what == "yaw_deg":
-            h = 0.5 * np.radians(float(value))
-            q = np.zeros(4)
-            mujoco.mju_mulQuat(q, np.array([np.cos(h), 0.0, 0.0, np.sin(h)]), np.array(quat))
-            quat[:] = q
-        else:
-            raise ValueError(f"scene option {key!r}: valid are <body>.x_mm, .y_mm, .z_mm, .yaw_deg")
 
 
 def _as_slice(idx: np.ndarray) -> slice | np.ndarray:

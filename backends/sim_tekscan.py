@@ -9,11 +9,11 @@ contact law are unchanged; only what is read from the cover differs).
 Per frame:
 
 1. the cover's load F and its centre of pressure from the solver's contact forces
-   (``sim_sensor.cover_wrench``, the WTS model's step 1);
+   (``sim_elastomer.cover_wrench``, the WTS model's step 1);
 2. the indentation field of the touching geoms on a grid of 0.85 mm samples over the whole
-   cover (56 x 24, ``sim_sensor.sdf_union``), pressed with the cover's force law
+   cover (56 x 24, ``sim_sdf.sdf_union``), pressed with the cover's force law
    p(d) = imp(d)^2 d / (1 - imp(d)) and spread by the cover's Gaussian point-spread
-   (sigma ``psf_sigma_mm``), integrated over each sensel (``sim_sensor.cover_cells`` with this
+   (sigma ``psf_sigma_mm``), integrated over each sensel (``sim_elastomer.cover_cells`` with this
    film's transfer matrices); what falls off the film is not sensed (no folding back: the
    film is smaller than the cover);
 3. the sensels carry F times their share of the field's total;
@@ -30,7 +30,10 @@ from dataclasses import dataclass, replace
 import mujoco
 import numpy as np
 
-from backends import sim_sensor
+from backends.sim_cells import band
+from backends.sim_elastomer import cover_cells, cover_geoms, cover_wrench
+from backends.sim_sdf import sdf_kind, sdf_union
+from backends.sim_wts import warm_up
 from console.model.layout import load_layout
 from console.model.robot import CELL_PITCH_M, N_COLS, N_ROWS, PAD_BODY, SENSOR_FRAME
 
@@ -80,18 +83,18 @@ class SimTekscanSensor:
     layout = LAYOUT
 
     def __init__(self, model: mujoco.MjModel, params: TekscanParams | None = None):
-        sim_sensor.warm_up()
+        warm_up()
         self.model = model
         self.params = TekscanParams() if params is None else replace(params)
         self.params.validate()
-        ids, self._is_cover = sim_sensor.cover_geoms(model)
+        ids, self._is_cover = cover_geoms(model)
         self._touching = np.zeros(model.ngeom, dtype=bool)
         self._pyramidal = model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
         self._law = np.ascontiguousarray(model.geom_solimp[ids[0]], dtype=np.float64)
         self._site_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, SENSOR_FRAME)
         if self._site_id < 0 or mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PAD_BODY) < 0:
             raise ValueError(f"model has no site {SENSOR_FRAME} or body {PAD_BODY}")
-        self._sdf_kind = np.array([sim_sensor._sdf_kind(model, g) for g in range(model.ngeom)])
+        self._sdf_kind = np.array([sdf_kind(model, g) for g in range(model.ngeom)])
         nxs, nys = int(round(COVER_X_M / SAMPLE_M)), int(round(COVER_Y_M / SAMPLE_M))
         xs = (np.arange(nxs) + 0.5) * (COVER_X_M / nxs) - COVER_X_M / 2
         ys = (np.arange(nys) + 0.5) * (COVER_Y_M / nys) - COVER_Y_M / 2
@@ -117,7 +120,7 @@ class SimTekscanSensor:
         Tx = film_transfer(self._xs, LAYOUT.cols, pitch, p.psf_sigma_mm * 1e-3)
         Ty = film_transfer(self._ys, LAYOUT.rows, pitch, p.psf_sigma_mm * 1e-3)
         # a sample whose load reaches no sensel still needs a band for the kernel: [0, 0)
-        self._psf = (Ty, *sim_sensor._band(Ty), Tx, *sim_sensor._band(Tx))
+        self._psf = (Ty, *band(Ty), Tx, *band(Tx))
         for T, lo, hi in ((Ty, self._psf[1], self._psf[2]), (Tx, self._psf[4], self._psf[5])):
             empty = ~(T != 0.0).any(axis=0)
             lo[empty], hi[empty] = 0, 0
@@ -151,8 +154,8 @@ class SimTekscanSensor:
         self._touching[:] = False
         R_s = data.site_xmat[sid].reshape(3, 3)
         p_s = data.site_xpos[sid]
-        sim_sensor.cover_wrench(con.geom, con.efc_address, con.dim, con.frame, con.pos, con.dist, data.efc_force,
-                                self._pyramidal, self._is_cover, self._law, p_s, R_s, self._touching, w)
+        cover_wrench(con.geom, con.efc_address, con.dim, con.frame, con.pos, con.dist, data.efc_force,
+                     self._pyramidal, self._is_cover, self._law, p_s, R_s, self._touching, w)
         force = w[0]
         if not force > 0.0:
             return out
@@ -165,12 +168,12 @@ class SimTekscanSensor:
             if kind < 0:
                 continue
             R_g = data.geom_xmat[g].reshape(3, 3)
-            sim_sensor.sdf_union(kind, m.geom_size[g], R_s.T @ R_g, (p_s - data.geom_xpos[g]) @ R_g,
-                                 self._pts, self._sdf, first)
+            sdf_union(kind, m.geom_size[g], R_s.T @ R_g, (p_s - data.geom_xpos[g]) @ R_g,
+                      self._pts, self._sdf, first)
             first = False
         if first:
             return out
-        total = sim_sensor.cover_cells(self._sdf, self._nxs, self._law, *self._psf, self._tmp, self._cells)
+        total = cover_cells(self._sdf, self._nxs, self._law, *self._psf, self._tmp, self._cells)
         if total > 0.0:
             np.multiply(self._cells, force / total, out=out.reshape(-1))
         return out

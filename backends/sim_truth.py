@@ -18,6 +18,8 @@ import numpy as np
 
 from backends import sim_model as S
 from backends.sim_model import scene_path
+from backends.sim_scene import apply_scene_options
+from backends.sim_scripts import scene_facts as script_facts
 
 PROBE_RADIUS = 0.005  # m
 TOUCH_FORCE_N = 0.05
@@ -39,8 +41,6 @@ def _probe_model(scene: str, options: tuple) -> mujoco.MjModel:
         name = model.geom(g).name
         if name.startswith("wts_cover") or name == "floor":
             model.geom_contype[g] = model.geom_conaffinity[g] = 0
-    from backends.sim import apply_scene_options
-
     apply_scene_options(model, {k: list(v) if isinstance(v, tuple) else v for k, v in options})
     return model
 
@@ -105,8 +105,6 @@ def scene_facts(scene: str) -> dict:
     if scene == "foam_block":
         facts.update(foam_top_z=S.FOAM_CENTER[2] + S.FOAM_HALF_M[2])
     facts.update(active_touch_facts(scene))
-    from backends.sim_scripts import scene_facts as script_facts
-
     facts.update(script_facts(scene))
     return facts
 

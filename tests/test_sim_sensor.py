@@ -1,10 +1,14 @@
 """Simulated WTS-0614 on real MuJoCo contacts: the pad is pressed onto the fixed rod."""
+import ast
+import inspect
+
 import mujoco
 import numpy as np
 import pytest
 
 from backends import sim_model as SM
 from backends import sim_sensor as S
+from backends.sim import SimBackend
 from console.model import robot as L
 from backends.sim_sensor import SensorParams, SimTactileSensor
 
@@ -398,16 +402,16 @@ def test_sdf_union_matches_reference():
 def test_impedance_matches_reference_and_mujoco(model, pressed_along):
     law = np.array(model.geom_solimp[model.geom(SM.COVER_GEOMS[0]).id])
     for d in (0.0, 1e-4, 0.64e-3, 2e-3, 3.9e-3, 5e-3):
-        assert S._impedance(d, law) == pytest.approx(float(S.impedance_ref(d, law)), abs=1e-15)
+        assert S.impedance(d, law) == pytest.approx(float(S.impedance_ref(d, law)), abs=1e-15)
     for mid_power in ((0.3, 3.0), (0.5, 1.0)):
         other = np.array([0.1, 0.9, 0.01, *mid_power])
         for d in np.linspace(0, 0.012, 13):
-            assert S._impedance(d, other) == pytest.approx(float(S.impedance_ref(d, other)), abs=1e-15)
+            assert S.impedance(d, other) == pytest.approx(float(S.impedance_ref(d, other)), abs=1e-15)
     # MuJoCo's own impedance of the pressed cover's contacts (efc_KBIP[:, 2])
     d = pressed_along
     for k in range(d.ncon):
         adr = d.contact[k].efc_address
-        assert S._impedance(-d.contact[k].dist, law) == pytest.approx(d.efc_KBIP[adr, 2], rel=1e-9)
+        assert S.impedance(-d.contact[k].dist, law) == pytest.approx(d.efc_KBIP[adr, 2], rel=1e-9)
 
 
 def test_cover_cells_matches_reference(model):
@@ -430,7 +434,7 @@ def test_cover_cells_matches_reference(model):
 
 def test_match_moments_matches_reference():
     rng = np.random.default_rng(2)
-    x, y = S._CELL_X, S._CELL_Y
+    x, y = S.CELL_X_FLAT_M, S.CELL_Y_FLAT_M
     out = np.zeros(84)
     for _ in range(20):
         w = np.where(rng.uniform(size=84) < 0.4, rng.uniform(size=84), 0.0)
@@ -489,15 +493,16 @@ def test_cover_wrench_matches_mj_contactForce(cone):
 
 
 def test_warm_up_and_no_console_import():
-    import ast
-    import inspect
-
     S.warm_up()
-    tree = ast.parse(inspect.getsource(S))
-    names = {a.name for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)) for a in n.names}
-    mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
-    # the plant reads the neutral robot description only, never the controller's modules
-    assert {str(x) for x in names | mods if str(x).startswith("console")} <= {"console.model.robot"}
+    # the entry and every module it re-exports from (the sensor model's parts)
+    parts = {inspect.getmodule(getattr(S, n)) for n in S.__all__} - {None}
+    assert len(parts) >= 6
+    for part in {S} | parts:
+        tree = ast.parse(inspect.getsource(part))
+        names = {a.name for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)) for a in n.names}
+        mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        # the plant reads the neutral robot description only, never the controller's modules
+        assert {str(x) for x in names | mods if str(x).startswith("console")} <= {"console.model.robot"}
 
 
 def test_elliptic_cylinder_distance_is_exact_on_the_axes():
@@ -508,8 +513,6 @@ def test_elliptic_cylinder_distance_is_exact_on_the_axes():
 
 
 def test_the_elliptic_cylinder_mesh_gets_its_distance_field():
-    from backends.sim import SimBackend
-
     b = SimBackend("ellipse_on_table")
     g = b.model.geom("ellipse").id
     assert b.sensor._sdf_kind[g] == S.SDF_ELLIPTIC_CYLINDER

@@ -1,8 +1,9 @@
 """The one interface between the control loop and a plant (docs/method.md §2; README: architecture).
 
-The simulation, the real LWR 4+ (FRI) with the WTS-0614 (serial), and the replay backend all
-implement it. The controller sees only what a real robot gives: joint state, tactile frames
-and timestamps; it never reads simulator internals.
+The simulation and the real LWR 4+ (FRI) with the WTS-0614 (serial) implement it. The
+controller sees only what a real robot gives: joint state, tactile frames and timestamps; it
+never reads simulator internals. What only a simulation can tell (ground truth, the scene's
+objects) is a second interface, ``Truth`` (console/runtime/truth.py), that hardware lacks.
 
 One control period:  state = read_state(); frame = poll_tactile(); ...; command_torque(tau); step()
 """
@@ -34,19 +35,6 @@ class TactileFrame:
     t: float
     seq: int
     pressure: np.ndarray
-
-
-@dataclass(frozen=True)
-class SceneObject:
-    """A primitive the 3D view can draw: kind is "box", "capsule", "cylinder", "sphere" or "plane"."""
-
-    name: str
-    kind: str
-    size: tuple[float, ...]  # box: half extents; capsule/cylinder: (radius, half length); sphere: (radius,)
-    pos: tuple[float, float, float]
-    quat_wxyz: tuple[float, float, float, float]
-    rgba: tuple[float, float, float, float]
-    body: str = "world"  # moving objects are redrawn from body poses
 
 
 class BackendError(RuntimeError):
@@ -112,20 +100,6 @@ class Backend(ABC):
         """An operator command for the device (``{"op": "device", "target": ..., "action": ...}``);
         returns the reply, raises ValueError to refuse."""
         raise ValueError(f"the {self.name} backend has no device commands")
-
-    def scene_objects(self) -> list[SceneObject]:
-        """Static and moving objects for the 3D view (empty if unknown, e.g. on hardware)."""
-        return []
-
-    def truth(self) -> dict[str, float]:
-        """Ground truth a simulation can give for metrics (contact force...); empty on hardware."""
-        return {}
-
-    def ground_truth(self, what: str, **query):
-        """Ground truth measured independently of the controller, for metrics (a simulation
-        measures it in its own model: body poses, an object's stiffness under a static probe,
-        an object's dimensions). None where the backend cannot know it (hardware)."""
-        return None
 
     def close(self) -> None:
         """Release devices; safe to call twice."""
