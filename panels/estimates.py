@@ -28,7 +28,7 @@ import numpy as np
 
 from console.law import estimators
 
-from console.tasks import task_metrics, terrain_metrics
+from console.tasks import task_metrics, task_metrics_zmp, terrain_metrics
 from panels.common import Text, set_jpeg
 
 MAX_FRAMES = 40_000  # buffered frames per task load; when full, every other one is dropped
@@ -160,8 +160,8 @@ class EstimateData:
 
     @staticmethod
     def _ellipse(series, cfg, facts) -> tuple[dict | None, str]:
-        backend = SimpleNamespace(ground_truth=lambda what, **q: (facts if what == "scene" else None))
-        result = SimpleNamespace(preset=SimpleNamespace(task=cfg), loop=SimpleNamespace(backend=backend))
+        truth = SimpleNamespace(ground_truth=lambda what, **q: (facts if what == "scene" else None))
+        result = SimpleNamespace(preset=SimpleNamespace(task=cfg), loop=SimpleNamespace(truth=truth))
         m = task_metrics.ellipse(result, series)
         if m.get("ellipse_axes_mm") is None:
             return None, m.get("ellipse_error", "too few rolling samples")
@@ -175,20 +175,18 @@ class EstimateData:
     def _zmp(series, cfg, facts, metrics) -> list[str] | None:
         """Live lines of the ZMP paper's estimates: the last setpoint steps' responses, the square
         wave's reach and hold per half-period, the bar's point cloud against its true edge."""
-        from console.tasks import task_metrics_zmp as z
-
         lines = []
         if "steps" in metrics:
-            for st in z.step_list(series)[-3:]:
+            for st in task_metrics_zmp.step_list(series)[-3:]:
                 lines.append(f"step {st['feature']} {st['size']:+g}: rise {_num(st['rise_time_s'])} s, overshoot "
                              f"{_num(st['overshoot_pct'], '.1f')} %, settling {_num(st['settling_time_s'])} s")
         if "square_wave" in metrics:
             c = cfg.get("square_wave", {})
-            for h in z.half_periods(series, c.get("feature", "ZMP_x"), int(c.get("step", 1)))[-2:]:
+            for h in task_metrics_zmp.half_periods(series, c.get("feature", "ZMP_x"), int(c.get("step", 1)))[-2:]:
                 lines.append(f"ZMP_x level {h['level']:+g} mm: reached after {_num(h['reach_s'])} s, "
                              f"held within {_num(h['hold_max_error'])} mm")
         if "bar_edge" in metrics:
-            b = z.bar_cloud(series, cfg.get("bar_edge", {}), facts or {})
+            b = task_metrics_zmp.bar_cloud(series, cfg.get("bar_edge", {}), facts or {})
             lines.append(f"bar: {b['cloud_points']} edge points, {_num(b['edge_rms_mm'])} mm RMS from the true edge")
         return lines or None
 

@@ -10,22 +10,14 @@ The backend's own stages (a physics step, the simulated sensor) come from its
 """
 from __future__ import annotations
 
-import time
-from typing import Callable
-
 import numpy as np
 
+from console.model.gaussian_image import GaussianImageParams, GaussianImager
 from console.runtime.backend import BackendFactory
+from console.runtime.timing import cost_us
 from console.runs.runner import run_task
 
-
-def cost_us(fn: Callable[[], object], n: int) -> float:
-    """Mean microseconds per call of ``fn`` over ``n`` calls (after one warm-up call)."""
-    fn()
-    t0 = time.perf_counter()
-    for _ in range(n):
-        fn()
-    return (time.perf_counter() - t0) / n * 1e6
+__all__ = ["cost_us", "main", "stage_costs"]
 
 
 def stage_costs(backend_factory: BackendFactory, n: int = 3000) -> dict[str, float]:
@@ -46,8 +38,6 @@ def stage_costs(backend_factory: BackendFactory, n: int = 3000) -> dict[str, flo
         "impedance torque (per tick)": cost_us(lambda: imp.torque(q, qd, p, R), n),
         "safety check (per tick)": cost_us(lambda: loop.safety.violation(q, p, 5.0), n),
     }
-    from console.model.gaussian_image import GaussianImageParams, GaussianImager
-
     gim, g3 = GaussianImager(b.layout, GaussianImageParams(pixel_mm=0.5)), np.zeros(3)
     costs["gaussian image 0.5 mm (per frame)"] = cost_us(lambda: gim.features(frame, g3), n)
     if hasattr(b, "stage_costs"):

@@ -8,12 +8,13 @@ from __future__ import annotations
 import numpy as np
 
 from console.runs.report import Entry, Run, metrics_of, pyplot, save_figure
+from console.tasks.ground_truth import ground_truth
 
 F = 2  # the force column of s_hat
 
 
 def _log(r):
-    return r.loop.backend.ground_truth("log") or {}
+    return ground_truth(r.loop, "log") or {}
 
 
 # -- roll-terrain ------------------------------------------------------------------------------------
@@ -51,7 +52,7 @@ def _terrain_plot(rs, path):
     ax[2].set_xlabel("time (s)")
     ax[0].legend(loc="lower left", fontsize=7)
     ins = ax[2].inset_axes([0.03, 0.08, 0.26, 0.34])
-    prof = (rs[0].loop.backend.ground_truth("scene") or {}).get("rail_profile_m")
+    prof = (ground_truth(rs[0].loop, "scene") or {}).get("rail_profile_m")
     if prof:
         y = np.asarray(prof["y"])
         for side, c in (("+x", "tab:blue"), ("-x", "tab:green")):
@@ -108,7 +109,7 @@ def _surface_verdict(rs):
 def _surface_plot(rs, path):
     plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(9.5, 3.8))
-    facts = rs[0].loop.backend.ground_truth("scene")
+    facts = ground_truth(rs[0].loop, "scene")
     c, R = np.asarray(facts["surface_axis_point"]), facts["surface_radius_m"]
     y = np.linspace(-0.05, 0.05, 200)
     ax[0].plot(1e3 * y, 1e3 * (c[2] + np.sqrt(R * R - y * y)), "k-", lw=1.2, label="true surface")

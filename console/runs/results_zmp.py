@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from console.law.estimators import contact_point_cloud
 from console.model.jacobian import SHAT_NAMES
 from console.runs.report import Entry, Run, metrics_of, pyplot, save_figure
+from console.tasks.ground_truth import ground_truth
 
 GREEN, RED, BLUE = "tab:green", "tab:red", "tab:blue"  # the seed's colours: desired, feedback, observer
 
@@ -128,12 +130,10 @@ def _phase_time(s, step: int) -> float:
 
 
 def _bar_plot(rs, path):
-    from console.law.estimators import contact_point_cloud
-
     plt = pyplot()
     r = rs[0]
     s = r.loop.history.series()
-    facts = r.loop.backend.ground_truth("scene") or {}
+    facts = ground_truth(r.loop, "scene") or {}
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     tilt = np.degrees(np.arctan2(s["R"][:, 2, 0], -s["R"][:, 2, 2]))
     ax[0].plot(s["t"], tilt, color=BLUE, lw=1, label="pad tilt about {s}y (deg)")

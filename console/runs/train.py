@@ -23,6 +23,7 @@ from console.model import robot
 from console.tasks.active_touch import R_CLASSES_MM, THETA_CLASSES_DEG, LikelihoodModel, train_model
 from console.runtime.backend import BackendFactory
 from console.runtime.loop import ControlLoop
+from console.runtime.truth import truth_of
 from console.tasks.presets import PRESET_DIR, TaskPreset
 
 JITTER_MM, JITTER_DEG = 0.5, 5.0
@@ -58,7 +59,8 @@ def train(task: str, out: str | Path, backend_factory: BackendFactory, reps: int
     say = progress or (lambda s: print(s, flush=True))
     preset = training_preset(task)
     backend = backend_factory(preset.scene, seed, preset.scene_options or None)
-    facts = backend.ground_truth("scene") or {}
+    truth = truth_of(backend)  # the training scene's straight edge, from the plant's geometry
+    facts = (truth.ground_truth("scene") if truth is not None else None) or {}
     if "edge_point_xy_m" not in facts:
         raise ValueError(f"training scene {preset.scene} has no straight edge to train on")
     e = np.asarray(facts["edge_point_xy_m"], float)

@@ -27,25 +27,27 @@ a picklable callable): this module names no concrete backend.
 from __future__ import annotations
 
 import gc
+import json
 import os
+import signal
 import sys
 import time
 import traceback
 from dataclasses import replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from console.law.states import ESTOP
 from console.runtime import commands
 from console.runtime.backend import BackendFactory
+from console.runtime.loop import ControlLoop
 from console.runtime.pacer import Pacer
 from console.runtime.rt import enter_realtime
 from console.runtime.shm import STATE_DTYPE, Channels, put_text
 from console.runtime.snapshot import fill_state
-from console.law.states import ESTOP
-
-if TYPE_CHECKING:
-    from console.tasks.presets import TaskPreset
+from console.runtime.truth import truth_of
+from console.tasks.presets import TaskPreset, load_preset
 
 PUBLISH_EVERY = 4  # ticks between state records (250 Hz)
 COMMAND_EVERY = 10  # ticks between command drains (100 Hz)
@@ -58,16 +60,17 @@ HEARTBEAT_TIMEOUT_S = float(os.environ.get("TACTILE_HEARTBEAT_TIMEOUT_S", "2.0")
 
 
 def scene_description(backend) -> list[dict[str, Any]]:
+    """The scene's objects for the 3D view, as JSON-ready dicts: a simulation's (``Truth``,
+    console/runtime/truth.py), none on hardware."""
+    truth = truth_of(backend)
+    objects = truth.scene_objects() if truth is not None else []
     return [dict(name=o.name, kind=o.kind, size=list(o.size), pos=list(o.pos), quat_wxyz=list(o.quat_wxyz),
-                 rgba=list(o.rgba), body=o.body) for o in backend.scene_objects()]
+                 rgba=list(o.rgba), body=o.body) for o in objects]
 
 
 class ControlProcess:
-    def __init__(self, names: dict[str, str], task: "str | TaskPreset", backend_factory: BackendFactory,
+    def __init__(self, names: dict[str, str], task: str | TaskPreset, backend_factory: BackendFactory,
                  seed: int | None, parent_pid: int, conn=None):
-        from console.runtime.loop import ControlLoop
-        from console.tasks.presets import load_preset
-
         self._ControlLoop = ControlLoop
         self.ch = Channels(names)
         self.conn = conn
@@ -126,7 +129,8 @@ class ControlProcess:
 
     def _scene_facts(self) -> dict | None:
         try:
-            facts = self.backend.ground_truth("scene") if hasattr(self.backend, "ground_truth") else None
+            truth = truth_of(self.backend)
+            facts = truth.ground_truth("scene") if truth is not None else None
             return {k: (list(v) if isinstance(v, (tuple, list, np.ndarray)) else v) for k, v in (facts or {}).items()
                     if isinstance(v, (int, float, str, tuple, list, np.ndarray))}
         except Exception:
@@ -288,8 +292,6 @@ class ControlProcess:
         self.ch.state.write(r)
 
     def _publish_diag(self) -> None:
-        import json
-
         try:
             d = self.backend.diagnostics()
         except Exception as e:  # a driver bug must not stop the loop
@@ -365,11 +367,9 @@ class ControlProcess:
             self.ch.close()
 
 
-def main(names: dict[str, str], task: "str | TaskPreset", backend_factory: BackendFactory, seed: int | None,
+def main(names: dict[str, str], task: str | TaskPreset, backend_factory: BackendFactory, seed: int | None,
          parent_pid: int, conn=None) -> None:
     """Entry point of the spawned process."""
-    import signal
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the console stops us (quit / parent gone)
     enter_realtime()  # SCHED_FIFO when permitted (console/runtime/rt.py)
     try:

@@ -33,232 +33,52 @@ On hardware the loop runs unchanged: a backend whose robot compensates gravity
 (``wants_pose``) also gets x_des with the stiffness every tick (``command_pose``). While paused
 the operator may jog x_des in small Cartesian steps (``jog``), rate-limited and inside the
 workspace box (§9). Section numbers (§) are those of docs/method.md.
+
+This module holds the controller's state machine (``ControlLoop``); its parts live beside it
+and are re-exported here (``__all__``): a frame's s_hat (``shat.py``), a preset's gains and
+impedance (``preset_params.py``), the start move and the jog (``motion.py``), the frame record
+(``history.py``), tick timing (``timing.py``), the driver that runs ticks (``driver.py``). The
+loop reads ground truth only through ``truth`` (console/runtime/truth.py; None on hardware),
+for the ``max_true_force`` statistic.
 """
 from __future__ import annotations
 
-import gc
-import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
+from pinocchio import exp3 as pin_exp3, log3 as pin_log3
 
-from console.model import features as features_mod
-from console.model import gaussian_image as gaussian_image_mod
 from console.law import impedance as impedance_mod
-from console.model import robot
 from console.law import safety as safety_mod
 from console.law import servo as servo_mod
-from console.runtime.backend import Backend, BackendError
-from console.model.features import FeatureExtractor, FeatureParams, TactileFeatures
-from console.model.gaussian_image import GaussianImageParams, GaussianImager
 from console.law.hybrid import HybridExplorer
 from console.law.impedance import CartesianImpedance, ImpedanceParams
-from console.model.jacobian import SHAT_NAMES, TWIST_NAMES, transform_features
-from console.runtime.pacer import Pacer
-from console.tasks.presets import SETPOINT_RANGES, TaskPreset, check_setpoint
 from console.law.safety import SafetyLimits, SafetyMonitor
 from console.law.servo import SIGN_MATRIX, Pose, ServoGains, TactileServo
-from console.model.so3 import exp3_ref as so3_exp
-from console.model.so3 import log3_ref as so3_log
 from console.law.states import ESTOP, FORMATION_MODES, HOLD, OK, PHASES
+from console.model import features as features_mod
+from console.model import gaussian_image as gaussian_image_mod
+from console.model import robot
+from console.model.features import FeatureExtractor, FeatureParams, TactileFeatures
+from console.model.gaussian_image import GaussianImager
+from console.model.jacobian import SHAT_NAMES, TWIST_NAMES
+from console.runtime import driver
+from console.runtime.backend import Backend, BackendError
+from console.runtime.history import History
+from console.runtime.motion import (JOG_AXES, JOG_MAX_STEP, JOG_SPEED, LIFT_CLEARANCE_M, check_jog, jog_step,
+                                    jog_target, lift_over)
+from console.runtime.preset_params import gaussian_params, preset_gains, preset_impedance
+from console.runtime.shat import features_to_shat, formation_of
+from console.runtime.timing import TimingStats
+from console.runtime.truth import truth_of
+from console.tasks.presets import SETPOINT_RANGES, TaskPreset, check_setpoint
 from console.tasks.tapping import make_task_controller
-from pinocchio import exp3 as pin_exp3, log3 as pin_log3
+
+__all__ = ["ControlLoop", "LOST_FRAMES", "JOG_AXES", "JOG_MAX_STEP", "JOG_SPEED", "LIFT_CLEARANCE_M", "History",
+           "TimingStats", "features_to_shat", "formation_of", "gaussian_params", "lift_over", "preset_gains",
+           "preset_impedance"]
+
 LOST_FRAMES = 5  # consecutive no-contact frames (50 ms) while servoing that count as a lost contact
-JOG_AXES = ("x", "y", "z", "rx", "ry", "rz")  # in {g}
-JOG_MAX_STEP = (5.0, 0.05)  # mm, rad per jog command
-JOG_SPEED = (0.01, 0.1)  # m/s, rad/s: how fast x_des moves to a jog target
-
-
-def formation_of(feats: TactileFeatures, mode: str) -> str:
-    """The contact formation the loop acts on: the features' own ("auto") or the operator's."""
-    if not feats.in_contact:
-        return "none"
-    return feats.formation if mode == "auto" else mode
-
-
-def features_to_shat(feats: TactileFeatures, mode: str, a1: int, a2: int, s_des: np.ndarray,
-                     s: np.ndarray, out: np.ndarray) -> bool:
-    """s = (CoP, f, CoC, alpha) of one frame, then s_hat = J_inv s into ``out`` (docs/method.md
-    §4); returns whether the frame counts as an edge. Also used by the replay to recompute
-    s_hat from recorded frames."""
-    s[0], s[1], s[2] = feats.cop[0], feats.cop[1], feats.force
-    s[3], s[4], s[5] = feats.coc[0], feats.coc[1], feats.alpha
-    edge = formation_of(feats, mode) == "edge"
-    # J_inv switches: the phase's a1/a2 apply once an edge is seen (ZMP paper: a1 = 0 until
-    # the edge is long enough to measure); forced by the operator's formation mode.
-    transform_features(s, a1 if edge else 0, a2 if edge else 0, out=out)
-    if not edge:  # alpha_z is defined only for an elongated contact: no error from it
-        out[5] = s_des[5] if np.isfinite(s_des[5]) else 0.0
-    return edge
-
-
-@dataclass
-class TimingStats:
-    """Compute time of each tick (and lateness when paced to the wall clock), bounded ring."""
-
-    capacity: int = 200_000
-    compute_s: np.ndarray = field(init=False)
-    late_s: np.ndarray = field(init=False)
-    n: int = 0
-    overruns: int = 0  # ticks that started more than one period late
-
-    def __post_init__(self) -> None:
-        self.compute_s = np.zeros(self.capacity)
-        self.late_s = np.zeros(self.capacity)
-
-    def add(self, compute: float, late: float, period: float) -> None:
-        i = self.n % self.capacity
-        self.compute_s[i] = compute
-        self.late_s[i] = late
-        self.n += 1
-        if late > period:
-            self.overruns += 1
-
-    def summary(self) -> dict[str, float]:
-        k = min(self.n, self.capacity)
-        if k == 0:
-            return {"ticks": 0}
-        c, l = self.compute_s[:k], self.late_s[:k]
-        return {
-            "ticks": self.n,
-            "compute_mean_us": float(c.mean() * 1e6),
-            "compute_p99_us": float(np.percentile(c, 99) * 1e6),
-            "compute_max_us": float(c.max() * 1e6),
-            "late_p99_ms": float(np.percentile(l, 99) * 1e3),
-            "late_max_ms": float(l.max() * 1e3),
-            "overruns": self.overruns,
-        }
-
-
-@dataclass
-class History:
-    """Per tactile frame: time, s_hat, setpoint, active columns, phase; preallocated."""
-
-    capacity: int
-    t: np.ndarray = field(init=False)
-    s_hat: np.ndarray = field(init=False)
-    s_des: np.ndarray = field(init=False)
-    active: np.ndarray = field(init=False)
-    phase: np.ndarray = field(init=False)  # index into PHASES
-    step: np.ndarray = field(init=False)  # index of the preset's phase
-    contact: np.ndarray = field(init=False)
-    p: np.ndarray = field(init=False)  # measured {s} origin in {g}, m
-    R: np.ndarray = field(init=False)  # measured {s} axes in {g} (columns x, y, z)
-    cop_g: np.ndarray = field(init=False)  # the CoP as a point in {g}, m (NaN without contact)
-    s: np.ndarray = field(init=False)  # the raw features s = (CoP_x, CoP_y, f, CoC_x, CoC_y, alpha_z)
-    f_imp: np.ndarray = field(init=False)  # the impedance's spring force pressing along {s}z, N
-    n: int = 0
-
-    def __post_init__(self) -> None:
-        c = self.capacity
-        self.t = np.zeros(c)
-        self.s_hat = np.zeros((c, 6))
-        self.s_des = np.full((c, 6), np.nan)
-        self.active = np.zeros((c, 6), dtype=bool)
-        self.phase = np.zeros(c, dtype=np.int8)
-        self.step = np.zeros(c, dtype=np.int8)
-        self.contact = np.zeros(c, dtype=bool)
-        self.p = np.zeros((c, 3))
-        self.R = np.zeros((c, 3, 3))
-        self.cop_g = np.full((c, 3), np.nan)
-        self.s = np.zeros((c, 6))
-        self.f_imp = np.zeros(c)
-
-    def _arrays(self) -> tuple[np.ndarray, ...]:
-        return (self.t, self.s_hat, self.s_des, self.active, self.phase, self.step, self.contact,
-                self.p, self.R, self.cop_g, self.s, self.f_imp)
-
-    def add(self, t: float, s_hat: np.ndarray, s_des: np.ndarray, active: np.ndarray,
-            phase: int, step: int, contact: bool, p: np.ndarray, R: np.ndarray, s: np.ndarray,
-            f_imp: float = 0.0) -> None:
-        if self.n >= self.capacity:  # keep the newest: shift by half (rare, bounded memory)
-            h = self.capacity // 2
-            for a in self._arrays():
-                a[:h] = a[self.n - h:self.n]
-            self.n = h
-        i = self.n
-        self.t[i] = t
-        self.s_hat[i] = s_hat
-        self.s_des[i] = s_des
-        self.active[i] = active
-        self.phase[i] = phase
-        self.step[i] = step
-        self.contact[i] = contact
-        self.p[i] = p
-        self.R[i] = R
-        self.s[i] = s
-        self.f_imp[i] = f_imp
-        if contact:  # CoP in {g}: p + R (CoP_x, CoP_y, 0) mm
-            for k in range(3):
-                self.cop_g[i, k] = p[k] + 1e-3 * (R[k, 0] * s[0] + R[k, 1] * s[1])
-        else:
-            self.cop_g[i] = np.nan
-        self.n += 1
-
-    def series(self) -> dict[str, np.ndarray]:
-        """The recorded series (copies of the filled part), for estimators and metrics."""
-        n = self.n
-        return {"t": self.t[:n].copy(), "s_hat": self.s_hat[:n].copy(), "s_des": self.s_des[:n].copy(),
-                "active": self.active[:n].copy(), "phase": self.phase[:n].copy(), "step": self.step[:n].copy(),
-                "contact": self.contact[:n].copy(), "p": self.p[:n].copy(), "R": self.R[:n].copy(),
-                "cop_g": self.cop_g[:n].copy(), "s": self.s[:n].copy(), "f_imp": self.f_imp[:n].copy()}
-
-
-LIFT_CLEARANCE_M = 0.015  # a move to the start pose passes this far above the higher of its ends
-
-
-def lift_over(p0: np.ndarray, p1: np.ndarray, s: float, clearance: float) -> np.ndarray:
-    """A point of the free-space move from p0 to p1 at progress s in [0, 1]: up to
-    ``clearance`` above the higher end (first third), across (second), down to p1 (last),
-    each leg smooth (cosine), so the pad never sweeps through an object between the two."""
-    top = max(p0[2], p1[2]) + clearance
-    leg, k = min(int(s * 3.0), 2), (s * 3.0) % 1.0 if s < 1.0 else 1.0
-    a = 0.5 - 0.5 * np.cos(np.pi * k)
-    if leg == 0:
-        return np.array([p0[0], p0[1], p0[2] + a * (top - p0[2])])
-    if leg == 1:
-        return np.array([p0[0] + a * (p1[0] - p0[0]), p0[1] + a * (p1[1] - p0[1]), top])
-    return np.array([p1[0], p1[1], top + a * (p1[2] - top)])
-
-
-def gaussian_params(preset: TaskPreset) -> GaussianImageParams:
-    """The preset's Gaussian image settings (``"gaussian": {"pixel_mm", "k", "mu"}``, §7)."""
-    spec = dict(preset.gaussian)
-    bad = sorted(set(spec) - {"pixel_mm", "k", "mu", "sigma_floor"})
-    if bad:
-        raise ValueError(f"preset {preset.name}: gaussian.{bad[0]} unknown; valid: pixel_mm, k, mu, sigma_floor")
-    prm = GaussianImageParams(pixel_mm=float(spec.get("pixel_mm", 2.5)), k=int(spec.get("k", 5)),
-                              sigma_floor=float(spec.get("sigma_floor", 0.5)),
-                              mu_mm_per_grey=float(spec.get("mu", 0.05)))
-    prm.validate()
-    return prm
-
-
-def preset_gains(preset: TaskPreset) -> ServoGains:
-    """The default servo gains with the preset's overrides (``"gains": {"kp": {"x": 0.02}, ...}``)."""
-    g = ServoGains()
-    spec = preset.gains
-    for key in ("kp", "ki"):
-        for axis, v in (spec.get(key) or {}).items():
-            if axis not in TWIST_NAMES:
-                raise ValueError(f"preset {preset.name}: gains.{key} names unknown axis {axis!r}")
-            getattr(g, key)[TWIST_NAMES.index(axis)] = float(v)
-    for key in ("max_step_mm", "max_step_rad", "max_offset_mm", "max_offset_rad"):
-        if key in spec:
-            setattr(g, key, float(spec[key]))
-    g.validate()
-    return g
-
-
-def preset_impedance(preset: TaskPreset) -> ImpedanceParams:
-    """The default impedance with the preset's overrides (``"impedance": {"k_trans": 1500}``)."""
-    bad = [k for k in preset.impedance if k not in ImpedanceParams.LIMITS]
-    if bad:
-        raise ValueError(f"preset {preset.name}: impedance names unknown key(s) {bad}; "
-                         f"valid: {', '.join(ImpedanceParams.LIMITS)}")
-    p = replace(ImpedanceParams(), **preset.impedance)
-    p.validate()
-    return p
 
 
 class ControlLoop:
@@ -271,6 +91,7 @@ class ControlLoop:
         for kernels in (features_mod, impedance_mod, servo_mod, gaussian_image_mod, safety_mod):
             kernels.warm_up()  # load the compiled kernels now, not as a late tick mid-run
         self.backend = backend
+        self.truth = truth_of(backend)  # the plant's ground truth (a simulation), else None: metrics only
         self.dt = backend.dt
         self.model = robot.controller_model()
         if impedance is None:
@@ -422,47 +243,18 @@ class ControlLoop:
     def jog(self, axis: str, step: float) -> str:
         """Move x_des by ``step`` (mm, or rad for rx/ry/rz) along/about an axis of {g}; only while
         paused and not holding. The setpoint moves there at ``JOG_SPEED`` (rate limit)."""
-        if axis not in JOG_AXES:
-            raise ValueError(f"unknown jog axis {axis!r}; valid: {', '.join(JOG_AXES)}")
-        rot = axis.startswith("r")
-        lim = JOG_MAX_STEP[rot]
-        try:
-            v = float(step)
-        except (TypeError, ValueError):
-            raise ValueError(f"jog step must be a number, got {step!r}") from None
-        if not (np.isfinite(v) and 0 < abs(v) <= lim):
-            raise ValueError(f"jog step must be within +-{lim:g} {'rad' if rot else 'mm'} and not 0, got {step!r}")
+        v = check_jog(axis, step)
         if self.safety.state != OK:
             raise ValueError(f"cannot jog while holding ({self.safety.reason}); re-arm first")
         if not self.paused:
             raise ValueError("jog only while paused: press Pause first")
         p, R = (self._jog[0].copy(), self._jog[1].copy()) if self._jog else (self.x_des.p.copy(), self.x_des.R.copy())
-        k = JOG_AXES.index(axis) % 3
-        if rot:
-            w = np.zeros(3)
-            w[k] = v
-            R = so3_exp(w) @ R
-        else:
-            p[k] += v * 1e-3
-            lim_lo, lim_hi = self.safety.limits.workspace_min, self.safety.limits.workspace_max
-            if not np.all((lim_lo + 0.01 <= p) & (p <= lim_hi - 0.01)):
-                raise ValueError(f"jog target {np.round(p * 1e3, 1).tolist()} mm is outside the workspace box "
-                                 "(less 10 mm)")
-        self._jog = (p, R)
-        return f"jog {axis} {v:+g} {'rad' if rot else 'mm'}"
+        lim = self.safety.limits
+        self._jog = jog_target(axis, v, p, R, lim.workspace_min, lim.workspace_max)
+        return f"jog {axis} {v:+g} {'rad' if axis.startswith('r') else 'mm'}"
 
     def _jog_step(self) -> None:
-        p_t, R_t = self._jog
-        d = p_t - self.x_des.p
-        n = float(np.linalg.norm(d))
-        vmax = JOG_SPEED[0] * self.dt
-        self.x_des.p[:] = p_t if n <= vmax else self.x_des.p + d * (vmax / n)
-        w = so3_log(R_t @ self.x_des.R.T)
-        a = float(np.linalg.norm(w))
-        amax = JOG_SPEED[1] * self.dt
-        if a > 1e-12:
-            self.x_des.R[:] = R_t if a <= amax else so3_exp(w * (amax / a)) @ self.x_des.R
-        if n <= vmax and a <= amax:
+        if jog_step(self.x_des, *self._jog, self.dt):
             self._jog = None
 
     def set_paused(self, paused: bool) -> None:
@@ -645,7 +437,7 @@ class ControlLoop:
         self.last_frame = pressure
         self.frames += 1
         self.max_force = max(self.max_force, feats.force)
-        tf = self.backend.truth().get("contact_force_n") if self.backend.is_simulation else None
+        tf = self.truth.truth().get("contact_force_n") if self.truth is not None else None
         if tf is not None:
             self.max_true_force = max(self.max_true_force, tf)
         self._edge = features_to_shat(feats, self.formation_mode, self.a1, self.a2, self.s_des, self._s, self.s_hat)
@@ -773,47 +565,6 @@ class ControlLoop:
 
     # -- running ------------------------------------------------------------------------------
     def run(self, duration_s: float, realtime: bool = False, hook=None, hook_every: int = 4) -> None:
-        """Run ``duration_s`` of backend time, as fast as possible or paced to the wall clock.
-
-        ``hook()``, if given, is called after every ``hook_every``-th tick, outside the timed
-        tick (a recorder copying the state, ``console.recording.record.LoopPublisher``)."""
-        n = int(round(duration_s / self.dt))
-        period = self.dt
-        clock, tick, record = time.perf_counter, self.tick, self.timing.add
-        if not realtime and hook is None and not self.backend.paced_by_device:  # lockstep, as fast as possible
-            for _ in range(n):
-                start = clock()
-                tick()
-                record(clock() - start, 0.0, period)
-                if self.finished:  # a task controller that is done ends a headless run
-                    break
-            return
-        gc_was_on = gc.isenabled()
-        gc.disable()  # a full collection can pause for milliseconds: young generation once a second
-        if not realtime:  # as fast as possible with a hook, or the device's packets set the clock
-            for i in range(n):
-                if i % 1000 == 500:
-                    gc.collect(0)
-                start = clock()
-                tick()
-                record(clock() - start, 0.0, period)
-                if hook is not None and i % hook_every == 0:
-                    hook()
-                if self.finished:
-                    break
-            if gc_was_on:
-                gc.enable()
-            return
-        pacer = Pacer(period)
-        for i in range(n):
-            if i % 1000 == 500:
-                gc.collect(0)
-            late = pacer.wait()
-            start = clock()
-            tick()
-            record(clock() - start, late, period)
-            if hook is not None and i % hook_every == 0:
-                hook()
-            pacer.done()
-        if gc_was_on:
-            gc.enable()
+        """Run ``duration_s`` of backend time, as fast as possible or paced to the wall clock
+        (``console/runtime/driver.py``); ``hook()`` after every ``hook_every``-th tick."""
+        driver.run(self, duration_s, realtime, hook, hook_every)

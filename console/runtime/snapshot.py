@@ -89,8 +89,8 @@ def fill_state(r: np.ndarray, loop, backend, frames_seen: int) -> int:
             r["cop"], r["coc"], r["alpha"], r["force"] = f.cop, f.coc, f.alpha, f.force
             r["contact"] = f.in_contact
             r["contact_kind"] = CONTACT_CODES.index(f.formation) if f.formation in CONTACT_CODES else 0
-        if backend.is_simulation:
-            r["true_force"] = backend.truth().get("contact_force_n", 0.0)
+        if L.truth is not None:  # a simulation's true contact force (console/runtime/truth.py)
+            r["true_force"] = L.truth.truth().get("contact_force_n", 0.0)
     r["s_hat"] = L.s_hat
     r["s_des"] = L.s_des
     r["P"] = L.P.matrix

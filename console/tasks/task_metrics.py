@@ -2,7 +2,8 @@
 
 Each preset names its metrics in ``task.metrics``; each is computed here from the run's
 recorded series with the estimators of ``console/law/estimators.py``, and compared with ground
-truth the backend measures independently (``Backend.ground_truth``; None on hardware).
+truth the backend measures independently (``Truth.ground_truth``, console/runtime/truth.py, through
+``console/tasks/ground_truth.py``; None on hardware).
 
 - ``force_error_n`` (every task): RMS of f - f_des over the servo frames where f is servoed.
 - ``alignment``: ``aligned`` and ``final_misalignment_deg`` (task A).
@@ -19,6 +20,7 @@ import numpy as np
 from console.law import estimators
 from console.model.jacobian import SHAT_NAMES
 from console.law.states import PHASES
+from console.tasks.ground_truth import ground_truth
 
 F = SHAT_NAMES.index("f")
 SERVO = PHASES.index("servo")
@@ -47,7 +49,7 @@ def alignment(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     loop, cfg = result.loop, result.preset.task
     fin = _final(series) & series["contact"]
     zmp = float(np.mean(series["s"][fin, 3] - series["s"][fin, 0])) if fin.any() else math.nan
-    pose = loop.backend.ground_truth("body_pose", body=cfg.get("object_body", ""))
+    pose = ground_truth(loop, "body_pose", body=cfg.get("object_body", ""))
     mis = None
     if pose is not None:
         axis = pose[1] @ np.asarray(cfg.get("object_axis", [0.0, 1.0, 0.0]), float)
@@ -67,7 +69,7 @@ def stiffness(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     except ValueError as e:
         return {"stiffness_profile": None, "stiffness_error": str(e)}
     f_slide = result.preset.values.get("force_n", 5.0)
-    truth = result.loop.backend.ground_truth("stiffness", points=prof["points_g"], force_n=f_slide)
+    truth = ground_truth(result.loop, "stiffness", points=prof["points_g"], force_n=f_slide)
     out = {"position_mm": prof["position_mm"].tolist(), "estimate_n_per_mm": prof["estimate_n_per_mm"].tolist(),
            "truth_n_per_mm": None if truth is None else np.asarray(truth).tolist()}
     m: dict[str, Any] = {"stiffness_profile": out, "stiffness_start_n_per_mm": prof["k0_n_per_mm"],
@@ -80,7 +82,7 @@ def stiffness(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
 
 def ellipse(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     cfg = result.preset.task.get("ellipse", {})
-    facts = result.loop.backend.ground_truth("scene") or {}
+    facts = ground_truth(result.loop, "scene") or {}
     table_z = facts.get("table_top_z", cfg.get("table_top_z"))
     steps = cfg.get("steps")
     pts = estimators.contact_point_cloud(series, steps)
@@ -164,7 +166,7 @@ def active_touch(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     ctl = result.loop.task_controller
     snap = ctl.snapshot() if ctl is not None else {"points_m": np.zeros((0, 3))}
     pts = np.asarray(snap["points_m"], float).reshape(-1, 3)[:, :2]
-    facts = result.loop.backend.ground_truth("scene") or {}
+    facts = ground_truth(result.loop, "scene") or {}
     m: dict[str, Any] = {"taps": int(len(pts)), "path_mm": (1e3 * pts).round(3).tolist(), "completed": False,
                          "rms_error_mm": None, "turn_deg": 0.0, "flips": snap.get("flips", 0)}
     if ctl is not None:

@@ -8,7 +8,7 @@ registered in ``console.tasks.task_metrics.METRICS`` by name:
   level and the tracking error once there (``half_periods``), and the rise times.
 - ``bar_edge`` (bar-explore): the preset phases reached (``phases_reached``, ``phases_completed``)
   and the contact point cloud's distance to the bar's true top edge (``edge_rms_mm``; the
-  truth from the scene's own geometry, ``Backend.ground_truth("scene")``).
+  truth from the scene's own geometry, ``Truth.ground_truth("scene")``).
 
 Each takes a run's recorded series (``History.series()``) and never reads the simulator except
 through ``ground_truth``.
@@ -22,6 +22,7 @@ import numpy as np
 
 from console.law import estimators
 from console.model.jacobian import SHAT_NAMES
+from console.tasks.ground_truth import ground_truth
 
 SMOOTH_FRAMES = 10  # step responses are read on 100 ms moving means: a single noisy frame is not the response
 REACH_BAND_MM = 0.5  # a square-wave level is reached once the 100 ms mean is within this of it
@@ -140,7 +141,7 @@ def distance_to_segment(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nda
 def bar_edge(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     cfg = result.preset.task.get("bar_edge", {})
     names = ["approach"] + [p.name for p in result.preset.phases]
-    m = bar_cloud(series, cfg, result.loop.backend.ground_truth("scene") or {})
+    m = bar_cloud(series, cfg, ground_truth(result.loop, "scene") or {})
     servo = series["phase"] != 0
     reached_steps = sorted({int(v) for v in np.unique(series["step"][servo])})
     reached = ["approach"] + [names[1 + k] for k in reached_steps]

@@ -2,9 +2,10 @@
 
 Registered in ``console/tasks/task_metrics.py`` (``METRICS``) under the names the presets give in
 ``task.metrics``: ``tray``, ``terrain``, ``surface``. Each compares what the run did with the
-plant's own truth: the scene script's per-frame log (``Backend.ground_truth("log")``: the tray's
-tilt, the rolled cylinder's axis, the true contact force) and the scene's geometry
-(``ground_truth("scene")``). On hardware (no truth) the truth-based numbers are None.
+plant's own truth (``Truth``, console/runtime/truth.py, asked through console/tasks/ground_truth.py):
+the scene script's per-frame log (``ground_truth("log")``: the tray's tilt, the rolled cylinder's
+axis, the true contact force) and the scene's geometry (``ground_truth("scene")``). On hardware
+(no truth) the truth-based numbers are None.
 
 - ``tray``: ``max_tilt_deg`` (the tray's largest angle from level while the mass crosses it),
   ``max_roll_deg``, ``max_pitch_deg``, ``grasp_travel_mm`` (how far the grasp point moved along
@@ -29,6 +30,7 @@ import numpy as np
 
 from console.model.jacobian import SHAT_NAMES
 from console.law.states import PHASES
+from console.tasks.ground_truth import ground_truth
 
 F = SHAT_NAMES.index("f")
 SERVO = PHASES.index("servo")
@@ -42,7 +44,7 @@ def _truth_at(log: dict, t: np.ndarray, key: str) -> np.ndarray:
 
 
 def tray(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
-    log = result.loop.backend.ground_truth("log")
+    log = ground_truth(result.loop, "log")
     out: dict[str, Any] = {"max_tilt_deg": None}
     if not log or not len(log.get("t", ())):
         return out
@@ -94,7 +96,7 @@ def terrain(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     R = series["R"][sel]
     if len(R):
         out["max_pad_tilt_world_deg"] = float(np.degrees(np.max(np.arccos(np.clip(-R[:, 2, 2], -1, 1)))))
-    log = result.loop.backend.ground_truth("log")
+    log = ground_truth(result.loop, "log")
     if log and len(log.get("t", ())) and sel.any():
         t = series["t"][sel]
         axis = np.stack([_truth_at(log, t, k) for k in ("axis_x", "axis_y", "axis_z")], axis=1)
@@ -148,13 +150,13 @@ def surface(result, series: dict[str, np.ndarray]) -> dict[str, Any]:
     if not binary:
         e = series["s_hat"][sel, F] - f_des
         out["normal_force_rms_error_sensor_n"] = float(np.sqrt(np.mean(e * e)))
-    log = loop.backend.ground_truth("log")
+    log = ground_truth(loop, "log")
     if log and len(log.get("t", ())):
         ft = _truth_at(log, t_sel, "contact_force_n")
         out["normal_force_rms_error_n"] = float(np.sqrt(np.mean((ft - f_des) ** 2)))
     elif not binary:
         out["normal_force_rms_error_n"] = out["normal_force_rms_error_sensor_n"]
-    facts = loop.backend.ground_truth("scene") or {}
+    facts = ground_truth(loop, "scene") or {}
     if "surface_radius_m" in facts:
         c, a = np.asarray(facts["surface_axis_point"]), np.asarray(facts["surface_axis"])
         d = pts - c
