@@ -221,8 +221,6 @@ class ControlProcess:
                 self._rebuild(self.preset)
                 msg = f"task {self.preset.name} reset"
             elif op == "load_task":
-                from console.tasks.presets import load_preset
-
                 self._rebuild(load_preset(str(cmd.get("task")), cmd.get("params") or None))
                 msg = f"task {self.preset.name} loaded"
             elif op == "quit":
