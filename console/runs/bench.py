@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from console.model.gaussian_image import GaussianImageParams, GaussianImager
 from console.runtime.backend import BackendFactory
-from console.runtime.timing import cost_us
+from console.model.gaussian_image import GaussianImageParams, GaussianImager
 from console.runs.runner import run_task
+from console.runtime.timing import cost_us  # its home is runtime: a backend's stage_costs use it too
 
 __all__ = ["cost_us", "main", "stage_costs"]
 
@@ -38,6 +38,7 @@ def stage_costs(backend_factory: BackendFactory, n: int = 3000) -> dict[str, flo
         "impedance torque (per tick)": cost_us(lambda: imp.torque(q, qd, p, R), n),
         "safety check (per tick)": cost_us(lambda: loop.safety.violation(q, p, 5.0), n),
     }
+
     gim, g3 = GaussianImager(b.layout, GaussianImageParams(pixel_mm=0.5)), np.zeros(3)
     costs["gaussian image 0.5 mm (per frame)"] = cost_us(lambda: gim.features(frame, g3), n)
     if hasattr(b, "stage_costs"):

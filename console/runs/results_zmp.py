@@ -130,6 +130,7 @@ def _phase_time(s, step: int) -> float:
 
 
 def _bar_plot(rs, path):
+
     plt = pyplot()
     r = rs[0]
     s = r.loop.history.series()

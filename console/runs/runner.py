@@ -16,16 +16,16 @@ from typing import Any
 
 import numpy as np
 
-from console.law.impedance import ImpedanceParams
-from console.law.servo import ServoGains
-from console.law.states import PHASES
-from console.model.jacobian import ALPHA, SHAT_NAMES, feature_difference, wrap_angle_error
-from console.recording.record import HeadlessRecorder
 from console.runtime.backend import BackendFactory
+from console.recording.record import HeadlessRecorder
 from console.runtime.commands import apply_params
 from console.runtime.control_process import scene_description
+from console.law.impedance import ImpedanceParams
+from console.model.jacobian import ALPHA, SHAT_NAMES, feature_difference, wrap_angle_error
 from console.runtime.loop import ControlLoop
 from console.tasks.presets import TaskPreset, load_preset
+from console.law.servo import ServoGains
+from console.law.states import PHASES
 from console.tasks.task_metrics import task_metrics
 
 FINAL_WINDOW_S = 0.5  # "final" values are means over the last half second
@@ -126,7 +126,7 @@ def run_task(task: str | TaskPreset, duration_s: float, backend_factory: Backend
     """Run ``task`` for ``duration_s`` of backend time on ``backend_factory(scene, seed)``.
 
     ``params``: a parameter file's content (``console.runtime.params_file.load_params_file``) applied
-    before the run (``console.runtime.commands.apply_params``). ``record``: an MCAP file to record the run to; a recording that fails
+    before the run. ``record``: an MCAP file to record the run to; a recording that fails
     (unwritable path, full disk) is reported on stderr at once and in ``RunResult.record``,
     and the run goes on."""
     preset = load_preset(task) if isinstance(task, str) else task
@@ -155,6 +155,7 @@ def run_task(task: str | TaskPreset, duration_s: float, backend_factory: Backend
 
 
 def _start_recording(loop, preset, seed, realtime, path: Path, applied):
+
     backend = loop.backend
     session = {"source": "headless run", "task": preset.name, "backend": backend.name,
                "seed": "" if seed is None else str(seed), "realtime": str(bool(realtime)).lower(),
