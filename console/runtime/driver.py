@@ -32,7 +32,7 @@ def run(loop: Ticking, duration_s: float, realtime: bool = False, hook: Callable
     clock.
 
     ``hook()``, if given, is called after every ``hook_every``-th tick, outside the timed
-    tick (a recorder copying the state, ``console.recording.record.LoopPublisher``)."""
+    tick (a recorder copying the state, ``console.recording.headless.LoopPublisher``)."""
     n = int(round(duration_s / loop.dt))
     period = loop.dt
     clock, tick, record = time.perf_counter, loop.tick, loop.timing.add
