@@ -10,23 +10,14 @@ The backend's own stages (a physics step, the simulated sensor) come from its
 """
 from __future__ import annotations
 
-import time
-from typing import Callable
-
 import numpy as np
 
 from console.runtime.backend import BackendFactory
 from console.model.gaussian_image import GaussianImageParams, GaussianImager
 from console.runs.runner import run_task
+from console.runtime.timing import cost_us  # its home is runtime: a backend's stage_costs use it too
 
-
-def cost_us(fn: Callable[[], object], n: int) -> float:
-    """Mean microseconds per call of ``fn`` over ``n`` calls (after one warm-up call)."""
-    fn()
-    t0 = time.perf_counter()
-    for _ in range(n):
-        fn()
-    return (time.perf_counter() - t0) / n * 1e6
+__all__ = ["cost_us", "main", "stage_costs"]
 
 
 def stage_costs(backend_factory: BackendFactory, n: int = 3000) -> dict[str, float]:

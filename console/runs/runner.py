@@ -79,7 +79,7 @@ class RunResult:
             "settled": settle is not None,
             "settle_time_s": settle,
             "max_force_n": loop.max_force,
-            "max_contact_force_true_n": loop.max_true_force if loop.backend.is_simulation else None,
+            "max_contact_force_true_n": loop.max_true_force if loop.truth is not None else None,
             "contact_lost": loop.contact_lost,
             "contact_lost_at_s": loop.lost_events[:20],
             "phase": loop.phase,
