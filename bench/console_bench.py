@@ -27,12 +27,18 @@ import os
 import re
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
+import msgspec
 import numpy as np
+import viser
+import zstandard
+from websockets.sync.client import connect
 
 from bench.browser import ConsoleProcess, launch
+from panels.pacing import SILENT_S
 
 TICK = os.sysconf("SC_CLK_TCK")
 
@@ -79,7 +85,6 @@ class SceneCounter:
     uncompressed and compressed lengths, zstd msgpack {"messages": [...]}, binary buffers)."""
 
     def __init__(self):
-        import zstandard
 
         self._z = zstandard.ZstdDecompressor()
         self.lock = __import__("threading").Lock()
@@ -90,7 +95,6 @@ class SceneCounter:
     def feed(self, data: bytes) -> None:
         if not self.counting or not isinstance(data, (bytes, bytearray)) or len(data) < 16:
             return
-        import msgspec
 
         try:
             n_in, n_c = int.from_bytes(data[:8], "little"), int.from_bytes(data[8:16], "little")
@@ -120,9 +124,7 @@ class ReceiveOnlyClient:
     probes, never renders): every message is read at once and counted."""
 
     def __init__(self, url: str, counter: SceneCounter):
-        import threading
 
-        import viser
 
         self.url = url.replace("http://", "ws://")
         self.counter = counter
@@ -133,9 +135,7 @@ class ReceiveOnlyClient:
         self.thread.start()
 
     def _run(self) -> None:
-        from websockets.sync.client import connect
 
-        import msgspec
 
         with connect(self.url, subprotocols=[self.proto], max_size=None, open_timeout=60) as ws:
             # viser counts a client as connected (and the console builds its panels and scene)
@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="measure with the Feature plots folder folded (default: the layout of a first load, charts open)")
     a = ap.parse_args(argv)
 
-    from playwright.sync_api import sync_playwright
+    from playwright.sync_api import sync_playwright  # lazy: Playwright is a test/bench extra, loaded only to drive the browser
 
     timing_path = Path(tempfile.mkdtemp()) / "timing.json"
     os.environ["TACTILE_TIMING_OUT"] = str(timing_path)
@@ -217,7 +217,6 @@ def main(argv: list[str] | None = None) -> int:
             t_conn = time.monotonic()
             page.wait_for_timeout(10000)  # ~10 s of servoing
             # the receiver never answers a pacing probe: after SILENT_S it gets the full rate
-            from panels.pacing import SILENT_S
 
             page.wait_for_timeout(max(0.0, SILENT_S + 3.0 - (time.monotonic() - t_conn)) * 1000)
             if a.fold_plots:

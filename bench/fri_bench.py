@@ -36,8 +36,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+from websockets.sync.client import connect
+import msgspec
+import viser
 
+from backends import fri_protocol as fp
 from bench.browser import ROOT, ConsoleProcess, launch
+from console.law.impedance import CartesianImpedance
+from console.model import robot
 from console.runtime import rt
 
 
@@ -90,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
             res["websocket"] = _websocket_client(con.url, a.duration + 12)
         else:
             con = ConsoleProcess(args=dev)
-            from playwright.sync_api import sync_playwright
+            from playwright.sync_api import sync_playwright  # lazy: Playwright is a test/bench extra, loaded only to drive the browser
 
             with sync_playwright() as p:
                 browser = launch(p)
@@ -177,12 +183,6 @@ def machine_wake_up(seconds: float = 3.0) -> dict:
     on a UDP socket, woken by 916-byte datagrams at 1 kHz from another process (kernel stamp ->
     recvmsg returns), and the same work (the controller's kinematics and eq. 1) after a 1 ms sleep
     and in a tight loop: a virtual CPU that idles loses its caches."""
-    from backends import fri_protocol as fp
-    from console.model import robot
-    from console.law.impedance import CartesianImpedance
-
-    from console.runtime import rt
-
     saved = rt.saved_scheduling()
     rt.enter_realtime()
     try:
@@ -226,13 +226,10 @@ def machine_wake_up(seconds: float = 3.0) -> dict:
 
 def _websocket_client(url: str, seconds: float) -> dict:
     """One viser client over a websocket that reads every message for ``seconds``."""
-    import viser
-    from websockets.sync.client import connect
 
     ws_url = url.replace("http://", "ws://").replace("localhost", "127.0.0.1")
     n = size = 0
     t_end = time.monotonic() + seconds
-    import msgspec
 
     camera = {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [1.5, 0.0, 0.8], "fov": 0.9,
               "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800, "look_at": [0.5, 0.0, 0.1],

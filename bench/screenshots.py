@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("docs"))
     a = ap.parse_args(argv)
-    from playwright.sync_api import sync_playwright
+    from playwright.sync_api import sync_playwright  # lazy: Playwright is a test/bench extra, loaded only to drive the browser
 
     a.out.mkdir(parents=True, exist_ok=True)
     con = ConsoleProcess(env={"TACTILE_HEARTBEAT_TIMEOUT_S": "30"})

@@ -23,7 +23,13 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+
+from console.cli import backend_factory
+from console.runs.tune import Progress, TuneSpec, evaluate, run_trials, start_ray
+from console.runs.tune_space import parse_param
+from console.tasks.presets import load_preset
 
 GRID = {"kp_alpha": (0.1, 0.2, 0.3, 0.4), "ki_alpha": (0.25, 0.5, 1.0, 1.5)}
 
@@ -33,8 +39,6 @@ CEILING_RUNS = 6
 
 def _plain_runs(task: str, duration: float, n: int) -> float:
     """``n`` plain runs of ``task`` one after the other in this process (after a warm-up); wall s."""
-    from console.cli import backend_factory
-    from console.runs.tune import evaluate
 
     factory = backend_factory("sim")
     evaluate(task, {}, [0], duration, "settle_time_s", factory)
@@ -49,7 +53,6 @@ def machine_ceiling(task: str, duration: float) -> dict:
     process alone, then in each of two processes at once. Two simulations that slow each
     other down (shared caches, memory bandwidth, a host's hyperthreads under the 2 vCPUs)
     bound any 2-worker speed-up: at most 2 t_one / t_two."""
-    from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(2) as pool:
         one = pool.submit(_plain_runs, task, duration, CEILING_RUNS).result()
@@ -64,10 +67,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="write the figures here")
     args = ap.parse_args(argv)
 
-    from console.cli import backend_factory
-    from console.tasks.presets import load_preset
-    from console.runs.tune import Progress, TuneSpec, evaluate, run_trials, start_ray
-    from console.runs.tune_space import parse_param
 
     factory = backend_factory("sim")
     pre = load_preset(args.task)
@@ -118,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
             figures[label], trial_wall[label] = wall, med
         print(f"{label}: {n} trials in {wall:.1f} s ({wall / n:.2f} s per trial; a trial's own runs {med:.2f} s, "
               f"median)", flush=True)
-    import ray
+    import ray  # lazy: Ray starts only for a tune, and costs ~1 s to import
 
     ray.shutdown()
     one, two = figures["1 worker"], figures["2 workers"]

@@ -21,7 +21,8 @@
 
 This module is the composition root: the only place in ``console/`` that names concrete
 backends (``make_backend``) and the browser console (``panels.server``). Everything else in
-``console/`` is the controller core and knows neither.
+``console/`` is the controller core and knows neither. Each subcommand imports its own room
+when it runs (``# lazy``), so ``--help`` and ``tasks`` start in under half a second.
 """
 from __future__ import annotations
 
@@ -35,6 +36,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from console.runtime import rt
 from console.tasks.presets import load_params_toml, load_preset, parse_assignments, preset_names
 
 BACKENDS = ("sim", "hardware", "sensor-only", "arm-only")
@@ -47,8 +51,8 @@ def make_backend(name: str, scene: str, seed: int | None, **options: Any):
     sim: the MuJoCo plant (``backends/sim.py``); ``options`` go to ``SimBackend`` (``sensor``:
     ``SensorParams``; ``q0``: start posture; ``scene_options``: the task's scene changes)."""
     if name == "sim":
-        from backends.sim import SimBackend
-        from backends.sim_sensor import SensorParams
+        from backends.sim import SimBackend  # lazy: its subcommand's room
+        from backends.sim_sensor import SensorParams  # lazy: its subcommand's room
 
         sensor = options.pop("sensor", None) or SensorParams(seed=seed)
         return SimBackend(scene, sensor, seed=seed, **options)
@@ -61,17 +65,17 @@ def _make_hardware(name: str, scene: str, fri=None, wts=None, scene_options=None
     """hardware / sensor-only / arm-only (``backends/hardware.py``): ``fri`` a ``FriParams``,
     ``wts`` a ``WtsParams``; the sensor is opened first, so that a missing one fails fast. A task's
     ``scene_options`` change the simulated scene only: the real world is what it is."""
-    from backends.hardware import HardwareBackend
+    from backends.hardware import HardwareBackend  # lazy: its subcommand's room
 
     sensor = arm = None
     if name in ("hardware", "sensor-only"):
-        from backends.wts_serial import WtsProcess
+        from backends.wts_serial import WtsProcess  # lazy: its subcommand's room
 
         if wts is None:
             raise ValueError(f"--backend {name} needs --wts-device PATH")
         sensor = WtsProcess(wts)
     if name in ("hardware", "arm-only"):
-        from backends.lwr_fri import FriArm, FriParams
+        from backends.lwr_fri import FriArm, FriParams  # lazy: its subcommand's room
 
         try:
             arm = FriArm(fri or FriParams(), lazy=True)
@@ -104,8 +108,8 @@ def hardware_options(args: argparse.Namespace) -> dict[str, Any]:
     """``backend_factory`` options from the parsed hardware flags ({} for the simulation)."""
     if args.backend not in HARDWARE:
         return {}
-    from backends.lwr_fri import FriParams
-    from backends.wts_serial import DEFAULT_CALIBRATION, WtsParams
+    from backends.lwr_fri import FriParams  # lazy: its subcommand's room
+    from backends.wts_serial import DEFAULT_CALIBRATION, WtsParams  # lazy: its subcommand's room
 
     opts: dict[str, Any] = {"fri": FriParams(host=args.fri_host, port=args.fri_port, mode=args.fri_mode)}
     if args.backend != "arm-only":
@@ -129,7 +133,6 @@ def _realtime_priority():
     control process has (console/runtime/rt.py). The process's own scheduling comes back when the run
     ends, so that an in-process caller (a test, a script) and the processes it starts later are
     never left real-time."""
-    from console.runtime import rt
 
     saved = rt.saved_scheduling()
     rt.enter_realtime()
@@ -141,9 +144,9 @@ def _realtime_priority():
 
 def cmd_emulate(args: argparse.Namespace) -> int:
     if args.device == "fri":
-        from backends.emulators.fri_emulator import main as emulate
+        from backends.emulators.fri_emulator import main as emulate  # lazy: its subcommand's room
     else:
-        from backends.emulators.wts_emulator import main as emulate
+        from backends.emulators.wts_emulator import main as emulate  # lazy: its subcommand's room
     try:
         return emulate(args.args)
     except SystemExit as e:  # argparse of the emulator: its own status (2 for bad flags)
@@ -317,9 +320,9 @@ def _seed_list(text: str, flag: str) -> tuple[int, ...]:
 
 def cmd_tune(args: argparse.Namespace) -> int:
     """Everything checked before Ray starts: a bad --param exits 2 naming it and its range."""
-    from console.runs.trial import check_objective
-    from console.runs.tune import TuneSpec, tune_main
-    from console.runs.tune_space import check_space, default_space, parse_param
+    from console.runs.trial import check_objective  # lazy: its subcommand's room
+    from console.runs.tune import TuneSpec, tune_main  # lazy: its subcommand's room
+    from console.runs.tune_space import check_space, default_space, parse_param  # lazy: its subcommand's room
 
     fixed = task_values(args)
     preset = load_preset(args.task, fixed)
@@ -348,7 +351,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         print(f"tactile-console tune: error: {e}", file=sys.stderr)
         return 1
     if args.results is not None and status == 0:
-        from console.runs.results import write_tune_fragment
+        from console.runs.results import write_tune_fragment  # lazy: its subcommand's room
 
         print(f"tune: report fragment {write_tune_fragment(spec, args.results, backend_factory('sim'))}")
     return status
@@ -394,7 +397,7 @@ def _load_params(args: argparse.Namespace) -> dict | None:
     path = getattr(args, "params", None)
     if path is None:
         return None
-    from console.runtime.params_file import load_params_file
+    from console.runtime.params_file import load_params_file  # lazy: its subcommand's room
 
     return load_params_file(path)
 
@@ -416,8 +419,8 @@ def _summary(m: dict) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from console.runtime.backend import BackendError
-    from console.runs.runner import run_task
+    from console.runtime.backend import BackendError  # lazy: its subcommand's room
+    from console.runs.runner import run_task  # lazy: its subcommand's room
 
     if args.backend in ("sensor-only", "arm-only"):
         raise ValueError(f"run needs the arm and the sensor; --backend {args.backend} is for the console "
@@ -466,8 +469,6 @@ def _finite(o):
 
 
 def _json_default(o):
-    import numpy as np
-
     if isinstance(o, np.generic):
         return o.item()
     raise TypeError(f"cannot serialise {type(o).__name__}")
@@ -484,21 +485,21 @@ def cmd_tasks(args: argparse.Namespace) -> int:
 
 
 def cmd_results(args: argparse.Namespace) -> int:
-    from console.runs.results import main as results_main
+    from console.runs.results import main as results_main  # lazy: its subcommand's room
 
     return results_main(backend_factory("sim"), args.out, args.tasks)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from console.runs.train import train
+    from console.runs.train import train  # lazy: its subcommand's room
 
     train(args.task, args.out, backend_factory("sim"), reps=args.reps, seed=args.seed)
     return 0
 
 
 def cmd_calibrate(_: argparse.Namespace) -> int:
-    from console.runs.calibration import calibrate_pad_compliance
-    from console.law.estimators import CALIBRATION_DIR
+    from console.runs.calibration import calibrate_pad_compliance  # lazy: its subcommand's room
+    from console.law.estimators import CALIBRATION_DIR  # lazy: its subcommand's room
 
     pc = calibrate_pad_compliance(backend_factory("sim"))
     path = CALIBRATION_DIR / "pad_compliance.json"
@@ -509,14 +510,14 @@ def cmd_calibrate(_: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from console.runs.bench import main as bench_main
+    from console.runs.bench import main as bench_main  # lazy: its subcommand's room
 
     return bench_main(backend_factory("sim"), args.duration)
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from console.recording.export import check_signals, export_csv, signal_list
-    from console.recording.playback import RecordingError
+    from console.recording.export import check_signals, export_csv, signal_list  # lazy: its subcommand's room
+    from console.recording.playback import RecordingError  # lazy: its subcommand's room
 
     names = None
     if args.signals:
@@ -546,7 +547,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def cmd_serve(args: argparse.Namespace) -> int:
     try:
-        from panels.server import serve
+        from panels.server import serve  # lazy: its subcommand's room
     except ImportError as e:  # the console is not installed in this checkout
         print(f"tactile-console: the browser console is not available: {e}", file=sys.stderr)
         return 1

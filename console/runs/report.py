@@ -38,10 +38,10 @@ class Entry:
 
 
 def pyplot():
-    import matplotlib
+    import matplotlib  # lazy: matplotlib loads only when a figure is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib loads only when a figure is drawn
 
     plt.rcParams.update({"figure.dpi": FIGURE_DPI, "font.size": 9, "axes.grid": True, "grid.alpha": 0.3,
                          "figure.titlesize": 10})

@@ -53,7 +53,7 @@ MAP_EVERY_S = 3.0  # the map is redrawn at most this often while the tune runs
 
 def ray_trial(config: dict[str, Any], spec: dict[str, Any]) -> None:
     """The Ray Tune trainable (function API): one trial, reported once."""
-    from ray import tune
+    from ray import tune  # lazy: Ray starts only for a tune, and costs ~1 s to import
 
     values = {spec["names"][k]: v for k, v in config.items() if k in spec["names"]}
     res = evaluate(spec["task"], values, spec["seeds"], spec["duration_s"], spec["objective"], spec["factory"],
@@ -65,7 +65,7 @@ def ray_trial(config: dict[str, Any], spec: dict[str, Any]) -> None:
 
 # -- the driver -----------------------------------------------------------------------------------
 def _param_space(spec: TuneSpec) -> dict[str, Any]:
-    from ray import tune
+    from ray import tune  # lazy: Ray starts only for a tune, and costs ~1 s to import
 
     out: dict[str, Any] = {}
     for s in spec.space:
@@ -144,7 +144,7 @@ class Progress:
 
 
 def _callback(progress: Progress):
-    from ray import tune
+    from ray import tune  # lazy: Ray starts only for a tune, and costs ~1 s to import
 
     class _Reporter(tune.Callback):
         def on_trial_complete(self, iteration, trials, trial, **info):  # noqa: ARG002
@@ -172,7 +172,7 @@ def start_ray(address: str | None, workers: int | None) -> int:
     worker runs with single-threaded numeric pools (``WORKER_ENV``)."""
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # Ray's own progress table off: ours is printed
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
-    import ray
+    import ray  # lazy: Ray starts only for a tune, and costs ~1 s to import
 
     if address:
         try:
@@ -190,13 +190,13 @@ def start_ray(address: str | None, workers: int | None) -> int:
 
 def run_trials(spec: TuneSpec, factory: BackendFactory, concurrency: int, progress: Progress) -> bool:
     """Run the tune's trials on the Ray already started; False if interrupted (Ctrl-C)."""
-    from ray import tune
+    from ray import tune  # lazy: Ray starts only for a tune, and costs ~1 s to import
 
     param_space = _param_space(spec)
     if spec.grid:
         search_alg, samples = None, 1
     else:
-        import optuna
+        import optuna  # lazy: Optuna loads only with the search
         from ray.tune.search.optuna import OptunaSearch
 
         optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -230,7 +230,7 @@ def run_trials(spec: TuneSpec, factory: BackendFactory, concurrency: int, progre
 def holdout_runs(spec: TuneSpec, factory: BackendFactory, best: dict[str, Any], defaults: dict[str, Any]
                  ) -> dict[str, dict[str, Any]]:
     """The best and the default values re-run on the held-out seeds, on Ray (both at once)."""
-    import ray
+    import ray  # lazy: Ray starts only for a tune, and costs ~1 s to import
 
     remote = ray.remote(num_cpus=1)(evaluate)
     refs = {name: remote.remote(spec.task, vals, list(spec.holdout), spec.duration_s, spec.objective, factory,
@@ -252,7 +252,7 @@ def tune_main(spec: TuneSpec, factory: BackendFactory, stream=sys.stdout) -> int
           f"{concurrency} at once; {'grid' if spec.grid else 'Optuna (TPE)'} over "
           + "; ".join(s.text() for s in spec.space) + f"; objective {spec.objective} ({spec.mode}, median over seeds)",
           file=stream, flush=True)
-    import ray
+    import ray  # lazy: Ray starts only for a tune, and costs ~1 s to import
 
     try:
         complete = run_trials(spec, factory, concurrency, progress)

@@ -74,11 +74,11 @@ def plot_map(path: Path | None, spec, trials: list[dict], defaults: dict[str, An
              ax=None) -> None:
     """The objective over the parameters (module docstring); into ``ax`` if given, else a figure
     of its own saved to ``path``."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib loads only when a figure is drawn
 
     if ax is None:
         matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib loads only when a figure is drawn
 
     own = ax is None
 
@@ -116,7 +116,7 @@ def plot_map(path: Path | None, spec, trials: list[dict], defaults: dict[str, An
             try:
                 tx = np.log(xs) if sx.log else xs
                 ty = np.log(ys) if sy.log else ys
-                import matplotlib.tri as mtri
+                import matplotlib.tri as mtri  # lazy: matplotlib loads only when a figure is drawn
 
                 tri = mtri.Triangulation((tx - tx.min()) / (np.ptp(tx) or 1), (ty - ty.min()) / (np.ptp(ty) or 1))
                 tri = mtri.Triangulation(xs, ys, tri.triangles)
