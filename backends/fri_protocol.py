@@ -8,7 +8,7 @@ Everything is little-endian; floats are float32. Two datagrams, both starting wi
 datagram id) and the 132-byte KRL block (16 float, 16 int32, a u16 of bool flags, u16 filler):
 
 - measurement, robot -> host, one per cycle, ``MSR_SIZE`` = 916 bytes:
-  header 8 | KRL 132 | interface state 40 (timestamp u32, state u16, quality u16, measurement
+  header 8 | KRL 132 | interface state 40 (timestamp float32 seconds, state u16, quality u16, measurement
   and command sample times, safety limits, then statistics 20: answer rate, latency, jitter,
   miss rate, miss counter u32) | robot state 36 (power, control mode, error, warning as u16;
   7 motor temperatures) | robot data 700 = 175 float32 (measured joint positions 7, measured
@@ -23,6 +23,12 @@ datagram id) and the 132-byte KRL block (16 float, 16 int32, a u16 of bool flags
 The host answers each measurement within its cycle with ``reflSeq`` = the measurement's
 ``sendSeq``. ``cmdFlags`` says which command fields the robot reads; it must stay constant
 while the robot is in command mode.
+
+Every number here is the one KUKA's public ``friComm.h`` (FRI 1.0, datagram ids 0x2006 / 0x1005)
+declares: field types and order, the state, quality and control-mode enums, the cmdFlags bits.
+``tests/test_protocols.py`` writes the header's values out and checks them against this module.
+The KRL handshake (``KRL_*``) is the convention of public FRI clients and of the KRL program the
+project ships (``static/krl/tactile_fri.src``, docs/bringup.md "On the KRC").
 """
 from __future__ import annotations
 
@@ -31,19 +37,46 @@ import struct
 
 import numpy as np
 
-MSR_ID = 0x2006  # datagram id of a measurement (robot -> host)
-CMD_ID = 0x1005  # datagram id of a command (host -> robot)
+MSR_ID = 0x2006  # datagram id of a measurement (robot -> host), FRI_DATAGRAM_ID_MSR
+CMD_ID = 0x1005  # datagram id of a command (host -> robot), FRI_DATAGRAM_ID_CMD
+DEFAULT_PORT = 49938  # the host's FRI port in the KRC's default FRI configuration (the one home of the number)
 
-# interface states and link quality
+# interface states (FRI_STATE) and link quality (FRI_QUALITY)
 STATE_OFF, STATE_MON, STATE_CMD = 0, 1, 2
 STATE_NAMES = {STATE_OFF: "OFF", STATE_MON: "MON", STATE_CMD: "CMD"}
-QUALITY_BAD, QUALITY_UNACCEPTABLE, QUALITY_GOOD, QUALITY_PERFECT = 0, 1, 2, 3
-QUALITY_NAMES = {0: "BAD", 1: "UNACCEPTABLE", 2: "GOOD", 3: "PERFECT"}
+QUALITY_UNACCEPTABLE, QUALITY_BAD, QUALITY_OK, QUALITY_PERFECT = 0, 1, 2, 3
+QUALITY_NAMES = {QUALITY_UNACCEPTABLE: "UNACCEPTABLE", QUALITY_BAD: "BAD", QUALITY_OK: "OK",
+                 QUALITY_PERFECT: "PERFECT"}
+# friComm.h: UNACCEPTABLE "commanding is not allowed", BAD / OK / PERFECT "commanding is allowed":
+# the KRC drops to MON at UNACCEPTABLE. The host asks for more (``FriParams.min_quality``, OK).
 
-# robot control modes (tFriRobotState.control)
-MODE_POSITION, MODE_CART_IMP, MODE_JNT_IMP = 1, 2, 3
-MODE_NAMES = {0: "none", MODE_POSITION: "position", MODE_CART_IMP: "Cartesian impedance",
+# robot control modes (tFriRobotState.control, FRI_CTRL)
+MODE_OTHER, MODE_POSITION, MODE_CART_IMP, MODE_JNT_IMP = 0, 1, 2, 3
+MODE_NAMES = {MODE_OTHER: "other", MODE_POSITION: "position", MODE_CART_IMP: "Cartesian impedance",
               MODE_JNT_IMP: "joint impedance"}
+
+# tFriRobotState.power: one bit per drive (bit j-1 for joint j); all seven on is 0x7F. error and
+# warning are the drives' error and warning words (an error switches the drives off).
+POWER_ALL_ON = 0x7F
+
+
+def drives_off(power: int) -> list[int]:
+    """The joints (1-7) whose drive bit is clear in ``power``."""
+    return [j + 1 for j in range(7) if not power >> j & 1]
+
+
+def robot_state_problem(power: int, error: int, warning: int) -> str:
+    """'' if the drives are all on without error or warning (the check public FRI clients make
+    before and during command mode), else the reason in the words the console shows."""
+    if error:
+        return f"KRC error 0x{error:04x}"
+    if power != POWER_ALL_ON:
+        off = drives_off(power)
+        return (f"drive {off[0]} off" if len(off) == 1 else f"drives {', '.join(map(str, off))} off") + \
+            f" (power 0x{power:02x})"
+    if warning:
+        return f"KRC warning 0x{warning:04x}"
+    return ""
 
 # cmdFlags bits
 FLAG_JNTPOS = 0x0001
@@ -57,10 +90,25 @@ FLAG_CARTDAMP = 0x2000
 FLAGS_JOINT_IMPEDANCE = FLAG_JNTPOS | FLAG_JNTTRQ | FLAG_JNTSTIFF | FLAG_JNTDAMP
 FLAGS_CART_IMPEDANCE = FLAG_CARTPOS | FLAG_TCPFT | FLAG_CARTSTIFF | FLAG_CARTDAMP
 
-# The project's KRL convention (docs/bringup.md): what the host writes into the KRL block of
-# its commands and what the KRL program on the KRC does with it.
-KRL_INT_REQUEST_CMD = 0  # intData[0] = 1: the host is ready, the KRL program may friStart()
-KRL_INT_MODE = 1  # intData[1]: the control mode the host wants (MODE_JNT_IMP or MODE_CART_IMP)
+# The KRL handshake (static/krl/tactile_fri.src, docs/bringup.md "On the KRC"), the convention of
+# public FRI clients. KRL arrays count from 1, the datagram's intData from 0: $FRI_FRM_INT[1] is
+# intData[0] of the host's commands, $FRI_TO_INT[1] intData[0] of the KRC's measurements.
+KRL_FRM_CMD = 1  # $FRI_FRM_INT[1], host -> KRC: what the KRL program is to do
+KRL_FRM_STRATEGY = 2  # $FRI_FRM_INT[2], host -> KRC: the control strategy to run in command mode
+KRL_CMD_NONE, KRL_CMD_START, KRL_CMD_STOP, KRL_CMD_END = 0, 1, 2, 3  # 1: friStart, 2: friStop, 3: friClose and end
+KRL_TO_STATUS = 1  # $FRI_TO_INT[1], KRC -> host: where the KRL program is
+KRL_TO_STRATEGY = 2  # $FRI_TO_INT[2], KRC -> host: the strategy it set ($STIFFNESS.STRATEGY)
+KRL_STATUS_NONE, KRL_STATUS_WAITING, KRL_STATUS_COMMAND, KRL_STATUS_STOPPED, KRL_STATUS_REFUSED = 0, 1, 2, 3, 4
+KRL_STATUS_NAMES = {KRL_STATUS_NONE: "not reporting (no tactile_fri program?)",
+                    KRL_STATUS_WAITING: "monitor mode, waiting for the host's start",
+                    KRL_STATUS_COMMAND: "command mode (friStart done)",
+                    KRL_STATUS_STOPPED: "stopped, waiting for the host to withdraw its start",
+                    KRL_STATUS_REFUSED: "refused the strategy the host asked for"}
+# $STIFFNESS.STRATEGY values and the control mode (FRI_CTRL) the KRC then reports
+STRATEGY_JNT_POS, STRATEGY_CART_IMP, STRATEGY_JNT_IMP = 10, 20, 30
+STRATEGY_MODE = {STRATEGY_JNT_POS: MODE_POSITION, STRATEGY_CART_IMP: MODE_CART_IMP, STRATEGY_JNT_IMP: MODE_JNT_IMP}
+KRL_FRM_CMD_INDEX, KRL_FRM_STRATEGY_INDEX = KRL_FRM_CMD - 1, KRL_FRM_STRATEGY - 1  # in intData
+KRL_TO_STATUS_INDEX, KRL_TO_STRATEGY_INDEX = KRL_TO_STATUS - 1, KRL_TO_STRATEGY - 1
 
 N_JOINTS = 7
 LE = "<"
@@ -69,7 +117,7 @@ HEADER_DTYPE = np.dtype([("sendSeq", "<u2"), ("reflSeq", "<u2"), ("packetSize", 
 KRL_DTYPE = np.dtype([("realData", "<f4", 16), ("intData", "<i4", 16), ("boolData", "<u2"), ("fill", "<u2")])
 STATS_DTYPE = np.dtype([("answerRate", "<f4"), ("latency", "<f4"), ("jitter", "<f4"), ("missRate", "<f4"),
                         ("missCounter", "<u4")])
-INTF_DTYPE = np.dtype([("timestamp", "<u4"), ("state", "<u2"), ("quality", "<u2"),
+INTF_DTYPE = np.dtype([("timestamp", "<f4"), ("state", "<u2"), ("quality", "<u2"),
                        ("desiredMsrSampleTime", "<f4"), ("desiredCmdSampleTime", "<f4"),
                        ("safetyLimits", "<f4"), ("stat", STATS_DTYPE)])
 ROBOT_DTYPE = np.dtype([("power", "<u2"), ("control", "<u2"), ("error", "<u2"), ("warning", "<u2"),
@@ -176,12 +224,18 @@ class Scalars:
 
 # what the driver reads of every measurement, in offset order
 MSR_SCALARS = Scalars(MSR_DTYPE, ("head.sendSeq", "head.packetSize", "head.datagramId", "intf.state",
-                                  "intf.quality", "intf.desiredMsrSampleTime", "robot.control", "robot.error"))
-# what the driver writes into every command besides the vectors: sequence counters, then the
-# KRL ints 0 and 1 (the command request and mode of docs/bringup.md)
+                                  "intf.quality", "intf.desiredMsrSampleTime", "robot.power", "robot.control",
+                                  "robot.error", "robot.warning"))
+# the KRL program's status and strategy in a measurement ($FRI_TO_INT[1], [2])
+MSR_KRL_OFFSET = field_offset(MSR_DTYPE, "krl.intData")[0]
+MSR_KRL = struct.Struct("<ii")
+assert KRL_TO_STATUS_INDEX == 0 and KRL_TO_STRATEGY_INDEX == 1  # MSR_KRL reads these two, in this order
+# what the driver writes into every command besides the vectors: sequence counters, then
+# $FRI_FRM_INT[1] and [2] (the command to the KRL program and the strategy)
 CMD_SEQ = Scalars(CMD_DTYPE, ("head.sendSeq", "head.reflSeq"))
 CMD_KRL_OFFSET = field_offset(CMD_DTYPE, "krl.intData")[0]
 CMD_KRL = struct.Struct("<ii")
+assert KRL_FRM_CMD_INDEX == 0 and KRL_FRM_STRATEGY_INDEX == 1  # CMD_KRL writes these two, in this order
 
 
 def check_measurement(n: int, scalars: tuple) -> str:

@@ -18,12 +18,23 @@ Modes (a choice, ``FriParams.mode``):
 
 ``cmdFlags`` are fixed per mode and never change. Before command mode the commands carry the
 measured state (jntPos = q, cartPos = the measured pose, no added torque), so the switch is
-bumpless. The host asks the KRL program for command mode in the KRL block (intData[0] = 1,
-intData[1] = the control mode; the convention of docs/bringup.md) and waits for CMD.
+bumpless. The host asks the KRL program for command mode in the KRL block of its answers:
+$FRI_FRM_INT[1] (intData[0]) = 1 start or 2 stop, $FRI_FRM_INT[2] (intData[1]) = the control
+strategy, 30 joint impedance or 20 Cartesian impedance (``static/krl/tactile_fri.src``, the
+convention of public FRI clients; docs/bringup.md "On the KRC"), and waits for CMD in the control
+mode of that strategy. The KRL program reports where it is in $FRI_TO_INT[1] and [2]
+(``krl_status``, ``krl_strategy`` in ``diagnostics()``).
 
-Faults, each latched until the operator re-arms (``rearm``): the link quality below GOOD,
-lost measurements (sequence gaps beyond ``max_lost``), no measurement for ``timeout_s``
-(5 ms), a state change out of CMD, the robot's error flag, a control mode other than asked.
+The robot state is checked as public FRI clients check it, before asking for command mode and in
+every cycle of it: all seven drives on (``robot.power`` = 0x7F), no drive error, no drive warning
+(``fp.robot_state_problem``). Before command mode a problem keeps the request withdrawn and the
+hold says why ("waiting: drive 5 off (power 0x6f)").
+
+Faults, each latched until the operator re-arms (``rearm``): the link quality below
+``min_quality`` (OK), lost measurements (sequence gaps beyond ``max_lost``), no measurement for
+``timeout_s`` (5 ms), a state change out of CMD, a KRC error ("KRC error 0x0010", at any time), a
+drive off or a drive warning in command mode ("drive 5 off", "KRC warning 0x0004"), a control
+mode other than asked.
 On a fault the driver holds: it withdraws its command-mode request (the KRC then holds the arm
 itself in MON) and, while the KRC is still in CMD, commands the posture of the moment with the
 hold stiffness and no added torque; ``step`` raises ``BackendError(latched=True)`` with the
@@ -111,14 +122,14 @@ def warm_up() -> None:
 @dataclass
 class FriParams:
     host: str = "0.0.0.0"  # the host's address the KRC sends to (bind address)
-    port: int = 49938  # the host's FRI port
+    port: int = fp.DEFAULT_PORT  # the host's FRI port
     mode: str = "joint"  # "joint" (addJntTrq = eq. 1) or "cartesian" (cartPos = x_des)
     timeout_s: float = 0.005  # no measurement for this long: hold (watchdog)
     connect_timeout_s: float = 15.0  # first packet and command mode at start
     cmd_timeout_s: float = 5.0  # command mode after a re-arm
     max_lost: int = 0  # lost measurements tolerated in a row before holding
     late_s: float = 0.0015  # a measurement later than this after the previous one counts as late
-    min_quality: int = fp.QUALITY_GOOD
+    min_quality: int = fp.QUALITY_OK  # hold below this (the KRC itself drops to MON at UNACCEPTABLE)
     joint_stiffness: float = 0.0  # Nm/rad while the host's torque commands (joint mode)
     joint_damping: float = 0.0  # damping ratio (joint mode)
     hold_stiffness: float = 600.0  # Nm/rad: the hold at the posture of a fault while still in CMD
@@ -147,7 +158,8 @@ class FriArm:
         """``lazy``: bind now, wait for the KRC at the first ``read_state`` (after the control
         loop's slow set-up, so the keeper thread answers while nothing else runs)."""
         self.p = params
-        self.mode = fp.MODE_JNT_IMP if params.mode == "joint" else fp.MODE_CART_IMP
+        self.strategy = fp.STRATEGY_JNT_IMP if params.mode == "joint" else fp.STRATEGY_CART_IMP
+        self.mode = fp.STRATEGY_MODE[self.strategy]  # the control mode (FRI_CTRL) the KRC reports then
         self.flags = fp.FLAGS_JOINT_IMPEDANCE if params.mode == "joint" else fp.FLAGS_CART_IMPEDANCE
         env = os.environ.get("TACTILE_FRI_SPIN_US")
         try:
@@ -200,12 +212,18 @@ class FriArm:
         self._q_hold = np.zeros(7)
         self._pose_hold = None
         self.fri_state = fp.STATE_OFF
-        self.quality = fp.QUALITY_BAD
-        self.control = 0
+        self.quality = fp.QUALITY_UNACCEPTABLE
+        self.control = fp.MODE_OTHER
+        self.power = 0
         self.error_flag = 0
+        self.warning = 0
+        self.robot_problem = "no measurement yet"  # fp.robot_state_problem of the newest measurement
+        self.krl_status = fp.KRL_STATUS_NONE  # $FRI_TO_INT[1] of the newest measurement
+        self.krl_strategy = 0  # $FRI_TO_INT[2]
+        self.hold = ""  # why the driver holds without a latched fault (waiting for command mode)
         self.krc_stats = np.zeros((), fp.STATS_DTYPE)
         self.sample_time = 0.001
-        self.request = 0  # intData[0] of our answers
+        self.request = 0  # 1: our answers ask for command mode ($FRI_FRM_INT[1] = 1), else they say stop (2)
         self.fault = ""  # latched reason, cleared by rearm()
         self.fault_log: list[tuple[float, str]] = []  # (t, reason) of the first 100 faults
         self.waiting_since: float | None = None  # after a re-arm, until the KRC is in CMD
@@ -293,7 +311,7 @@ class FriArm:
 
     def _process(self) -> str:
         """Take the new measurement into the state; returns a fault reason or ''."""
-        seq, _, _, fri_state, quality, ts, control, error = self._scalars
+        seq, _, _, fri_state, quality, ts, power, control, error, warning = self._scalars
         gap = 1
         why = ""
         if self.last_seq is not None:
@@ -321,9 +339,13 @@ class FriArm:
                     1.0 / (gap * self.sample_time), self._alpha, self._q_first)
         self._q_first = False
         prev_state = self.fri_state
-        self.fri_state, self.quality, self.control, self.error_flag = fri_state, quality, control, error
+        self.fri_state, self.quality, self.control = fri_state, quality, control
+        if (power, error, warning) != (self.power, self.error_flag, self.warning):
+            self.power, self.error_flag, self.warning = power, error, warning
+            self.robot_problem = fp.robot_state_problem(power, error, warning)
+        self.krl_status, self.krl_strategy = fp.MSR_KRL.unpack_from(self._rx, fp.MSR_KRL_OFFSET)
         if not why and error:
-            why = f"robot error flag 0x{error:04x}"
+            why = self.robot_problem
         if not why and self.commanding:
             if fri_state != fp.STATE_CMD:
                 why = (f"FRI state changed {fp.STATE_NAMES.get(prev_state, prev_state)} -> "
@@ -332,6 +354,8 @@ class FriArm:
                 why = f"FRI quality dropped to {fp.QUALITY_NAMES.get(quality, quality)}"
             elif control != self.mode:
                 why = f"KRC in {fp.MODE_NAMES.get(control, control)} mode, expected {fp.MODE_NAMES[self.mode]}"
+            elif self.robot_problem:
+                why = self.robot_problem
         return why
 
     def _latch(self, why: str) -> None:
@@ -357,7 +381,8 @@ class FriArm:
         self._send_seq = (self._send_seq + 1) & 0xFFFF
         buf = self._cmd_bytes
         fp.CMD_SEQ.pack_into(buf, self._send_seq, self.last_seq)
-        fp.CMD_KRL.pack_into(buf, fp.CMD_KRL_OFFSET, self.request, self.mode)
+        fp.CMD_KRL.pack_into(buf, fp.CMD_KRL_OFFSET, fp.KRL_CMD_START if self.request else fp.KRL_CMD_STOP,
+                             self.strategy)
         live = self.commanding and tau is not None
         if self.mode == fp.MODE_JNT_IMP:
             gains = "hold" if self.fault else "run"
@@ -478,12 +503,14 @@ class FriArm:
         was being cleared) would still count against the first cycles in command mode, and a
         few more there drop it back to MON."""
         now = time.monotonic()
-        if self.quality == fp.QUALITY_PERFECT:
+        if self.quality == fp.QUALITY_PERFECT and not self.robot_problem:
             if self._perfect_since is None:
                 self._perfect_since = now
         else:
             self._perfect_since = None
         clean = self._perfect_since is not None and now - self._perfect_since >= self.p.request_after_s
+        if self.robot_problem:
+            return
         if clean or (now - self.waiting_since >= self.p.request_anyway_s and self.quality >= self.p.min_quality):
             self.request = 1
 
@@ -513,24 +540,38 @@ class FriArm:
         if self.fault:
             raise BackendError(self.fault, latched=True)
         if self.waiting_since is not None:
+            if self.request and self.robot_problem:  # a drive went off or warns while we asked: withdraw
+                self.request = 0
+                self._perfect_since = None
             if not self.request:
                 self._request_when_clean()
-            if self.fri_state == fp.STATE_CMD and self.control == self.mode and self.request:
+            if self.fri_state == fp.STATE_CMD and self.control == self.mode and self.request and not self.robot_problem:
                 self.waiting_since = None
                 self.commanding = True
+                self.hold = ""
                 self._tau_sent[:] = 0.0
                 self._pose_sent = None
-            elif time.monotonic() - self.waiting_since > self.cmd_timeout_s:
+                return
+            if time.monotonic() - self.waiting_since > self.cmd_timeout_s:
                 self._latch(f"the KRC did not enter command mode within {self.cmd_timeout_s:.0f} s "
-                            f"(state {fp.STATE_NAMES.get(self.fri_state)}, quality {fp.QUALITY_NAMES.get(self.quality)}, "
-                            f"control {fp.MODE_NAMES.get(self.control)}, error 0x{self.error_flag:04x})")
+                            f"({self._krc_summary()})")
                 raise BackendError(self.fault, latched=True)
+            if self.robot_problem:
+                self.hold = f"waiting: {self.robot_problem}"
             elif not self.request:
-                raise BackendError(f"waiting for a clean FRI link before asking for command mode "
-                                   f"(quality {fp.QUALITY_NAMES.get(self.quality)})")
+                self.hold = (f"waiting for a clean FRI link before asking for command mode "
+                             f"(quality {fp.QUALITY_NAMES.get(self.quality)})")
             else:
-                raise BackendError(f"waiting for FRI command mode (state {fp.STATE_NAMES.get(self.fri_state)}, "
-                                   f"quality {fp.QUALITY_NAMES.get(self.quality)})")
+                self.hold = f"waiting for FRI command mode ({self._krc_summary()})"
+            raise BackendError(self.hold)
+
+    def _krc_summary(self) -> str:
+        """The KRC's side in one line: state, quality, control mode, robot state, KRL program."""
+        return (f"state {fp.STATE_NAMES.get(self.fri_state, self.fri_state)}, "
+                f"quality {fp.QUALITY_NAMES.get(self.quality, self.quality)}, "
+                f"control {fp.MODE_NAMES.get(self.control, self.control)}, "
+                f"robot {self.robot_problem or 'ok'}, "
+                f"KRL program {fp.KRL_STATUS_NAMES.get(self.krl_status, self.krl_status)}")
 
     def command_torque(self, tau: np.ndarray) -> None:
         if self._keeper is None:
@@ -547,8 +588,8 @@ class FriArm:
         age = time.monotonic() - self._t_rx_mono
         if age > 0.05:
             return False, f"no FRI measurement for {age * 1e3:.0f} ms"
-        if self.error_flag:
-            return False, f"the robot's error flag is set (0x{self.error_flag:04x})"
+        if self.robot_problem:
+            return False, f"the robot reports {self.robot_problem}"
         if self.quality < self.p.min_quality:
             return False, f"FRI quality is {fp.QUALITY_NAMES.get(self.quality)} (needs {fp.QUALITY_NAMES[self.p.min_quality]})"
         self.fault = ""
@@ -579,6 +620,13 @@ class FriArm:
             "mode": self.p.mode, "commanding": self.commanding,
             "fault": self.fault, "faults": self.faults,
             "waiting": self.waiting_since is not None,
+            "hold": "" if self.commanding or self.fault else self.hold,
+            "power": f"0x{self.power:02x}", "drives_off": fp.drives_off(self.power),
+            "krc_error": f"0x{self.error_flag:04x}", "krc_warning": f"0x{self.warning:04x}",
+            "robot": self.robot_problem or "ok",
+            "krl_request": "start" if self.request else "stop", "krl_strategy_asked": self.strategy,
+            "krl_status": fp.KRL_STATUS_NAMES.get(self.krl_status, str(self.krl_status)),
+            "krl_strategy": self.krl_strategy,
             "received": self.received, "answered": self.answers, "lost": self.lost, "late": self.late,
             "bad": self.bad, "timeouts": self.timeouts, "foreign": self.foreign, "duplicates": self.duplicates,
             "rate_limited": self.rate_limited,

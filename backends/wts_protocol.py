@@ -13,10 +13,13 @@ CRC-16: start 0xFFFF, the CRC-16/CCITT table (polynomial 0x1021, MSB-first entri
 drivers disagree on where it starts: over preamble + id + size + payload, or from the id
 byte: ``FrameFormat.crc_preamble`` chooses (default: preamble included).
 
-Replies to commands echo the command id and start with a u16 status (0 = ok). Tactile frames
-(periodic: id 0x00; single frame: the 0x20 reply) carry no status: u32 timestamp, u8 flags,
-then one u16 per cell (12-bit full scale 4095) in the sensor's native order; the byte order of
-the cells is ``FrameFormat.big_endian_cells`` (default little-endian).
+Replies to commands echo the command id and start with a u16 status (0 = ok; the codes are
+Weiss's, ``STATUS_NAMES``). A periodic tactile frame (id 0x00) carries no status: u32 timestamp,
+u8 flags, then one u16 per cell (12-bit full scale 4095) in the sensor's native order. The
+single-frame reply (0x20) is a command reply: the u16 status, then, if it is 0, the same frame
+(``split_single_frame``); a non-zero status ("not initialized", "already running" while periodic
+frames stream) comes without one. The byte order of the cells is ``FrameFormat.big_endian_cells``
+(default little-endian).
 
 Native order to the (6, 14) array of the console (docs/method.md §3: row i along {s}y, column
 j along {s}x): ``CellMap``, a documented and configurable choice until checked on a device.
@@ -35,7 +38,7 @@ MAX_PAYLOAD = 2048  # a 6 x 14 frame is 173 bytes; anything far larger is garbag
 # command ids
 ID_FRAME = 0x00  # periodic frame (no status)
 ID_LOOP = 0x06
-ID_READ_FRAME = 0x20  # single frame; its reply is a frame (no status)
+ID_READ_FRAME = 0x20  # single frame; its reply is a status, then (status 0) a frame
 ID_START_PERIODIC = 0x21
 ID_STOP_PERIODIC = 0x22
 ID_TARE = 0x23
@@ -48,12 +51,33 @@ ID_SENSOR_TYPE = 0x38
 ID_TEMPERATURE = 0x46
 ID_SYSTEM_INFO = 0x50
 
+# Weiss's status codes (the E_* list common to the company's devices), symbol and words
+STATUS_SYMBOLS = {0: "E_SUCCESS", 1: "E_NOT_AVAILABLE", 2: "E_NO_SENSOR", 3: "E_NOT_INITIALIZED",
+                  4: "E_ALREADY_RUNNING", 5: "E_FEATURE_NOT_SUPPORTED", 6: "E_INCONSISTENT_DATA", 7: "E_TIMEOUT",
+                  8: "E_READ_ERROR", 9: "E_WRITE_ERROR", 10: "E_INSUFFICIENT_RESOURCES", 11: "E_CHECKSUM_ERROR",
+                  12: "E_NO_PARAM_EXPECTED", 13: "E_NOT_ENOUGH_PARAMS", 14: "E_CMD_UNKNOWN",
+                  15: "E_CMD_FORMAT_ERROR", 16: "E_ACCESS_DENIED", 17: "E_ALREADY_OPEN", 18: "E_CMD_FAILED",
+                  19: "E_CMD_ABORTED", 20: "E_INVALID_HANDLE", 21: "E_NOT_FOUND", 22: "E_NOT_OPEN",
+                  23: "E_IO_ERROR", 24: "E_INVALID_PARAMETER", 25: "E_INDEX_OUT_OF_BOUNDS", 26: "E_CMD_PENDING",
+                  27: "E_OVERRUN", 28: "E_RANGE_ERROR", 29: "E_AXIS_BLOCKED", 30: "E_FILE_EXISTS"}
+STATUS_NAMES = {0: "ok", 1: "not available", 2: "no sensor", 3: "not initialized", 4: "already running",
+                5: "feature not supported", 6: "inconsistent data", 7: "timeout", 8: "read error", 9: "write error",
+                10: "insufficient resources", 11: "checksum error", 12: "no parameter expected",
+                13: "not enough parameters", 14: "unknown command", 15: "format error", 16: "access denied",
+                17: "already open", 18: "command failed", 19: "command aborted", 20: "invalid handle",
+                21: "not found", 22: "not open", 23: "I/O error", 24: "invalid parameter",
+                25: "index out of bounds", 26: "command pending", 27: "overrun", 28: "range error",
+                29: "axis blocked", 30: "file exists"}
 STATUS_OK = 0
+STATUS_NOT_INITIALIZED = 3
+STATUS_ALREADY_RUNNING = 4
 STATUS_CHECKSUM = 11
-STATUS_NAMES = {0: "ok", 3: "not available", 4: "no sensor", 5: "not initialized", 11: "checksum error",
-                16: "unknown command", 17: "length error"}
+STATUS_NOT_ENOUGH_PARAMS = 13
+STATUS_UNKNOWN_COMMAND = 14
 
+# the one home of the device's scales: 12-bit cell readings, an 8-bit front-end gain
 FULL_SCALE = 4095
+GAIN_MAX = 255
 
 
 def _crc_table() -> tuple[int, ...]:
@@ -191,8 +215,8 @@ def cmd_get_threshold() -> tuple[int, bytes]:
 
 
 def cmd_set_gain(value: int) -> tuple[int, bytes]:
-    if not 0 <= int(value) <= 255:
-        raise ValueError(f"front-end gain must be within 0-255, got {value!r}")
+    if not 0 <= int(value) <= GAIN_MAX:
+        raise ValueError(f"front-end gain must be within 0-{GAIN_MAX}, got {value!r}")
     return ID_SET_GAIN, struct.pack("<B", int(value))
 
 
@@ -229,7 +253,14 @@ def split_status(payload: bytes) -> tuple[int, bytes]:
 
 
 def status_text(status: int) -> str:
-    return STATUS_NAMES.get(status, f"error {status}")
+    return STATUS_NAMES.get(status, f"unknown status {status}")
+
+
+def split_single_frame(payload: bytes) -> tuple[int, bytes]:
+    """(status, the frame payload) of a single-frame reply (0x20); the frame is b"" unless the
+    status is 0."""
+    status, rest = split_status(payload)
+    return status, rest if status == STATUS_OK else b""
 
 
 @dataclass(frozen=True)

@@ -138,6 +138,7 @@ class WtsSensor:
         self.frames = 0
         self.reconnects = 0
         self.bad_frames = 0  # frames of the wrong size for the matrix
+        self.refused = 0  # command replies with a non-zero status
         self.last_command = ""
         self.last_raw = np.zeros((N_ROWS, N_COLS))
         self._newest: TactileFrame | None = None
@@ -229,7 +230,7 @@ class WtsSensor:
         t_end = time.monotonic() + self.p.reply_timeout_s
         while time.monotonic() < t_end:
             for fid, pl in self.parser.feed(self._read_some()):
-                if fid == cmd_id and fid != wp.ID_READ_FRAME:
+                if fid == cmd_id:
                     return wp.split_status(pl)
                 self._dispatch(fid, pl)
         raise TimeoutError(f"no reply to command 0x{cmd_id:02x} within {self.p.reply_timeout_s:.1f} s")
@@ -285,8 +286,22 @@ class WtsSensor:
             self._write(*wp.cmd_start_periodic(max(1, round(1000.0 / self.p.rate_hz))))
 
     def _dispatch(self, fid: int, payload: bytes) -> None:
-        if fid in (wp.ID_FRAME, wp.ID_READ_FRAME):
+        if fid == wp.ID_FRAME:
             self._on_frame(payload)
+            return
+        if fid == wp.ID_READ_FRAME:  # a command reply: status, then the frame if the status is 0
+            name = self._pending.pop(fid, ("single frame", 0.0))[0]
+            try:
+                st, frame = wp.split_single_frame(payload)
+            except wp.WtsProtocolError:
+                self.bad_frames += 1
+                return
+            if st:
+                self.refused += 1
+                self.last_command = f"{name}: refused by the sensor: {wp.status_text(st)} (status {st})"
+                return
+            self._on_frame(frame)
+            self.last_command = f"{name}: ok"
             return
         try:
             st, rest = wp.split_status(payload)
@@ -294,6 +309,8 @@ class WtsSensor:
             return
         name = self._pending.pop(fid, (f"0x{fid:02x}", 0.0))[0]
         ok = st == 0
+        if not ok:
+            self.refused += 1
         try:
             if fid == wp.ID_TEMPERATURE and ok:
                 self._got_temperature(rest)
@@ -306,8 +323,8 @@ class WtsSensor:
                 self.info = wp.parse_matrix_info(rest)
         except (struct.error, IndexError, wp.WtsProtocolError):
             pass
-        if fid != wp.ID_START_PERIODIC or name != "0x21":
-            self.last_command = f"{name}: {wp.status_text(st)}"
+        if fid != wp.ID_START_PERIODIC or name != "0x21" or not ok:
+            self.last_command = f"{name}: {wp.status_text(st)}" + ("" if ok else f" (status {st})")
 
     def _on_frame(self, payload: bytes) -> None:
         try:
@@ -451,6 +468,7 @@ class WtsSensor:
             "frame_age_ms": None if age is None else round(age, 1),
             "crc_errors": self.parser.crc_errors, "truncated": self.parser.truncated,
             "dropped": self.parser.dropped + self.bad_frames, "reconnects": self.reconnects,
+            "refused": self.refused, "full_scale": i.full_scale if i else wp.FULL_SCALE, "gain_max": wp.GAIN_MAX,
             "calibration": self.cal.note + (f"; {self.cal_error}" if self.cal_error else ""),
             "calibration_file": self.p.calibration or "",
             "last_command": self.last_command,
@@ -499,8 +517,8 @@ def check_command(action: str, args: dict) -> None:
             raise ValueError(f"known load must be within 0.05-{top:.0f} N, got {load:g}")
     if action == "threshold" and not 0 <= _num(args.get("value"), "threshold") <= wp.FULL_SCALE:
         raise ValueError(f"threshold must be within 0-{wp.FULL_SCALE} counts, got {args.get('value')!r}")
-    if action == "gain" and not 0 <= _num(args.get("value"), "gain") <= 255:
-        raise ValueError(f"front-end gain must be within 0-255, got {args.get('value')!r}")
+    if action == "gain" and not 0 <= _num(args.get("value"), "gain") <= wp.GAIN_MAX:
+        raise ValueError(f"front-end gain must be within 0-{wp.GAIN_MAX}, got {args.get('value')!r}")
 
 
 class WtsProcess:

@@ -11,7 +11,7 @@
     tactile-console train --task active-touch-disk --out model.npz
                                          the active-touch likelihood model, in simulation
     tactile-console calibrate            measure the pad's compliance (static/calibration/)
-    tactile-console run|serve --backend hardware --fri-port 49938 --wts-device /dev/ttyACM0
+    tactile-console run|serve --backend hardware [--fri-port PORT] --wts-device /dev/ttyACM0
                                          the real arm (FRI) and sensor (serial); also sensor-only, arm-only
     tactile-console emulate fri [--wts] | emulate wts
                                          emulated devices for tests and rehearsal (docs/bringup.md)
@@ -34,6 +34,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from backends.fri_protocol import DEFAULT_PORT as FRI_DEFAULT_PORT
+from backends.wts_protocol import FULL_SCALE as WTS_FULL_SCALE
+from backends.wts_protocol import GAIN_MAX as WTS_GAIN_MAX
 from console.tasks.presets import load_params_toml, load_preset, parse_assignments, preset_names
 
 BACKENDS = ("sim", "hardware", "sensor-only", "arm-only")
@@ -85,7 +88,8 @@ def add_hardware_args(p: argparse.ArgumentParser) -> None:
     """The devices' options of run and serve (docs/bringup.md)."""
     g = p.add_argument_group("hardware (--backend hardware, sensor-only, arm-only)")
     g.add_argument("--fri-host", default="0.0.0.0", help="address the KRC sends its FRI packets to (default all)")
-    g.add_argument("--fri-port", type=_port, default=49938, help="this computer's FRI port (default 49938)")
+    g.add_argument("--fri-port", type=_port, default=FRI_DEFAULT_PORT,
+                   help=f"this computer's FRI port (default {FRI_DEFAULT_PORT})")
     g.add_argument("--fri-mode", default="joint", choices=("joint", "cartesian"),
                    help="joint impedance with eq. 1 as added torque, or Cartesian impedance with x_des")
     g.add_argument("--wts-device", default=None, help="the sensor's serial port, e.g. /dev/ttyACM0")
@@ -95,8 +99,8 @@ def add_hardware_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--wts-y-fastest", action="store_true", help="native cells listed y fastest (default x fastest)")
     g.add_argument("--wts-flip-rows", action="store_true", help="reverse the array's rows ({s}y)")
     g.add_argument("--wts-flip-cols", action="store_true", help="reverse the array's columns ({s}x)")
-    g.add_argument("--wts-threshold", type=int, default=None, help="sensor threshold in counts (0-4095)")
-    g.add_argument("--wts-gain", type=int, default=None, help="sensor front-end gain (0-255)")
+    g.add_argument("--wts-threshold", type=int, default=None, help=f"sensor threshold in counts (0-{WTS_FULL_SCALE})")
+    g.add_argument("--wts-gain", type=int, default=None, help=f"sensor front-end gain (0-{WTS_GAIN_MAX})")
 
 
 def hardware_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -110,10 +114,10 @@ def hardware_options(args: argparse.Namespace) -> dict[str, Any]:
     if args.backend != "arm-only":
         if not args.wts_device:
             raise ValueError(f"--backend {args.backend} needs --wts-device PATH (the sensor's serial port)")
-        if args.wts_threshold is not None and not 0 <= args.wts_threshold <= 4095:
-            raise ValueError(f"--wts-threshold must be within 0-4095, got {args.wts_threshold}")
-        if args.wts_gain is not None and not 0 <= args.wts_gain <= 255:
-            raise ValueError(f"--wts-gain must be within 0-255, got {args.wts_gain}")
+        if args.wts_threshold is not None and not 0 <= args.wts_threshold <= WTS_FULL_SCALE:
+            raise ValueError(f"--wts-threshold must be within 0-{WTS_FULL_SCALE}, got {args.wts_threshold}")
+        if args.wts_gain is not None and not 0 <= args.wts_gain <= WTS_GAIN_MAX:
+            raise ValueError(f"--wts-gain must be within 0-{WTS_GAIN_MAX}, got {args.wts_gain}")
         opts["wts"] = WtsParams(device=args.wts_device, crc_preamble=not args.wts_crc_from_id,
                                 big_endian_cells=args.wts_big_endian, x_fastest=not args.wts_y_fastest,
                                 flip_rows=args.wts_flip_rows, flip_cols=args.wts_flip_cols,

@@ -1,8 +1,11 @@
 """Bring-up: the devices' state, sensor calibration and jog (docs/bringup.md; docs/method.md §8, §9).
 
 Reads the backend's diagnostics the control process publishes as JSON in the state record
-(``rec["diag"]``): FRI link, interface state, quality, control mode, packet statistics (received,
-answered, lost, late, answer time) and the KRC's own statistics; the sensor's port, matrix,
+(``rec["diag"]``): FRI link, interface state, quality, control mode, why the driver holds (a
+latched fault, or what it waits for before command mode: "waiting: drive 5 off"), the robot's
+drives (power, error and warning words), the KRL program's handshake (what the host asks, what
+the program reports in $FRI_TO_INT), packet statistics (received, answered, lost, late, answer
+time) and the KRC's own statistics; the sensor's port, matrix,
 type, firmware, temperature, frame statistics (dropped CRC / truncated frames, reconnects) and
 calibration. The safety state and its reason are repeated at the top, with what the operator
 can do about it (re-arm once a latched fault is fixed).
@@ -61,12 +64,21 @@ def bringup_text(rec) -> str:
     f = d.get("fri")
     if f:
         fault = f.get("fault")
+        hold = f.get("hold")
+        robot_state = f.get("robot")
+        off = f.get("drives_off") or []
         lines += ["", "**FRI (LWR 4+)**", "", "| | |", "|---|---|",
                   f"| link | {_v(f, 'link')} from {_v(f, 'peer')} (listening on {_v(f, 'listen')}) |",
                   f"| interface state | {_v(f, 'state')}{' (waiting for CMD)' if f.get('waiting') else ''} |",
                   f"| quality | {_v(f, 'quality')} |",
                   f"| control mode | {_v(f, 'control')} (host mode {_v(f, 'mode')}) |",
                   f"| fault | {'**' + fault + '**' if fault else 'none'} ({_v(f, 'faults')} so far) |",
+                  f"| holding because | {'**' + hold + '**' if hold else ('the fault above' if fault else 'not holding')} |",
+                  f"| robot | {robot_state if robot_state in (None, 'ok') else '**' + robot_state + '**'}: power "
+                  f"{_v(f, 'power')} ({'drives ' + ', '.join(map(str, off)) + ' off' if off else 'all 7 drives on'}), "
+                  f"error {_v(f, 'krc_error')}, warning {_v(f, 'krc_warning')} |",
+                  f"| KRL program | {_v(f, 'krl_status')}; strategy {_v(f, 'krl_strategy')} "
+                  f"(host asks: {_v(f, 'krl_request')}, strategy {_v(f, 'krl_strategy_asked')}) |",
                   f"| packets received / answered | {_v(f, 'received')} / {_v(f, 'answered')} |",
                   f"| lost / late / bad / timeouts | {_v(f, 'lost')} / {_v(f, 'late')} / {_v(f, 'bad')} / {_v(f, 'timeouts')} |",
                   f"| answer time p50 / p99 / max (1 s) | {_v(f, 'answer_p50_ms')} / {_v(f, 'answer_p99_ms')} / "
@@ -110,7 +122,9 @@ class BringupPanel:
             b.on_click(lambda e: self._sensor("load"))
             b = gui.add_button("Reset calibration to default")
             b.on_click(lambda e: self._sensor("reset_calibration"))
-            self.threshold = gui.add_number("Threshold (counts)", initial_value=0, min=0, max=4095, step=1)
+            # the bound is the device's full scale, from its diagnostics (update); the sensor refuses more
+            self.threshold = gui.add_number("Threshold (counts)", initial_value=0, min=0, step=1)
+            self._full_scale = None
             b = gui.add_button("Set threshold")
             b.on_click(lambda e: self._sensor("threshold", value=int(self.threshold.value)))
         with gui.add_folder("Jog (while paused)", expand_by_default=False) as self.jog_folder:
@@ -134,5 +148,10 @@ class BringupPanel:
             self._caps = caps
             self.sensor_folder.visible = caps[1] and caps[2]
             self.jog_folder.visible = caps[0] and caps[2]
+        if caps[1]:
+            fs = (diagnostics(rec).get("wts") or {}).get("full_scale")
+            if fs and fs != self._full_scale:
+                self._full_scale = fs
+                self.threshold.max = fs
         t = bringup_text(rec)
         self.md.show(t)

@@ -170,7 +170,9 @@ def test_commands_and_answers(rig):
         d0 = arm.diagnostics()
         tick(proc, 500)
         d = arm.diagnostics()
-        assert d["state"] == "CMD" and d["quality"] in ("GOOD", "PERFECT") and d["control"] == "joint impedance"
+        assert d["state"] == "CMD" and d["quality"] in ("OK", "PERFECT") and d["control"] == "joint impedance"
+        assert d["robot"] == "ok" and d["power"] == "0x7f" and d["krl_status"] == "command mode (friStart done)"
+        assert d["krl_strategy"] == 30 and d["krl_request"] == "start"
         assert d["answered"] in (d["received"], d["received"] - 1)  # the newest may be in flight
         assert (d["lost"], d["faults"]) == (d0["lost"], d0["faults"])
 
@@ -189,13 +191,16 @@ FAULTS = [
     ("truncate", (2,), "FRI measurement(s) lost", False),
     ("corrupt", (2,), "FRI measurement(s) lost", False),
     ("disconnect", (0.5,), "no FRI measurement for 5 ms", True),
-    ("quality", (0.5, 1), "FRI quality dropped to UNACCEPTABLE", True),
-    ("error", (0.5,), "robot error flag", True),
+    ("quality", (0.5, 0), "FRI quality dropped to UNACCEPTABLE", True),  # friComm.h: UNACCEPTABLE = 0
+    ("quality", (0.5, 1), "FRI quality dropped to BAD", True),  # the host holds below OK, before the KRC would
+    ("error", (0.5, 0x0010), "KRC error 0x0010", True),
+    ("drive", (5, 0.5), "drive 5 off (power 0x6f)", True),
+    ("warning", (0.5, 0x0004), "KRC warning 0x0004", True),
     ("stop", (), "FRI state changed CMD -> MON", False),
 ]
 
 
-@pytest.mark.parametrize("kind,args,reason,persists", FAULTS, ids=[f[0] for f in FAULTS])
+@pytest.mark.parametrize("kind,args,reason,persists", FAULTS, ids=[f"{f[0]}-{f[1]}" for f in FAULTS])
 def test_fault_holds_reports_and_rearms(rig, kind, args, reason, persists):
     emu, proc = rig
     recover(proc)

@@ -10,7 +10,7 @@ from backends import wts_protocol as wp
 # An independent statement of the FRI layouts as struct format strings.
 HEAD = "HHHH"
 KRL = "16f16iHH"
-INTF = "IHHfff" + "ffffI"
+INTF = "fHHfff" + "ffffI"  # timestamp is a float (friComm.h: fri_float_t timestamp)
 ROBOT = "HHHH7f"
 DATA = "175f"
 MSR_FMT = "<" + HEAD + KRL + INTF + ROBOT + DATA

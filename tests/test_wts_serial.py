@@ -263,3 +263,43 @@ def test_sensor_process_relays_frames_commands_and_unplug(tmp_path):
             s.close()
         d.close()
     assert s.proc.poll() is not None  # the child is gone
+
+
+def _wait_for(cond, timeout_s=1.0):
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end and not cond():
+        time.sleep(0.01)
+    return cond()
+
+
+def test_single_frame_reply_status_then_frame(rig):
+    """The 0x20 reply is a status and, with status 0, a frame; a non-zero status comes alone and
+    is reported in Weiss's words, never taken for a frame."""
+    d, s = rig()
+    d.dev.set_pressure(pattern("plate", 3.0))
+    newest(s, 0.2)
+    s.command("single_frame")
+    assert _wait_for(lambda: s.last_command == "single frame: ok"), s.last_command
+    f = newest(s, 0.1)
+    assert f is not None and f.pressure.sum() == pytest.approx(3.0, abs=0.05)
+    refused0 = s.refused
+    d.fault("refuse", 1, 3)
+    s.command("single_frame")
+    assert _wait_for(lambda: "refused" in s.last_command), s.last_command
+    assert s.last_command == "single frame: refused by the sensor: not initialized (status 3)"
+    assert s.refused == refused0 + 1 and s.bad_frames == 0
+    d.fault("refuse", 1, 16)
+    s.command("temperature")
+    assert _wait_for(lambda: "access denied" in s.last_command), s.last_command
+    assert s.diagnostics()["refused"] == refused0 + 2
+
+
+def test_single_frame_bytes():
+    """Byte-exact: the emulated reply to 0x20 and the host's split of it."""
+    frame = wp.encode_frame_payload(7, 0, np.arange(84))
+    ok = b"\x00\x00" + frame
+    assert wp.split_single_frame(ok) == (0, frame)
+    assert wp.split_single_frame(b"\x04\x00") == (4, b"")
+    assert wp.split_single_frame(b"\x04\x00" + frame) == (4, b"")  # a frame after an error is not taken
+    with pytest.raises(wp.WtsProtocolError):
+        wp.split_single_frame(b"\x00")

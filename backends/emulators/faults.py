@@ -2,7 +2,7 @@
 
 A fault is ``KIND[@T][:ARG[:ARG2]]``: KIND happens at emulator time T seconds (now if left
 out) with its arguments, e.g. ``loss@5:3`` (drop 3 packets 5 s after the start),
-``quality@8:0.5:1`` (quality UNACCEPTABLE for 0.5 s at t = 8 s), ``disconnect:1`` (now, 1 s).
+``quality@8:0.5:0`` (quality UNACCEPTABLE for 0.5 s at t = 8 s), ``drive:5:1`` (drive 5 off for 1 s), ``disconnect:1`` (now, 1 s).
 The same faults arrive at run time as JSON lines on the emulator's standard input,
 ``{"fault": "loss", "arg": 3}``, which is how the tests drive them.
 """
@@ -19,8 +19,12 @@ FRI_FAULTS = {
     "truncate": "send the next N measurement datagrams cut short (default 1)",
     "corrupt": "send the next N measurement datagrams with a wrong datagram id (default 1)",
     "disconnect": "the link goes down for S seconds (default 1): packets do not reach the host",
-    "quality": "force the link quality to LEVEL (default 1 = UNACCEPTABLE) for S seconds (default 0.5)",
-    "error": "raise the robot's error flag for S seconds (default 0.5)",
+    "quality": "force the link quality to at most LEVEL (default 0 = UNACCEPTABLE, 1 BAD, 2 OK) for S seconds "
+               "(default 0.5): quality:S:LEVEL",
+    "error": "a drive error word CODE (default 0x0001: drive 1, which then switches off) for S seconds "
+             "(default 0.5): error:S:CODE",
+    "warning": "a drive warning word CODE (default 0x0001) for S seconds (default 0.5): warning:S:CODE",
+    "drive": "drive J (1-7, default 1) off for S seconds (default 0.5): drive:J:S",
     "stop": "the KRL program leaves command mode (friStop): a state change",
 }
 WTS_FAULTS = {
@@ -29,6 +33,8 @@ WTS_FAULTS = {
     "corrupt": "send the next N frames with a wrong CRC (default 1)",
     "truncate": "send the next N frames cut short (default 1)",
     "disconnect": "unplug the sensor for S seconds (default 1): the pseudo-terminal disappears",
+    "refuse": "answer the next N commands (default 1) with status CODE (default 3, not initialized) and "
+              "nothing else: refuse:N:CODE",
 }
 
 

@@ -1,6 +1,6 @@
 """An emulated KRC: KUKA FRI over UDP at 1 kHz, with the MuJoCo plant as the arm (docs/method.md §8).
 
-``tactile-console emulate fri [--port 49938] [--wts]`` rehearses a hardware run end to end: the
+``tactile-console emulate fri [--port PORT] [--wts]`` rehearses a hardware run end to end: the
 "robot" sends one measurement datagram (``backends/fri_protocol.py``) per millisecond of wall
 clock to the host's FRI port, waits for the answer until 0.8 ms into the cycle, applies it to
 the plant (``backends/sim.py``) and steps it by 1 ms. With ``--wts`` the same process also
@@ -8,17 +8,23 @@ serves the plant's simulated pad as an emulated WTS-0614 on a pseudo-terminal
 (``backends/emulators/wts_emulator.py``) and prints its device path, so one plant gives both
 the joint states and the tactile frames.
 
-The KRC model (docs/bringup.md, "the KRL side"):
+The KRC model (docs/bringup.md, "On the KRC"):
 
-- interface state MON after start; CMD once the host asks for it in the KRL block of its
-  answers (intData[0] = 1, intData[1] = the control mode, 3 joint impedance or 2 Cartesian
-  impedance) while the link quality is at least GOOD for 50 cycles. Entering CMD initialises
-  the commanded joint positions and pose from the measured ones. After any drop to MON the host
-  must withdraw and renew its request (a rising edge of intData[0]).
-- quality from the host's answers over the last 100 cycles: PERFECT with none missed, GOOD up
-  to 5 % missed, UNACCEPTABLE up to 20 %, then BAD. An answer is missed if it does not arrive
-  within 0.8 ms of its measurement (or arrives for an older one). In CMD, quality below GOOD,
-  the robot's error flag, or the host withdrawing its request drop the KRC to MON.
+- the KRL program ``static/krl/tactile_fri.src`` runs as ``krl_program.KrlProgram``: interface
+  state MON after friOpen; CMD once the host asks for it in the KRL block of its answers
+  ($FRI_FRM_INT[1] = intData[0] = 1 start, $FRI_FRM_INT[2] = intData[1] = the strategy, 30
+  joint impedance or 20 Cartesian impedance) and the link quality has been at least OK for 50
+  cycles. The program reports in $FRI_TO_INT[1] / [2] (intData[0] / [1] of the measurements).
+  Entering CMD initialises the commanded joint positions and pose from the measured ones. After
+  any drop to MON the host must withdraw (2 stop) and renew its request. Nothing else starts
+  command mode: a host that never writes 1 never commands the arm.
+- quality from the host's answers over the last 100 cycles: PERFECT with none missed, OK up
+  to 5 % missed, BAD up to 20 %, then UNACCEPTABLE (the names and numbers of friComm.h). An
+  answer is missed if it does not arrive within 0.8 ms of its measurement's send (or arrives
+  for an older one). In CMD, quality UNACCEPTABLE, a drive off or in error, or the host
+  withdrawing its request drop the KRC to MON.
+- the drives: all seven on (robot.power 0x7F) unless a fault turns one off or raises an error
+  (an error word's bit j-1 switches drive j off, as a drive error does); a warning only shows.
 - MON holds the arm itself: a stiff joint PD at the posture where MON began, plus gravity.
 - CMD, joint impedance: tau = k_j (jntPos - q) - d_j qdot + addJntTrq + g(q), where d_j =
   2 jntDamping sqrt(k_j M_jj) (jntDamping is a damping ratio); the KRC compensates gravity, so
@@ -28,7 +34,7 @@ The KRC model (docs/bringup.md, "the KRL side"):
 - commands that change cmdFlags while in CMD are refused (the last good command stays).
 
 Faults (``--fault KIND[@T][:ARG]`` or JSON lines on stdin, ``backends/emulators/faults.py``):
-loss, late, truncate, corrupt, disconnect, quality, error, stop.
+loss, late, truncate, corrupt, disconnect, quality, error, warning, drive, stop.
 """
 from __future__ import annotations
 
@@ -48,13 +54,13 @@ import pinocchio as pin
 
 from backends import fri_protocol as fp
 from backends.emulators.faults import FRI_FAULTS, WTS_FAULTS, Fault, FaultSchedule, parse_fault
+from backends.emulators.krl_program import KrlProgram
 from console.model import robot
 from console.runtime import rt
 from console.law.impedance import CartesianImpedance, ImpedanceParams
 
 ANSWER_DEADLINE_S = 0.0008  # after the measurement's send: answers arriving later are misses
 QUALITY_WINDOW = 100
-SWITCH_CYCLES = 50  # cycles of good quality with the host's request before CMD
 HOLD_K = 600.0  # Nm/rad, the KRC's own hold in MON
 HOLD_ZETA = 0.9
 
@@ -64,14 +70,14 @@ def quality_of(missed: int, window: int) -> int:
     if missed == 0:
         return fp.QUALITY_PERFECT
     if r <= 0.05:
-        return fp.QUALITY_GOOD
+        return fp.QUALITY_OK
     if r <= 0.20:
-        return fp.QUALITY_UNACCEPTABLE
-    return fp.QUALITY_BAD
+        return fp.QUALITY_BAD
+    return fp.QUALITY_UNACCEPTABLE
 
 
 class FriEmulator:
-    def __init__(self, host: str = "127.0.0.1", port: int = 49938, bind: str = "127.0.0.1", bind_port: int = 0,
+    def __init__(self, host: str = "127.0.0.1", port: int = fp.DEFAULT_PORT, bind: str = "127.0.0.1", bind_port: int = 0,
                  scene: str = "rod_on_table", seed: int = 0, wts=None, faults: list[Fault] | None = None,
                  stdin: bool = False, cycle_s: float = 0.001, verbose: bool = True):
         from backends.sim import SimBackend
@@ -109,14 +115,16 @@ class FriEmulator:
         self.k = 0  # cycles of the KRC's clock
         self.seq = 1  # measurement packets (sendSeq); a stalled KRC sends none
         self.state = fp.STATE_MON
-        self.mode = fp.MODE_POSITION
-        self.need_edge = False
-        self.request_cycles = 0
+        self.krl = KrlProgram()
+        self.mode = fp.STRATEGY_MODE[self.krl.strategy]
+        self.closed = False  # friClose: the KRC sends no more
         self.q_hold = self.plant.read_state().q.copy()
         self.window: collections.deque = collections.deque(maxlen=QUALITY_WINDOW)
         self.missed_in_window = 0
         self.forced_quality: tuple[float, int] | None = None
-        self.error_until = 0.0
+        self.error_until = self.warning_until = 0.0
+        self.error_code, self.warning_code = 0x0001, 0x0001
+        self.drive_off_until = np.zeros(7)
         self.down_until = 0.0
         self._loss = self._trunc = self._corrupt = 0
         self._stall_s = 0.0
@@ -162,7 +170,19 @@ class FriEmulator:
             self.forced_quality = (t + f.arg(0, 0.5), int(f.arg(1, fp.QUALITY_UNACCEPTABLE)))
         elif k == "error":
             self.error_until = t + f.arg(0, 0.5)
+            self.error_code = int(f.arg(1, 0x0001)) & 0xFFFF
+        elif k == "warning":
+            self.warning_until = t + f.arg(0, 0.5)
+            self.warning_code = int(f.arg(1, 0x0001)) & 0xFFFF
+        elif k == "drive":
+            j = int(f.arg(0, 1))
+            if not 1 <= j <= 7:
+                self.log(f"fault drive: no joint {j} (1-7)")
+                return
+            self.drive_off_until[j - 1] = t + f.arg(1, 0.5)
         elif k == "stop":
+            if self.krl.phase == "command":
+                self.krl.phase, self.krl.status = "stopped", fp.KRL_STATUS_STOPPED
             self._to_mon("KRL program stopped command mode (friStop)")
         self.log(f"fault {k} {list(f.args)}")
 
@@ -170,8 +190,6 @@ class FriEmulator:
         if self.state == fp.STATE_CMD:
             self.log(f"CMD -> MON: {why}")
         self.state = fp.STATE_MON
-        self.need_edge = True
-        self.request_cycles = 0
         self.q_hold = self.plant.read_state().q.copy()
 
     def _kin(self, q: np.ndarray) -> None:
@@ -192,7 +210,7 @@ class FriEmulator:
         h["sendSeq"] = self.seq & 0xFFFF
         h["reflSeq"] = int(self.cmd["head"]["sendSeq"]) if self.cmd is not None else 0
         i = m["intf"]
-        i["timestamp"] = self.k & 0xFFFFFFFF
+        i["timestamp"] = self.k * self.dt  # the KRC's clock in seconds (float32, as friComm.h)
         i["state"] = self.state
         i["quality"] = self._quality(t)
         i["desiredMsrSampleTime"] = self.dt
@@ -206,9 +224,11 @@ class FriEmulator:
             lat = self.latency[max(0, self.n_lat - 100):self.n_lat]
             s["latency"], s["jitter"] = float(lat.mean()), float(lat.std())
         r = m["robot"]
-        r["power"] = 0x7F if self.state == fp.STATE_CMD else 0
+        power, error, warning = self._robot_words(t)
+        r["power"], r["error"], r["warning"] = power, error, warning
         r["control"] = self.mode
-        r["error"] = 1 if t < self.error_until else 0
+        m["krl"]["intData"][fp.KRL_TO_STATUS_INDEX] = self.krl.status
+        m["krl"]["intData"][fp.KRL_TO_STRATEGY_INDEX] = self.krl.strategy
         r["temperature"] = 35.0
         dd = m["data"]
         dd["msrJntPos"] = q
@@ -226,6 +246,8 @@ class FriEmulator:
 
     def _send(self, t: float) -> bool:
         """Send this cycle's measurement (subject to faults); True if the host can answer it."""
+        if self.closed:
+            return False
         self.stats["sent"] += 1
         data = fp.encode(self.msr)
         if t < self.down_until:
@@ -308,36 +330,53 @@ class FriEmulator:
         self.cmd = c
         self.stats["answered"] += 1
 
+    def _robot_words(self, t: float) -> tuple[int, int, int]:
+        """(power, error, warning) of tFriRobotState now: an error word's drive bits switch those
+        drives off as well."""
+        error = self.error_code if t < self.error_until else 0
+        warning = self.warning_code if t < self.warning_until else 0
+        off = 0
+        for j in range(7):
+            if t < self.drive_off_until[j]:
+                off |= 1 << j
+        return fp.POWER_ALL_ON & ~off & ~error, error, warning
+
     def _state_machine(self, t: float) -> None:
+        """The KRC's own reactions, then one step of the KRL program (``KrlProgram``)."""
         quality = self._quality(t)
-        error = t < self.error_until
-        c = self.cmd
-        request = c is not None and int(c["krl"]["intData"][fp.KRL_INT_REQUEST_CMD]) == 1
-        if not request:
-            self.need_edge = False
+        power, error, _ = self._robot_words(t)
+        robot_ok = power == fp.POWER_ALL_ON and not error
         if self.state == fp.STATE_CMD:
-            if quality < fp.QUALITY_GOOD:
+            if quality == fp.QUALITY_UNACCEPTABLE:
                 self._to_mon(f"quality {fp.QUALITY_NAMES[quality]}")
             elif error:
-                self._to_mon("robot error")
-            elif not request:
-                self._to_mon("the host withdrew its request")
-            return
-        if request and not self.need_edge and quality >= fp.QUALITY_GOOD and not error:
-            self.request_cycles += 1
-            if self.request_cycles >= SWITCH_CYCLES:
-                want = int(c["krl"]["intData"][fp.KRL_INT_MODE])
-                self.mode = want if want in (fp.MODE_CART_IMP, fp.MODE_JNT_IMP) else fp.MODE_JNT_IMP
-                self.state = fp.STATE_CMD
-                self.cmd_flags_cmd = int(c["cmd"]["cmdFlags"])
-                q = self.plant.read_state().q
-                jump = float(np.abs(np.asarray(c["cmd"]["jntPos"], float) - q).max())
-                if self.mode == fp.MODE_JNT_IMP and jump > 1e-3:  # not initialised from the measured state
-                    self.stats["bumpy_switches"] += 1
-                    self.log(f"commanded joint positions {jump:.4f} rad away from the measured ones at CMD")
-                self.log(f"MON -> CMD ({fp.MODE_NAMES[self.mode]}, cmdFlags 0x{self.cmd_flags_cmd:04x})")
-        else:
-            self.request_cycles = 0
+                self._to_mon(f"drive error 0x{error:04x}")
+            elif not robot_ok:
+                self._to_mon(f"drives off (power 0x{power:02x})")
+        c = self.cmd
+        ints = c["krl"]["intData"] if c is not None else (0, 0)
+        cmd, strategy = int(ints[fp.KRL_FRM_CMD_INDEX]), int(ints[fp.KRL_FRM_STRATEGY_INDEX])
+        action = self.krl.step(cmd, strategy, quality, self.state == fp.STATE_CMD, robot_ok)
+        if action == "stop":
+            self._to_mon("friStop()" + (" (the host withdrew its start)" if cmd != fp.KRL_CMD_START else
+                                        " (a new strategy)" if strategy != self.krl.strategy else ""))
+        elif action == "close":
+            self._to_mon("friClose()")
+            self.state, self.closed = fp.STATE_OFF, True
+            self.log("friClose(): the KRL program ended, no more packets")
+        elif action == "start":
+            self.mode = fp.STRATEGY_MODE[self.krl.strategy]
+            self.state = fp.STATE_CMD
+            self.cmd_flags_cmd = int(c["cmd"]["cmdFlags"])
+            q = self.plant.read_state().q
+            jump = float(np.abs(np.asarray(c["cmd"]["jntPos"], float) - q).max())
+            if self.mode == fp.MODE_JNT_IMP and jump > 1e-3:  # not initialised from the measured state
+                self.stats["bumpy_switches"] += 1
+                self.log(f"commanded joint positions {jump:.4f} rad away from the measured ones at CMD")
+            self.log(f"MON -> CMD ({fp.MODE_NAMES[self.mode]}, strategy {self.krl.strategy}, "
+                     f"cmdFlags 0x{self.cmd_flags_cmd:04x})")
+        if self.krl.phase in ("starting", "waiting") and self.state != fp.STATE_CMD:
+            self.mode = fp.STRATEGY_MODE.get(self.krl.strategy, fp.MODE_OTHER)
 
     def _torque(self) -> np.ndarray:
         st = self.plant.read_state()
@@ -371,11 +410,11 @@ class FriEmulator:
         clock = time.perf_counter
         c0 = clock()
         self._fill(t)
-        self._send(t)
+        sent = self._send(t)
         c1 = clock()
         # 0.8 ms after the measurement went out, even when this cycle started late: the
         # emulator's own lateness never shortens the host's time to answer
-        on_time = self._receive(self.seq & 0xFFFF, max(t_start, c1) + ANSWER_DEADLINE_S, t)
+        on_time = self._receive(self.seq & 0xFFFF, max(t_start, c1) + ANSWER_DEADLINE_S, t) if sent else True
         c2 = clock()
         if not on_time:
             self.stats["missed"] += 1
@@ -483,7 +522,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="tactile-console emulate fri",
                                 description="An emulated KRC (FRI over UDP at 1 kHz) on the MuJoCo plant.")
     p.add_argument("--host", default="127.0.0.1", help="the console's address the KRC sends to (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=49938, help="the console's FRI port (default 49938)")
+    p.add_argument("--port", type=int, default=fp.DEFAULT_PORT, help=f"the console's FRI port (default {fp.DEFAULT_PORT})")
     p.add_argument("--bind", default="127.0.0.1", help="the KRC's own address (default 127.0.0.1)")
     p.add_argument("--bind-port", type=int, default=0, help="the KRC's own port (default: any)")
     p.add_argument("--scene", default="rod_on_table")

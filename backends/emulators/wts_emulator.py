@@ -64,7 +64,8 @@ class EmulatedWts:
         self.overflows = 0
         self.commands = 0
         self.faults: list[Fault] = []
-        self._skip = self._corrupt = self._truncate = 0
+        self._skip = self._corrupt = self._truncate = self._refuse = 0
+        self._refuse_status = wp.STATUS_NOT_INITIALIZED
         self._late_s = 0.0
         self._unplugged_until = 0.0
         self.open()
@@ -120,6 +121,9 @@ class EmulatedWts:
             self._truncate += int(f.arg(0, 1))
         elif k == "late":
             self._late_s = f.arg(0, 80.0) * 1e-3
+        elif k == "refuse":
+            self._refuse += int(f.arg(0, 1))
+            self._refuse_status = int(f.arg(1, wp.STATUS_NOT_INITIALIZED))
         elif k == "disconnect":
             self.close()
             self._unplugged_until = now + f.arg(0, 1.0)
@@ -160,11 +164,14 @@ class EmulatedWts:
 
     def handle(self, cmd_id: int, payload: bytes, now: float) -> None:
         self.commands += 1
-        if cmd_id == wp.ID_READ_FRAME:
-            self._send(wp.ID_READ_FRAME, self._frame_payload(now))
+        if self._refuse:  # a fault: the next replies carry a non-zero status and nothing else
+            self._refuse -= 1
+            return self._reply(cmd_id, self._refuse_status)
+        if cmd_id == wp.ID_READ_FRAME:  # a command reply: status 0, then the frame
+            self._send(wp.ID_READ_FRAME, struct.pack("<H", wp.STATUS_OK) + self._frame_payload(now))
         elif cmd_id == wp.ID_START_PERIODIC:
             if len(payload) < 3:
-                return self._reply(cmd_id, 17)
+                return self._reply(cmd_id, wp.STATUS_NOT_ENOUGH_PARAMS)
             _, delay = struct.unpack_from("<BH", payload)
             self.delay_s = max(delay, 1) * 1e-3
             self.periodic = True
@@ -181,14 +188,14 @@ class EmulatedWts:
             self._send(cmd_id, wp.encode_matrix_info(self.info))
         elif cmd_id == wp.ID_SET_THRESHOLD:
             if len(payload) < 2:
-                return self._reply(cmd_id, 17)
+                return self._reply(cmd_id, wp.STATUS_NOT_ENOUGH_PARAMS)
             self.threshold = struct.unpack_from("<H", payload)[0]
             self._reply(cmd_id)
         elif cmd_id == wp.ID_GET_THRESHOLD:
             self._reply(cmd_id, 0, struct.pack("<H", self.threshold))
         elif cmd_id == wp.ID_SET_GAIN:
             if len(payload) < 1:
-                return self._reply(cmd_id, 17)
+                return self._reply(cmd_id, wp.STATUS_NOT_ENOUGH_PARAMS)
             self.gain = payload[0]
             self._reply(cmd_id)
         elif cmd_id == wp.ID_GET_GAIN:
@@ -202,7 +209,7 @@ class EmulatedWts:
         elif cmd_id == wp.ID_LOOP:
             self._reply(cmd_id, 0, payload)
         else:
-            self._reply(cmd_id, 16)
+            self._reply(cmd_id, wp.STATUS_UNKNOWN_COMMAND)
 
     def service(self, now: float | None = None) -> None:
         """Read and answer commands; send a periodic frame when one is due. Never blocks."""
