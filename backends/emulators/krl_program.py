@@ -52,8 +52,7 @@ class KrlProgram:
                 self.status = fp.KRL_STATUS_REFUSED
                 return ""
             self.strategy, self.phase, self.good_cycles = strategy, "starting", 0
-            self.status = fp.KRL_STATUS_WAITING
-            return ""
+            self.status = fp.KRL_STATUS_WAITING  # and on to the start in this same cycle
         if self.phase == "starting":
             if cmd != fp.KRL_CMD_START:
                 self.phase, self.status = "waiting", fp.KRL_STATUS_WAITING
