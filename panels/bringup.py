@@ -75,7 +75,7 @@ def bringup_text(rec) -> str:
                   f"| fault | {'**' + fault + '**' if fault else 'none'} ({_v(f, 'faults')} so far) |",
                   f"| holding because | {'**' + hold + '**' if hold else ('the fault above' if fault else 'not holding')} |",
                   f"| robot | {robot_state if robot_state in (None, 'ok') else '**' + robot_state + '**'}: power "
-                  f"{_v(f, 'power')} ({'drives ' + ', '.join(map(str, off)) + ' off' if off else 'all 7 drives on'}), "
+                  f"{_v(f, 'power')} ({('drive ' if len(off) == 1 else 'drives ') + ', '.join(map(str, off)) + ' off' if off else 'all 7 drives on'}), "
                   f"error {_v(f, 'krc_error')}, warning {_v(f, 'krc_warning')} |",
                   f"| KRL program | {_v(f, 'krl_status')}; strategy {_v(f, 'krl_strategy')} "
                   f"(host asks: {_v(f, 'krl_request')}, strategy {_v(f, 'krl_strategy_asked')}) |",
