@@ -55,8 +55,8 @@ import pinocchio as pin
 from backends import fri_protocol as fp
 from backends.emulators.faults import FRI_FAULTS, WTS_FAULTS, Fault, FaultSchedule, parse_fault
 from backends.emulators.krl_program import KrlProgram
+from backends.emulators.priority import enter_device_realtime
 from console.model import robot
-from console.runtime import rt
 from console.law.impedance import CartesianImpedance, ImpedanceParams
 
 ANSWER_DEADLINE_S = 0.0008  # after the measurement's send: answers arriving later are misses
@@ -76,14 +76,48 @@ def quality_of(missed: int, window: int) -> int:
     return fp.QUALITY_UNACCEPTABLE
 
 
+class MujocoPlant:
+    """The project's MuJoCo plant (backends/sim.py) behind the emulator's plant interface (the
+    one of ``rigid_plant.RigidPlant``)."""
+
+    def __init__(self, scene: str, seed: int):
+        from backends.sim import SimBackend  # lazy: MuJoCo only for this plant
+        from backends.sim_sensor import SensorParams  # lazy: as above
+
+        self.sim = SimBackend(scene, SensorParams(seed=seed), seed=seed)
+        self.steps_while_host_computes = False  # the answer's torque acts in the same cycle
+        self.read_state, self.command_torque = self.sim.read_state, self.sim.command_torque
+        self.step, self.poll_tactile = self.sim.step, self.sim.poll_tactile
+        self._dofs = self.sim.data.qfrc_constraint, self.sim._dsl  # the arm's dofs (backends/sim.py has no public name for them)
+
+    def external_torque(self) -> np.ndarray:
+        qfrc, dofs = self._dofs
+        return qfrc[dofs]
+
+    def krc_model(self):
+        return robot.controller_model()
+
+
+def make_plant(kind: str, scene: str, seed: int, rigid=None):
+    """``mujoco`` (the project's plant) or ``rigid`` (``rigid_plant.RigidPlant``, independent of it)."""
+    if kind == "mujoco":
+        return MujocoPlant(scene, seed)
+    if kind == "rigid":
+        from backends.emulators.rigid_plant import RigidPlant, RigidPlantParams  # lazy: only this plant
+
+        return RigidPlant(rigid or RigidPlantParams(seed=seed), scene)
+    raise ValueError(f"unknown plant {kind!r}; valid: mujoco, rigid")
+
+
 class FriEmulator:
     def __init__(self, host: str = "127.0.0.1", port: int = fp.DEFAULT_PORT, bind: str = "127.0.0.1", bind_port: int = 0,
                  scene: str = "rod_on_table", seed: int = 0, wts=None, faults: list[Fault] | None = None,
-                 stdin: bool = False, cycle_s: float = 0.001, verbose: bool = True):
-        from backends.sim import SimBackend
-        from backends.sim_sensor import SensorParams
-
-        self.plant = SimBackend(scene, SensorParams(seed=seed), seed=seed)
+                 stdin: bool = False, cycle_s: float = 0.001, verbose: bool = True, plant: str = "mujoco",
+                 rigid=None, jitter_s: float = 0.0):
+        self.plant = make_plant(plant, scene, seed, rigid)
+        self.plant_kind = plant
+        self.jitter_s = jitter_s
+        self._rng = np.random.default_rng(seed)
         self.dt = cycle_s
         self.target = (host, port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -96,7 +130,7 @@ class FriEmulator:
         self.sched = FaultSchedule(faults or [], {**FRI_FAULTS, **({} if wts is None else
                                                                     {f"wts-{k}": v for k, v in WTS_FAULTS.items()})},
                                    stdin=stdin)
-        self.model = robot.controller_model()
+        self.model = self.plant.krc_model()  # what the KRC knows of its arm (gravity, mass matrix)
         self.data = self.model.createData()
         self.fid = self.model.getFrameId(robot.SENSOR_FRAME)
         from console.law import impedance as impedance_mod
@@ -118,6 +152,11 @@ class FriEmulator:
         self.krl = KrlProgram()
         self.mode = fp.STRATEGY_MODE[self.krl.strategy]
         self.closed = False  # friClose: the KRC sends no more
+        self.p_cmd0 = None  # the pad's position when command mode first began
+        self.drift = 0.0  # its largest lateral distance from there before the first contact (m)
+        self.first_contact_s = None
+        self.contact_xy = None
+        self.peak_force = 0.0
         self.q_hold = self.plant.read_state().q.copy()
         self.window: collections.deque = collections.deque(maxlen=QUALITY_WINDOW)
         self.missed_in_window = 0
@@ -233,12 +272,13 @@ class FriEmulator:
         dd = m["data"]
         dd["msrJntPos"] = q
         H = d.oMf[self.fid]
+        self._track(H.translation)
         fp.pose_to_frame(H.translation, H.rotation, dd["msrCartPos"])
         if self.cmd is not None:
             dd["cmdJntPos"] = self.cmd["cmd"]["jntPos"]
             dd["cmdCartPos"] = self.cmd["cmd"]["cartPos"]
         dd["msrJntTrq"] = self.tau
-        dd["estExtJntTrq"] = self.plant.data.qfrc_constraint[self.plant._dsl]
+        dd["estExtJntTrq"] = self.plant.external_torque()
         dd["jacobian"] = pin.getFrameJacobian(self.model, d, self.fid, pin.LOCAL_WORLD_ALIGNED).reshape(-1)
         M = np.triu(d.M) + np.triu(d.M, 1).T
         dd["massMatrix"] = M.reshape(-1)
@@ -271,15 +311,14 @@ class FriEmulator:
             self.stats["send_errors"] += 1
         return True
 
-    def _receive(self, seq: int, deadline: float, t: float) -> bool:
+    def _receive(self, seq: int, deadline: float, t: float, t_sent: float) -> bool:
         """Wait for the answer to ``seq`` until ``deadline`` (perf_counter); True if it came.
 
         An answer is on time if it *arrived* by the deadline (the kernel's stamp), as at a real
         KRC's network interface: this process running late (it shares the cores with the host)
         is not the host's miss. A last look after the deadline takes what arrived before it."""
         clock = time.perf_counter
-        t_sent = clock()
-        to_wall = time.time() - t_sent  # perf_counter -> the stamps' clock
+        to_wall = time.time() - clock()  # perf_counter -> the stamps' clock
         while True:
             left = deadline - clock()
             ready = left > 0 and bool(select.select([self.sock], [], [], left)[0])
@@ -412,9 +451,12 @@ class FriEmulator:
         self._fill(t)
         sent = self._send(t)
         c1 = clock()
+        early = self.plant.steps_while_host_computes
+        if early:  # the torque of the previous answer acts over this cycle (the one-cycle delay)
+            self.plant.step()
         # 0.8 ms after the measurement went out, even when this cycle started late: the
         # emulator's own lateness never shortens the host's time to answer
-        on_time = self._receive(self.seq & 0xFFFF, max(t_start, c1) + ANSWER_DEADLINE_S, t) if sent else True
+        on_time = self._receive(self.seq & 0xFFFF, max(t_start, c1) + ANSWER_DEADLINE_S, t, c1) if sent else True
         c2 = clock()
         if not on_time:
             self.stats["missed"] += 1
@@ -432,7 +474,8 @@ class FriEmulator:
         self._state_machine(t)
         self.tau = np.clip(self._torque(), -robot.TAU_MAX, robot.TAU_MAX)
         self.plant.command_torque(self.tau)
-        self.plant.step()
+        if not early:
+            self.plant.step()
         if self.wts is not None:
             f = self.plant.poll_tactile()
             if f is not None:
@@ -479,6 +522,11 @@ class FriEmulator:
                         time.sleep(self.dt)
                     pacer.t_next = time.perf_counter()
                     continue
+                if self.jitter_s > 0:  # the KRC's real-time thread sends up to jitter_s after the cycle's time
+                    # (asleep: spinning at real-time priority would starve the host's core)
+                    wait = scheduled + self._rng.uniform(0.0, self.jitter_s) - time.perf_counter()
+                    if wait > 0:
+                        time.sleep(wait)
                 self.cycle(scheduled)
                 if self.k % 1000 == 500:
                     gc.collect(0)
@@ -497,6 +545,24 @@ class FriEmulator:
                     json.dump(s, f, indent=1)
         return s
 
+    def _track(self, p: np.ndarray) -> None:
+        """The approach as the plant sees it: the pad's lateral drift (world x, y) from where
+        command mode began until the first contact, the contact's peak force over the run (a
+        plant that knows its contact force: ``force``)."""
+        force = float(getattr(self.plant, "force", 0.0))
+        if force > self.peak_force:
+            self.peak_force = force
+        if self.state != fp.STATE_CMD:
+            return
+        if self.p_cmd0 is None:
+            self.p_cmd0 = p.copy()
+        if self.first_contact_s is None:
+            if force > 0.05:
+                self.first_contact_s = self.k * self.dt
+                self.contact_xy = (p[:2] - self.p_cmd0[:2]).copy()
+            else:
+                self.drift = max(self.drift, float(np.hypot(*(p[:2] - self.p_cmd0[:2]))))
+
     def summary(self) -> dict:
         lat = self.latency[:self.n_lat]
         out = {k: int(v) for k, v in self.stats.items()}
@@ -507,7 +573,10 @@ class FriEmulator:
                    answer_p50_ms=round(float(np.percentile(lat, 50)) * 1e3, 4) if lat.size else None,
                    answer_p99_ms=round(float(np.percentile(lat, 99)) * 1e3, 4) if lat.size else None,
                    answer_max_ms=round(float(lat.max()) * 1e3, 4) if lat.size else None,
-                   events=self.events[-50:])
+                   events=self.events[-50:], plant=self.plant_kind,
+                   approach_drift_mm=round(self.drift * 1e3, 3),
+                   first_contact_s=self.first_contact_s, peak_force_n=round(self.peak_force, 3),
+                   contact_offset_mm=None if self.contact_xy is None else np.round(self.contact_xy * 1e3, 3).tolist())
         return out
 
     def close(self) -> None:
@@ -520,7 +589,8 @@ def main(argv: list[str] | None = None) -> int:
     from backends.emulators import wts_emulator
 
     p = argparse.ArgumentParser(prog="tactile-console emulate fri",
-                                description="An emulated KRC (FRI over UDP at 1 kHz) on the MuJoCo plant.")
+                                description="An emulated KRC (FRI over UDP at 1 kHz) running static/krl/tactile_fri.src, "
+                                            "on the MuJoCo plant or on an independent rigid-body plant.")
     p.add_argument("--host", default="127.0.0.1", help="the console's address the KRC sends to (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=fp.DEFAULT_PORT, help=f"the console's FRI port (default {fp.DEFAULT_PORT})")
     p.add_argument("--bind", default="127.0.0.1", help="the KRC's own address (default 127.0.0.1)")
@@ -532,32 +602,61 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--wts-link", default=None, help="stable symlink to the pty (default /tmp/tactile-wts-<pid>)")
     p.add_argument("--stats", default=None, help="write the KRC's statistics as JSON here at exit")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--plant", default="mujoco", choices=("mujoco", "rigid"),
+                   help="the arm: mujoco (the project's plant, default) or rigid (an independent rigid-body arm with "
+                        "rotor inertia, joint friction, a one-cycle command delay; backends/emulators/rigid_plant.py)")
+    p.add_argument("--contact-stiffness", type=float, default=22.0, metavar="N_PER_MM",
+                   help="the rigid plant's pad-rod contact stiffness, 5-200 N/mm (default 22)")
+    p.add_argument("--rigid-set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a setting of the rigid plant (repeatable), e.g. friction_scale=0, rotor_scale=0.1, "
+                        "mass_error_scale=0, delay_cycles=2, contact_zeta=0.5, mu=0 (backends/emulators/rigid_plant.py)")
+    p.add_argument("--jitter-ms", type=float, default=0.0,
+                   help="send jitter of the KRC's real-time thread: each measurement up to MS ms late (default 0)")
     p.add_argument("--fault", action="append", default=[], metavar="KIND[@T][:ARG]",
                    help="inject a fault (repeatable): " + "; ".join(f"{k}: {v}" for k, v in FRI_FAULTS.items())
                    + "; wts-KIND for the sensor's faults with --wts")
     wts_emulator.add_device_args(p)
     a = p.parse_args(argv)
+    if not 0.0 <= a.jitter_ms <= 4.0:
+        p.error(f"--jitter-ms must be within 0-4 ms (the host's watchdog is 5 ms), got {a.jitter_ms:g}")
+    rigid = None
+    if a.plant == "rigid":
+        from backends.emulators.rigid_plant import RigidPlantParams, set_params  # lazy: only this plant
+
+        try:
+            rigid = set_params(RigidPlantParams(contact_n_per_mm=a.contact_stiffness, seed=a.seed), a.rigid_set)
+        except ValueError as e:
+            p.error(str(e))
+    elif a.contact_stiffness != 22.0 or a.rigid_set:
+        p.error("--contact-stiffness and --rigid-set are settings of --plant rigid")
     kinds = {**FRI_FAULTS, **{f"wts-{k}": v for k, v in WTS_FAULTS.items()}}
     try:
         faults = [parse_fault(f, kinds) for f in a.fault]
     except ValueError as e:
         p.error(str(e))
-    _realtime()
+    enter_device_realtime()
     wts = None
     if a.wts:
         from backends import wts_protocol as wp
 
         fmt = wp.FrameFormat(crc_preamble=not a.wts_crc_from_id, big_endian_cells=a.wts_big_endian)
         wts = wts_emulator.EmulatedWts(a.wts_link or f"/tmp/tactile-wts-{os.getpid()}", fmt, seed=a.seed)
-    emu = FriEmulator(a.host, a.port, a.bind, a.bind_port, a.scene, a.seed, wts, faults, stdin=True,
-                      verbose=not a.quiet)
+    try:
+        emu = FriEmulator(a.host, a.port, a.bind, a.bind_port, a.scene, a.seed, wts, faults, stdin=True,
+                          verbose=not a.quiet, plant=a.plant, rigid=rigid, jitter_s=a.jitter_ms * 1e-3)
+    except ValueError as e:
+        if wts is not None:
+            wts.close()
+        p.error(str(e))
 
     def _term(signum, frame):  # noqa: ARG001
         emu.stop = True
 
     signal.signal(signal.SIGTERM, _term)
     signal.signal(signal.SIGINT, _term)
-    print(f"emulate fri: KRC on {emu.address[0]}:{emu.address[1]} sending to {a.host}:{a.port} at 1 kHz", flush=True)
+    print(f"emulate fri: KRC on {emu.address[0]}:{emu.address[1]} sending to {a.host}:{a.port} at 1 kHz "
+          f"({a.plant} plant" + (f", contact {a.contact_stiffness:g} N/mm" if a.plant == "rigid" else "")
+          + (f", send jitter up to {a.jitter_ms:g} ms" if a.jitter_ms else "") + ")", flush=True)
     if wts is not None:
         print(f"emulate fri: WTS-0614 on {wts.device} (pty {wts.path})", flush=True)
     try:
@@ -567,19 +666,6 @@ def main(argv: list[str] | None = None) -> int:
     print(f"emulate fri: stopped after {s['cycles']} cycles: sent {s['sent']}, answered {s['answered']}, "
           f"missed {s['missed']}, late answers {s['late_answers']}; answer p99 {s['answer_p99_ms']} ms", flush=True)
     return 0
-
-
-def _realtime() -> None:
-    """SCHED_FIFO when allowed (as the console's control process), TACTILE_EMULATOR_RT=0 disables."""
-    if os.environ.get("TACTILE_EMULATOR_RT", "1") == "0":
-        return
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt.LOOP_PRIORITY))
-    except (OSError, AttributeError, PermissionError):
-        try:
-            os.nice(-5)
-        except OSError:
-            pass
 
 
 if __name__ == "__main__":

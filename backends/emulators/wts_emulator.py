@@ -30,6 +30,7 @@ import numpy as np
 
 from backends import wts_protocol as wp
 from backends.emulators.faults import WTS_FAULTS, Fault, FaultSchedule, parse_fault
+from backends.emulators.priority import enter_device_realtime
 from console.model.robot import CELL_CENTERS_M, CELL_SATURATION_N, N_COLS, N_ROWS
 
 NEWTON_PER_COUNT = CELL_SATURATION_N / wp.FULL_SCALE
@@ -298,6 +299,7 @@ def main(argv: list[str] | None = None) -> int:
         faults = [parse_fault(f, WTS_FAULTS) for f in a.fault]
     except ValueError as e:
         p.error(str(e))
+    enter_device_realtime()  # a sensor is its own device: its frames never wait for the host
     return serve_standalone(a, faults)
 
 
