@@ -382,3 +382,31 @@ class CellMap:
         out = np.empty(idx.size, np.asarray(array).dtype)
         out[idx.reshape(-1)] = np.asarray(array).reshape(-1)
         return out
+
+
+# -- checking the mapping on the device: press one named corner -------------------------------------
+# The pad's corners in {s} (docs/method.md §3: columns j along {s}x, rows i along {s}y, both
+# increasing): the (row, column) of each corner cell in the console's array.
+CORNERS = {"-x -y": (0, 0), "+x -y": (0, -1), "-x +y": (-1, 0), "+x +y": (-1, -1)}
+
+
+def all_cellmaps(res_x: int, res_y: int) -> list[CellMap]:
+    """The eight mappings a sensor's native order can need: cell order x or y fastest, either
+    axis reversed."""
+    return [CellMap(res_x, res_y, xf, fr, fc) for xf in (True, False) for fr in (False, True) for fc in (False, True)]
+
+
+def corner_at(cm: CellMap, flat: int) -> str:
+    """The corner name where ``cm`` puts native cell ``flat``, or '' if it lands elsewhere."""
+    idx = cm.index()
+    i, j = (int(v[0]) for v in np.nonzero(idx == flat))
+    rows, cols = idx.shape
+    for name, (ci, cj) in CORNERS.items():
+        if (i, j) == (ci % rows, cj % cols):
+            return name
+    return ""
+
+
+def describe_cellmap(cm: CellMap) -> str:
+    return (f"{'x' if cm.x_fastest else 'y'} fastest" + (", rows flipped" if cm.flip_rows else "")
+            + (", columns flipped" if cm.flip_cols else ""))

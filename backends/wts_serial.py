@@ -45,6 +45,7 @@ from console.runtime.backend import BackendError, TactileFrame
 from console.model.robot import CELL_SATURATION_N, N_COLS, N_ROWS
 
 DEFAULT_GAIN = CELL_SATURATION_N / wp.FULL_SCALE  # N per count: full scale = saturation
+ORIENT_MIN_COUNTS = 150  # a corner press must raise its cell this far above zero
 DEFAULT_CALIBRATION = os.path.join(os.environ.get("XDG_CONFIG_HOME", os.path.expanduser("~/.config")),
                                    "tactile-console", "wts0614-calibration.json")
 
@@ -71,16 +72,19 @@ class WtsParams:
 class Calibration:
     """Per-cell zero (counts) and gain (N per count) on the (6, 14) array."""
 
-    def __init__(self, zero: np.ndarray | None = None, gain: np.ndarray | None = None, note: str = "default"):
+    def __init__(self, zero: np.ndarray | None = None, gain: np.ndarray | None = None, note: str = "default",
+                 cellmap: dict | None = None):
         self.zero = np.zeros((N_ROWS, N_COLS)) if zero is None else np.asarray(zero, float).reshape(N_ROWS, N_COLS)
         self.gain = np.full((N_ROWS, N_COLS), DEFAULT_GAIN) if gain is None else np.asarray(gain, float).reshape(N_ROWS, N_COLS)
         self.note = note
+        # the native-to-array mapping checked on this device (x_fastest, flip_rows, flip_cols), if any
+        self.cellmap = cellmap
 
     def to_newton(self, raw: np.ndarray) -> np.ndarray:
         return np.maximum(raw - self.zero, 0.0) * self.gain
 
     def to_dict(self) -> dict:
-        return {"sensor": "WTS-0614", "shape": [N_ROWS, N_COLS], "note": self.note,
+        return {"sensor": "WTS-0614", "shape": [N_ROWS, N_COLS], "note": self.note, "cellmap": self.cellmap,
                 "zero_counts": np.round(self.zero, 3).tolist(), "gain_n_per_count": self.gain.tolist(),
                 "saved": time.strftime("%Y-%m-%d %H:%M:%S")}
 
@@ -99,7 +103,11 @@ class Calibration:
         if zero.shape != (N_ROWS, N_COLS) or gain.shape != (N_ROWS, N_COLS) or not (
                 np.isfinite(zero).all() and np.isfinite(gain).all() and (gain > 0).all()):
             raise ValueError(f"{path}: not a (6, 14) calibration with finite zeros and positive gains")
-        return cls(zero, gain, f"loaded from {path} ({d.get('note', '')}, saved {d.get('saved', '?')})")
+        cm = d.get("cellmap")
+        if cm is not None and (not isinstance(cm, dict) or set(cm) != {"x_fastest", "flip_rows", "flip_cols"}
+                               or not all(isinstance(v, bool) for v in cm.values())):
+            raise ValueError(f"{path}: cellmap must name x_fastest, flip_rows and flip_cols as true or false")
+        return cls(zero, gain, f"loaded from {path} ({d.get('note', '')}, saved {d.get('saved', '?')})", cm)
 
 
 class _Disconnected(Exception):
@@ -126,6 +134,8 @@ class WtsSensor:
                 self.cal = Calibration.load(params.calibration)
             except (OSError, ValueError, KeyError) as e:
                 self.cal_error = f"calibration file not used: {e}"
+        self.mapping_source = "the calibration file" if self.cal.cellmap else "command-line flags"
+        self._reset_orientation()
         self.ser = None
         self.connected = False
         self.error = ""
@@ -138,6 +148,7 @@ class WtsSensor:
         self.frames = 0
         self.reconnects = 0
         self.bad_frames = 0  # frames of the wrong size for the matrix
+        self._orient_collect: dict | None = None
         self.refused = 0  # command replies with a non-zero status
         self.last_command = ""
         self.last_raw = np.zeros((N_ROWS, N_COLS))
@@ -171,7 +182,9 @@ class WtsSensor:
         if st:
             raise _Disconnected(f"matrix info refused: {wp.status_text(st)}")
         info = wp.parse_matrix_info(rest)
-        cm = wp.CellMap(info.res_x, info.res_y, self.p.x_fastest, self.p.flip_rows, self.p.flip_cols)
+        choice = self.cal.cellmap or {"x_fastest": self.p.x_fastest, "flip_rows": self.p.flip_rows,
+                                      "flip_cols": self.p.flip_cols}
+        cm = wp.CellMap(info.res_x, info.res_y, **choice)
         if cm.shape != (N_ROWS, N_COLS):
             raise BackendError(f"WTS: the sensor reports a {info.res_x} x {info.res_y} matrix, "
                                f"not the WTS-0614's {N_ROWS} x {N_COLS}")
@@ -334,6 +347,13 @@ class WtsSensor:
             return
         raw = self.cellmap.to_array(values).astype(float)
         self.last_raw = raw
+        o = self._orient_collect
+        if o is not None:
+            o["sum"] += values - self.cellmap.to_native(self.cal.zero)
+            o["n"] += 1
+            if o["n"] >= o["want"]:
+                self._orient_collect = None
+                self._finish_orientation(o)
         c = self._collect
         if c is not None:
             c["sum"] += raw
@@ -352,6 +372,10 @@ class WtsSensor:
         if self._on_frame_cb is not None:
             self._on_frame_cb(self._newest)
 
+    def _reset_orientation(self) -> None:
+        self._orient_candidates = wp.all_cellmaps(self.cellmap.res_x, self.cellmap.res_y)
+        self.orientation = {"presses": [], "lit": None, "at": "", "matches": None, "candidates": [], "result": ""}
+
     def _got_type(self, rest: bytes) -> None:
         self.sensor_type = rest.split(b"\0", 1)[0].decode("ascii", "replace")
 
@@ -360,6 +384,51 @@ class WtsSensor:
 
     def _got_temperature(self, rest: bytes) -> None:
         self.temperature_c = wp.parse_temperature(rest)
+
+    # -- orientation: which native cell is which corner ---------------------------------------------------
+    def _finish_orientation(self, o: dict) -> None:
+        """The cell that lit under the press of ``o["corner"]``: does the mapping in use put it at
+        that corner, and which of the eight mappings do so for every press since the reset."""
+        mean = o["sum"] / o["n"]
+        lit = int(np.argmax(mean))
+        corner = o["corner"]
+        if mean[lit] < ORIENT_MIN_COUNTS:
+            self.orientation["result"] = (f"{corner}: no press seen (strongest cell {mean[lit]:.0f} counts above zero, "
+                                          f"needs {ORIENT_MIN_COUNTS}); press the corner cell firmly and try again")
+            self.last_command = f"orientation: {self.orientation['result']}"
+            return
+        res_x, res_y = self.cellmap.res_x, self.cellmap.res_y
+        at = wp.corner_at(self.cellmap, lit) or "no corner"
+        keep = [c for c in self._orient_candidates if wp.corner_at(c, lit) == corner]
+        self._orient_candidates = keep
+        nx, ny = (lit % res_x, lit // res_x) if self.cellmap.x_fastest else (lit // res_y, lit % res_y)
+        ok = at == corner
+        self.orientation.update(
+            presses=self.orientation["presses"] + [corner], lit=lit, at=at, matches=ok,
+            candidates=[wp.describe_cellmap(c) for c in keep],
+            result=(f"pressed {corner}: native cell {lit} lit; the mapping in use puts it at "
+                    + (f"{at}: matches" if ok else f"{at}: does NOT match")
+                    + f"; mappings that match every press so far: {len(keep)}"
+                    + ("" if len(keep) != 2 else " (press an adjacent corner to tell them apart)")))
+        self.last_command = f"orientation: {self.orientation['result']}"
+
+    def _apply_orientation(self) -> str:
+        keep = self._orient_candidates
+        cur = self.cellmap
+        if len(keep) == 8 or not self.orientation["presses"]:
+            raise ValueError("press a named corner first (Check the pressed corner)")
+        if not keep:
+            raise ValueError("no mapping matches all the presses: reset and press the corners again")
+        if len(keep) > 1 and cur not in keep:
+            raise ValueError(f"{len(keep)} mappings match the presses so far: press an adjacent corner too")
+        chosen = cur if cur in keep else keep[0]
+        # the per-cell zero and gain follow their cells into the new order
+        self.cal.zero = chosen.to_array(cur.to_native(self.cal.zero))
+        self.cal.gain = chosen.to_array(cur.to_native(self.cal.gain))
+        self.cellmap = chosen
+        self.cal.cellmap = {"x_fastest": chosen.x_fastest, "flip_rows": chosen.flip_rows, "flip_cols": chosen.flip_cols}
+        self.mapping_source = "checked on the device (save the calibration to keep it)"
+        return f"mapping in use: {wp.describe_cellmap(chosen)}; saved with the calibration on Save"
 
     # -- calibration ------------------------------------------------------------------------------
     def _finish_calibration(self, c: dict) -> None:
@@ -394,7 +463,7 @@ class WtsSensor:
     def command(self, action: str, **args) -> str:
         """Operator commands: tare, zero, calibrate (load_n), save, load, reset_calibration,
         threshold (value), gain (value), single_frame, temperature. Never waits for the sensor."""
-        if action in ("tare", "threshold", "gain", "single_frame", "temperature", "matrix_info") and not self.connected:
+        if action in ("tare", "threshold", "gain", "single_frame", "temperature", "matrix_info", "orient") and not self.connected:
             raise ValueError(f"the sensor is not connected ({self.error})")
         frames = int(args.get("frames") or 50)
         if action == "tare":
@@ -417,6 +486,21 @@ class WtsSensor:
         if action == "matrix_info":
             self._requests.put(("matrix info", *wp.cmd_matrix_info()))
             return "matrix info requested"
+        if action == "orient":
+            corner = str(args.get("corner"))
+            if corner not in wp.CORNERS:
+                raise ValueError(f"unknown corner {corner!r}; valid: {', '.join(wp.CORNERS)}")
+            n = self.cellmap.res_x * self.cellmap.res_y
+            self._orient_collect = {"corner": corner, "want": int(args.get("frames") or 20), "n": 0, "sum": np.zeros(n)}
+            self.last_command = f"orientation: keep pressing {corner} ({self._orient_collect['want']} frames)"
+            return self.last_command
+        if action == "orient_apply":
+            self.last_command = f"orientation: {self._apply_orientation()}"
+            return self.last_command
+        if action == "orient_reset":
+            self._reset_orientation()
+            self.last_command = "orientation: presses forgotten"
+            return self.last_command
         if action == "zero":
             self._collect = {"kind": "zero", "want": frames, "n": 0, "sum": np.zeros((N_ROWS, N_COLS))}
             self.last_command = f"zeroing: averaging {frames} unloaded frames"
@@ -444,10 +528,14 @@ class WtsSensor:
                 self.cal = Calibration.load(path)
             except (OSError, ValueError, KeyError) as e:
                 raise ValueError(f"cannot load the calibration: {e}") from None
+            if self.cal.cellmap:
+                self.cellmap = wp.CellMap(self.cellmap.res_x, self.cellmap.res_y, **self.cal.cellmap)
+                self.mapping_source = "the calibration file"
+                self._reset_orientation()
             self.last_command = self.cal.note
             return self.last_command
         if action == "reset_calibration":
-            self.cal = Calibration()
+            self.cal = Calibration(cellmap=self.cal.cellmap)  # the checked mapping stays: it is the device's
             self.last_command = "calibration reset to the default (zero 0, full scale = 2.9 N)"
             return self.last_command
         raise ValueError(f"unknown sensor command {action!r}")
@@ -471,6 +559,8 @@ class WtsSensor:
             "refused": self.refused, "full_scale": i.full_scale if i else wp.FULL_SCALE, "gain_max": wp.GAIN_MAX,
             "calibration": self.cal.note + (f"; {self.cal_error}" if self.cal_error else ""),
             "calibration_file": self.p.calibration or "",
+            "mapping": f"{wp.describe_cellmap(self.cellmap)} (from {self.mapping_source})",
+            "orientation": self.orientation["result"], "corners": list(wp.CORNERS),
             "last_command": self.last_command,
         }
 
@@ -503,13 +593,15 @@ _OFF_SEQ, _OFF_T, _OFF_CONN, _OFF_P, _OFF_ERR = 0, 8, 16, 64, 64 + 8 * N_ROWS * 
 _ERR_LEN = 400
 _SHM_SIZE = _OFF_ERR + _ERR_LEN + 8
 COMMANDS = ("tare", "zero", "calibrate", "save", "load", "reset_calibration", "threshold", "gain",
-            "single_frame", "temperature", "matrix_info")
+            "single_frame", "temperature", "matrix_info", "orient", "orient_apply", "orient_reset")
 
 
 def check_command(action: str, args: dict) -> None:
     """Refuse a bad sensor command at once (the sensor process runs it later)."""
     if action not in COMMANDS:
         raise ValueError(f"unknown sensor command {action!r}; valid: {', '.join(COMMANDS)}")
+    if action == "orient" and args.get("corner") not in wp.CORNERS:
+        raise ValueError(f"unknown corner {args.get('corner')!r}; valid: {', '.join(wp.CORNERS)}")
     if action == "calibrate":
         load = _num(args.get("load_n"), "known load")
         top = 0.9 * CELL_SATURATION_N * N_ROWS * N_COLS

@@ -14,6 +14,14 @@ Sensor controls (a backend with a tactile sensor; the live heatmap is the consol
 image): tare on the device, per-cell zero from unloaded frames, per-cell gain from a known load
 (a flat plate of F newtons over the whole pad), save / load the calibration file, threshold.
 
+Sensor orientation (a backend with a tactile sensor): choose a corner of the pad by its name in
+{s} ("+x +y": the corner at the far end of the 14-cell side and of the 6-cell side), press that
+corner cell with a fingertip and press **Check the pressed corner**: the panel says which native
+cell lit and whether the mapping in use (cell order, flipped rows, flipped columns) puts it at
+that corner, and how many of the eight possible mappings match every press so far (two corners
+next to each other leave one). **Use the matching mapping** applies it; **Save calibration**
+keeps it with the calibration file, which the next start loads.
+
 Jog (a backend with an arm, while paused): small Cartesian steps of the setpoint in {g}; each
 button moves one step per press and keeps stepping while held (hold-to-move: releasing it stops
 within one step). The loop refuses a jog while holding or running, and outside the workspace.
@@ -98,6 +106,9 @@ def bringup_text(rec) -> str:
                   f"| dropped (CRC / truncated) | {_v(w, 'dropped')} ({_v(w, 'crc_errors')} / {_v(w, 'truncated')}) |",
                   f"| reconnects | {_v(w, 'reconnects')} |",
                   f"| calibration | {_v(w, 'calibration')} |",
+                  f"| cell mapping | {_v(w, 'mapping')} |",
+                  f"| orientation check | {_v(w, 'orientation')} |",
+                  f"| refused commands | {_v(w, 'refused')} |",
                   f"| last sensor command | {_v(w, 'last_command')} |"]
     return "\n".join(lines)
 
@@ -127,6 +138,16 @@ class BringupPanel:
             self._full_scale = None
             b = gui.add_button("Set threshold")
             b.on_click(lambda e: self._sensor("threshold", value=int(self.threshold.value)))
+        with gui.add_folder("Sensor orientation", expand_by_default=False) as self.orient_folder:
+            # the corner names come with the sensor's diagnostics (update)
+            self.corner = gui.add_dropdown("Corner pressed (in {s})", options=("+x +y",), initial_value="+x +y")
+            self._corners = None
+            b = gui.add_button("Check the pressed corner")
+            b.on_click(lambda e: self._sensor("orient", corner=str(self.corner.value)))
+            b = gui.add_button("Use the matching mapping")
+            b.on_click(lambda e: self._sensor("orient_apply"))
+            b = gui.add_button("Forget the presses")
+            b.on_click(lambda e: self._sensor("orient_reset"))
         with gui.add_folder("Jog (while paused)", expand_by_default=False) as self.jog_folder:
             self.step_mm = gui.add_slider("Jog step (mm)", min=0.5, max=5.0, step=0.5, initial_value=1.0)
             self.step_rad = gui.add_slider("Jog step (rad)", min=0.005, max=0.05, step=0.005, initial_value=0.01)
@@ -147,11 +168,17 @@ class BringupPanel:
         if caps != self._caps:
             self._caps = caps
             self.sensor_folder.visible = caps[1] and caps[2]
+            self.orient_folder.visible = caps[1] and caps[2]
             self.jog_folder.visible = caps[0] and caps[2]
         if caps[1]:
-            fs = (diagnostics(rec).get("wts") or {}).get("full_scale")
+            w = diagnostics(rec).get("wts") or {}
+            fs = w.get("full_scale")
             if fs and fs != self._full_scale:
                 self._full_scale = fs
                 self.threshold.max = fs
+            corners = tuple(w.get("corners") or ())
+            if corners and corners != self._corners:
+                self._corners = corners
+                self.corner.options = corners
         t = bringup_text(rec)
         self.md.show(t)

@@ -1,5 +1,6 @@
 """The WTS-0614 driver against the emulated sensor on a pseudo-terminal: real bytes, every
 sensor fault with its safe reaction (docs/method.md §8, §9)."""
+import json
 import threading
 import time
 
@@ -303,3 +304,57 @@ def test_single_frame_bytes():
     assert wp.split_single_frame(b"\x04\x00" + frame) == (4, b"")  # a frame after an error is not taken
     with pytest.raises(wp.WtsProtocolError):
         wp.split_single_frame(b"\x00")
+
+
+@pytest.mark.parametrize("mount", [(False, True, False), (True, True, True)])
+def test_orientation_check_finds_the_mapping_and_saves_it(rig, tmp_path, mount):
+    """A sensor whose native order is not the host's default: pressing one named corner says the
+    mapping does not match, an adjacent one leaves a single mapping, which is applied and saved
+    with the calibration; the next start maps the corners right."""
+    d, s = rig({"cellmap": wp.CellMap(6, 14, *mount)})
+    newest(s, 0.2)
+
+    def press(corner):
+        d.dev.set_pressure(pattern("corner", 1.5, corner=corner))
+        newest(s, 0.1)
+        s.command("orient", corner=corner)
+        assert _wait_for(lambda: s.orientation["result"].startswith(f"pressed {corner}"), 2.0), s.last_command
+        d.dev.set_pressure(pattern("none", 0.0))
+        return s.orientation
+
+    o = press("+x +y")
+    assert o["matches"] is False and "does NOT match" in o["result"]
+    o = press("-x +y")
+    assert len(o["candidates"]) == 1, o
+    s.command("orient_apply")
+    assert s.cellmap == wp.CellMap(6, 14, *mount)
+    assert "checked on the device" in s.diagnostics()["mapping"]
+    s.command("save")
+    saved = json.loads((tmp_path / "cal.json").read_text())
+    assert saved["cellmap"] == dict(zip(("x_fastest", "flip_rows", "flip_cols"), mount))
+    s.close()
+    s2 = WtsSensor(WtsParams(device=d.dev.device, calibration=str(tmp_path / "cal.json")))
+    try:
+        assert s2.cellmap == wp.CellMap(6, 14, *mount) and "calibration file" in s2.diagnostics()["mapping"]
+        d.dev.set_pressure(pattern("corner", 1.5, corner="+x -y"))
+        f = newest(s2, 0.3)
+        assert np.unravel_index(np.argmax(f.pressure), f.pressure.shape) == (0, 13)
+    finally:
+        s2.close()
+
+
+def test_orientation_check_without_a_press_and_bad_corners(rig):
+    d, s = rig()
+    newest(s, 0.2)
+    s.command("orient", corner="-x -y")
+    assert _wait_for(lambda: "no press seen" in s.orientation["result"], 2.0), s.last_command
+    with pytest.raises(ValueError, match="press a named corner first"):
+        s.command("orient_apply")
+    with pytest.raises(ValueError, match="unknown corner"):
+        s.command("orient", corner="top left")
+    d.dev.set_pressure(pattern("corner", 1.5, corner="-x -y"))
+    newest(s, 0.1)
+    s.command("orient", corner="-x -y")
+    assert _wait_for(lambda: s.orientation["matches"] is True, 2.0), s.orientation
+    s.command("orient_apply")  # the default mapping matches: kept
+    assert s.cellmap == wp.CellMap(6, 14)

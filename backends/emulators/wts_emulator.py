@@ -14,8 +14,11 @@ the native order of ``CellMap`` (the inverse of the host's mapping).
 ``tactile-console emulate wts`` (``main``) serves a scripted press on its own (sensor-only
 rehearsal); ``tactile-console emulate fri --wts`` feeds the same class from the MuJoCo plant's
 simulated pad. Commands on stdin (one per line): ``plate F`` (a flat plate of F newtons over the
-whole pad, for gain calibration), ``press F``, ``edge F ANGLE``, ``none``, ``script``, and the
-faults of ``backends/emulators/faults.py`` (``corrupt:3``, ``disconnect:1``, ...).
+whole pad, for gain calibration), ``press F``, ``edge F ANGLE``, ``corner +x+y F`` (a fingertip
+on that corner of {s}, for the orientation check), ``none``, ``script``, and the faults of
+``backends/emulators/faults.py`` (``corrupt:3``, ``disconnect:1``, ...). ``--mount`` gives the
+emulated sensor a native order other than the host's default, so the orientation check has
+something to find.
 """
 from __future__ import annotations
 
@@ -249,11 +252,21 @@ class EmulatedWts:
 
 
 # -- the standalone sensor: a scripted press -----------------------------------------------------
-def pattern(kind: str, force: float, t: float = 0.0, angle: float = 0.0) -> np.ndarray:
+CORNER_CELLS = {"-x -y": (0, 0), "+x -y": (0, N_COLS - 1), "-x +y": (N_ROWS - 1, 0), "+x +y": (N_ROWS - 1, N_COLS - 1)}
+
+
+def pattern(kind: str, force: float, t: float = 0.0, angle: float = 0.0, corner: str = "+x +y") -> np.ndarray:
     """Loads in newtons on the (6, 14) grid: 'plate' (uniform), 'press' (a round blob moving
-    along {s}x), 'edge' (a line contact at ``angle``), 'none'."""
+    along {s}x), 'edge' (a line contact at ``angle``), 'corner' (a fingertip on the named corner
+    cell of {s}, for the orientation check), 'none'."""
     if kind == "none" or force <= 0:
         return np.zeros((N_ROWS, N_COLS))
+    if kind == "corner":
+        i, j = CORNER_CELLS[corner]
+        out = np.zeros((N_ROWS, N_COLS))
+        out[i, j] = 0.7 * force
+        out[i, j - 1 if j else 1] = out[i - 1 if i else 1, j] = 0.15 * force
+        return out
     if kind == "plate":
         return np.full((N_ROWS, N_COLS), force / (N_ROWS * N_COLS))
     x, y = CELL_CENTERS_M[..., 0], CELL_CENTERS_M[..., 1]
@@ -277,6 +290,22 @@ def scripted_load(t: float) -> np.ndarray:
     return pattern("edge", 3.0, angle=-0.3 + 0.2 * (c - 5.0))
 
 
+# native orders of an emulated sensor: (x_fastest, flip_rows, flip_cols) of its CellMap
+MOUNTS = {"default": (True, False, False), "turned": (True, True, True), "y-fastest": (False, False, False),
+          "y-fastest-flipped": (False, True, False)}
+
+
+def _corner_name(text: str) -> str:
+    """'+x+y', '+x +y' or 'x+y+' style to a CORNER_CELLS key."""
+    t = text.replace(" ", "").lower()
+    sx = "+" if "+x" in t or "x+" in t else "-"
+    sy = "+" if "+y" in t or "y+" in t else "-"
+    name = f"{sx}x {sy}y"
+    if ("x" not in t) or ("y" not in t):
+        raise KeyError(text)
+    return name
+
+
 def add_device_args(p: argparse.ArgumentParser) -> None:
     """The device's configurable choices (the host has the same flags: they must agree)."""
     p.add_argument("--wts-crc-from-id", action="store_true", help="CRC from the id byte (default: over the preamble too)")
@@ -290,6 +319,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cell-gain-spread", type=float, default=0.1, help="per-cell gain spread, fraction (default 0.1)")
     p.add_argument("--cell-offset", type=float, default=40.0, help="per-cell zero offsets up to N counts (default 40)")
     p.add_argument("--idle", action="store_true", help="no scripted press: unloaded until a stdin command")
+    p.add_argument("--mount", default="default", choices=tuple(MOUNTS),
+                   help="the emulated sensor's native cell order (default: the host's default mapping)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--fault", action="append", default=[], metavar="KIND[@T][:ARG]",
                    help="inject a fault (repeatable): " + "; ".join(f"{k}: {v}" for k, v in WTS_FAULTS.items()))
@@ -306,10 +337,12 @@ def main(argv: list[str] | None = None) -> int:
 def serve_standalone(a, faults: list[Fault]) -> int:
     link = a.link or f"/tmp/tactile-wts-{os.getpid()}"
     fmt = wp.FrameFormat(crc_preamble=not a.wts_crc_from_id, big_endian_cells=a.wts_big_endian)
-    dev = EmulatedWts(link, fmt, cell_gain_spread=a.cell_gain_spread, cell_offset_counts=a.cell_offset, seed=a.seed)
+    mount = MOUNTS[a.mount]
+    dev = EmulatedWts(link, fmt, cellmap=wp.CellMap(6, 14, *mount), cell_gain_spread=a.cell_gain_spread,
+                      cell_offset_counts=a.cell_offset, seed=a.seed)
     sched = FaultSchedule(faults, WTS_FAULTS, stdin=True)
     print(f"emulate wts: sensor on {dev.device} (pty {dev.path})", flush=True)
-    mode, force, angle = ("none" if a.idle else "script"), 0.0, 0.0
+    mode, force, angle, corner = ("none" if a.idle else "script"), 0.0, 0.0, "+x +y"
     t0 = time.monotonic()
     try:
         while True:
@@ -321,7 +354,12 @@ def serve_standalone(a, faults: list[Fault]) -> int:
                     continue
                 cmd, args = f.get("cmd"), f.get("args", [])
                 try:
-                    if cmd in ("plate", "press", "edge", "none", "script"):
+                    if cmd == "corner":
+                        name = _corner_name(args[0] if args else "")
+                        mode, corner = cmd, name
+                        force = float(args[1]) if len(args) > 1 else 1.5
+                        print(f"emulate wts: a fingertip of {force:g} N on corner {name}", file=sys.stderr, flush=True)
+                    elif cmd in ("plate", "press", "edge", "none", "script"):
                         mode = cmd
                         force = float(args[0]) if args else (0.0 if cmd == "none" else 2.0)
                         angle = float(args[1]) if len(args) > 1 else 0.0
@@ -329,9 +367,10 @@ def serve_standalone(a, faults: list[Fault]) -> int:
                     else:
                         print(f"emulate wts: unknown command {cmd!r} (plate F, press F, edge F ANGLE, none, script, "
                               f"or a fault: {', '.join(WTS_FAULTS)})", file=sys.stderr, flush=True)
-                except (ValueError, IndexError):
-                    print(f"emulate wts: bad arguments {args!r}", file=sys.stderr, flush=True)
-            dev.set_pressure(scripted_load(t) if mode == "script" else pattern(mode, force, t, angle))
+                except (ValueError, IndexError, KeyError):
+                    print(f"emulate wts: bad arguments {args!r} (a corner is one of {', '.join(CORNER_CELLS)})",
+                          file=sys.stderr, flush=True)
+            dev.set_pressure(scripted_load(t) if mode == "script" else pattern(mode, force, t, angle, corner))
             dev.service(now)
             time.sleep(0.0005)
     except KeyboardInterrupt:
