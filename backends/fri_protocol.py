@@ -48,7 +48,7 @@ QUALITY_UNACCEPTABLE, QUALITY_BAD, QUALITY_OK, QUALITY_PERFECT = 0, 1, 2, 3
 QUALITY_NAMES = {QUALITY_UNACCEPTABLE: "UNACCEPTABLE", QUALITY_BAD: "BAD", QUALITY_OK: "OK",
                  QUALITY_PERFECT: "PERFECT"}
 # friComm.h: UNACCEPTABLE "commanding is not allowed", BAD / OK / PERFECT "commanding is allowed":
-# the KRC drops to MON at UNACCEPTABLE. The host asks for more (``FriParams.min_quality``, OK).
+# the KRC drops to MON at UNACCEPTABLE, and the host holds there too (``FriParams.min_quality``).
 
 # robot control modes (tFriRobotState.control, FRI_CTRL)
 MODE_OTHER, MODE_POSITION, MODE_CART_IMP, MODE_JNT_IMP = 0, 1, 2, 3

@@ -31,7 +31,7 @@ every cycle of it: all seven drives on (``robot.power`` = 0x7F), no drive error,
 hold says why ("waiting: drive 5 off (power 0x6f)").
 
 Faults, each latched until the operator re-arms (``rearm``): the link quality below
-``min_quality`` (OK), lost measurements (sequence gaps beyond ``max_lost``), no measurement for
+``min_quality`` (BAD: UNACCEPTABLE holds, as in public FRI clients), lost measurements (sequence gaps beyond ``max_lost``), no measurement for
 ``timeout_s`` (5 ms), a state change out of CMD, a KRC error ("KRC error 0x0010", at any time), a
 drive off or a drive warning in command mode ("drive 5 off", "KRC warning 0x0004"), a control
 mode other than asked.
@@ -129,7 +129,9 @@ class FriParams:
     cmd_timeout_s: float = 5.0  # command mode after a re-arm
     max_lost: int = 0  # lost measurements tolerated in a row before holding
     late_s: float = 0.0015  # a measurement later than this after the previous one counts as late
-    min_quality: int = fp.QUALITY_OK  # hold below this (the KRC itself drops to MON at UNACCEPTABLE)
+    # hold below this: BAD, as public FRI clients do (quality above UNACCEPTABLE), the level at which
+    # the KRC itself refuses commanding and drops to MON; QUALITY_OK holds earlier
+    min_quality: int = fp.QUALITY_BAD
     joint_stiffness: float = 0.0  # Nm/rad while the host's torque commands (joint mode)
     joint_damping: float = 0.0  # damping ratio (joint mode)
     hold_stiffness: float = 600.0  # Nm/rad: the hold at the posture of a fault while still in CMD

@@ -41,6 +41,7 @@ from console.tasks.presets import load_params_toml, load_preset, parse_assignmen
 
 BACKENDS = ("sim", "hardware", "sensor-only", "arm-only")
 HARDWARE = BACKENDS[1:]
+RUN_ENDED_HELD = 3  # exit code of a hardware run that a safety hold or a backend fault ended
 
 
 def make_backend(name: str, scene: str, seed: int | None, **options: Any):
@@ -451,6 +452,12 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(f"tactile-console: cannot write metrics to {args.metrics}: {e}", file=sys.stderr)
             return 1
         print(f"metrics written to {args.metrics}")
+    safety = m.get("safety") or {}
+    if args.backend in HARDWARE and safety.get("state", "ok") != "ok":
+        # on a device a run that ended held or stopped did not do its task: say so in the exit code
+        print(f"tactile-console: the run ended in {safety.get('state', '').upper()}: {safety.get('reason', '')}",
+              file=sys.stderr)
+        return RUN_ENDED_HELD
     return status
 
 

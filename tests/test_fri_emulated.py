@@ -192,7 +192,6 @@ FAULTS = [
     ("corrupt", (2,), "FRI measurement(s) lost", False),
     ("disconnect", (0.5,), "no FRI measurement for 5 ms", True),
     ("quality", (0.5, 0), "FRI quality dropped to UNACCEPTABLE", True),  # friComm.h: UNACCEPTABLE = 0
-    ("quality", (0.5, 1), "FRI quality dropped to BAD", True),  # the host holds below OK, before the KRC would
     ("error", (0.5, 0x0010), "KRC error 0x0010", True),
     ("drive", (5, 0.5), "drive 5 off (power 0x6f)", True),
     ("warning", (0.5, 0x0004), "KRC warning 0x0004", True),
