@@ -245,6 +245,7 @@ class FriArm:
         self.faults = 0
         self.last_seq: int | None = None
         self.t_rx = 0.0  # time.time() of the newest measurement's arrival (kernel stamp)
+        self.punctual = 1.0  # the recent share of measurements within the polling window (``_recv``)
         self._t_rx_mono = 0.0
         self._send_seq = 0
         self._ticks = 0  # sample periods since the first measurement
@@ -268,13 +269,18 @@ class FriArm:
         from ``spin_s`` before the measurement is due (the previous one's kernel arrival stamp
         + the sample time) until ``spin_s`` after, poll the socket instead of sleeping on it:
         an idle core takes 50-200 us to wake up for a datagram on a virtual machine
-        (docs/performance.md). Outside that window the wait sleeps."""
+        (docs/performance.md). Outside that window the wait sleeps. Only while the KRC is
+        punctual: when most recent measurements came outside the window (a KRC whose sends
+        jitter by milliseconds), polling would only burn the core at real-time priority, up to
+        the kernel's real-time throttling, which then stops every real-time process on it for
+        tens of milliseconds; the wait sleeps until the KRC is punctual again."""
         sock, clock = self.sock, time.perf_counter
         now = clock()
         t_end = now + timeout
         spin_from = spin_until = t_end
-        if spin and self._spin_s > 0 and self.t_rx:
-            due = now + (self.t_rx + self.sample_time - time.time())  # the stamps' wall clock
+        due_wall = self.t_rx + self.sample_time
+        if spin and self._spin_s > 0 and self.t_rx and self.punctual >= 0.5:
+            due = now + (due_wall - time.time())  # the stamps' wall clock
             spin_from, spin_until = due - self._spin_s, min(due + self._spin_s, t_end)
         rx, anc_size = [self._scratch], fp.ANCILLARY_SIZE
         while True:
@@ -308,7 +314,11 @@ class FriArm:
             self._rx_msr[:] = self._scratch_msr
             self._scalars = sc
             self._t_user = t_user
-            self.t_rx = min(t_k, t_wall)
+            t_rx = min(t_k, t_wall)
+            if spin and self.t_rx:  # how often the measurement comes within the polling window (EMA, ~50 cycles)
+                inside = abs(t_rx - due_wall) <= self._spin_s
+                self.punctual += 0.02 * ((1.0 if inside else 0.0) - self.punctual)
+            self.t_rx = t_rx
             return True
 
     def _process(self) -> str:
@@ -537,6 +547,13 @@ class FriArm:
             why = self._process()
             if why != "\0dup":
                 break
+        if why and not self.commanding and self.waiting_since is not None and not self.error_flag:
+            # lost measurements before command mode: the KRC holds the arm in MON, nothing to
+            # latch; withdraw the request and wait for a clean link again
+            self.request = 0
+            self._perfect_since = None
+            self.hold = f"waiting: {why}"
+            raise BackendError(self.hold)
         if why:
             self._latch(why)
         if self.fault:
@@ -637,6 +654,8 @@ class FriArm:
             "answer_max_ms": round(float(a.max()) * 1e3, 4) if a.size else None,
             "answer_user_p99_ms": round(float(np.percentile(u, 99)) * 1e3, 4) if u.size else None,
             "packet_age_ms": None if age is None else round(age, 2),
+            "polling": (f"+-{self._spin_s * 1e6:.0f} us" if self.punctual >= 0.5 else "asleep (the KRC's sends jitter)")
+            if self._spin_s > 0 else "off",
             "krc_answer_rate": round(float(s["answerRate"]), 4), "krc_miss_counter": int(s["missCounter"]),
             "krc_latency_ms": round(float(s["latency"]) * 1e3, 4),
         }

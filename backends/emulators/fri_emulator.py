@@ -490,7 +490,6 @@ class FriEmulator:
     def run(self, duration_s: float | None = None, stats_path: str | None = None) -> dict:
         from console.runtime import pacer as pacer_mod
 
-        pacer = pacer_mod.Pacer(self.dt)
         # Sleep, never spin: the emulator shares 2 cores with the console it serves, and a real
         # KRC's send times jitter too (the host counts packets later than 1.5 ms as late).
         pacer_mod.SPIN_S = 0.0
@@ -499,6 +498,7 @@ class FriEmulator:
         gc.collect()
         gc.freeze()
         gc.disable()
+        pacer = pacer_mod.Pacer(self.dt)  # after the collection: the first cycle is on time
         n_end = None if duration_s is None else int(round(duration_s / self.dt))
         t_report = time.monotonic() + 5.0
         try:
