@@ -8,6 +8,7 @@ Also: a run that a hold ends exits non-zero and says why."""
 import json
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -19,16 +20,23 @@ STIFFNESS_N_MM = (5.0, 22.0, 200.0)
 FORCE_LIMIT_N = 20.0  # static/presets/edge-servo.json safety.max_force_n
 
 
-def _run(tmp_path, *emulator_args: str, duration: float = 20.0) -> tuple[subprocess.CompletedProcess, dict, dict]:
+def _run(tmp_path, *emulator_args: str, duration: float = 20.0, during=None
+         ) -> tuple[subprocess.CompletedProcess, dict, dict]:
+    """The headless run against a fresh emulator; ``during(emu)`` is called while it runs."""
     if not realtime_permitted():
         pytest.skip("SCHED_FIFO is not permitted here: a 1 kHz FRI host cannot keep its deadline")
     emu = Emulator(tmp_path, *emulator_args)
     m_path = tmp_path / "m.json"
     try:
-        r = subprocess.run([sys.executable, "-m", "console", "run", "--backend", "hardware", "--fri-host", "127.0.0.1",
-                            "--fri-port", str(emu.port), "--wts-device", emu.link, "--wts-calibration",
-                            str(tmp_path / "none.json"), "--task", "edge-servo", "--duration", str(duration),
-                            "--metrics", str(m_path)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+        p = subprocess.Popen([sys.executable, "-m", "console", "run", "--backend", "hardware", "--fri-host",
+                              "127.0.0.1", "--fri-port", str(emu.port), "--wts-device", emu.link, "--wts-calibration",
+                              str(tmp_path / "none.json"), "--task", "edge-servo", "--duration", str(duration),
+                              "--metrics", str(m_path)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True)
+        if during is not None:
+            during(emu)
+        out, err = p.communicate(timeout=120)
+        r = subprocess.CompletedProcess(p.args, p.returncode, out, err)
     finally:
         krc = emu.stop()
     return r, (json.loads(m_path.read_text()) if m_path.exists() else {}), krc
@@ -64,9 +72,18 @@ def test_the_approach_stays_on_its_line(rigid_run):
 
 
 def test_a_run_that_ends_held_exits_non_zero(tmp_path):
-    """The KRL program leaves command mode (``--fault stop@11``, a few seconds into the run): the host holds, latched, and
-    the headless run ends held: exit code 3 and the reason on stderr."""
-    r, m, krc = _run(tmp_path, "--plant", "rigid", "--fault", "stop@11", duration=10.0)
+    """The KRL program leaves command mode 2 s after the host got it (``stop`` typed into the
+    emulator): the host holds, latched, and the headless run ends held: exit code 3 and the
+    reason on stderr."""
+    def stop_once_commanding(emu):
+        log = tmp_path / "emulator.log"
+        t_end = time.monotonic() + 60
+        while "MON -> CMD" not in log.read_text() and time.monotonic() < t_end:
+            time.sleep(0.1)
+        time.sleep(2.0)
+        emu.fault("stop")
+
+    r, m, krc = _run(tmp_path, "--plant", "rigid", duration=15.0, during=stop_once_commanding)
     assert r.returncode == 3, (r.returncode, r.stderr[-2000:])
     assert "the run ended in HOLD" in r.stderr and "FRI state changed CMD -> MON" in r.stderr
     assert m["safety"]["state"] == "hold"
