@@ -505,7 +505,7 @@ class FriEmulator:
             while not self.stop and (n_end is None or self.k < n_end):
                 scheduled = pacer.t_next
                 late = pacer.wait()
-                if late > 0.002:  # the emulator itself was late (a loaded machine): say so
+                if late > 0.002 + self.jitter_s:  # the emulator itself was late (a loaded machine): say so
                     self.stats["late_cycles"] += 1
                     self.max_late_s = max(self.max_late_s, late)
                     if late > 0.005 and os.environ.get("TACTILE_EMULATOR_DEBUG"):
