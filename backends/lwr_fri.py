@@ -129,6 +129,9 @@ class FriParams:
     cmd_timeout_s: float = 5.0  # command mode after a re-arm
     max_lost: int = 0  # lost measurements tolerated in a row before holding
     late_s: float = 0.0015  # a measurement later than this after the previous one counts as late
+    # a measurement arriving this much later than its sequence number says (more than send
+    # jitter): the joint velocity is taken over the arrival interval, not one period
+    stall_s: float = 0.003
     # hold below this: BAD, as public FRI clients do (quality above UNACCEPTABLE), the level at which
     # the KRC itself refuses commanding and drops to MON; QUALITY_OK holds earlier
     min_quality: int = fp.QUALITY_BAD
@@ -246,6 +249,8 @@ class FriArm:
         self.last_seq: int | None = None
         self.t_rx = 0.0  # time.time() of the newest measurement's arrival (kernel stamp)
         self.punctual = 1.0  # the recent share of measurements within the polling window (``_recv``)
+        self._t_rx_prev = 0.0
+        self.stalls = 0  # measurements whose velocity took the arrival interval (``stall_s``)
         self._t_rx_mono = 0.0
         self._send_seq = 0
         self._ticks = 0  # sample periods since the first measurement
@@ -318,7 +323,7 @@ class FriArm:
             if spin and self.t_rx:  # how often the measurement comes within the polling window (EMA, ~50 cycles)
                 inside = abs(t_rx - due_wall) <= self._spin_s
                 self.punctual += 0.02 * ((1.0 if inside else 0.0) - self.punctual)
-            self.t_rx = t_rx
+            self._t_rx_prev, self.t_rx = self.t_rx, t_rx
             return True
 
     def _process(self) -> str:
@@ -347,8 +352,14 @@ class FriArm:
         self._ticks += gap
         st = self.state
         st.t = self._ticks * self.sample_time
-        take_joints(self._m_q, self._m_tau, self.q, st.qd, st.q, st.tau,
-                    1.0 / (gap * self.sample_time), self._alpha, self._q_first)
+        dt = gap * self.sample_time
+        if self._t_rx_prev and self.t_rx - self._t_rx_prev - dt > self.p.stall_s:
+            # the packet came far later than its sequence number says: a KRC that stopped
+            # sampling, not one whose send jittered; the motion since the previous measurement
+            # took that long, and over one period it would read as a runaway
+            dt = self.t_rx - self._t_rx_prev
+            self.stalls += 1
+        take_joints(self._m_q, self._m_tau, self.q, st.qd, st.q, st.tau, 1.0 / dt, self._alpha, self._q_first)
         self._q_first = False
         prev_state = self.fri_state
         self.fri_state, self.quality, self.control = fri_state, quality, control
@@ -648,7 +659,7 @@ class FriArm:
             "krl_strategy": self.krl_strategy,
             "received": self.received, "answered": self.answers, "lost": self.lost, "late": self.late,
             "bad": self.bad, "timeouts": self.timeouts, "foreign": self.foreign, "duplicates": self.duplicates,
-            "rate_limited": self.rate_limited,
+            "rate_limited": self.rate_limited, "stalls": self.stalls,
             "answer_p50_ms": round(float(np.percentile(a, 50)) * 1e3, 4) if a.size else None,
             "answer_p99_ms": round(float(np.percentile(a, 99)) * 1e3, 4) if a.size else None,
             "answer_max_ms": round(float(a.max()) * 1e3, 4) if a.size else None,

@@ -191,3 +191,40 @@ def test_handshake_and_robot_state_holds(tmp_path):
     finally:
         arm.sock.close()
         krc.close()
+
+
+def test_velocity_after_a_stalled_krc_is_not_a_runaway(link):
+    """A KRC that stops for 20 ms and goes on with the next sequence number: the joints moved for
+    20 ms, and their velocity is that motion over 20 ms, not over one period (twenty times too
+    fast, an E-STOP for a runaway that is not there). A packet late by less than ``stall_s``
+    (send jitter) keeps the sequence's period."""
+    import time
+
+    arm, krc, addr = link
+    speed = 0.5  # rad/s on every joint
+    q = np.zeros(7)
+    arm.p.stall_s = 0.5  # this test process may lose its core for milliseconds between two sends
+    for seq in range(10):
+        krc.sendto(_measurement(300 + seq, q), addr)
+        assert arm._recv(0.5)
+        arm._process()
+        q = q + speed * 0.001
+    assert arm.state.qd == pytest.approx(np.full(7, speed), rel=1e-3)
+    arm.p.stall_s = 0.01
+    t0 = time.time()
+    time.sleep(0.02)
+    q = q + speed * (time.time() - t0)  # the arm moved on while the KRC said nothing
+    krc.sendto(_measurement(310, q), addr)
+    assert arm._recv(0.5)
+    arm._process()
+    assert arm.stalls == 1
+    assert arm.state.qd == pytest.approx(np.full(7, speed), rel=0.3)  # not 20 x 0.5 rad/s
+    # a late packet under stall_s (long again: a sleep on a loaded machine overshoots)
+    arm.p.stall_s = 0.5
+    time.sleep(0.0025)
+    q = q + speed * 0.001
+    krc.sendto(_measurement(311, q), addr)
+    assert arm._recv(0.5)
+    arm._process()
+    assert arm.stalls == 1
+    assert arm.state.qd == pytest.approx(np.full(7, speed), rel=1e-3)
