@@ -31,10 +31,11 @@ every cycle of it: all seven drives on (``robot.power`` = 0x7F), no drive error,
 hold says why ("waiting: drive 5 off (power 0x6f)").
 
 Faults, each latched until the operator re-arms (``rearm``): the link quality below
-``min_quality`` (BAD: UNACCEPTABLE holds, as in public FRI clients), lost measurements (sequence gaps beyond ``max_lost``), no measurement for
-``timeout_s`` (5 ms), a state change out of CMD, a KRC error ("KRC error 0x0010", at any time), a
-drive off or a drive warning in command mode ("drive 5 off", "KRC warning 0x0004"), a control
-mode other than asked.
+``min_quality`` (BAD: UNACCEPTABLE holds, as in public FRI clients), lost measurements in
+command mode (sequence gaps beyond ``max_lost``; before it they only withdraw the request), no
+measurement for ``timeout_s`` (5 ms), a state change out of CMD, a KRC error ("KRC error
+0x0010", at any time), a drive off or a drive warning in command mode ("drive 5 off", "KRC
+warning 0x0004"), a control mode other than asked.
 On a fault the driver holds: it withdraws its command-mode request (the KRC then holds the arm
 itself in MON) and, while the KRC is still in CMD, commands the posture of the moment with the
 hold stiffness and no added torque; ``step`` raises ``BackendError(latched=True)`` with the
