@@ -33,7 +33,7 @@ hold says why ("waiting: drive 5 off (power 0x6f)").
 Faults, each latched until the operator re-arms (``rearm``): the link quality below
 ``min_quality`` (BAD: UNACCEPTABLE holds, as in public FRI clients), lost measurements in
 command mode (sequence gaps beyond ``max_lost``; before it they only withdraw the request), no
-measurement for ``timeout_s`` (5 ms), a state change out of CMD, a KRC error ("KRC error
+measurement for ``timeout_s`` (5 ms; the same before command mode), a state change out of CMD, a KRC error ("KRC error
 0x0010", at any time), a drive off or a drive warning in command mode ("drive 5 off", "KRC
 warning 0x0004"), a control mode other than asked.
 On a fault the driver holds: it withdraws its command-mode request (the KRC then holds the arm
@@ -554,7 +554,13 @@ class FriArm:
         while True:
             if not self._recv(self.p.timeout_s, spin=True):
                 self.timeouts += 1
-                self._latch(f"no FRI measurement for {self.p.timeout_s * 1e3:.0f} ms")
+                why = f"no FRI measurement for {self.p.timeout_s * 1e3:.0f} ms"
+                if not self.commanding and self.waiting_since is not None:  # as a loss before command mode
+                    self.request = 0
+                    self._perfect_since = None
+                    self.hold = f"waiting: {why}"
+                    raise BackendError(self.hold)
+                self._latch(why)
                 raise BackendError(self.fault, latched=True)
             why = self._process()
             if why != "\0dup":
