@@ -42,11 +42,22 @@ def _run(tmp_path, *emulator_args: str, duration: float = 20.0, during=None
     return r, (json.loads(m_path.read_text()) if m_path.exists() else {}), krc
 
 
+# holds of the link, not of the control: the machine's scheduling (another process took the core)
+LINK_HOLDS = ("FRI quality dropped", "no FRI measurement", "FRI measurement(s) lost", "FRI state changed")
+
+
 @pytest.fixture(scope="module", params=STIFFNESS_N_MM, ids=[f"{k:g}N_mm" for k in STIFFNESS_N_MM])
 def rigid_run(request, tmp_path_factory):
+    """One run per stiffness, shared by the tests below; run again (at most twice) when the FRI
+    link itself held it, as a loaded 2-core machine can make it (a module fixture is not re-run
+    by the flaky marker). A hold of the control (a force limit, a runaway) is never retried."""
     k = request.param
-    return k, *_run(tmp_path_factory.mktemp(f"rigid{k:g}"), "--plant", "rigid", "--contact-stiffness", str(k),
-                    "--jitter-ms", "2")
+    for attempt in range(3):
+        r, m, krc = _run(tmp_path_factory.mktemp(f"rigid{k:g}"), "--plant", "rigid", "--contact-stiffness", str(k),
+                         "--jitter-ms", "2")
+        if not (r.returncode == 3 and any(h in r.stderr for h in LINK_HOLDS)):
+            break
+    return k, r, m, krc
 
 
 def test_settles_on_a_plant_that_is_not_ours(rigid_run):
