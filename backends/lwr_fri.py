@@ -18,12 +18,24 @@ Modes (a choice, ``FriParams.mode``):
 
 ``cmdFlags`` are fixed per mode and never change. Before command mode the commands carry the
 measured state (jntPos = q, cartPos = the measured pose, no added torque), so the switch is
-bumpless. The host asks the KRL program for command mode in the KRL block (intData[0] = 1,
-intData[1] = the control mode; the convention of docs/bringup.md) and waits for CMD.
+bumpless. The host asks the KRL program for command mode in the KRL block of its answers:
+$FRI_FRM_INT[1] (intData[0]) = 1 start or 2 stop, $FRI_FRM_INT[2] (intData[1]) = the control
+strategy, 30 joint impedance or 20 Cartesian impedance (``static/krl/tactile_fri.src``, the
+convention of public FRI clients; docs/bringup.md "On the KRC"), and waits for CMD in the control
+mode of that strategy. The KRL program reports where it is in $FRI_TO_INT[1] and [2]
+(``krl_status``, ``krl_strategy`` in ``diagnostics()``).
 
-Faults, each latched until the operator re-arms (``rearm``): the link quality below GOOD,
-lost measurements (sequence gaps beyond ``max_lost``), no measurement for ``timeout_s``
-(5 ms), a state change out of CMD, the robot's error flag, a control mode other than asked.
+The robot state is checked as public FRI clients check it, before asking for command mode and in
+every cycle of it: all seven drives on (``robot.power`` = 0x7F), no drive error, no drive warning
+(``fp.robot_state_problem``). Before command mode a problem keeps the request withdrawn and the
+hold says why ("waiting: drive 5 off (power 0x6f)").
+
+Faults, each latched until the operator re-arms (``rearm``): the link quality below
+``min_quality`` (BAD: UNACCEPTABLE holds, as in public FRI clients), lost measurements in
+command mode (sequence gaps beyond ``max_lost``; before it they only withdraw the request), no
+measurement for ``timeout_s`` (5 ms; the same before command mode), a state change out of CMD, a KRC error ("KRC error
+0x0010", at any time), a drive off or a drive warning in command mode ("drive 5 off", "KRC
+warning 0x0004"), a control mode other than asked.
 On a fault the driver holds: it withdraws its command-mode request (the KRC then holds the arm
 itself in MON) and, while the KRC is still in CMD, commands the posture of the moment with the
 hold stiffness and no added torque; ``step`` raises ``BackendError(latched=True)`` with the
@@ -111,14 +123,19 @@ def warm_up() -> None:
 @dataclass
 class FriParams:
     host: str = "0.0.0.0"  # the host's address the KRC sends to (bind address)
-    port: int = 49938  # the host's FRI port
+    port: int = fp.DEFAULT_PORT  # the host's FRI port
     mode: str = "joint"  # "joint" (addJntTrq = eq. 1) or "cartesian" (cartPos = x_des)
     timeout_s: float = 0.005  # no measurement for this long: hold (watchdog)
     connect_timeout_s: float = 15.0  # first packet and command mode at start
     cmd_timeout_s: float = 5.0  # command mode after a re-arm
     max_lost: int = 0  # lost measurements tolerated in a row before holding
     late_s: float = 0.0015  # a measurement later than this after the previous one counts as late
-    min_quality: int = fp.QUALITY_GOOD
+    # a measurement arriving this much later than its sequence number says (more than send
+    # jitter): the joint velocity is taken over the arrival interval, not one period
+    stall_s: float = 0.003
+    # hold below this: BAD, as public FRI clients do (quality above UNACCEPTABLE), the level at which
+    # the KRC itself refuses commanding and drops to MON; QUALITY_OK holds earlier
+    min_quality: int = fp.QUALITY_BAD
     joint_stiffness: float = 0.0  # Nm/rad while the host's torque commands (joint mode)
     joint_damping: float = 0.0  # damping ratio (joint mode)
     hold_stiffness: float = 600.0  # Nm/rad: the hold at the posture of a fault while still in CMD
@@ -147,7 +164,8 @@ class FriArm:
         """``lazy``: bind now, wait for the KRC at the first ``read_state`` (after the control
         loop's slow set-up, so the keeper thread answers while nothing else runs)."""
         self.p = params
-        self.mode = fp.MODE_JNT_IMP if params.mode == "joint" else fp.MODE_CART_IMP
+        self.strategy = fp.STRATEGY_JNT_IMP if params.mode == "joint" else fp.STRATEGY_CART_IMP
+        self.mode = fp.STRATEGY_MODE[self.strategy]  # the control mode (FRI_CTRL) the KRC reports then
         self.flags = fp.FLAGS_JOINT_IMPEDANCE if params.mode == "joint" else fp.FLAGS_CART_IMPEDANCE
         env = os.environ.get("TACTILE_FRI_SPIN_US")
         try:
@@ -200,12 +218,18 @@ class FriArm:
         self._q_hold = np.zeros(7)
         self._pose_hold = None
         self.fri_state = fp.STATE_OFF
-        self.quality = fp.QUALITY_BAD
-        self.control = 0
+        self.quality = fp.QUALITY_UNACCEPTABLE
+        self.control = fp.MODE_OTHER
+        self.power = 0
         self.error_flag = 0
+        self.warning = 0
+        self.robot_problem = "no measurement yet"  # fp.robot_state_problem of the newest measurement
+        self.krl_status = fp.KRL_STATUS_NONE  # $FRI_TO_INT[1] of the newest measurement
+        self.krl_strategy = 0  # $FRI_TO_INT[2]
+        self.hold = ""  # why the driver holds without a latched fault (waiting for command mode)
         self.krc_stats = np.zeros((), fp.STATS_DTYPE)
         self.sample_time = 0.001
-        self.request = 0  # intData[0] of our answers
+        self.request = 0  # 1: our answers ask for command mode ($FRI_FRM_INT[1] = 1), else they say stop (2)
         self.fault = ""  # latched reason, cleared by rearm()
         self.fault_log: list[tuple[float, str]] = []  # (t, reason) of the first 100 faults
         self.waiting_since: float | None = None  # after a re-arm, until the KRC is in CMD
@@ -225,6 +249,9 @@ class FriArm:
         self.faults = 0
         self.last_seq: int | None = None
         self.t_rx = 0.0  # time.time() of the newest measurement's arrival (kernel stamp)
+        self.punctual = 1.0  # the recent share of measurements within the polling window (``_recv``)
+        self._t_rx_prev = 0.0
+        self.stalls = 0  # measurements whose velocity took the arrival interval (``stall_s``)
         self._t_rx_mono = 0.0
         self._send_seq = 0
         self._ticks = 0  # sample periods since the first measurement
@@ -248,13 +275,18 @@ class FriArm:
         from ``spin_s`` before the measurement is due (the previous one's kernel arrival stamp
         + the sample time) until ``spin_s`` after, poll the socket instead of sleeping on it:
         an idle core takes 50-200 us to wake up for a datagram on a virtual machine
-        (docs/performance.md). Outside that window the wait sleeps."""
+        (docs/performance.md). Outside that window the wait sleeps. Only while the KRC is
+        punctual: when most recent measurements came outside the window (a KRC whose sends
+        jitter by milliseconds), polling would only burn the core at real-time priority, up to
+        the kernel's real-time throttling, which then stops every real-time process on it for
+        tens of milliseconds; the wait sleeps until the KRC is punctual again."""
         sock, clock = self.sock, time.perf_counter
         now = clock()
         t_end = now + timeout
         spin_from = spin_until = t_end
-        if spin and self._spin_s > 0 and self.t_rx:
-            due = now + (self.t_rx + self.sample_time - time.time())  # the stamps' wall clock
+        due_wall = self.t_rx + self.sample_time
+        if spin and self._spin_s > 0 and self.t_rx and self.punctual >= 0.5:
+            due = now + (due_wall - time.time())  # the stamps' wall clock
             spin_from, spin_until = due - self._spin_s, min(due + self._spin_s, t_end)
         rx, anc_size = [self._scratch], fp.ANCILLARY_SIZE
         while True:
@@ -288,12 +320,16 @@ class FriArm:
             self._rx_msr[:] = self._scratch_msr
             self._scalars = sc
             self._t_user = t_user
-            self.t_rx = min(t_k, t_wall)
+            t_rx = min(t_k, t_wall)
+            if spin and self.t_rx:  # how often the measurement comes within the polling window (EMA, ~50 cycles)
+                inside = abs(t_rx - due_wall) <= self._spin_s
+                self.punctual += 0.02 * ((1.0 if inside else 0.0) - self.punctual)
+            self._t_rx_prev, self.t_rx = self.t_rx, t_rx
             return True
 
     def _process(self) -> str:
         """Take the new measurement into the state; returns a fault reason or ''."""
-        seq, _, _, fri_state, quality, ts, control, error = self._scalars
+        seq, _, _, fri_state, quality, ts, power, control, error, warning = self._scalars
         gap = 1
         why = ""
         if self.last_seq is not None:
@@ -317,13 +353,23 @@ class FriArm:
         self._ticks += gap
         st = self.state
         st.t = self._ticks * self.sample_time
-        take_joints(self._m_q, self._m_tau, self.q, st.qd, st.q, st.tau,
-                    1.0 / (gap * self.sample_time), self._alpha, self._q_first)
+        dt = gap * self.sample_time
+        if self._t_rx_prev and self.t_rx - self._t_rx_prev - dt > self.p.stall_s:
+            # the packet came far later than its sequence number says: a KRC that stopped
+            # sampling, not one whose send jittered; the motion since the previous measurement
+            # took that long, and over one period it would read as a runaway
+            dt = self.t_rx - self._t_rx_prev
+            self.stalls += 1
+        take_joints(self._m_q, self._m_tau, self.q, st.qd, st.q, st.tau, 1.0 / dt, self._alpha, self._q_first)
         self._q_first = False
         prev_state = self.fri_state
-        self.fri_state, self.quality, self.control, self.error_flag = fri_state, quality, control, error
+        self.fri_state, self.quality, self.control = fri_state, quality, control
+        if (power, error, warning) != (self.power, self.error_flag, self.warning):
+            self.power, self.error_flag, self.warning = power, error, warning
+            self.robot_problem = fp.robot_state_problem(power, error, warning)
+        self.krl_status, self.krl_strategy = fp.MSR_KRL.unpack_from(self._rx, fp.MSR_KRL_OFFSET)
         if not why and error:
-            why = f"robot error flag 0x{error:04x}"
+            why = self.robot_problem
         if not why and self.commanding:
             if fri_state != fp.STATE_CMD:
                 why = (f"FRI state changed {fp.STATE_NAMES.get(prev_state, prev_state)} -> "
@@ -332,6 +378,8 @@ class FriArm:
                 why = f"FRI quality dropped to {fp.QUALITY_NAMES.get(quality, quality)}"
             elif control != self.mode:
                 why = f"KRC in {fp.MODE_NAMES.get(control, control)} mode, expected {fp.MODE_NAMES[self.mode]}"
+            elif self.robot_problem:
+                why = self.robot_problem
         return why
 
     def _latch(self, why: str) -> None:
@@ -357,7 +405,8 @@ class FriArm:
         self._send_seq = (self._send_seq + 1) & 0xFFFF
         buf = self._cmd_bytes
         fp.CMD_SEQ.pack_into(buf, self._send_seq, self.last_seq)
-        fp.CMD_KRL.pack_into(buf, fp.CMD_KRL_OFFSET, self.request, self.mode)
+        fp.CMD_KRL.pack_into(buf, fp.CMD_KRL_OFFSET, fp.KRL_CMD_START if self.request else fp.KRL_CMD_STOP,
+                             self.strategy)
         live = self.commanding and tau is not None
         if self.mode == fp.MODE_JNT_IMP:
             gains = "hold" if self.fault else "run"
@@ -478,12 +527,14 @@ class FriArm:
         was being cleared) would still count against the first cycles in command mode, and a
         few more there drop it back to MON."""
         now = time.monotonic()
-        if self.quality == fp.QUALITY_PERFECT:
+        if self.quality == fp.QUALITY_PERFECT and not self.robot_problem:
             if self._perfect_since is None:
                 self._perfect_since = now
         else:
             self._perfect_since = None
         clean = self._perfect_since is not None and now - self._perfect_since >= self.p.request_after_s
+        if self.robot_problem:
+            return
         if clean or (now - self.waiting_since >= self.p.request_anyway_s and self.quality >= self.p.min_quality):
             self.request = 1
 
@@ -503,34 +554,61 @@ class FriArm:
         while True:
             if not self._recv(self.p.timeout_s, spin=True):
                 self.timeouts += 1
-                self._latch(f"no FRI measurement for {self.p.timeout_s * 1e3:.0f} ms")
+                why = f"no FRI measurement for {self.p.timeout_s * 1e3:.0f} ms"
+                if not self.commanding and self.waiting_since is not None:  # as a loss before command mode
+                    self.request = 0
+                    self._perfect_since = None
+                    self.hold = f"waiting: {why}"
+                    raise BackendError(self.hold)
+                self._latch(why)
                 raise BackendError(self.fault, latched=True)
             why = self._process()
             if why != "\0dup":
                 break
+        if why and not self.commanding and self.waiting_since is not None and not self.error_flag:
+            # lost measurements before command mode: the KRC holds the arm in MON, nothing to
+            # latch; withdraw the request and wait for a clean link again
+            self.request = 0
+            self._perfect_since = None
+            self.hold = f"waiting: {why}"
+            raise BackendError(self.hold)
         if why:
             self._latch(why)
         if self.fault:
             raise BackendError(self.fault, latched=True)
         if self.waiting_since is not None:
+            if self.request and self.robot_problem:  # a drive went off or warns while we asked: withdraw
+                self.request = 0
+                self._perfect_since = None
             if not self.request:
                 self._request_when_clean()
-            if self.fri_state == fp.STATE_CMD and self.control == self.mode and self.request:
+            if self.fri_state == fp.STATE_CMD and self.control == self.mode and self.request and not self.robot_problem:
                 self.waiting_since = None
                 self.commanding = True
+                self.hold = ""
                 self._tau_sent[:] = 0.0
                 self._pose_sent = None
-            elif time.monotonic() - self.waiting_since > self.cmd_timeout_s:
+                return
+            if time.monotonic() - self.waiting_since > self.cmd_timeout_s:
                 self._latch(f"the KRC did not enter command mode within {self.cmd_timeout_s:.0f} s "
-                            f"(state {fp.STATE_NAMES.get(self.fri_state)}, quality {fp.QUALITY_NAMES.get(self.quality)}, "
-                            f"control {fp.MODE_NAMES.get(self.control)}, error 0x{self.error_flag:04x})")
+                            f"({self._krc_summary()})")
                 raise BackendError(self.fault, latched=True)
+            if self.robot_problem:
+                self.hold = f"waiting: {self.robot_problem}"
             elif not self.request:
-                raise BackendError(f"waiting for a clean FRI link before asking for command mode "
-                                   f"(quality {fp.QUALITY_NAMES.get(self.quality)})")
+                self.hold = (f"waiting for a clean FRI link before asking for command mode "
+                             f"(quality {fp.QUALITY_NAMES.get(self.quality)})")
             else:
-                raise BackendError(f"waiting for FRI command mode (state {fp.STATE_NAMES.get(self.fri_state)}, "
-                                   f"quality {fp.QUALITY_NAMES.get(self.quality)})")
+                self.hold = f"waiting for FRI command mode ({self._krc_summary()})"
+            raise BackendError(self.hold)
+
+    def _krc_summary(self) -> str:
+        """The KRC's side in one line: state, quality, control mode, robot state, KRL program."""
+        return (f"state {fp.STATE_NAMES.get(self.fri_state, self.fri_state)}, "
+                f"quality {fp.QUALITY_NAMES.get(self.quality, self.quality)}, "
+                f"control {fp.MODE_NAMES.get(self.control, self.control)}, "
+                f"robot {self.robot_problem or 'ok'}, "
+                f"KRL program {fp.KRL_STATUS_NAMES.get(self.krl_status, self.krl_status)}")
 
     def command_torque(self, tau: np.ndarray) -> None:
         if self._keeper is None:
@@ -547,8 +625,8 @@ class FriArm:
         age = time.monotonic() - self._t_rx_mono
         if age > 0.05:
             return False, f"no FRI measurement for {age * 1e3:.0f} ms"
-        if self.error_flag:
-            return False, f"the robot's error flag is set (0x{self.error_flag:04x})"
+        if self.robot_problem:
+            return False, f"the robot reports {self.robot_problem}"
         if self.quality < self.p.min_quality:
             return False, f"FRI quality is {fp.QUALITY_NAMES.get(self.quality)} (needs {fp.QUALITY_NAMES[self.p.min_quality]})"
         self.fault = ""
@@ -579,14 +657,23 @@ class FriArm:
             "mode": self.p.mode, "commanding": self.commanding,
             "fault": self.fault, "faults": self.faults,
             "waiting": self.waiting_since is not None,
+            "hold": "" if self.commanding or self.fault else self.hold,
+            "power": f"0x{self.power:02x}", "drives_off": fp.drives_off(self.power),
+            "krc_error": f"0x{self.error_flag:04x}", "krc_warning": f"0x{self.warning:04x}",
+            "robot": self.robot_problem or "ok",
+            "krl_request": "start" if self.request else "stop", "krl_strategy_asked": self.strategy,
+            "krl_status": fp.KRL_STATUS_NAMES.get(self.krl_status, str(self.krl_status)),
+            "krl_strategy": self.krl_strategy,
             "received": self.received, "answered": self.answers, "lost": self.lost, "late": self.late,
             "bad": self.bad, "timeouts": self.timeouts, "foreign": self.foreign, "duplicates": self.duplicates,
-            "rate_limited": self.rate_limited,
+            "rate_limited": self.rate_limited, "stalls": self.stalls,
             "answer_p50_ms": round(float(np.percentile(a, 50)) * 1e3, 4) if a.size else None,
             "answer_p99_ms": round(float(np.percentile(a, 99)) * 1e3, 4) if a.size else None,
             "answer_max_ms": round(float(a.max()) * 1e3, 4) if a.size else None,
             "answer_user_p99_ms": round(float(np.percentile(u, 99)) * 1e3, 4) if u.size else None,
             "packet_age_ms": None if age is None else round(age, 2),
+            "polling": (f"+-{self._spin_s * 1e6:.0f} us" if self.punctual >= 0.5 else "asleep (the KRC's sends jitter)")
+            if self._spin_s > 0 else "off",
             "krc_answer_rate": round(float(s["answerRate"]), 4), "krc_miss_counter": int(s["missCounter"]),
             "krc_latency_ms": round(float(s["latency"]) * 1e3, 4),
         }

@@ -11,7 +11,7 @@
     tactile-console train --task active-touch-disk --out model.npz
                                          the active-touch likelihood model, in simulation
     tactile-console calibrate            measure the pad's compliance (static/calibration/)
-    tactile-console run|serve --backend hardware --fri-port 49938 --wts-device /dev/ttyACM0
+    tactile-console run|serve --backend hardware [--fri-port PORT] --wts-device /dev/ttyACM0
                                          the real arm (FRI) and sensor (serial); also sensor-only, arm-only
     tactile-console emulate fri [--wts] | emulate wts
                                          emulated devices for tests and rehearsal (docs/bringup.md)
@@ -38,11 +38,15 @@ from typing import Any
 
 import numpy as np
 
+from backends.fri_protocol import DEFAULT_PORT as FRI_DEFAULT_PORT
+from backends.wts_protocol import FULL_SCALE as WTS_FULL_SCALE
+from backends.wts_protocol import GAIN_MAX as WTS_GAIN_MAX
 from console.runtime import rt
 from console.tasks.presets import load_params_toml, load_preset, parse_assignments, preset_names
 
 BACKENDS = ("sim", "hardware", "sensor-only", "arm-only")
 HARDWARE = BACKENDS[1:]
+RUN_ENDED_HELD = 3  # exit code of a hardware run that a safety hold or a backend fault ended
 
 
 def make_backend(name: str, scene: str, seed: int | None, **options: Any):
@@ -90,7 +94,8 @@ def add_hardware_args(p: argparse.ArgumentParser) -> None:
     """The devices' options of run and serve (docs/bringup.md)."""
     g = p.add_argument_group("hardware (--backend hardware, sensor-only, arm-only)")
     g.add_argument("--fri-host", default="0.0.0.0", help="address the KRC sends its FRI packets to (default all)")
-    g.add_argument("--fri-port", type=_port, default=49938, help="this computer's FRI port (default 49938)")
+    g.add_argument("--fri-port", type=_port, default=FRI_DEFAULT_PORT,
+                   help=f"this computer's FRI port (default {FRI_DEFAULT_PORT})")
     g.add_argument("--fri-mode", default="joint", choices=("joint", "cartesian"),
                    help="joint impedance with eq. 1 as added torque, or Cartesian impedance with x_des")
     g.add_argument("--wts-device", default=None, help="the sensor's serial port, e.g. /dev/ttyACM0")
@@ -100,8 +105,8 @@ def add_hardware_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--wts-y-fastest", action="store_true", help="native cells listed y fastest (default x fastest)")
     g.add_argument("--wts-flip-rows", action="store_true", help="reverse the array's rows ({s}y)")
     g.add_argument("--wts-flip-cols", action="store_true", help="reverse the array's columns ({s}x)")
-    g.add_argument("--wts-threshold", type=int, default=None, help="sensor threshold in counts (0-4095)")
-    g.add_argument("--wts-gain", type=int, default=None, help="sensor front-end gain (0-255)")
+    g.add_argument("--wts-threshold", type=int, default=None, help=f"sensor threshold in counts (0-{WTS_FULL_SCALE})")
+    g.add_argument("--wts-gain", type=int, default=None, help=f"sensor front-end gain (0-{WTS_GAIN_MAX})")
 
 
 def hardware_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -115,10 +120,10 @@ def hardware_options(args: argparse.Namespace) -> dict[str, Any]:
     if args.backend != "arm-only":
         if not args.wts_device:
             raise ValueError(f"--backend {args.backend} needs --wts-device PATH (the sensor's serial port)")
-        if args.wts_threshold is not None and not 0 <= args.wts_threshold <= 4095:
-            raise ValueError(f"--wts-threshold must be within 0-4095, got {args.wts_threshold}")
-        if args.wts_gain is not None and not 0 <= args.wts_gain <= 255:
-            raise ValueError(f"--wts-gain must be within 0-255, got {args.wts_gain}")
+        if args.wts_threshold is not None and not 0 <= args.wts_threshold <= WTS_FULL_SCALE:
+            raise ValueError(f"--wts-threshold must be within 0-{WTS_FULL_SCALE}, got {args.wts_threshold}")
+        if args.wts_gain is not None and not 0 <= args.wts_gain <= WTS_GAIN_MAX:
+            raise ValueError(f"--wts-gain must be within 0-{WTS_GAIN_MAX}, got {args.wts_gain}")
         opts["wts"] = WtsParams(device=args.wts_device, crc_preamble=not args.wts_crc_from_id,
                                 big_endian_cells=args.wts_big_endian, x_fastest=not args.wts_y_fastest,
                                 flip_rows=args.wts_flip_rows, flip_cols=args.wts_flip_cols,
@@ -454,6 +459,12 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(f"tactile-console: cannot write metrics to {args.metrics}: {e}", file=sys.stderr)
             return 1
         print(f"metrics written to {args.metrics}")
+    safety = m.get("safety") or {}
+    if args.backend in HARDWARE and safety.get("state", "ok") != "ok":
+        # on a device a run that ended held or stopped did not do its task: say so in the exit code
+        print(f"tactile-console: the run ended in {safety.get('state', '').upper()}: {safety.get('reason', '')}",
+              file=sys.stderr)
+        return RUN_ENDED_HELD
     return status
 
 

@@ -14,8 +14,11 @@ the native order of ``CellMap`` (the inverse of the host's mapping).
 ``tactile-console emulate wts`` (``main``) serves a scripted press on its own (sensor-only
 rehearsal); ``tactile-console emulate fri --wts`` feeds the same class from the MuJoCo plant's
 simulated pad. Commands on stdin (one per line): ``plate F`` (a flat plate of F newtons over the
-whole pad, for gain calibration), ``press F``, ``edge F ANGLE``, ``none``, ``script``, and the
-faults of ``backends/emulators/faults.py`` (``corrupt:3``, ``disconnect:1``, ...).
+whole pad, for gain calibration), ``press F``, ``edge F ANGLE``, ``corner +x+y F`` (a fingertip
+on that corner of {s}, for the orientation check), ``none``, ``script``, and the faults of
+``backends/emulators/faults.py`` (``corrupt:3``, ``disconnect:1``, ...). ``--mount`` gives the
+emulated sensor a native order other than the host's default, so the orientation check has
+something to find.
 """
 from __future__ import annotations
 
@@ -30,6 +33,7 @@ import numpy as np
 
 from backends import wts_protocol as wp
 from backends.emulators.faults import WTS_FAULTS, Fault, FaultSchedule, parse_fault
+from backends.emulators.priority import enter_device_realtime
 from console.model.robot import CELL_CENTERS_M, CELL_SATURATION_N, N_COLS, N_ROWS
 
 NEWTON_PER_COUNT = CELL_SATURATION_N / wp.FULL_SCALE
@@ -64,7 +68,8 @@ class EmulatedWts:
         self.overflows = 0
         self.commands = 0
         self.faults: list[Fault] = []
-        self._skip = self._corrupt = self._truncate = 0
+        self._skip = self._corrupt = self._truncate = self._refuse = 0
+        self._refuse_status = wp.STATUS_NOT_INITIALIZED
         self._late_s = 0.0
         self._unplugged_until = 0.0
         self.open()
@@ -120,6 +125,9 @@ class EmulatedWts:
             self._truncate += int(f.arg(0, 1))
         elif k == "late":
             self._late_s = f.arg(0, 80.0) * 1e-3
+        elif k == "refuse":
+            self._refuse += int(f.arg(0, 1))
+            self._refuse_status = int(f.arg(1, wp.STATUS_NOT_INITIALIZED))
         elif k == "disconnect":
             self.close()
             self._unplugged_until = now + f.arg(0, 1.0)
@@ -160,11 +168,14 @@ class EmulatedWts:
 
     def handle(self, cmd_id: int, payload: bytes, now: float) -> None:
         self.commands += 1
-        if cmd_id == wp.ID_READ_FRAME:
-            self._send(wp.ID_READ_FRAME, self._frame_payload(now))
+        if self._refuse:  # a fault: the next replies carry a non-zero status and nothing else
+            self._refuse -= 1
+            return self._reply(cmd_id, self._refuse_status)
+        if cmd_id == wp.ID_READ_FRAME:  # a command reply: status 0, then the frame
+            self._send(wp.ID_READ_FRAME, struct.pack("<H", wp.STATUS_OK) + self._frame_payload(now))
         elif cmd_id == wp.ID_START_PERIODIC:
             if len(payload) < 3:
-                return self._reply(cmd_id, 17)
+                return self._reply(cmd_id, wp.STATUS_NOT_ENOUGH_PARAMS)
             _, delay = struct.unpack_from("<BH", payload)
             self.delay_s = max(delay, 1) * 1e-3
             self.periodic = True
@@ -181,14 +192,14 @@ class EmulatedWts:
             self._send(cmd_id, wp.encode_matrix_info(self.info))
         elif cmd_id == wp.ID_SET_THRESHOLD:
             if len(payload) < 2:
-                return self._reply(cmd_id, 17)
+                return self._reply(cmd_id, wp.STATUS_NOT_ENOUGH_PARAMS)
             self.threshold = struct.unpack_from("<H", payload)[0]
             self._reply(cmd_id)
         elif cmd_id == wp.ID_GET_THRESHOLD:
             self._reply(cmd_id, 0, struct.pack("<H", self.threshold))
         elif cmd_id == wp.ID_SET_GAIN:
             if len(payload) < 1:
-                return self._reply(cmd_id, 17)
+                return self._reply(cmd_id, wp.STATUS_NOT_ENOUGH_PARAMS)
             self.gain = payload[0]
             self._reply(cmd_id)
         elif cmd_id == wp.ID_GET_GAIN:
@@ -202,7 +213,7 @@ class EmulatedWts:
         elif cmd_id == wp.ID_LOOP:
             self._reply(cmd_id, 0, payload)
         else:
-            self._reply(cmd_id, 16)
+            self._reply(cmd_id, wp.STATUS_UNKNOWN_COMMAND)
 
     def service(self, now: float | None = None) -> None:
         """Read and answer commands; send a periodic frame when one is due. Never blocks."""
@@ -241,11 +252,21 @@ class EmulatedWts:
 
 
 # -- the standalone sensor: a scripted press -----------------------------------------------------
-def pattern(kind: str, force: float, t: float = 0.0, angle: float = 0.0) -> np.ndarray:
+CORNER_CELLS = {"-x -y": (0, 0), "+x -y": (0, N_COLS - 1), "-x +y": (N_ROWS - 1, 0), "+x +y": (N_ROWS - 1, N_COLS - 1)}
+
+
+def pattern(kind: str, force: float, t: float = 0.0, angle: float = 0.0, corner: str = "+x +y") -> np.ndarray:
     """Loads in newtons on the (6, 14) grid: 'plate' (uniform), 'press' (a round blob moving
-    along {s}x), 'edge' (a line contact at ``angle``), 'none'."""
+    along {s}x), 'edge' (a line contact at ``angle``), 'corner' (a fingertip on the named corner
+    cell of {s}, for the orientation check), 'none'."""
     if kind == "none" or force <= 0:
         return np.zeros((N_ROWS, N_COLS))
+    if kind == "corner":
+        i, j = CORNER_CELLS[corner]
+        out = np.zeros((N_ROWS, N_COLS))
+        out[i, j] = 0.7 * force
+        out[i, j - 1 if j else 1] = out[i - 1 if i else 1, j] = 0.15 * force
+        return out
     if kind == "plate":
         return np.full((N_ROWS, N_COLS), force / (N_ROWS * N_COLS))
     x, y = CELL_CENTERS_M[..., 0], CELL_CENTERS_M[..., 1]
@@ -269,6 +290,22 @@ def scripted_load(t: float) -> np.ndarray:
     return pattern("edge", 3.0, angle=-0.3 + 0.2 * (c - 5.0))
 
 
+# native orders of an emulated sensor: (x_fastest, flip_rows, flip_cols) of its CellMap
+MOUNTS = {"default": (True, False, False), "turned": (True, True, True), "y-fastest": (False, False, False),
+          "y-fastest-flipped": (False, True, False)}
+
+
+def _corner_name(text: str) -> str:
+    """'+x+y', '+x +y' or 'x+y+' style to a CORNER_CELLS key."""
+    t = text.replace(" ", "").lower()
+    sx = "+" if "+x" in t or "x+" in t else "-"
+    sy = "+" if "+y" in t or "y+" in t else "-"
+    name = f"{sx}x {sy}y"
+    if ("x" not in t) or ("y" not in t):
+        raise KeyError(text)
+    return name
+
+
 def add_device_args(p: argparse.ArgumentParser) -> None:
     """The device's configurable choices (the host has the same flags: they must agree)."""
     p.add_argument("--wts-crc-from-id", action="store_true", help="CRC from the id byte (default: over the preamble too)")
@@ -282,6 +319,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cell-gain-spread", type=float, default=0.1, help="per-cell gain spread, fraction (default 0.1)")
     p.add_argument("--cell-offset", type=float, default=40.0, help="per-cell zero offsets up to N counts (default 40)")
     p.add_argument("--idle", action="store_true", help="no scripted press: unloaded until a stdin command")
+    p.add_argument("--mount", default="default", choices=tuple(MOUNTS),
+                   help="the emulated sensor's native cell order (default: the host's default mapping)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--fault", action="append", default=[], metavar="KIND[@T][:ARG]",
                    help="inject a fault (repeatable): " + "; ".join(f"{k}: {v}" for k, v in WTS_FAULTS.items()))
@@ -291,16 +330,19 @@ def main(argv: list[str] | None = None) -> int:
         faults = [parse_fault(f, WTS_FAULTS) for f in a.fault]
     except ValueError as e:
         p.error(str(e))
+    enter_device_realtime()  # a sensor is its own device: its frames never wait for the host
     return serve_standalone(a, faults)
 
 
 def serve_standalone(a, faults: list[Fault]) -> int:
     link = a.link or f"/tmp/tactile-wts-{os.getpid()}"
     fmt = wp.FrameFormat(crc_preamble=not a.wts_crc_from_id, big_endian_cells=a.wts_big_endian)
-    dev = EmulatedWts(link, fmt, cell_gain_spread=a.cell_gain_spread, cell_offset_counts=a.cell_offset, seed=a.seed)
+    mount = MOUNTS[a.mount]
+    dev = EmulatedWts(link, fmt, cellmap=wp.CellMap(6, 14, *mount), cell_gain_spread=a.cell_gain_spread,
+                      cell_offset_counts=a.cell_offset, seed=a.seed)
     sched = FaultSchedule(faults, WTS_FAULTS, stdin=True)
     print(f"emulate wts: sensor on {dev.device} (pty {dev.path})", flush=True)
-    mode, force, angle = ("none" if a.idle else "script"), 0.0, 0.0
+    mode, force, angle, corner = ("none" if a.idle else "script"), 0.0, 0.0, "+x +y"
     t0 = time.monotonic()
     try:
         while True:
@@ -312,7 +354,12 @@ def serve_standalone(a, faults: list[Fault]) -> int:
                     continue
                 cmd, args = f.get("cmd"), f.get("args", [])
                 try:
-                    if cmd in ("plate", "press", "edge", "none", "script"):
+                    if cmd == "corner":
+                        name = _corner_name(args[0] if args else "")
+                        mode, corner = cmd, name
+                        force = float(args[1]) if len(args) > 1 else 1.5
+                        print(f"emulate wts: a fingertip of {force:g} N on corner {name}", file=sys.stderr, flush=True)
+                    elif cmd in ("plate", "press", "edge", "none", "script"):
                         mode = cmd
                         force = float(args[0]) if args else (0.0 if cmd == "none" else 2.0)
                         angle = float(args[1]) if len(args) > 1 else 0.0
@@ -320,9 +367,10 @@ def serve_standalone(a, faults: list[Fault]) -> int:
                     else:
                         print(f"emulate wts: unknown command {cmd!r} (plate F, press F, edge F ANGLE, none, script, "
                               f"or a fault: {', '.join(WTS_FAULTS)})", file=sys.stderr, flush=True)
-                except (ValueError, IndexError):
-                    print(f"emulate wts: bad arguments {args!r}", file=sys.stderr, flush=True)
-            dev.set_pressure(scripted_load(t) if mode == "script" else pattern(mode, force, t, angle))
+                except (ValueError, IndexError, KeyError):
+                    print(f"emulate wts: bad arguments {args!r} (a corner is one of {', '.join(CORNER_CELLS)})",
+                          file=sys.stderr, flush=True)
+            dev.set_pressure(scripted_load(t) if mode == "script" else pattern(mode, force, t, angle, corner))
             dev.service(now)
             time.sleep(0.0005)
     except KeyboardInterrupt:
