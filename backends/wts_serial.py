@@ -28,21 +28,28 @@ The native-to-array mapping and the two framing choices (CRC start, cell byte or
 """
 from __future__ import annotations
 
+import dataclasses
+import gc
 import json
 import os
 import queue
+import select
+import signal
 import struct
+import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass
+from multiprocessing import shared_memory
 from pathlib import Path
 
 import numpy as np
 
 from backends import wts_protocol as wp
+from console.model.robot import CELL_SATURATION_N, N_COLS, N_ROWS
 from console.runtime import rt
 from console.runtime.backend import BackendError, TactileFrame
-from console.model.robot import CELL_SATURATION_N, N_COLS, N_ROWS
 
 DEFAULT_GAIN = CELL_SATURATION_N / wp.FULL_SCALE  # N per count: full scale = saturation
 ORIENT_MIN_COUNTS = 150  # a corner press must raise its cell this far above zero
@@ -119,7 +126,7 @@ class WtsSensor:
 
     def __init__(self, params: WtsParams, on_frame=None):
         """``on_frame(frame)`` is called in the reader thread for every new frame."""
-        import serial  # pyserial: only the hardware backends need it
+        import serial  # lazy: pyserial, only the hardware backends need it
 
         self._on_frame_cb = on_frame
         self._serial_mod = serial
@@ -625,10 +632,6 @@ class WtsProcess:
     """
 
     def __init__(self, params: WtsParams, start_timeout_s: float = 20.0):
-        import dataclasses
-        import subprocess
-        import sys
-        from multiprocessing import shared_memory
 
         self.p = params
         self._shm = shared_memory.SharedMemory(create=True, size=_SHM_SIZE)
@@ -704,7 +707,6 @@ class WtsProcess:
         return d
 
     def close(self) -> None:
-        import subprocess
 
         try:
             if self.proc.poll() is None:
@@ -764,7 +766,6 @@ class _Lines:
             raise EOFError("pipe closed")
 
     def poll(self, timeout: float = 0.0) -> bool:
-        import select
 
         if not self._msgs:
             self._fill()
@@ -780,8 +781,6 @@ class _Lines:
 
 def _sensor_process(params: WtsParams, shm_name: str, conn) -> None:
     """The child: WtsSensor with its reader thread; frames into shared memory, commands from the pipe."""
-    import signal
-    from multiprocessing import shared_memory
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:  # real-time, below the control loop (10): a frame's parse waits for a 1 kHz answer,
@@ -821,7 +820,6 @@ def _sensor_process(params: WtsParams, shm_name: str, conn) -> None:
     publish(None, True)
     conn.send({"ready": True, "diag": sensor.diagnostics()})
     was = True
-    import gc
 
     gc.collect()
     gc.freeze()

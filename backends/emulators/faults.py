@@ -9,6 +9,7 @@ The same faults arrive at run time as JSON lines on the emulator's standard inpu
 from __future__ import annotations
 
 import json
+import os
 import select
 import sys
 from dataclasses import dataclass, field
@@ -85,7 +86,6 @@ class FaultSchedule:
         try:
             fd = sys.stdin.fileno()
             while select.select([fd], [], [], 0)[0]:
-                import os
 
                 chunk = os.read(fd, 4096)
                 if not chunk:

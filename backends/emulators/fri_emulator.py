@@ -53,11 +53,21 @@ import numpy as np
 import pinocchio as pin
 
 from backends import fri_protocol as fp
-from backends.emulators.faults import FRI_FAULTS, WTS_FAULTS, Fault, FaultSchedule, parse_fault
+from backends import wts_protocol as wp
+from backends.emulators import wts_emulator
+from backends.emulators.faults import (
+    FRI_FAULTS,
+    WTS_FAULTS,
+    Fault,
+    FaultSchedule,
+    parse_fault,
+)
 from backends.emulators.krl_program import KrlProgram
 from backends.emulators.priority import enter_device_realtime
-from console.model import robot
+from console.law import impedance as impedance_mod
 from console.law.impedance import CartesianImpedance, ImpedanceParams
+from console.model import robot
+from console.runtime import pacer as pacer_mod
 
 ANSWER_DEADLINE_S = 0.0008  # after the measurement's send: answers arriving later are misses
 QUALITY_WINDOW = 100
@@ -103,7 +113,10 @@ def make_plant(kind: str, scene: str, seed: int, rigid=None):
     if kind == "mujoco":
         return MujocoPlant(scene, seed)
     if kind == "rigid":
-        from backends.emulators.rigid_plant import RigidPlant, RigidPlantParams  # lazy: only this plant
+        from backends.emulators.rigid_plant import (  # lazy: only this plant
+            RigidPlant,
+            RigidPlantParams,
+        )
 
         return RigidPlant(rigid or RigidPlantParams(seed=seed), scene)
     raise ValueError(f"unknown plant {kind!r}; valid: mujoco, rigid")
@@ -133,7 +146,6 @@ class FriEmulator:
         self.model = self.plant.krc_model()  # what the KRC knows of its arm (gravity, mass matrix)
         self.data = self.model.createData()
         self.fid = self.model.getFrameId(robot.SENSOR_FRAME)
-        from console.law import impedance as impedance_mod
 
         impedance_mod.warm_up()  # the compiled eq. 1 of Cartesian mode, loaded now, not at the switch to CMD
         self.cart = CartesianImpedance(self.model, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN, robot.Q_MAX,
@@ -488,7 +500,6 @@ class FriEmulator:
         self.seq += 1
 
     def run(self, duration_s: float | None = None, stats_path: str | None = None) -> dict:
-        from console.runtime import pacer as pacer_mod
 
         # Sleep, never spin: the emulator shares 2 cores with the console it serves, and a real
         # KRC's send times jitter too (the host counts packets later than 1.5 ms as late).
@@ -586,7 +597,6 @@ class FriEmulator:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from backends.emulators import wts_emulator
 
     p = argparse.ArgumentParser(prog="tactile-console emulate fri",
                                 description="An emulated KRC (FRI over UDP at 1 kHz) running static/krl/tactile_fri.src, "
@@ -621,7 +631,10 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--jitter-ms must be within 0-4 ms (the host's watchdog is 5 ms), got {a.jitter_ms:g}")
     rigid = None
     if a.plant == "rigid":
-        from backends.emulators.rigid_plant import RigidPlantParams, set_params  # lazy: only this plant
+        from backends.emulators.rigid_plant import (  # lazy: only this plant
+            RigidPlantParams,
+            set_params,
+        )
 
         try:
             rigid = set_params(RigidPlantParams(contact_n_per_mm=a.contact_stiffness, seed=a.seed), a.rigid_set)
@@ -637,7 +650,6 @@ def main(argv: list[str] | None = None) -> int:
     enter_device_realtime()
     wts = None
     if a.wts:
-        from backends import wts_protocol as wp
 
         fmt = wp.FrameFormat(crc_preamble=not a.wts_crc_from_id, big_endian_cells=a.wts_big_endian)
         wts = wts_emulator.EmulatedWts(a.wts_link or f"/tmp/tactile-wts-{os.getpid()}", fmt, seed=a.seed)
