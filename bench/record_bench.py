@@ -99,13 +99,13 @@ def main(argv: list[str] | None = None) -> int:
     from console.cli import backend_factory
     from console.recording.record import FoxgloveBridge
     from console.runtime.shm import TIMING_CAPACITY, Channels
-    from panels.server import Console, _start_control, _stop_control, pick_port
+    from panels.server import Console, pick_port, start_control, stop_control
 
     if a.window * 1000 > TIMING_CAPACITY:
         print(f"--window must be at most {TIMING_CAPACITY / 1000:.0f} s (the timing ring)", file=sys.stderr)
         return 2
     ch = Channels()
-    started = _start_control(ch, "edge-servo", backend_factory("sim"), 0)
+    started = start_control(ch, "edge-servo", backend_factory("sim"), 0)
     if started is None:
         return 1
     proc, conn, scene, beating = started
@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
         server.stop()
         if bridge is not None:
             bridge.close()
-        _stop_control(ch, proc, beating, None)
+        stop_control(ch, proc, beating, None)
         ch.close()
     res = {"window_s": a.window, "foxglove": a.foxglove, "windows": windows}
     for key in ("off", "on"):

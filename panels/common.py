@@ -16,12 +16,15 @@ Programmatic updates (``handle.value = ...`` runs ``on_update`` with ``client=No
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import threading
 import time
+import warnings
 from typing import Any, Callable, Protocol
 
+from viser._messages import GuiImageProps
 
 _DEBUG = bool(os.environ.get("TACTILE_CONSOLE_DEBUG"))
 
@@ -122,10 +125,6 @@ class Bound:
 def _image_props_are_known() -> bool:
     """Whether viser's image element still carries its encoded bytes in the props
     ``_data``/``_format`` (viser 1.x); checked once, loudly, instead of failing silently."""
-    import dataclasses
-
-    from viser._messages import GuiImageProps
-
     names = {f.name for f in dataclasses.fields(GuiImageProps)}
     return {"_data", "_format"} <= names
 
@@ -144,8 +143,6 @@ def set_jpeg(handle, jpeg: bytes, image) -> None:
     if _ENCODED_OK is None:
         _ENCODED_OK = _image_props_are_known()
         if not _ENCODED_OK:
-            import warnings
-
             warnings.warn("viser's image props changed: falling back to re-encoding images per browser")
     if _ENCODED_OK:
         handle._format = "jpeg"

@@ -27,8 +27,7 @@ import cv2
 import numpy as np
 
 from console.law import estimators
-
-from console.tasks import task_metrics, terrain_metrics
+from console.tasks import task_metrics, task_metrics_zmp as z, terrain_metrics
 from panels.common import Text, set_jpeg
 
 MAX_FRAMES = 40_000  # buffered frames per task load; when full, every other one is dropped
@@ -175,8 +174,6 @@ class EstimateData:
     def _zmp(series, cfg, facts, metrics) -> list[str] | None:
         """Live lines of the ZMP paper's estimates: the last setpoint steps' responses, the square
         wave's reach and hold per half-period, the bar's point cloud against its true edge."""
-        from console.tasks import task_metrics_zmp as z
-
         lines = []
         if "steps" in metrics:
             for st in z.step_list(series)[-3:]:

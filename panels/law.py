@@ -16,11 +16,9 @@ import html
 
 import numpy as np
 
-from console.model.jacobian import ALPHA, SHAT_NAMES, TWIST_NAMES, UNITS, wrap_angle_error
+from console.model.jacobian import ALPHA, SHAT_NAMES, TWIST_NAMES, wrap_angle_error
 from panels.common import Text
 
-RAW_NAMES = ("CoP_x", "CoP_y", "f", "CoC_x", "CoC_y", "alpha_z")
-RAW_UNITS = ("mm", "mm", "N", "mm", "mm", "rad")
 TWIST_UNITS = ("mm", "mm", "mm", "mrad", "mrad", "mrad")
 CSS = ("<style>.law{border-collapse:collapse;font:11px monospace;margin:2px 0}"
        ".law th,.law td{border:1px solid #ccc;padding:2px 4px;text-align:right}"

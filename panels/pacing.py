@@ -29,6 +29,7 @@ import time
 from collections import deque
 
 import numpy as np
+from viser import _messages
 
 DEFAULT_HZ = 40.0  # "30 or more" at the browser: late wake-ups send back to back, and one websocket message carries both (measured: 28-29/s received at 32/s)
 MIN_HZ = 0.25
@@ -63,8 +64,6 @@ class ScenePacer:
         self.sent = 0
         self._sent_times: deque[float] = deque(maxlen=256)
         try:
-            from viser import _messages
-
             self._msg = _messages
             client._websock_connection.register_handler(_messages.LocalStorageGetItemResponseMessage, self._on_answer)
         except Exception:  # a viser without the request: pace by the target alone

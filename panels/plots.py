@@ -20,8 +20,10 @@ import time
 
 import cv2
 import numpy as np
+from viser import uplot
 
 from console.model.jacobian import ALPHA, SHAT_NAMES, UNITS, wrap_angle_error
+from console.recording import export
 from console.tasks.step_watch import DEFAULT_BANDS
 from panels.pacing import MIN_HZ
 from panels.common import Text, set_jpeg
@@ -212,8 +214,6 @@ def chart_scales(window_s: float) -> dict:
 def chart_series(name: str, used: bool) -> tuple:
     """The five series of one chart: time, the value, the setpoint (dashed) and the settle band's
     two edges (filled between); the setpoint's three hidden when the setpoint is unused."""
-    from viser import uplot
-
     unit = UNITS[name]
     edge = "rgba(214, 39, 40, 0.35)"
     return (
@@ -230,8 +230,6 @@ class PlotsPanel:
     the step responses."""
 
     def __init__(self, ctx, data: PlotData, steps=None, pacer=None):
-        from viser import uplot
-
         self.ctx = ctx
         self.data = data
         self.steps = steps
@@ -278,15 +276,13 @@ class PlotsPanel:
 
     def window_csv(self) -> tuple[str, bytes]:
         """File name and CSV of the samples the plots show (the selected window of the ring)."""
-        from console.recording.export import window_csv
-
         w = float(self.window.value)
         t, s, d = self.data.ring.latest(int(w * self.data.rate) + 10)
         if t.size:
             i0 = int(np.searchsorted(t, t[-1] - w))
             t, s, d = t[i0:], s[i0:], d[i0:]
         t_end = f"{t[-1]:.1f}" if t.size else "0"
-        return f"features-{self.window.value}s-until-{t_end}s.csv", window_csv(t, s, d)
+        return f"features-{self.window.value}s-until-{t_end}s.csv", export.window_csv(t, s, d)
 
     def _download(self) -> None:
         name, data = self.window_csv()

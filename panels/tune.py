@@ -22,8 +22,13 @@ import threading
 import time
 from pathlib import Path
 
-from console.tasks.presets import load_preset
+import cv2
+import numpy as np
+
+from console.runs.tune_space import check_space, parse_param
+from console.runtime.params_file import ParamsFileError, load_params_file
 from console.runtime.shm import text
+from console.tasks.presets import load_preset
 from panels.common import Text
 
 TUNE_DIR = Path(os.environ.get("TACTILE_TUNE_DIR", "tune-runs"))  # where the console's tunes write
@@ -98,8 +103,6 @@ class TunePanel:
         self.apply = gui.add_button("Apply best values", disabled=True,
                                     hint="load the tune's best.toml: gains and impedance to the control process")
         self.apply.on_click(lambda e: self._apply())
-        import numpy as np
-
         self.map = gui.add_image(np.full((8, 8, 3), 255, np.uint8), label="objective over the parameters",
                                  format="png", visible=False)
         self._task = ""
@@ -142,8 +145,6 @@ class TunePanel:
         if not self.ctx.has_control():
             self.ctx.notify("View only", "Starting a tune needs the control lock: press 'Take control'.", color="yellow")
             return
-        from console.runs.tune_space import check_space, parse_param
-
         task = self._task
         params = self._params()
         if not params:
@@ -185,8 +186,6 @@ class TunePanel:
         job.stop()
 
     def _apply(self) -> None:
-        from console.runtime.params_file import ParamsFileError, load_params_file
-
         job = job_of(self.ctx.console)
         if job is None or not (job.out / "best.toml").exists():
             self._refuse("no best values yet")
@@ -255,8 +254,6 @@ class TunePanel:
             return
         if mtime == self._map_mtime:
             return
-        import cv2
-
         img = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if img is None:
             return

@@ -26,10 +26,12 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
+import viser.transforms as vtf
+from viser.extras import ViserUrdf
 
 from console.model import robot
 from console.model.robot import CELL_PITCH_M, N_COLS, N_ROWS
-from panels.pacing import DEFAULT_HZ, MAX_HZ, MIN_HZ, ScenePacer
+from panels.pacing import DEFAULT_HZ, MAX_HZ, ScenePacer
 from panels.common import Text
 
 TRAIL_LEN = 150
@@ -49,8 +51,6 @@ GHOST_RGBA = (0.95, 0.55, 0.15, 0.18)  # the arm while the close-up camera looks
 
 
 def _quat_wxyz(R: np.ndarray) -> np.ndarray:
-    import viser.transforms as vtf
-
     return vtf.SO3.from_matrix(np.asarray(R, dtype=float)).wxyz
 
 
@@ -174,8 +174,6 @@ class ClientScene:
     """One browser's moving part of the scene, sent at that browser's pace."""
 
     def __init__(self, client, shared: Scene3D, heatmap=None, target_hz: float = DEFAULT_HZ):
-        from viser.extras import ViserUrdf
-
         self.client = client
         self.shared = shared
         self.heatmap = heatmap
@@ -205,8 +203,6 @@ class ClientScene:
     def set_follow(self, on: bool) -> None:
         """The close-up camera on / off: it follows the pad, and the arm is drawn translucent
         (the camera looks at the pad's face through the wrist and the pad's housing)."""
-        from viser.extras import ViserUrdf
-
         if bool(on) == self.follow:
             return
         if on and self.ghost is None:

@@ -2,7 +2,7 @@
 
 - nothing in ``console/`` names ``backends`` or ``panels``, except the command line
   (``console/cli.py``, the composition root) and ``console/__main__.py``;
-- nothing in ``backends/`` names ``panels``.
+- nothing in ``backends/`` names ``panels``, and nothing in ``panels/`` names ``backends``.
 
 So the dependencies run one way: panels -> console <- backends, and only the command line
 composes them. Also: the repository is self-contained, no file refers to documents outside it.
@@ -19,6 +19,7 @@ PACKAGES = ("console", "backends", "panels")
 RULES = {
     "console": ({"backends", "panels"}, {"console/cli.py", "console/__main__.py"}),
     "backends": ({"panels"}, set()),
+    "panels": ({"backends"}, set()),
 }
 
 

@@ -447,10 +447,10 @@ def test_console_records_from_the_shared_ring_and_logs_commands(tmp_path):
 
     from console.recording.playback import load_recording
     from console.runtime.shm import Channels
-    from panels.server import Console, _start_control, _stop_control
+    from panels.server import Console, start_control, stop_control
 
     ch = Channels()
-    started = _start_control(ch, "edge-servo", _factory(), 0)
+    started = start_control(ch, "edge-servo", _factory(), 0)
     assert started is not None
     proc, conn, scene, beating = started
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
@@ -458,8 +458,8 @@ def test_console_records_from_the_shared_ring_and_logs_commands(tmp_path):
     try:
         assert con.start_recording(origin="test") is None
         time.sleep(2.0)
-        assert con._submit_internal({"op": "setpoint", "name": "f", "value": 6.0}, "test client")
-        assert con._submit_internal({"op": "estop"}, "test client")
+        assert con.submit_from({"op": "setpoint", "name": "f", "value": 6.0}, "test client")
+        assert con.submit_from({"op": "estop"}, "test client")
         time.sleep(1.5)
         st = con.record_status()
         assert st["active"] and st["messages"] > 0 and st["bytes"] > 0
@@ -468,7 +468,7 @@ def test_console_records_from_the_shared_ring_and_logs_commands(tmp_path):
     finally:
         con.close()
         server.stop()
-        _stop_control(ch, proc, beating, None)
+        stop_control(ch, proc, beating, None)
         ch.close()
     rec = load_recording(st["path"])
     assert not rec.truncated
