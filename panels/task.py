@@ -1,7 +1,8 @@
 """Task: preset selector with the task's parameters, current phase, start / pause / reset, single step.
 
 Choosing a task in the dropdown shows its declared parameters (``params`` of the preset:
-number inputs with the valid range in the label, checkboxes, dropdowns) with their defaults;
+number inputs, checkboxes, dropdowns, each labelled with its name, with the valid values listed
+once above them) with their defaults;
 "Load task" sends the task and the values. The control process validates them (a refused
 value names the parameter and its range) and rebuilds the plant when the scene changes.
 """
@@ -10,6 +11,13 @@ from __future__ import annotations
 from console.tasks.presets import load_preset, preset_names
 from console.runtime.shm import PHASE_CODES, text
 from panels.common import Text
+
+
+def ranges_markdown(params) -> str:
+    """One line per parameter, its valid values printed once: ``kp_alpha`` [0.02, 1.5] rad/rad.
+    (viser's labels break after every '.', '_', '-' and '/', so a range in a label breaks
+    inside its numbers; markdown text breaks at spaces.)"""
+    return "\n".join(f"- `{p.name}` {p.range_text()}" for p in params)
 
 
 class TaskPanel:
@@ -54,17 +62,20 @@ class TaskPanel:
         self.params_folder = gui.add_folder(f"Parameters of {task}" if params else f"{task}: no parameters",
                                             order=self.load.order - 0.5)
         with self.params_folder:
+            if params:
+                gui.add_markdown(ranges_markdown(params.values()))
             for p in params.values():
-                label = f"{p.name} [{p.range_text()}]"
+                label = p.name  # the range is in the list above: a label breaks at its '_' only
+                hint = f"{p.help} ({p.range_text()})" if p.help else p.range_text()
                 if p.kind == "bool":
-                    h = gui.add_checkbox(label, initial_value=bool(p.default), hint=p.help)
+                    h = gui.add_checkbox(label, initial_value=bool(p.default), hint=hint)
                 elif p.kind == "choice":
-                    h = gui.add_dropdown(label, p.choices, initial_value=str(p.default), hint=p.help)
+                    h = gui.add_dropdown(label, p.choices, initial_value=str(p.default), hint=hint)
                 elif p.kind == "text":  # e.g. a model file
-                    h = gui.add_text(label, initial_value=str(p.default), hint=p.help)
+                    h = gui.add_text(label, initial_value=str(p.default), hint=hint)
                 else:
                     step = 1.0 if p.kind == "int" else max((p.hi - p.lo) / 1000.0, 1e-4)
-                    h = gui.add_number(label, initial_value=p.default, step=step, hint=p.help)
+                    h = gui.add_number(label, initial_value=p.default, step=step, hint=hint)
                 self.inputs[p.name] = h
 
     def _load(self) -> None:

@@ -30,6 +30,7 @@ from console.runtime.params_file import ParamsFileError, load_params_file
 from console.runtime.shm import text
 from console.tasks.presets import load_preset
 from panels.common import Text
+from panels.task import ranges_markdown
 
 TUNE_DIR = Path(os.environ.get("TACTILE_TUNE_DIR", "tune-runs"))  # where the console's tunes write
 
@@ -126,10 +127,12 @@ class TunePanel:
         self.space_md.content = (f"Search space of {task}" if params else
                                  f"{task} declares no numeric parameters: give console gains under More")
         with self.folder:
+            if params:
+                self.widgets.append(self.gui.add_markdown("Declared ranges:\n" + ranges_markdown(params)))
             for p in params:
                 log = p.lo > 0 and p.hi / p.lo >= 10.0
-                self.checks[p.name] = self.gui.add_checkbox(f"{p.name} [{p.range_text()}]", initial_value=p.tunable,
-                                                            hint=p.help)
+                hint = f"{p.help} ({p.range_text()})" if p.help else p.range_text()
+                self.checks[p.name] = self.gui.add_checkbox(p.name, initial_value=p.tunable, hint=hint)
                 self.ranges[p.name] = self.gui.add_text(f"range of {p.name}", initial_value=f"{p.lo:g}:{p.hi:g}"
                                                         + (":log" if log else ""))
                 self.widgets += [self.checks[p.name], self.ranges[p.name]]
