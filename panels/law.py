@@ -20,9 +20,14 @@ from console.model.jacobian import ALPHA, SHAT_NAMES, TWIST_NAMES, wrap_angle_er
 from panels.common import Text
 
 TWIST_UNITS = ("mm", "mm", "mm", "mrad", "mrad", "mrad")
-CSS = ("<style>.law{border-collapse:collapse;font:11px monospace;margin:2px 0}"
-       ".law th,.law td{border:1px solid #ccc;padding:2px 4px;text-align:right}"
-       ".law th{background:#f3f3f3}.law td.k{text-align:left;white-space:nowrap}"
+# The tables fit the control panel's width (no column hidden): 10 px digits, the long row labels
+# of the feature table wrap at their spaces, a number never breaks; the box scrolls sideways
+# should a page be narrower still.
+CSS = ("<style>.lawbox{overflow-x:auto;max-width:100%}"
+       ".law{border-collapse:collapse;font:10px monospace;margin:2px 0}"
+       ".law th,.law td{border:1px solid #ccc;padding:1px 3px;text-align:right;white-space:nowrap}"
+       ".law th{background:#f3f3f3}.law td.k{text-align:left}"
+       ".law[data-law=features] td.k{white-space:normal;min-width:5em;max-width:8em}"
        ".law .used{background:#ffe9a8}.law .idle{color:#aaa}</style>")
 
 
@@ -45,7 +50,7 @@ def law_html(rec) -> str:
     diff[ALPHA] = wrap_angle_error(diff[ALPHA]) if np.isfinite(diff[ALPHA]) else np.nan
     a1, a2 = int(rec["a1"]), int(rec["a2"])
     contact = bool(rec["contact"])
-    out = [CSS, '<table class="law" data-law="features"><tr><th></th>']
+    out = [CSS, '<div class="lawbox"><table class="law" data-law="features"><tr><th></th>']
     out += [f'<th class="{"used" if used[j] else ""}">{n}</th>' for j, n in enumerate(SHAT_NAMES)]
     out.append("</tr>")
 
@@ -79,8 +84,8 @@ def law_html(rec) -> str:
                    f"<td>{_n(u_s[r] * scale, '+.3f')} {TWIST_UNITS[r]}</td></tr>")
     out.append("</table>")
     p_des = np.asarray(rec["p_des"], float) * 1e3
-    out.append(f'<div style="font:11px monospace">x_des = x + Ad u_s: ({p_des[0]:.1f}, {p_des[1]:.1f}, '
-               f"{p_des[2]:.1f}) mm in {{g}}</div>")
+    out.append(f'<div style="font:10px monospace">x_des = x + Ad u_s: ({p_des[0]:.1f}, {p_des[1]:.1f}, '
+               f"{p_des[2]:.1f}) mm in {{g}}</div></div>")
     return "".join(out)
 
 
