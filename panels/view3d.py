@@ -31,6 +31,7 @@ from viser.extras import ViserUrdf
 
 from console.model import robot
 from console.model.robot import CELL_PITCH_M, N_COLS, N_ROWS
+from console.runtime.shm import text
 from panels.pacing import DEFAULT_HZ, MAX_HZ, ScenePacer
 from panels.common import Text
 
@@ -118,6 +119,7 @@ class Scene3D:
 
     def set_scene(self, scene: list[dict], version: int | None = None) -> None:
         sc = self.server.scene
+        self.scene = list(scene)
         for h in self.objects:
             h.remove()
         self.objects = []
@@ -340,7 +342,42 @@ def _moved_pose(old, new, tol_m: float, tol_rad: float) -> bool:
     return old is None or _moved(old[:3], new[:3], tol_m) or _moved(old[3:], new[3:], tol_rad)
 
 
+EXPERIMENT = "Experiment"  # the camera of the task loaded: frames its objects and the pad
+BACKDROP = ("floor", "table_top")  # scene objects that are not the experiment
+VIEW_DIR = np.array([0.72, -0.58, 0.38])  # from the object towards the camera: front right, above
+VIEW_DIR = VIEW_DIR / np.linalg.norm(VIEW_DIR)
+FRAME_MIN_M = 0.06  # the framed radius at least (a 1 cm block is shown with the pad around it)
+FRAME_DIST = 2.6  # camera distance per framed radius (viser's 75 deg vertical field of view, margin)
+
+
+def experiment_view(scene: list[dict], pad: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Camera position and look-at that frame the task's objects (every scene object but the
+    floor and the table) and the pad, seen from the front right and above; the names framed.
+    Each object counts as a sphere of its largest half-size about its position; the pad as a
+    point. Without objects (a table task) the pad and the table's top centre are framed."""
+    pts, radii, names = [], [], []
+    for o in scene:
+        if o["kind"] == "plane" or o["name"] in BACKDROP:
+            continue
+        pts.append(np.asarray(o["pos"], float))
+        radii.append(float(max(o["size"][:3])) if o["size"] else 0.0)
+        names.append(o["name"])
+    if not pts:
+        top = [np.asarray(o["pos"], float) + [0.0, 0.0, float(o["size"][2])] for o in scene
+               if o["name"] == "table_top" and len(o["size"]) >= 3]
+        pts, radii = top[:1] or [np.array([0.55, 0.0, 0.1])], [0.0]
+    if pad is not None and np.all(np.isfinite(pad)):
+        pts.append(np.asarray(pad, float))
+        radii.append(0.0)
+    P, r = np.array(pts), np.array(radii)
+    lo, hi = (P - r[:, None]).min(axis=0), (P + r[:, None]).max(axis=0)
+    look = 0.5 * (lo + hi)
+    radius = max(0.5 * float(np.linalg.norm(hi - lo)), FRAME_MIN_M)
+    return look + FRAME_DIST * radius * VIEW_DIR, look, names
+
+
 CAMERAS = {
+    EXPERIMENT: None,  # per task (experiment_view), chosen when a task loads
     "Overview": ((1.4, -1.1, 0.9), (0.45, 0.0, 0.3)),
     "Contact close-up": None,  # follows the pad (close_up_pose)
     "Side": ((0.55, -1.3, 0.35), (0.45, 0.0, 0.3)),
@@ -366,6 +403,10 @@ class CameraPanel:
                                           "so its panels stay live; other browsers keep theirs")
         self.auto.on_update(lambda e: pacer.set_auto(bool(self.auto.value)))
         self.info = Text(gui.add_markdown(""))
+        self.framed = ""  # what the Experiment camera frames
+        self._loaded = None  # (task, scene version) the Experiment camera was chosen for
+        self._rec = None
+        self._want: tuple | None = None  # the camera to set once the browser can take it
         self.apply("Overview")
 
     def apply(self, name: str) -> None:
@@ -373,15 +414,40 @@ class CameraPanel:
             self.scene.set_follow(True)
             return
         self.scene.set_follow(False)
-        pos, look = CAMERAS[name]
+        if name == EXPERIMENT:
+            pad = None if self._rec is None else np.asarray(self._rec["p_s"], float)
+            pos, look, names = experiment_view(self.scene.shared.scene, pad)
+            shown = ", ".join(names[:4]) + (f" and {len(names) - 4} more" if len(names) > 4 else "")
+            self.framed = f"{shown} and the pad" if names else "the pad over the table"
+        else:
+            pos, look = CAMERAS[name]
+        self._want = (tuple(float(v) for v in pos), tuple(float(v) for v in look))
+        self._push()
+
+    def _push(self) -> None:
+        """Move this browser's camera to the chosen one; again at the next update if the
+        browser has not reported its camera yet (viser refuses to set it until then)."""
+        if self._want is None:
+            return
+        pos, look = self._want
         cam = self.ctx.client.camera
         try:
             cam.up_direction = (0.0, 0.0, 1.0)
             cam.position = pos
             cam.look_at = look
         except (AssertionError, ValueError):
-            pass
+            return
+        self._want = None
 
     def update(self, rec, now: float) -> None:
+        """A task loaded (its name or its scene changed): the Experiment camera frames it."""
+        self._rec = rec
+        loaded = (text(rec["task"]), self.scene.shared.scene_version)
+        if loaded != self._loaded:
+            self._loaded = loaded
+            self.apply(EXPERIMENT)
+        self._push()
         t = self.scene.pacer.describe(now)
+        if self.framed:
+            t = f"Experiment camera: {self.framed}  \n{t}"
         self.info.show(t)

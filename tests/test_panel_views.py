@@ -1,11 +1,51 @@
-"""What the panels show, without a browser: the task parameters' ranges are printed once, the
-law tables sit in a box that fits the panel."""
+"""What the panels show, without a browser: the per-task camera frames the experiment, the task
+parameters' ranges are printed once, the law tables sit in a box that fits the panel."""
 from __future__ import annotations
 
+import numpy as np
+import pytest
+
+from console.cli import backend_factory
+from console.runtime.control_process import scene_description
 from console.tasks.presets import load_preset
 from panels.law import law_html
 from panels.task import ranges_markdown
+from panels.view3d import CAMERAS, EXPERIMENT, experiment_view
 from tests.test_teach import _rec
+
+
+def _scene(task: str) -> list[dict]:
+    p = load_preset(task)
+    return scene_description(backend_factory("sim")(p.scene, 0, p.scene_options or None))
+
+
+@pytest.mark.parametrize("task, objects", [("tray-balance", {"tray", "tray_mass", "bearing_block"}),
+                                           ("step-coc-force", {"flat_block"}),
+                                           ("roll-terrain", {"rail_p_0", "rail_m_21"})])
+def test_experiment_camera_frames_the_task_objects_and_the_pad(task, objects):
+    scene = _scene(task)
+    pad = np.array([0.55, 0.0, 0.16])
+    eye, look, names = experiment_view(scene, pad)
+    assert objects <= set(names) and "floor" not in names and "table_top" not in names
+    framed = [o for o in scene if o["name"] in names]
+    lo = np.min([o["pos"] for o in framed] + [pad], axis=0)
+    hi = np.max([o["pos"] for o in framed] + [pad], axis=0)
+    assert np.all(look >= lo - 1e-9) and np.all(look <= hi + 1e-9)  # looks at the experiment
+    dist = float(np.linalg.norm(eye - look))
+    overview = float(np.linalg.norm(np.subtract(*CAMERAS["Overview"])))
+    assert dist < 0.5 * overview, f"{task}: {dist:.2f} m away, the overview is {overview:.2f} m"
+    extent = float(np.linalg.norm(hi - lo))
+    assert dist > extent, f"{task}: {dist:.2f} m cannot frame {extent:.2f} m"
+    assert eye[2] > look[2]  # from above
+    assert EXPERIMENT in CAMERAS and list(CAMERAS)[0] == EXPERIMENT
+
+
+def test_a_task_without_objects_frames_the_table_top_and_the_pad():
+    scene = [dict(name="floor", kind="plane", size=[2, 2, 0.05], pos=[0, 0, 0]),
+             dict(name="table_top", kind="box", size=[0.3, 0.4, 0.05], pos=[0.6, 0.0, 0.05])]
+    eye, look, names = experiment_view(scene, np.array([0.6, 0.0, 0.2]))
+    assert names == [] and look == pytest.approx([0.6, 0.0, 0.15])
+    assert np.linalg.norm(eye - look) < 0.5
 
 
 def test_task_parameter_ranges_printed_once():
