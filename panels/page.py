@@ -18,8 +18,8 @@ from __future__ import annotations
 import traceback
 from typing import Any
 
-from panels import (bringup, estimates, gains, guide, heatmap, law, plots, projection, recording, setpoints, status,
-                    task, view3d)
+from panels import (bringup, commit_inputs, estimates, gains, guide, heatmap, law, plots, projection, recording,
+                    setpoints, status, task, view3d)
 from panels.active_touch import ActiveTouchPanel
 from panels.replay import ReplayPanel
 from panels.tune import TunePanel
@@ -34,6 +34,7 @@ class ClientUI:
         self.client_id = client.client_id
         self.gui = client.gui
         gui = self.gui
+        commit_inputs.install(gui)  # number boxes commit on Enter or blur, not per keystroke
         # this browser's moving 3D scene, at its own pace (panels.pacing)
         self.scene = view3d.ClientScene(client, console.scene3d, console.heatmap)
         self.lockbar = status.LockBar(self)
