@@ -25,7 +25,11 @@ class TaskPanel:
         self.ctx = ctx
         gui = ctx.gui
         names = preset_names()
-        self.select = gui.add_dropdown("Task preset", names, initial_value=names[0] if names else "")
+        con = getattr(ctx, "console", None)  # the task running: its parameters are built once, not
+        rec = getattr(con, "rec", None)  # built for the first preset and replaced at the first update
+        live = text(rec["task"]) if rec is not None else getattr(con, "task", "")
+        first = live if live in names else (names[0] if names else "")
+        self.select = gui.add_dropdown("Task preset", names, initial_value=first)
         self.params_folder = None
         self.inputs: dict[str, object] = {}
         self._params_of = ""

@@ -6,7 +6,7 @@ box leave the loop's f_des at 5 N (the status line "f = ... N (f_des ... N)" is 
 publishes), the box shows the text as pending; Enter commits 12. "abc" is refused with a note
 and nothing is sent; leaving the box (Tab) commits what it holds. A gains box: "0" then ".9"
 into the damping ratio would be refused by the loop if "0" were sent on its own; nothing is
-answered before Enter, then the loop accepts 0.9.
+answered before Enter, then the loop accepts 0.9. The page logs no error meanwhile.
 """
 from __future__ import annotations
 
@@ -19,7 +19,8 @@ from playwright.sync_api import sync_playwright  # noqa: E402
 
 from bench.browser import launch  # noqa: E402
 from tests.test_console_browser import (WAIT_S, Pages, Status, body, click, f_des_is, labelled_input,  # noqa: E402
-                                        serve_console, slider_number_input, until, wait_sim_time, wait_text)
+                                        load_page, serve_console, slider_number_input, until, wait_sim_time,
+                                        wait_text)
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser, pytest.mark.flaky(reruns=1, reruns_delay=2)]
 
@@ -56,7 +57,15 @@ def test_number_boxes_commit_on_enter_or_blur(console):
     pages = Pages(console)
     with sync_playwright() as p, pages.explained():
         browser = launch(p)
-        page = pages.open(browser)
+        errors: list[str] = []  # the page's console errors: none over the whole test
+
+        def watch(page) -> None:
+            pages.pages.append(page)
+            pages.sockets.append(0)
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: errors.append(str(e)))
+
+        page = load_page(browser, console.url, watch)
         wait_text(page, "You hold the control lock")
         wait_text(page, r"phase: servo")
         until(page, lambda: f_des_is(page, 5.0), WAIT_S, "the preset's f_des = 5 N is not shown")
@@ -110,4 +119,5 @@ def test_number_boxes_commit_on_enter_or_blur(console):
         zeta.press("Enter")
         wait_text(page, "OK: impedance set")
         assert not re.search(r"Refused:.*zeta", body(page))
+        assert errors == [], f"the page logged errors: {errors}"
         browser.close()
