@@ -199,23 +199,30 @@ class ClientScene:
         self.ellipse_handle = None
         self._cloud_sent = self._ellipse_sent = 0
         self.follow = False
+        self.ghosted = False  # the arm drawn translucent (the close-up and Experiment cameras)
         self.updates = 0
 
     # -- camera ------------------------------------------------------------------------------
-    def set_follow(self, on: bool) -> None:
+    def set_follow(self, on: bool, ghosted: bool | None = None) -> None:
         """The close-up camera on / off: it follows the pad, and the arm is drawn translucent
-        (the camera looks at the pad's face through the wrist and the pad's housing)."""
-        if bool(on) == self.follow:
+        (the camera looks at the pad's face through the wrist and the pad's housing).
+        ``ghosted`` (default: ``on``): the arm translucent without following (the Experiment
+        camera, which looks at a contact the pad's housing would hide)."""
+        on = bool(on)
+        ghosted = on if ghosted is None else bool(ghosted)
+        if on == self.follow and ghosted == self.ghosted:
             return
-        if on and self.ghost is None:
+        if ghosted and self.ghost is None:
             self.ghost = ViserUrdf(self.client, Path(robot.URDF_PATH), root_node_name="/arm_ghost",
                                    mesh_color_override=GHOST_RGBA)
-        self.follow = bool(on)
+        self.follow = on
         self._sent.pop("camera", None)
-        self._sent.pop("q", None)  # the arm now shown gets the joints with the next update
-        self.urdf.show_visual = not self.follow
-        if self.ghost is not None:
-            self.ghost.show_visual = self.follow
+        if ghosted != self.ghosted:
+            self.ghosted = ghosted
+            self._sent.pop("q", None)  # the arm now shown gets the joints with the next update
+            self.urdf.show_visual = not ghosted
+            if self.ghost is not None:
+                self.ghost.show_visual = ghosted
         self.s.show_axes = not self.follow  # {s}'s axes would cover the pad at this distance
 
     def _camera(self, rec) -> None:
@@ -252,7 +259,7 @@ class ClientScene:
         contact = bool(rec["contact"])
         sent = self._sent
         if _moved(sent.get("q"), q, Q_TOL):
-            (self.ghost if self.follow else self.urdf).update_cfg(q)
+            (self.ghost if self.ghosted else self.urdf).update_cfg(q)
             sent["q"] = q.copy()
         pose = np.concatenate([p, R.ravel()])
         if _moved_pose(sent.get("s"), pose, POSE_TOL, POSE_TOL_RAD):
@@ -342,17 +349,19 @@ def _moved_pose(old, new, tol_m: float, tol_rad: float) -> bool:
     return old is None or _moved(old[:3], new[:3], tol_m) or _moved(old[3:], new[3:], tol_rad)
 
 
-EXPERIMENT = "Experiment"  # the camera of the task loaded: frames its objects and the pad
+EXPERIMENT = "Experiment"  # the camera of the task loaded: frames its objects and the pad, the arm translucent
 BACKDROP = ("floor", "table_top")  # scene objects that are not the experiment
-VIEW_DIR = np.array([0.72, -0.58, 0.38])  # from the object towards the camera: front right, above
+# From the experiment towards the camera: from the side (-y), a little from the front (+x) and
+# 17 deg above, so the wrist, which comes down from above, does not hide the contact.
+VIEW_DIR = np.array([0.3, -0.9, 0.3])
 VIEW_DIR = VIEW_DIR / np.linalg.norm(VIEW_DIR)
-FRAME_MIN_M = 0.06  # the framed radius at least (a 1 cm block is shown with the pad around it)
-FRAME_DIST = 2.6  # camera distance per framed radius (viser's 75 deg vertical field of view, margin)
+FRAME_MIN_M = 0.1  # the framed radius at least (a 1 cm block is shown with the pad and the wrist around it)
+FRAME_DIST = 2.2  # camera distance per framed radius (viser's 75 deg vertical field of view, margin)
 
 
 def experiment_view(scene: list[dict], pad: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """Camera position and look-at that frame the task's objects (every scene object but the
-    floor and the table) and the pad, seen from the front right and above; the names framed.
+    floor and the table) and the pad, seen from the side and a little above; the names framed.
     Each object counts as a sphere of its largest half-size about its position; the pad as a
     point. Without objects (a table task) the pad and the table's top centre are framed."""
     pts, radii, names = [], [], []
@@ -413,7 +422,7 @@ class CameraPanel:
         if name == "Contact close-up":
             self.scene.set_follow(True)
             return
-        self.scene.set_follow(False)
+        self.scene.set_follow(False, ghosted=name == EXPERIMENT)
         if name == EXPERIMENT:
             pad = None if self._rec is None else np.asarray(self._rec["p_s"], float)
             pos, look, names = experiment_view(self.scene.shared.scene, pad)
