@@ -1,8 +1,9 @@
 """Setpoints: one slider (with its number box) per s_des component, with units and ranges.
 
-A change is sent when the operator lets go of the slider or stops typing in its number box
-(``Bound``: quiet for 0.35 s), never while dragging, and the widget is not overwritten from
-the live state while it is being edited. An unused setpoint ('-' in the papers' tables) shows as
+A slider's change is sent when the operator lets go of it or holds it still (``Bound``: quiet
+for 0.35 s), never while dragging; its number box commits on Enter or when left, never per
+keystroke (``panels.commit_inputs``). The widget is not overwritten from the live state while
+it is being edited. An unused setpoint ('-' in the papers' tables) shows as
 "(unused)" in its label and keeps the slider at the middle of its range.
 """
 from __future__ import annotations
