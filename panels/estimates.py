@@ -27,7 +27,6 @@ import cv2
 import numpy as np
 
 from console.law import estimators
-
 from console.tasks import task_metrics, task_metrics_zmp, terrain_metrics
 from panels.common import Text, set_jpeg
 
