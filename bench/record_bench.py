@@ -26,6 +26,15 @@ from pathlib import Path
 
 import numpy as np
 
+from console.cli import backend_factory
+from console.recording.convert import Converter
+from console.recording.headless import LoopPublisher
+from console.recording.sinks import FoxgloveBridge
+from console.runtime.loop import ControlLoop
+from console.runtime.shm import TIMING_CAPACITY, Channels, RecordRing
+from console.tasks.presets import load_preset
+from panels.server import Console, pick_port, start_control, stop_control
+
 TICK = os.sysconf("SC_CLK_TCK")
 
 
@@ -44,12 +53,6 @@ def _stats(late: np.ndarray) -> dict:
 
 def micro(reps: int = 15) -> int:
     """The per-record costs, best of ``reps``: the headless hook, a tick, the conversion."""
-    from console.cli import backend_factory
-    from console.runtime.loop import ControlLoop
-    from console.tasks.presets import load_preset
-    from console.recording.convert import Converter
-    from console.recording.headless import LoopPublisher
-    from console.runtime.shm import RecordRing
 
     class Block:  # a ring nobody drains
         def __init__(self):
@@ -95,12 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.micro:
         return micro()
 
-    import viser
+    import viser  # lazy: the server is started only by the console-cost pass
 
-    from console.cli import backend_factory
-    from console.recording.sinks import FoxgloveBridge
-    from console.runtime.shm import TIMING_CAPACITY, Channels
-    from panels.server import Console, pick_port, start_control, stop_control
 
     if a.window * 1000 > TIMING_CAPACITY:
         print(f"--window must be at most {TIMING_CAPACITY / 1000:.0f} s (the timing ring)", file=sys.stderr)
