@@ -9,8 +9,12 @@ from __future__ import annotations
 
 from console.law.impedance import ImpedanceParams
 from console.model.jacobian import TWIST_NAMES
-from console.law.servo import GAIN_LIMITS
+from console.law.servo import GAIN_LIMITS, ServoGains
 from panels.common import Bound
+
+# the fields show the law's defaults until the loop's own values arrive (one home: console/law/)
+_IMP = ImpedanceParams()
+_GAINS = ServoGains()
 
 UNITS_KP = {"x": "mm/unit", "y": "mm/unit", "z": "mm/N", "w_x": "rad/unit", "w_y": "rad/unit", "w_z": "rad/rad"}
 
@@ -33,15 +37,15 @@ class GainsPanel:
         gui.add_markdown(f"Impedance: k_trans [{L['k_trans'][0]:g}, {L['k_trans'][1]:g}] N/m, "
                          f"k_rot [{L['k_rot'][0]:g}, {L['k_rot'][1]:g}] Nm/rad, damping ratio zeta "
                          f"[{L['zeta'][0]:g}, {L['zeta'][1]:g}] (D = 2 zeta sqrt(K Lambda), translation and rotation).")
-        self.k_trans = Bound(gui.add_number("stiffness translation [N/m]", initial_value=1000.0, step=1.0),
+        self.k_trans = Bound(gui.add_number("stiffness translation [N/m]", initial_value=_IMP.k_trans, step=1.0),
                              lambda v: ctx.send({"op": "impedance", "k_trans": float(v)}))
-        self.k_rot = Bound(gui.add_number("stiffness rotation [Nm/rad]", initial_value=50.0, step=0.1),
+        self.k_rot = Bound(gui.add_number("stiffness rotation [Nm/rad]", initial_value=_IMP.k_rot, step=0.1),
                            lambda v: ctx.send({"op": "impedance", "k_rot": float(v)}))
-        self.zeta = Bound(gui.add_number("damping ratio zeta [-]", initial_value=0.7, step=0.01),
+        self.zeta = Bound(gui.add_number("damping ratio zeta [-]", initial_value=_IMP.zeta, step=0.01),
                           lambda v: ctx.send({"op": "impedance", "zeta": float(v)}))
-        self.max_step_mm = Bound(gui.add_number("step limit [mm/servo tick]", initial_value=0.5, step=0.01),
+        self.max_step_mm = Bound(gui.add_number("step limit [mm/servo tick]", initial_value=_GAINS.max_step_mm, step=0.01),
                                  lambda v: ctx.send({"op": "gains", "max_step_mm": float(v)}))
-        self.max_step_rad = Bound(gui.add_number("step limit [rad/servo tick]", initial_value=0.01, step=0.001),
+        self.max_step_rad = Bound(gui.add_number("step limit [rad/servo tick]", initial_value=_GAINS.max_step_rad, step=0.001),
                                   lambda v: ctx.send({"op": "gains", "max_step_rad": float(v)}))
         self.message = gui.add_markdown("")
 
