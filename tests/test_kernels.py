@@ -178,3 +178,66 @@ def test_damping_and_projector_pseudo_inverse_matches_numpy_pinv():
         np.testing.assert_allclose(Lam, Lam_ref, atol=1e-9 * np.abs(Lam_ref).max())
         np.testing.assert_allclose(Nt, np.eye(7) - J.T @ Lam_ref @ J @ Minv, atol=1e-9)
         assert np.isfinite(D).all() and np.allclose(D, D.T, atol=1e-9)
+
+
+def test_fast_exp_within_one_ulp_of_math_exp():
+    """console/model/fastexp.py: the vectorised exp against the C library's, over its domain, at
+    its edges (0 below -708, NaN stays NaN) and in chunks shorter than the array."""
+    import math
+
+    from console.model import fastexp
+
+    rng = np.random.default_rng(12)
+    x = np.concatenate([-rng.uniform(0, 708, 5000), rng.uniform(-1, 1, 2000), rng.uniform(0, 709, 500),
+                        -np.logspace(-300, 2, 200), [0.0, -0.0, -708.0, 709.0, -708.5, -1e4, -np.inf, np.nan]])
+    out, bits = np.zeros(x.size), np.zeros(333, dtype=np.int64)
+    fastexp.exp_into(x, out, bits)
+    want = np.array([math.exp(v) if v >= -708.0 else 0.0 for v in x[:-1]] + [np.nan])
+    ok = np.isfinite(want) & (want > 0)
+    assert (np.abs(out[ok] - want[ok]) <= np.spacing(want[ok])).all()  # within one ulp
+    assert (out[x < -708.0] == 0.0).all() and np.isnan(out[-1])
+    np.testing.assert_allclose(fastexp.exp_ref(x[:-1]), want[:-1], rtol=4e-16, atol=0)
+
+
+def _layout_inputs(lay, rng):
+    """Readings of ``lay`` for the kernel tests: random sparse and dense, every taxel saturated,
+    nothing, one taxel, one row, a smooth blob (in the layout's unit, inversion applied)."""
+    lo, hi = lay.value_range
+    n = lay.n_taxels
+    P = lay.positions_mm
+    grey = [rng.uniform(0, 1, n) * (rng.random(n) < 0.3), rng.uniform(0, 1, n), np.ones(n), np.zeros(n),
+            np.eye(n)[n // 2] * 0.7, (np.abs(P[:, 1] - P[:, 1].min()) < 1e-9) * 0.5,
+            0.9 * np.exp(-((P - P.mean(axis=0) - 1.3) ** 2).sum(axis=1) / (2 * 3.0**2)),
+            rng.uniform(-0.2, 1.2, n)]  # out of range too: clipped
+    for g in grey:
+        r = g * (hi - lo)
+        yield ((hi - r) if lay.inverted else (lo + r)).reshape(lay.shape)
+
+
+@pytest.mark.parametrize("pixel", [2.5, 1.0, 0.5])
+def test_gaussian_image_kernel_matches_reference_on_every_layout(pixel):
+    """console/model/gaussian_image.py: the compiled image (pressed taxels only, vectorised exp,
+    one BLAS product) and barycentre equal the plain numpy formulas to round-off, on every
+    shipped layout (static/layouts/), for random and structured readings."""
+    from console.model.gaussian_image import GaussianImageParams, GaussianImager
+    from console.model.layout import layout_names, load_layout
+
+    rng = np.random.default_rng(13)
+    names = layout_names()
+    assert len(names) >= 3
+    out = np.zeros(3)
+    for name in names:
+        lay = load_layout(name)
+        im = GaussianImager(lay, GaussianImageParams(pixel_mm=pixel))
+        d = np.linalg.norm(lay.positions_mm[:, None] - lay.positions_mm[None], axis=-1)
+        for r in _layout_inputs(lay, rng):
+            img = im.image(r)
+            want = im.image_ref(r)
+            np.testing.assert_allclose(img, want, rtol=1e-12, atol=1e-11, err_msg=name)
+            grey = lay.grey(r)
+            assert im.n_pressed == np.count_nonzero(grey)
+            np.testing.assert_array_equal(im.grey, grey)
+            np.testing.assert_allclose(im.sigma, im.sigma0 + (im.neighbour_weights * d / 255.0) @ grey,
+                                       rtol=1e-13, atol=0)
+            np.testing.assert_allclose(im.barycentre(img, out), im.barycentre_ref(img), rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(im.features(r, out), im.barycentre_ref(want), rtol=1e-10, atol=1e-10)

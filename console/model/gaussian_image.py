@@ -17,10 +17,15 @@ become one grey-level image on a common pixel grid (``GaussianImageParams.pixel_
    its 2.5 mm pixel whatever the pixel size), barycentre ``S_x = sum I x / sum I``,
    ``S_y = sum I y / sum I`` (mm in {s}).
 
-Vectorised and allocation-free per frame: the Gaussians are separable, so the image is one
-matrix product ``E_y^T diag(v) E_x`` of per-taxel row and column factors; neighbours, squared
-distances to the pixel rows and columns and every buffer are computed once per layout
-(``GaussianImager``). ``tactile-console bench`` / ``python -m bench.gauss_bench`` time it.
+Compiled and allocation-free per frame (``gaussian_image_kernel``, ``barycentre_kernel``): the
+Gaussians are separable, ``exp(-((x - x_i)^2 + (y - y_i)^2) / (2 sigma_i^2)) = e_x,i(x) e_y,i(y)``,
+so the image is the sum over the *pressed* taxels (v_i != 0; the others add exactly nothing) of
+the outer products ``v_i e_y,i e_x,i^T``: one row and one column of exponentials per pressed
+taxel (``console/model/fastexp.py``, vectorised) and one multiply-add per pixel and pressed
+taxel. Neighbour lists, squared distances to the pixel rows and columns and every buffer are
+computed once per layout (``GaussianImager``). ``image_ref`` and ``barycentre_ref`` are the plain
+numpy formulas the tests hold the kernels to; ``tactile-console bench``, ``python -m
+bench.gauss_bench`` and ``python -m bench.kernels_bench`` time it.
 """
 from __future__ import annotations
 
@@ -30,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from console.model import fastexp
 from console.model.layout import SensorLayout, load_layout
 
 REFERENCE_PIXEL_MM = 2.5  # S_m is expressed at the paper's pixel size
@@ -99,17 +105,28 @@ class GaussianImager:
         k = min(prm.k, max(n - 1, 0))
         self.k = k
         self.neighbour_weights = knn_weights(d, k)  # (n, n), rows sum to 1 (0 for a lone taxel)
-        self._W = self.neighbour_weights * np.where(np.isfinite(d), d, 0.0) / 255.0  # sigma_i - sigma_0,i = W v
+        # sigma_i - sigma_0,i = sum_j W_ij v_j (step 2) as neighbour lists, j ascending
+        W = self.neighbour_weights * np.where(np.isfinite(d), d, 0.0) / 255.0
+        rows = [np.flatnonzero(W[i]) for i in range(n)]
+        self._nb_start = np.cumsum([0] + [len(j) for j in rows]).astype(np.int64)
+        self._nb_idx = np.concatenate([np.zeros(0, np.int64)] + [j.astype(np.int64) for j in rows])
+        self._nb_w = np.concatenate([np.zeros(0)] + [W[i, j] for i, j in enumerate(rows)])
         d1 = d.min(axis=1) if n > 1 else np.full(n, lay.pitch_mm)
         self.sigma0 = prm.sigma_floor * d1
-        self._dx2 = -0.5 * (self.xs[None, :] - pos[:, 0:1]) ** 2  # (n, nx): -(x - x_i)^2 / 2
-        self._dy2 = np.ascontiguousarray(-0.5 * (self.ys[:, None] - pos[None, :, 1]) ** 2)  # (ny, n)
+        self._dx2 = np.ascontiguousarray(-0.5 * (self.xs[None, :] - pos[:, 0:1]) ** 2)  # (n, nx): -(x - x_i)^2 / 2
+        self._dy2 = np.ascontiguousarray(-0.5 * (self.ys[None, :] - pos[:, 1:2]) ** 2)  # (n, ny): -(y - y_i)^2 / 2
         self._pix_scale = (a / REFERENCE_PIXEL_MM) ** 2
+        lo_v, hi_v = lay.value_range
+        self._grey_lo, self._grey_hi, self._grey_scale = float(lo_v), float(hi_v), 255.0 / (hi_v - lo_v)
         # per-frame buffers
         self.grey = np.zeros(n)
         self.sigma = np.zeros(n)
-        self._ex = np.zeros((n, nx))
-        self._ey = np.zeros((ny, n))
+        self.pressed = np.zeros(n, dtype=np.int64)  # the first n_pressed: taxels with v_i != 0
+        self.n_pressed = 0
+        self._args = np.zeros(n * (nx + ny))  # the exponents of ex, then of ey, pressed taxels in turn
+        self._ex = np.zeros((n, nx))  # row p: e_x of the p-th pressed taxel
+        self._ey = np.zeros((n, ny))  # row p: v_i e_y of the p-th pressed taxel
+        self._bits = np.zeros(1024, dtype=np.int64)
         self.img = np.zeros((ny, nx))
         self._col = np.zeros(nx)
         self._row = np.zeros(ny)
@@ -119,18 +136,18 @@ class GaussianImager:
         """Readings (the layout's shape or flat, in its unit) -> the image (ny, nx), grey levels
         0..255, row r at y = ``ys[r]`` (increasing y), column c at x = ``xs[c]``. The returned
         array is this imager's buffer, overwritten by the next call."""
-        r = np.asarray(readings)
+        r = np.asarray(readings, dtype=float)
         if r.size != self.n:
             raise ValueError(f"layout {self.layout.name}: {r.size} readings, expected {self.n}")
-        v = self.layout.grey(r, self.grey)
-        gauss_factors(v, self._W, self.sigma0, self._dx2, self._dy2, self.sigma, self._ex, self._ey)
-        np.matmul(self._ey, self._ex, out=self.img)  # sum_i v_i e_y,i(y) e_x,i(x)
-        np.minimum(self.img, 255.0, out=self.img)
+        self.n_pressed = gaussian_image_kernel(
+            r.reshape(-1), self._grey_lo, self._grey_hi, self._grey_scale, self.layout.inverted, self.sigma0,
+            self._nb_start, self._nb_idx, self._nb_w, self._dx2, self._dy2, self.grey, self.sigma,
+            self.pressed, self._args, self._ex, self._ey, self._bits, self.img)
         return self.img
 
     def image_ref(self, readings: np.ndarray) -> np.ndarray:
         """The plain formula (one Gaussian per taxel summed on the pixel grid, neighbours by a
-        fresh sort), for tests of the vectorised ``image``."""
+        fresh sort), for tests of the compiled ``image``."""
         lay, prm = self.layout, self.params
         pos = lay.positions_mm
         lo, hi = lay.value_range
@@ -155,17 +172,19 @@ class GaussianImager:
         """(S_x, S_y, S_m) of an image of this grid (default the last one) into ``out`` (3,):
         S_x, S_y in mm ({s}; (0, 0) for an empty image), S_m grey levels at 2.5 mm pixels."""
         img = self.img if img is None else img
+        if img.shape != self.shape:
+            raise ValueError(f"image of shape {img.shape}, this grid is {self.shape}")
         out = np.zeros(3) if out is None else out
-        img.sum(axis=0, out=self._col)
-        img.sum(axis=1, out=self._row)
-        total = float(self._col.sum())
-        if total > 0.0:
-            out[0] = float(self._col @ self.xs) / total
-            out[1] = float(self._row @ self.ys) / total
-        else:
-            out[0] = out[1] = 0.0
-        out[2] = total * self._pix_scale
+        barycentre_kernel(img, self.xs, self.ys, self._pix_scale, self._col, self._row, out)
         return out
+
+    def barycentre_ref(self, img: np.ndarray) -> np.ndarray:
+        """The numpy formula of ``barycentre`` (step 4), for the tests of the kernel."""
+        col, row = img.sum(axis=0), img.sum(axis=1)
+        total = float(col.sum())
+        if total > 0.0:
+            return np.array([float(col @ self.xs) / total, float(row @ self.ys) / total, total * self._pix_scale])
+        return np.array([0.0, 0.0, total * self._pix_scale])
 
     def features(self, readings: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Readings -> (S_x, S_y, S_m) (docs/method.md §7), into ``out`` (3,) if given."""
@@ -178,29 +197,110 @@ class GaussianImager:
 
 
 @njit(cache=True)
-def gauss_factors(v, W, sigma0, dx2, dy2, sigma, ex, ey):
-    """Compiled: sigma = sigma0 + W v (step 2), ex[i, c] = exp(dx2[i, c] / sigma_i^2) and
-    ey[r, i] = v_i exp(dy2[r, i] / sigma_i^2) (step 3's separable factors; dx2, dy2 hold
-    -(x - x_i)^2 / 2 and -(y - y_i)^2 / 2). In place, no allocation; ``image_ref`` is the
-    plain formula."""
-    n = v.shape[0]
+def gaussian_image_kernel(r, lo, hi, scale, inverted, sigma0, nb_start, nb_idx, nb_w, dx2, dy2,
+                          grey, sigma, pressed, args, ex, ey, bits, img):
+    """Steps 1-3 compiled, in place, no allocation; returns how many taxels are pressed.
+
+    grey[i] = v_i (step 1); sigma[i] = sigma0[i] + sum over the neighbour list of i (``nb_start``,
+    ``nb_idx``, ``nb_w``: W_ij = w_ij d(i, j) / 255) of W_ij v_j (step 2); ``pressed`` lists the
+    taxels with v_i != 0 and, for the p-th of them, ex[p] = exp(dx2[i] / sigma_i^2),
+    ey[p] = v_i exp(dy2[i] / sigma_i^2) (``dx2``, ``dy2``: -(x - x_i)^2 / 2, -(y - y_i)^2 / 2 at
+    the pixel columns and rows; ``args``: their exponents, flat, work space); then
+    img = min(255, sum_p ey[p] ex[p]^T) (step 3). A taxel with v_i = 0 adds exactly 0 to every
+    pixel, so leaving it out changes nothing; a NaN reading counts as pressed and makes the
+    image NaN, as the formula does. (19 arguments, not 20: CPython 3.11 files a freed 20-tuple
+    on a free list it never takes from, so a 20-argument call keeps 200 bytes per call, up to
+    2000 calls, until a full collection.)"""
+    n = r.shape[0]
+    for i in range(n):
+        v = (hi - r[i]) * scale if inverted else (r[i] - lo) * scale
+        if v < 0.0:  # comparisons: a NaN stays NaN (as np.clip)
+            v = 0.0
+        elif v > 255.0:
+            v = 255.0
+        grey[i] = v
+    m = 0
     for i in range(n):
         s = sigma0[i]
-        for j in range(n):
-            s += W[i, j] * v[j]
+        for t in range(nb_start[i], nb_start[i + 1]):
+            s += nb_w[t] * grey[nb_idx[t]]
         sigma[i] = s
-        inv = 1.0 / (s * s)
-        for c in range(dx2.shape[1]):
-            ex[i, c] = math.exp(dx2[i, c] * inv)
-        for r in range(dy2.shape[0]):
-            ey[r, i] = v[i] * math.exp(dy2[r, i] * inv)
+        if grey[i] != 0.0:
+            pressed[m] = i
+            m += 1
+    ny, nx = img.shape
+    ax, ay = args[:m * nx], args[m * nx:m * (nx + ny)]
+    for p in range(m):
+        i = pressed[p]
+        inv = 1.0 / (sigma[i] * sigma[i])
+        for x in range(nx):
+            ax[p * nx + x] = dx2[i, x] * inv
+        for y in range(ny):
+            ay[p * ny + y] = dy2[i, y] * inv
+    fastexp.exp_into(ax, ex.reshape(ex.size)[:m * nx], bits)  # every exponential in two long runs
+    fastexp.exp_into(ay, ey.reshape(ey.size)[:m * ny], bits)
+    for p in range(m):
+        v = grey[pressed[p]]
+        for y in range(ny):
+            ey[p, y] = v * ey[p, y]
+    if m == 0:
+        img[:, :] = 0.0
+    else:
+        np.dot(ey[:m].T, ex[:m], img)  # sum_p ey[p] ex[p]^T: one BLAS product, into img
+    for y in range(ny):
+        for x in range(nx):
+            if img[y, x] > 255.0:
+                img[y, x] = 255.0
+    return m
+
+
+@njit(cache=True)
+def barycentre_kernel(img, xs, ys, pix_scale, col, row, out):
+    """Step 4 compiled: column sums into ``col``, row sums into ``row``, and
+    out = (sum col x / total, sum row y / total, total pix_scale) ((0, 0) for an empty image)."""
+    ny, nx = img.shape
+    for x in range(nx):
+        col[x] = 0.0
+    for y in range(ny):
+        s0 = s1 = s2 = s3 = 0.0  # four partial sums: no chain of dependent adds
+        x = 0
+        while x + 4 <= nx:
+            v0, v1, v2, v3 = img[y, x], img[y, x + 1], img[y, x + 2], img[y, x + 3]
+            col[x] += v0
+            col[x + 1] += v1
+            col[x + 2] += v2
+            col[x + 3] += v3
+            s0 += v0
+            s1 += v1
+            s2 += v2
+            s3 += v3
+            x += 4
+        while x < nx:
+            col[x] += img[y, x]
+            s0 += img[y, x]
+            x += 1
+        row[y] = (s0 + s1) + (s2 + s3)
+    total = 0.0
+    sx = 0.0
+    for x in range(nx):
+        total += col[x]
+        sx += col[x] * xs[x]
+    sy = 0.0
+    for y in range(ny):
+        sy += row[y] * ys[y]
+    if total > 0.0:
+        out[0] = sx / total
+        out[1] = sy / total
+    else:
+        out[0] = out[1] = 0.0
+    out[2] = total * pix_scale
 
 
 def warm_up() -> None:
-    """Load the compiled kernel before a paced loop starts."""
-    z = np.zeros(1)
-    gauss_factors(z, np.zeros((1, 1)), np.ones(1), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1),
-                  np.zeros((1, 1)), np.zeros((1, 1)))
+    """Load the compiled kernels before a paced loop starts."""
+    fastexp.warm_up()
+    lay = load_layout("tekscan-4x4")
+    GaussianImager(lay).features(np.linspace(0.0, 1.0, lay.n_taxels), np.zeros(3))
 
 
 def knn_weights(d: np.ndarray, k: int, tol: float = 1e-6) -> np.ndarray:
