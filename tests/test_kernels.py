@@ -241,3 +241,117 @@ def test_gaussian_image_kernel_matches_reference_on_every_layout(pixel):
                                        rtol=1e-13, atol=0)
             np.testing.assert_allclose(im.barycentre(img, out), im.barycentre_ref(img), rtol=1e-12, atol=1e-12)
             np.testing.assert_allclose(im.features(r, out), im.barycentre_ref(want), rtol=1e-10, atol=1e-10)
+
+
+def test_gravity_kernel_matches_pinocchio():
+    """console/model/chain.py: g(q) from the chain's transforms equals Pinocchio's
+    computeGeneralizedGravity over the joint ranges."""
+    from console.model import chain, robot
+
+    m = robot.controller_model()
+    d = m.createData()
+    ch = chain.SerialChain.from_model(m, m.getFrameId(robot.SENSOR_FRAME))
+    T, p, R, J, g = np.zeros((7, 4, 4)), np.zeros(3), np.zeros((3, 3)), np.zeros((6, 7)), np.zeros(7)
+    rng = np.random.default_rng(14)
+    for _ in range(300):
+        q = rng.uniform(robot.Q_MIN, robot.Q_MAX)
+        chain.fk_jacobian(q, ch.M, ch.M_s, T, p, R, J)
+        chain.gravity_torque(T, ch.mass_com, ch.gravity, g)
+        np.testing.assert_allclose(g, chain.gravity_torque_ref(m, d, q), rtol=0, atol=1e-11)
+
+
+def test_jacobi_eigh_matches_numpy():
+    """console/model/symeig.py: eigenvalues equal LAPACK's to round-off of the largest, the
+    vectors are orthonormal and rebuild the matrix; well and ill conditioned, singular,
+    repeated and indefinite spectra, 6 x 6 and 7 x 7."""
+    from console.model import symeig
+
+    rng = np.random.default_rng(15)
+    for k in range(500):
+        n = 7 if k % 4 == 0 else 6
+        Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+        lam = [rng.uniform(0.1, 10, n), 10.0 ** rng.uniform(-12, 3, n), np.r_[0.0, 0.0, rng.uniform(1, 2, n - 2)],
+               np.r_[np.ones(3), rng.uniform(1, 2, n - 3)], rng.normal(size=n)][k % 5]
+        A = (Q * lam) @ Q.T
+        A = 0.5 * (A + A.T)
+        w, V = np.zeros(n), np.zeros((n, n))
+        symeig.jacobi_eigh(A.copy(), w, V)
+        w0, _ = symeig.jacobi_eigh_ref(A)
+        scale = np.abs(w0).max()
+        np.testing.assert_allclose(w, w0, rtol=0, atol=1e-14 * scale)
+        np.testing.assert_allclose(V.T @ V, np.eye(n), rtol=0, atol=1e-14)
+        np.testing.assert_allclose((V * w) @ V.T, A, rtol=0, atol=1e-14 * scale)
+    w, V = np.zeros(3), np.zeros((3, 3))
+    symeig.jacobi_eigh(np.diag([3.0, 1.0, 2.0]), w, V)  # already diagonal: sorted, no rotation
+    np.testing.assert_array_equal(w, [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(np.abs(V), [[0, 0, 1], [1, 0, 0], [0, 1, 0]])
+
+
+def test_damping_and_projector_kernel_matches_numpy():
+    """console/law/impedance.py: the compiled D, N^T and Lambda (Jacobi, upper triangle of M^-1)
+    equal the numpy ones, at random postures and at the singular stretched-out one."""
+    from console.model import robot
+
+    m = robot.controller_model()
+    d = m.createData()
+    imp = impedance.CartesianImpedance(m, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN, robot.Q_MAX, robot.Q_HOME)
+    rng = np.random.default_rng(16)
+    lower = np.tril_indices(7, -1)
+    D, Nt, Lam = np.zeros((6, 6)), np.zeros((7, 7)), np.zeros((6, 6))
+    work = (np.zeros((6, 7)), np.zeros((6, 7)), np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6))
+    for k in range(60):
+        q = np.zeros(7) if k == 0 else rng.uniform(robot.Q_MIN, robot.Q_MAX)
+        K = np.r_[np.full(3, rng.uniform(50, 5000)), np.full(3, rng.uniform(2, 300))]
+        J = imp.kinematics(q, np.zeros(7)).J
+        Minv = pin.computeMinverse(m, d, q)
+        impedance.damping_and_projector_kernel(J, Minv, K, 0.7, D, Nt, Lam, *work)  # upper triangle only
+        Minv[lower] = Minv.T[lower]
+        D0, Nt0, Lam0 = impedance.damping_and_projector(J, Minv, K, 0.7)
+        # round-off grows with the conditioning of J M^-1 J^T (both sides are equally exposed);
+        # the singular posture: pseudo-inverse, as the existing pinv test's tolerance
+        w = np.linalg.eigvalsh(J @ Minv @ J.T)
+        tol = 1e-9 if k == 0 else 100 * np.finfo(float).eps * w[-1] / w[0]
+        np.testing.assert_allclose(Lam, Lam0, rtol=0, atol=tol * np.abs(Lam0).max())
+        np.testing.assert_allclose(D, D0, rtol=0, atol=tol * np.abs(D0).max())
+        np.testing.assert_allclose(Nt, Nt0, rtol=0, atol=max(tol, 1e-12) * np.abs(Nt0).max())
+
+
+def test_impedance_tick_matches_reference():
+    """console/law/impedance.py: one compiled tick (packed buffers, gravity from the chain)
+    equals the numpy reference of eq. 1 with Pinocchio's kinematics and gravity, with and
+    without gravity, near the limits, saturated, and after the posture is changed."""
+    from console.model import chain, robot
+
+    m = robot.controller_model()
+    d = m.createData()
+    fid = m.getFrameId(robot.SENSOR_FRAME)
+    rng = np.random.default_rng(17)
+    for gravity in (True, False):
+        imp = impedance.CartesianImpedance(m, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN, robot.Q_MAX,
+                                           robot.Q_HOME, impedance.ImpedanceParams(gravity=gravity))
+        pin_path = impedance.CartesianImpedance(m, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN, robot.Q_MAX,
+                                                robot.Q_HOME, impedance.ImpedanceParams(gravity=gravity))
+        pin_path._chain = None  # the same law through Pinocchio
+        for k in range(200):
+            q = rng.uniform(robot.Q_MIN, robot.Q_MAX)
+            if k % 5 == 0:
+                q = robot.Q_MIN + rng.uniform(0.0, 0.2, 7)  # inside the limit springs' margin
+            qd = rng.normal(size=7)
+            if k == 100:
+                imp.q_posture = pin_path.q_posture = rng.uniform(robot.Q_MIN, robot.Q_MAX)
+            if k == 150:
+                imp.tau_max = pin_path.tau_max = np.full(7, 2.0)  # saturated from here on
+            kin = imp.kinematics(q, qd)
+            p_des = kin.p + rng.normal(size=3) * 0.01
+            R_des = pin.exp3(rng.normal(size=3) * 0.1) @ kin.R
+            tau = imp.torque(q, qd, p_des, R_des).copy()
+            pin_path.kinematics(q, qd)
+            np.testing.assert_allclose(tau, pin_path.torque(q, qd, p_des, R_des), rtol=0, atol=1e-9)
+            p, R, J = chain.fk_jacobian_ref(m, d, fid, q)
+            g = chain.gravity_torque_ref(m, d, q) if gravity else np.zeros(7)
+            want = impedance.impedance_torque_ref(p_des, R_des, p, R, J, J @ qd, imp.K, imp.D, imp.Nt, imp.q_posture,
+                                                  imp.params.k_null, imp.params.d_null, q, qd, g, imp.q_min + 0.15,
+                                                  imp.q_max - 0.15, imp.params.k_limit, imp.tau_max)
+            np.testing.assert_allclose(tau, want, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(kin.xdot, J @ qd, rtol=0, atol=1e-12)
+        assert np.abs(tau).max() <= 2.0

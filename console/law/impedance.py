@@ -23,8 +23,19 @@ default) to keep the 1 kHz tick cheap. The rubber cover's compliance (d = C f) a
 with K and needs no term here: with x_des = x the commanded wrench is zero whatever the cover's
 deflection.
 
-Compiled kernel ``impedance_torque`` (numba) beside its numpy reference ``impedance_torque_ref``;
-the damping and projector are numpy (``damping_and_projector``), run at the slow rate.
+Compiled kernels beside their numpy references, no allocation per tick:
+
+- ``impedance_torque`` (eq. 1) beside ``impedance_torque_ref``;
+- ``impedance_tick``: one call per tick, g(q) from the chain's own transforms
+  (``console/model/chain.py`` ``gravity_torque``, no Pinocchio call) and eq. 1, the arrays packed
+  in a few buffers (a numba call costs some 50 ns per array argument);
+- ``kinematics_tick``: pose, Jacobian and twist of {s} in one call;
+- ``damping_and_projector_kernel`` beside ``damping_and_projector`` (numpy): D, N^T and Lambda at
+  the slow rate, with the compiled Jacobi eigen-decomposition (``console/model/symeig.py``)
+  instead of two LAPACK calls.
+
+For a model that is not a chain of revolute-z joints the same eq. 1 runs with Pinocchio's
+kinematics and gravity.
 """
 from __future__ import annotations
 
@@ -34,7 +45,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from console.model import chain, so3
+from console.model import chain, so3, symeig
 
 
 @dataclass
@@ -60,12 +71,42 @@ class ImpedanceParams:
 
 @dataclass
 class Kinematics:
-    """The controller's view of the arm at one tick (filled in place)."""
+    """The controller's view of the arm at one tick (filled in place). ``packed(n)`` makes
+    p, R, J, xdot and the chain's joint transforms T (n x 4 x 4) views of one buffer ``buf``
+    (``kinematics_views``), which a compiled tick takes as one argument."""
 
     p: np.ndarray = field(default_factory=lambda: np.zeros(3))
     R: np.ndarray = field(default_factory=lambda: np.eye(3))
     J: np.ndarray = field(default_factory=lambda: np.zeros((6, 7)))
     xdot: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    buf: np.ndarray | None = None
+    T: np.ndarray | None = None
+
+    @classmethod
+    def packed(cls, n: int) -> "Kinematics":
+        buf = np.zeros(18 + 22 * n)
+        p, R, J, xdot, T = kinematics_views(buf, n)
+        R[:] = np.eye(3)
+        return cls(p=p, R=R, J=J, xdot=xdot, buf=buf, T=T)
+
+
+@njit(cache=True)
+def kinematics_views(buf, n):
+    """(p, R, J, xdot, T) views of a ``Kinematics.packed`` buffer (18 + 22 n)."""
+    return (buf[0:3], buf[3:12].reshape((3, 3)), buf[12:12 + 6 * n].reshape((6, n)), buf[12 + 6 * n:18 + 6 * n],
+            buf[18 + 6 * n:18 + 22 * n].reshape((n, 4, 4)))
+
+
+@njit(cache=True)
+def controller_views(ctl, n):
+    """(K, D, Nt, joint, tau, err, wrench, tau0, g, Re) views of a controller's buffer
+    (63 + n^2 + 7 n): K (6), D (6 x 6), N^T (n x n), joint (4 x n: q_posture, q_lo, q_hi,
+    tau_max), tau (n), then the tick's work: err, wrench (6), tau0, g (n), Re (3 x 3)."""
+    a = 42 + n * n
+    return (ctl[0:6], ctl[6:42].reshape((6, 6)), ctl[42:a].reshape((n, n)), ctl[a:a + 4 * n].reshape((4, n)),
+            ctl[a + 4 * n:a + 5 * n], ctl[a + 5 * n:a + 5 * n + 6], ctl[a + 5 * n + 6:a + 5 * n + 12],
+            ctl[a + 5 * n + 12:a + 6 * n + 12], ctl[a + 6 * n + 12:a + 7 * n + 12],
+            ctl[a + 7 * n + 12:a + 7 * n + 21].reshape((3, 3)))
 
 
 # -- the slow part: damping and null-space projector (numpy, 50 Hz) -------------------------------
@@ -87,6 +128,58 @@ def damping_and_projector(J: np.ndarray, Minv: np.ndarray, K: np.ndarray, zeta: 
     D = 2.0 * zeta * (s[:, None] * root * s[None, :])
     Nt = np.eye(J.shape[1]) - J.T @ Lam @ JM
     return D, Nt, Lam
+
+
+@njit(cache=True)
+def damping_and_projector_kernel(J, Minv, K, zeta, D, Nt, Lam, JM, LJM, A, V, w):
+    """``damping_and_projector`` compiled, into D (6 x 6), Nt (n x n), Lam (6 x 6); ``Minv``:
+    M^-1, only its upper triangle read (as ``computeMinverse`` fills it); JM, LJM (6 x n), A, V
+    (6 x 6) and w (6) are work space. Lambda's pseudo-inverse keeps the eigenvalues above
+    1e-15 of the largest, numpy's rule."""
+    m, n = J.shape
+    for i in range(m):  # JM = J M^-1
+        for k in range(n):
+            t = 0.0
+            for j in range(n):
+                t += J[i, j] * (Minv[j, k] if j <= k else Minv[k, j])
+            JM[i, k] = t
+    for i in range(m):  # A = JM J^T
+        for k in range(m):
+            t = 0.0
+            for j in range(n):
+                t += JM[i, j] * J[k, j]
+            A[i, k] = t
+    symeig.jacobi_eigh(A, w, V)
+    top = max(w[m - 1], 0.0)
+    for i in range(m):  # Lam = V diag(1 / w, kept) V^T
+        for k in range(m):
+            t = 0.0
+            for j in range(m):
+                if w[j] > 1e-15 * top:
+                    t += V[i, j] * V[k, j] / w[j]
+            Lam[i, k] = t
+    for i in range(m):  # Lam / (s s^T), s = sqrt(K), then its square root
+        for k in range(m):
+            A[i, k] = Lam[i, k] / (np.sqrt(K[i]) * np.sqrt(K[k]))
+    symeig.jacobi_eigh(A, w, V)
+    for i in range(m):
+        for k in range(m):
+            t = 0.0
+            for j in range(m):
+                t += V[i, j] * V[k, j] * np.sqrt(max(w[j], 0.0))
+            D[i, k] = 2.0 * zeta * (np.sqrt(K[i]) * t * np.sqrt(K[k]))
+    for i in range(m):  # LJM = Lam J M^-1
+        for b in range(n):
+            t = 0.0
+            for k in range(m):
+                t += Lam[i, k] * JM[k, b]
+            LJM[i, b] = t
+    for a in range(n):  # Nt = I - J^T LJM
+        for b in range(n):
+            t = 0.0
+            for i in range(m):
+                t += J[i, a] * LJM[i, b]
+            Nt[a, b] = (1.0 if a == b else 0.0) - t
 
 
 # -- the 1 kHz part: eq. 1 ------------------------------------------------------------------------
@@ -133,14 +226,67 @@ def impedance_torque(p_des, R_des, p, R, J, xdot, K, D, Nt, q_post, k_null, d_nu
         tau[j] = min(max(t, -tau_max[j]), tau_max[j])
 
 
+@njit(cache=True)
+def impedance_tick(p_des, R_des, q, qd, kin, ctl, mass_com, gravity, k_null, d_null, k_limit, near_limits,
+                   use_gravity):
+    """One tick of eq. 1 for a revolute-z chain in one call: g(q) from the joint transforms that
+    ``kinematics_tick`` left in ``kin`` (``chain.gravity_torque``; 0 without ``use_gravity``),
+    then ``impedance_torque``. ``kin``: a ``Kinematics.packed`` buffer; ``ctl``: the
+    controller's buffer (``controller_views``; tau, wrench and g filled). Packed, because a
+    numba call costs some 50 ns per array argument."""
+    n = q.shape[0]
+    p, R, J, xdot, T = kinematics_views(kin, n)
+    K, D, Nt, joint, tau, err, wrench, tau0, g, Re = controller_views(ctl, n)
+    if use_gravity:
+        chain.gravity_torque(T, mass_com, gravity, g)
+    else:
+        g[:] = 0.0
+    impedance_torque(p_des, R_des, p, R, J, xdot, K, D, Nt, joint[0], k_null, d_null, q, qd, g,
+                     near_limits, joint[1], joint[2], k_limit, joint[3], err, wrench, tau0, tau, Re)
+
+
+@njit(cache=True)
+def kinematics_tick(q, qd, M, M_s, kin):
+    """``chain.fk_jacobian`` into a ``Kinematics.packed`` buffer, then xdot = J qd."""
+    n = q.shape[0]
+    p, R, J, xdot, T = kinematics_views(kin, n)
+    chain.fk_jacobian(q, M, M_s, T, p, R, J)
+    for i in range(6):
+        t = 0.0
+        for j in range(n):
+            t += J[i, j] * qd[j]
+        xdot[i] = t
+
+
+@njit(cache=True)
+def limit_band(q, q_min, q_max, margin, q_lo, q_hi, reach):
+    """q_lo = q_min + margin, q_hi = q_max - margin (where the limit springs start); True if
+    some joint is within ``reach`` of that band's edge or beyond it."""
+    near = False
+    for j in range(q.shape[0]):
+        q_lo[j] = q_min[j] + margin
+        q_hi[j] = q_max[j] - margin
+        if q[j] < q_lo[j] + reach or q[j] > q_hi[j] - reach:
+            near = True
+    return near
+
+
 def warm_up() -> None:
     """Load the compiled kernels before a paced loop starts (not as a late tick mid-run)."""
     so3.warm_up()
     chain.warm_up()
+    symeig.warm_up()
     z3, z6, z7, I3 = np.zeros(3), np.zeros(6), np.zeros(7), np.eye(3)
     impedance_torque(z3, I3, z3, I3, np.zeros((6, 7)), z6, z6, np.zeros((6, 6)), np.zeros((7, 7)), z7,
                      0.0, 0.0, z7, z7, z7, False, z7, z7, 0.0, np.ones(7), np.zeros(6), np.zeros(6),
                      np.zeros(7), np.zeros(7), np.zeros((3, 3)))
+    kin, ctl = Kinematics.packed(7), np.zeros(63 + 49 + 49)
+    kinematics_tick(z7, z7, np.tile(np.eye(4), (7, 1, 1)), np.eye(4), kin.buf)
+    impedance_tick(z3, I3, z7, z7, kin.buf, ctl, np.zeros((7, 4)), z3, 0.0, 0.0, 0.0, False, True)
+    limit_band(z7, z7, z7, 0.0, np.zeros(7), np.zeros(7), 0.05)
+    damping_and_projector_kernel(np.eye(6, 7), np.eye(7), np.ones(6), 0.7, np.zeros((6, 6)), np.zeros((7, 7)),
+                                 np.zeros((6, 6)), np.zeros((6, 7)), np.zeros((6, 7)), np.zeros((6, 6)),
+                                 np.zeros((6, 6)), np.zeros(6))
 
 
 class CartesianImpedance:
@@ -156,35 +302,52 @@ class CartesianImpedance:
         self.fid = model.getFrameId(frame)
         try:
             self._chain: chain.SerialChain | None = chain.SerialChain.from_model(model, self.fid)
-            self._chain_T = np.zeros((model.njoints - 1, 4, 4))
         except ValueError:
             self._chain = None
         self.params = params or ImpedanceParams()
         self.params.validate()
         nv = model.nv
-        self.tau_max = np.asarray(tau_max, float)
         self.q_min = np.asarray(q_min, float)
         self.q_max = np.asarray(q_max, float)
-        self.q_posture = np.asarray(q_posture, float).copy()
+        self.kin = Kinematics.packed(nv)
+        # everything the tick reads or writes, in one buffer (``controller_views``)
+        self._ctl = np.zeros(63 + nv * nv + 7 * nv)
+        (self.K, self.D, self.Nt, self._joint, self.tau, self._err, self.wrench, self._tau0, self._g,
+         self._Re) = controller_views(self._ctl, nv)
+        # Nt: N^T, the dynamically consistent null-space projector; wrench: the commanded
+        # Cartesian wrench (before gravity), for monitoring
+        self.Nt[:] = np.eye(nv)
+        self.q_posture = q_posture
+        self.tau_max = tau_max
+        self._q_lo, self._q_hi = self._joint[1], self._joint[2]  # the limit springs' band
+        self._q_lo[:] = self.q_min + self.params.limit_margin
+        self._q_hi[:] = self.q_max - self.params.limit_margin
         self._near_limits = True
-        self._q_lo = self.q_min + self.params.limit_margin
-        self._q_hi = self.q_max - self.params.limit_margin
-        self.kin = Kinematics()
-        self.K = np.zeros(6)
-        self.D = np.zeros((6, 6))
-        self.Nt = np.eye(nv)  # N^T, the dynamically consistent null-space projector
         self.Lambda = np.eye(6)
-        self.tau = np.zeros(nv)
-        self.wrench = np.zeros(6)  # commanded Cartesian wrench (before gravity), for monitoring
-        self._err = np.zeros(6)
-        self._Re = np.zeros((3, 3))
-        self._lower = np.tril_indices(nv, -1)
-        self._tau0 = np.zeros(nv)
+        self._slow_work = (np.zeros((6, nv)), np.zeros((6, nv)), np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6))
         self._zero_g = np.zeros(nv)
         self._tick = 0
         self.defer_slow = False  # refresh D and N^T in after_command (one tick later), not in torque
         self._slow_due = False
         self.set_stiffness(self.params.k_trans, self.params.k_rot)
+
+    @property
+    def q_posture(self) -> np.ndarray:
+        """The posture the null-space spring pulls towards (rad)."""
+        return self._joint[0]
+
+    @q_posture.setter
+    def q_posture(self, q: np.ndarray) -> None:
+        self._joint[0] = np.asarray(q, float)
+
+    @property
+    def tau_max(self) -> np.ndarray:
+        """The joint torque limits tau is saturated at (Nm)."""
+        return self._joint[3]
+
+    @tau_max.setter
+    def tau_max(self, t: np.ndarray) -> None:
+        self._joint[3] = np.asarray(t, float)
 
     def set_stiffness(self, k_trans: float, k_rot: float, zeta: float | None = None) -> None:
         p = self.params
@@ -202,23 +365,21 @@ class CartesianImpedance:
         chain of revolute-z joints, as the LWR 4+ is; through Pinocchio otherwise."""
         k = self.kin
         if self._chain is not None:
-            chain.fk_jacobian(q, self._chain.M, self._chain.M_s, self._chain_T, k.p, k.R, k.J)
+            kinematics_tick(q, qd, self._chain.M, self._chain.M_s, k.buf)
         else:
             k.p[:], k.R[:], k.J[:] = chain.fk_jacobian_ref(self.model, self.data, self.fid, q)
-        np.dot(k.J, qd, out=k.xdot)
+            np.dot(k.J, qd, out=k.xdot)
         return k
 
     def _refresh_slow(self, q: np.ndarray) -> None:
         """Damping, null-space projector and limit-spring activity (every ``slow_every`` ticks)."""
-        Minv = pin.computeMinverse(self.model, self.data, q)  # the upper triangle only:
-        Minv[self._lower] = Minv.T[self._lower]  # mirror it
-        self.D[:], self.Nt[:], self.Lambda[:] = damping_and_projector(self.kin.J, Minv, self.K, self.params.zeta)
+        Minv = pin.computeMinverse(self.model, self.data, q)  # the upper triangle only: the kernel reads that
+        damping_and_projector_kernel(self.kin.J, Minv, self.K, self.params.zeta, self.D, self.Nt, self.Lambda,
+                                     *self._slow_work)
         prm = self.params
         # Joints cannot travel 0.05 rad within one refresh period: evaluate the limit springs
         # at 1 kHz only while some joint is that close to its margin.
-        self._q_lo = self.q_min + prm.limit_margin
-        self._q_hi = self.q_max - prm.limit_margin
-        self._near_limits = bool(((q < self._q_lo + 0.05) | (q > self._q_hi - 0.05)).any())
+        self._near_limits = limit_band(q, self.q_min, self.q_max, prm.limit_margin, self._q_lo, self._q_hi, 0.05)
 
     def torque(self, q: np.ndarray, qd: np.ndarray, p_des: np.ndarray, R_des: np.ndarray) -> np.ndarray:
         """Eq. 1 for the setpoint (p_des, R_des) of {s}, using the kinematics of this tick.
@@ -233,6 +394,11 @@ class CartesianImpedance:
             else:
                 self._refresh_slow(q)
         self._tick += 1
+        ch = self._chain
+        if ch is not None:  # one compiled call, gravity included
+            impedance_tick(p_des, R_des, q, qd, k.buf, self._ctl, ch.mass_com, ch.gravity, prm.k_null, prm.d_null,
+                           prm.k_limit, self._near_limits, prm.gravity)
+            return self.tau
         g = pin.computeGeneralizedGravity(self.model, self.data, q) if prm.gravity else self._zero_g
         impedance_torque(p_des, R_des, k.p, k.R, k.J, k.xdot, self.K, self.D, self.Nt,
                          self.q_posture, prm.k_null, prm.d_null, q, qd, g,
