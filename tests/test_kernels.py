@@ -298,7 +298,7 @@ def test_damping_and_projector_kernel_matches_numpy():
     rng = np.random.default_rng(16)
     lower = np.tril_indices(7, -1)
     D, Nt, Lam = np.zeros((6, 6)), np.zeros((7, 7)), np.zeros((6, 6))
-    work = (np.zeros((6, 7)), np.zeros((6, 7)), np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6))
+    work = (np.zeros((6, 7)), np.zeros((6, 7)), np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6), np.zeros(6))
     for k in range(60):
         q = np.zeros(7) if k == 0 else rng.uniform(robot.Q_MIN, robot.Q_MAX)
         K = np.r_[np.full(3, rng.uniform(50, 5000)), np.full(3, rng.uniform(2, 300))]
@@ -355,3 +355,11 @@ def test_impedance_tick_matches_reference():
             np.testing.assert_allclose(tau, want, rtol=0, atol=1e-9)
             np.testing.assert_allclose(kin.xdot, J @ qd, rtol=0, atol=1e-12)
         assert np.abs(tau).max() <= 2.0
+
+
+def test_warm_ups_run():
+    """Every module's warm_up (called before a paced loop starts) runs its kernels without error."""
+    from console.model import chain, fastexp, gaussian_image, symeig
+
+    for mod in (fastexp, symeig, chain, gaussian_image, impedance, so3):
+        mod.warm_up()

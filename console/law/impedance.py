@@ -27,18 +27,19 @@ Compiled kernels beside their numpy references, no allocation per tick:
 
 - ``impedance_torque`` (eq. 1) beside ``impedance_torque_ref``;
 - ``impedance_tick``: one call per tick, g(q) from the chain's own transforms
-  (``console/model/chain.py`` ``gravity_torque``, no Pinocchio call) and eq. 1, the arrays packed
-  in a few buffers (a numba call costs some 50 ns per array argument);
+  (``console/model/chain.py`` ``gravity_torque``, no Pinocchio call) and eq. 1, every array in
+  one record (``state_dtype``; a numba call costs some 50-100 ns per array argument);
 - ``kinematics_tick``: pose, Jacobian and twist of {s} in one call;
 - ``damping_and_projector_kernel`` beside ``damping_and_projector`` (numpy): D, N^T and Lambda at
   the slow rate, with the compiled Jacobi eigen-decomposition (``console/model/symeig.py``)
-  instead of two LAPACK calls.
+  instead of two LAPACK calls (``refresh_tick``: it and the limit springs' band in one call).
 
 For a model that is not a chain of revolute-z joints the same eq. 1 runs with Pinocchio's
 kinematics and gravity.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -71,42 +72,33 @@ class ImpedanceParams:
 
 @dataclass
 class Kinematics:
-    """The controller's view of the arm at one tick (filled in place). ``packed(n)`` makes
-    p, R, J, xdot and the chain's joint transforms T (n x 4 x 4) views of one buffer ``buf``
-    (``kinematics_views``), which a compiled tick takes as one argument."""
+    """The controller's view of the arm at one tick (filled in place); ``T``: the chain's joint
+    transforms (n x 4 x 4) where the compiled kinematics run."""
 
     p: np.ndarray = field(default_factory=lambda: np.zeros(3))
     R: np.ndarray = field(default_factory=lambda: np.eye(3))
     J: np.ndarray = field(default_factory=lambda: np.zeros((6, 7)))
     xdot: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    buf: np.ndarray | None = None
     T: np.ndarray | None = None
 
-    @classmethod
-    def packed(cls, n: int) -> "Kinematics":
-        buf = np.zeros(18 + 22 * n)
-        p, R, J, xdot, T = kinematics_views(buf, n)
-        R[:] = np.eye(3)
-        return cls(p=p, R=R, J=J, xdot=xdot, buf=buf, T=T)
 
+@functools.lru_cache(maxsize=None)
+def state_dtype(n: int) -> np.dtype:
+    """Everything the compiled tick of a controller of ``n`` joints reads or writes, as the
+    fields of one record (a numba call costs some 50-100 ns per array argument; the tick takes
+    this one, and a record's fields are views at no cost in compiled code):
 
-@njit(cache=True)
-def kinematics_views(buf, n):
-    """(p, R, J, xdot, T) views of a ``Kinematics.packed`` buffer (18 + 22 n)."""
-    return (buf[0:3], buf[3:12].reshape((3, 3)), buf[12:12 + 6 * n].reshape((6, n)), buf[12 + 6 * n:18 + 6 * n],
-            buf[18 + 6 * n:18 + 22 * n].reshape((n, 4, 4)))
-
-
-@njit(cache=True)
-def controller_views(ctl, n):
-    """(K, D, Nt, joint, tau, err, wrench, tau0, g, Re) views of a controller's buffer
-    (63 + n^2 + 7 n): K (6), D (6 x 6), N^T (n x n), joint (4 x n: q_posture, q_lo, q_hi,
-    tau_max), tau (n), then the tick's work: err, wrench (6), tau0, g (n), Re (3 x 3)."""
-    a = 42 + n * n
-    return (ctl[0:6], ctl[6:42].reshape((6, 6)), ctl[42:a].reshape((n, n)), ctl[a:a + 4 * n].reshape((4, n)),
-            ctl[a + 4 * n:a + 5 * n], ctl[a + 5 * n:a + 5 * n + 6], ctl[a + 5 * n + 6:a + 5 * n + 12],
-            ctl[a + 5 * n + 12:a + 6 * n + 12], ctl[a + 6 * n + 12:a + 7 * n + 12],
-            ctl[a + 7 * n + 12:a + 7 * n + 21].reshape((3, 3)))
+    - kinematics: p (3), R (3 x 3), J (6 x n), xdot (6), T (n x 4 x 4, the joint transforms);
+    - the chain (``chain.SerialChain``): M (n x 4 x 4), M_s (4 x 4), mass_com (n x 4), gravity (3);
+    - the law: K (6), D (6 x 6), Nt (n x n, N^T), joint (4 x n: q_posture, q_lo, q_hi, tau_max),
+      tau (n); the tick's work: err, wrench (6), tau0, g (n), Re (3 x 3);
+    - the refresh: Lam (6 x 6, Lambda), its work JM, LJM (6 x n), A, V (6 x 6), w, sK (6)."""
+    fields = (("p", 3), ("R", (3, 3)), ("J", (6, n)), ("xdot", 6), ("T", (n, 4, 4)),
+              ("M", (n, 4, 4)), ("M_s", (4, 4)), ("mass_com", (n, 4)), ("gravity", 3),
+              ("K", 6), ("D", (6, 6)), ("Nt", (n, n)), ("joint", (4, n)), ("tau", n),
+              ("err", 6), ("wrench", 6), ("tau0", n), ("g", n), ("Re", (3, 3)),
+              ("Lam", (6, 6)), ("JM", (6, n)), ("LJM", (6, n)), ("A", (6, 6)), ("V", (6, 6)), ("w", 6), ("sK", 6))
+    return np.dtype([(name, np.float64, shape) for name, shape in fields])
 
 
 # -- the slow part: damping and null-space projector (numpy, 50 Hz) -------------------------------
@@ -131,10 +123,10 @@ def damping_and_projector(J: np.ndarray, Minv: np.ndarray, K: np.ndarray, zeta: 
 
 
 @njit(cache=True)
-def damping_and_projector_kernel(J, Minv, K, zeta, D, Nt, Lam, JM, LJM, A, V, w):
+def damping_and_projector_kernel(J, Minv, K, zeta, D, Nt, Lam, JM, LJM, A, V, w, sk):
     """``damping_and_projector`` compiled, into D (6 x 6), Nt (n x n), Lam (6 x 6); ``Minv``:
     M^-1, only its upper triangle read (as ``computeMinverse`` fills it); JM, LJM (6 x n), A, V
-    (6 x 6) and w (6) are work space. Lambda's pseudo-inverse keeps the eigenvalues above
+    (6 x 6), w and sk (6) are work space. Lambda's pseudo-inverse keeps the eigenvalues above
     1e-15 of the largest, numpy's rule."""
     m, n = J.shape
     for i in range(m):  # JM = J M^-1
@@ -151,23 +143,28 @@ def damping_and_projector_kernel(J, Minv, K, zeta, D, Nt, Lam, JM, LJM, A, V, w)
             A[i, k] = t
     symeig.jacobi_eigh(A, w, V)
     top = max(w[m - 1], 0.0)
-    for i in range(m):  # Lam = V diag(1 / w, kept) V^T
+    for j in range(m):  # the pseudo-inverse's 1 / w (0 for the dropped ones)
+        w[j] = 1.0 / w[j] if w[j] > 1e-15 * top else 0.0
+    for i in range(m):  # Lam = V diag(1 / w) V^T
         for k in range(m):
             t = 0.0
             for j in range(m):
-                if w[j] > 1e-15 * top:
-                    t += V[i, j] * V[k, j] / w[j]
+                t += V[i, j] * w[j] * V[k, j]
             Lam[i, k] = t
+    for i in range(m):
+        sk[i] = np.sqrt(K[i])
     for i in range(m):  # Lam / (s s^T), s = sqrt(K), then its square root
         for k in range(m):
-            A[i, k] = Lam[i, k] / (np.sqrt(K[i]) * np.sqrt(K[k]))
+            A[i, k] = Lam[i, k] / (sk[i] * sk[k])
     symeig.jacobi_eigh(A, w, V)
-    for i in range(m):
+    for j in range(m):
+        w[j] = np.sqrt(max(w[j], 0.0))
+    for i in range(m):  # D = 2 zeta s_i (V diag(sqrt mu) V^T)_ik s_k
         for k in range(m):
             t = 0.0
             for j in range(m):
-                t += V[i, j] * V[k, j] * np.sqrt(max(w[j], 0.0))
-            D[i, k] = 2.0 * zeta * (np.sqrt(K[i]) * t * np.sqrt(K[k]))
+                t += V[i, j] * w[j] * V[k, j]
+            D[i, k] = 2.0 * zeta * (sk[i] * t * sk[k])
     for i in range(m):  # LJM = Lam J M^-1
         for b in range(n):
             t = 0.0
@@ -227,46 +224,47 @@ def impedance_torque(p_des, R_des, p, R, J, xdot, K, D, Nt, q_post, k_null, d_nu
 
 
 @njit(cache=True)
-def impedance_tick(p_des, R_des, q, qd, kin, ctl, mass_com, gravity, k_null, d_null, k_limit, near_limits,
-                   use_gravity):
-    """One tick of eq. 1 for a revolute-z chain in one call: g(q) from the joint transforms that
-    ``kinematics_tick`` left in ``kin`` (``chain.gravity_torque``; 0 without ``use_gravity``),
-    then ``impedance_torque``. ``kin``: a ``Kinematics.packed`` buffer; ``ctl``: the
-    controller's buffer (``controller_views``; tau, wrench and g filled). Packed, because a
-    numba call costs some 50 ns per array argument."""
-    n = q.shape[0]
-    p, R, J, xdot, T = kinematics_views(kin, n)
-    K, D, Nt, joint, tau, err, wrench, tau0, g, Re = controller_views(ctl, n)
+def impedance_tick(p_des, R_des, q, qd, state, k_null, d_null, k_limit, near_limits, use_gravity):
+    """One tick of eq. 1 for a revolute-z chain in one call, on a controller's ``state`` (one
+    record of ``state_dtype``; tau, wrench and g filled): g(q) from the joint transforms that
+    ``kinematics_tick`` left there (``chain.gravity_torque``; 0 without ``use_gravity``), then
+    ``impedance_torque``."""
+    s = state[0]
     if use_gravity:
-        chain.gravity_torque(T, mass_com, gravity, g)
+        chain.gravity_torque(s.T, s.mass_com, s.gravity, s.g)
     else:
-        g[:] = 0.0
-    impedance_torque(p_des, R_des, p, R, J, xdot, K, D, Nt, joint[0], k_null, d_null, q, qd, g,
-                     near_limits, joint[1], joint[2], k_limit, joint[3], err, wrench, tau0, tau, Re)
+        s.g[:] = 0.0
+    joint = s.joint
+    impedance_torque(p_des, R_des, s.p, s.R, s.J, s.xdot, s.K, s.D, s.Nt, joint[0], k_null, d_null, q, qd, s.g,
+                     near_limits, joint[1], joint[2], k_limit, joint[3], s.err, s.wrench, s.tau0, s.tau, s.Re)
 
 
 @njit(cache=True)
-def kinematics_tick(q, qd, M, M_s, kin):
-    """``chain.fk_jacobian`` into a ``Kinematics.packed`` buffer, then xdot = J qd."""
-    n = q.shape[0]
-    p, R, J, xdot, T = kinematics_views(kin, n)
-    chain.fk_jacobian(q, M, M_s, T, p, R, J)
+def kinematics_tick(q, qd, state):
+    """``chain.fk_jacobian`` of the state's chain into its p, R, J (and T), then xdot = J qd."""
+    s = state[0]
+    chain.fk_jacobian(q, s.M, s.M_s, s.T, s.p, s.R, s.J)
+    J, xdot = s.J, s.xdot
     for i in range(6):
         t = 0.0
-        for j in range(n):
+        for j in range(q.shape[0]):
             t += J[i, j] * qd[j]
         xdot[i] = t
 
 
 @njit(cache=True)
-def limit_band(q, q_min, q_max, margin, q_lo, q_hi, reach):
-    """q_lo = q_min + margin, q_hi = q_max - margin (where the limit springs start); True if
-    some joint is within ``reach`` of that band's edge or beyond it."""
+def refresh_tick(Minv, q, q_min, q_max, state, zeta, margin, reach):
+    """The slow refresh in one call: ``damping_and_projector_kernel`` into the state's D, N^T
+    and Lambda, and the limit springs' band q_lo = q_min + margin, q_hi = q_max - margin.
+    Returns True if some joint is within ``reach`` of that band's edge or beyond it."""
+    s = state[0]
+    damping_and_projector_kernel(s.J, Minv, s.K, zeta, s.D, s.Nt, s.Lam, s.JM, s.LJM, s.A, s.V, s.w, s.sK)
+    joint = s.joint
     near = False
     for j in range(q.shape[0]):
-        q_lo[j] = q_min[j] + margin
-        q_hi[j] = q_max[j] - margin
-        if q[j] < q_lo[j] + reach or q[j] > q_hi[j] - reach:
+        joint[1, j] = q_min[j] + margin
+        joint[2, j] = q_max[j] - margin
+        if q[j] < joint[1, j] + reach or q[j] > joint[2, j] - reach:
             near = True
     return near
 
@@ -280,13 +278,11 @@ def warm_up() -> None:
     impedance_torque(z3, I3, z3, I3, np.zeros((6, 7)), z6, z6, np.zeros((6, 6)), np.zeros((7, 7)), z7,
                      0.0, 0.0, z7, z7, z7, False, z7, z7, 0.0, np.ones(7), np.zeros(6), np.zeros(6),
                      np.zeros(7), np.zeros(7), np.zeros((3, 3)))
-    kin, ctl = Kinematics.packed(7), np.zeros(63 + 49 + 49)
-    kinematics_tick(z7, z7, np.tile(np.eye(4), (7, 1, 1)), np.eye(4), kin.buf)
-    impedance_tick(z3, I3, z7, z7, kin.buf, ctl, np.zeros((7, 4)), z3, 0.0, 0.0, 0.0, False, True)
-    limit_band(z7, z7, z7, 0.0, np.zeros(7), np.zeros(7), 0.05)
-    damping_and_projector_kernel(np.eye(6, 7), np.eye(7), np.ones(6), 0.7, np.zeros((6, 6)), np.zeros((7, 7)),
-                                 np.zeros((6, 6)), np.zeros((6, 7)), np.zeros((6, 7)), np.zeros((6, 6)),
-                                 np.zeros((6, 6)), np.zeros(6))
+    st = np.zeros(1, state_dtype(7))
+    st["K"], st["J"] = 1.0, np.eye(6, 7)  # a valid state: K > 0, J of full rank
+    kinematics_tick(z7, z7, st)
+    impedance_tick(z3, I3, z7, z7, st, 0.0, 0.0, 0.0, False, True)
+    refresh_tick(np.eye(7), z7, z7, z7, st, 0.7, 0.0, 0.05)
 
 
 class CartesianImpedance:
@@ -309,22 +305,25 @@ class CartesianImpedance:
         nv = model.nv
         self.q_min = np.asarray(q_min, float)
         self.q_max = np.asarray(q_max, float)
-        self.kin = Kinematics.packed(nv)
-        # everything the tick reads or writes, in one buffer (``controller_views``)
-        self._ctl = np.zeros(63 + nv * nv + 7 * nv)
-        (self.K, self.D, self.Nt, self._joint, self.tau, self._err, self.wrench, self._tau0, self._g,
-         self._Re) = controller_views(self._ctl, nv)
-        # Nt: N^T, the dynamically consistent null-space projector; wrench: the commanded
-        # Cartesian wrench (before gravity), for monitoring
-        self.Nt[:] = np.eye(nv)
+        self._state = np.zeros(1, state_dtype(nv))  # everything the compiled tick touches
+        f = {name: self._state[name][0] for name in self._state.dtype.names}  # views of its fields
+        self.kin = Kinematics(p=f["p"], R=f["R"], J=f["J"], xdot=f["xdot"], T=f["T"])
+        self.kin.R[:] = np.eye(3)
+        if self._chain is not None:
+            for name in ("M", "M_s", "mass_com", "gravity"):
+                f[name][:] = getattr(self._chain, name)
+        self.K, self.D, self.Nt, self._joint, self.tau = f["K"], f["D"], f["Nt"], f["joint"], f["tau"]
+        self.Nt[:] = np.eye(nv)  # N^T, the dynamically consistent null-space projector
+        self._err, self.wrench, self._tau0, self._Re = f["err"], f["wrench"], f["tau0"], f["Re"]
+        # wrench: the commanded Cartesian wrench (before gravity), for monitoring
+        self.Lambda = f["Lam"]
+        self.Lambda[:] = np.eye(6)
         self.q_posture = q_posture
         self.tau_max = tau_max
         self._q_lo, self._q_hi = self._joint[1], self._joint[2]  # the limit springs' band
         self._q_lo[:] = self.q_min + self.params.limit_margin
         self._q_hi[:] = self.q_max - self.params.limit_margin
         self._near_limits = True
-        self.Lambda = np.eye(6)
-        self._slow_work = (np.zeros((6, nv)), np.zeros((6, nv)), np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6))
         self._zero_g = np.zeros(nv)
         self._tick = 0
         self.defer_slow = False  # refresh D and N^T in after_command (one tick later), not in torque
@@ -365,7 +364,7 @@ class CartesianImpedance:
         chain of revolute-z joints, as the LWR 4+ is; through Pinocchio otherwise."""
         k = self.kin
         if self._chain is not None:
-            kinematics_tick(q, qd, self._chain.M, self._chain.M_s, k.buf)
+            kinematics_tick(q, qd, self._state)
         else:
             k.p[:], k.R[:], k.J[:] = chain.fk_jacobian_ref(self.model, self.data, self.fid, q)
             np.dot(k.J, qd, out=k.xdot)
@@ -374,12 +373,10 @@ class CartesianImpedance:
     def _refresh_slow(self, q: np.ndarray) -> None:
         """Damping, null-space projector and limit-spring activity (every ``slow_every`` ticks)."""
         Minv = pin.computeMinverse(self.model, self.data, q)  # the upper triangle only: the kernel reads that
-        damping_and_projector_kernel(self.kin.J, Minv, self.K, self.params.zeta, self.D, self.Nt, self.Lambda,
-                                     *self._slow_work)
-        prm = self.params
         # Joints cannot travel 0.05 rad within one refresh period: evaluate the limit springs
         # at 1 kHz only while some joint is that close to its margin.
-        self._near_limits = limit_band(q, self.q_min, self.q_max, prm.limit_margin, self._q_lo, self._q_hi, 0.05)
+        self._near_limits = refresh_tick(Minv, q, self.q_min, self.q_max, self._state, self.params.zeta,
+                                         self.params.limit_margin, 0.05)
 
     def torque(self, q: np.ndarray, qd: np.ndarray, p_des: np.ndarray, R_des: np.ndarray) -> np.ndarray:
         """Eq. 1 for the setpoint (p_des, R_des) of {s}, using the kinematics of this tick.
@@ -394,10 +391,9 @@ class CartesianImpedance:
             else:
                 self._refresh_slow(q)
         self._tick += 1
-        ch = self._chain
-        if ch is not None:  # one compiled call, gravity included
-            impedance_tick(p_des, R_des, q, qd, k.buf, self._ctl, ch.mass_com, ch.gravity, prm.k_null, prm.d_null,
-                           prm.k_limit, self._near_limits, prm.gravity)
+        if self._chain is not None:  # one compiled call, gravity included
+            impedance_tick(p_des, R_des, q, qd, self._state, prm.k_null, prm.d_null, prm.k_limit,
+                           self._near_limits, prm.gravity)
             return self.tau
         g = pin.computeGeneralizedGravity(self.model, self.data, q) if prm.gravity else self._zero_g
         impedance_torque(p_des, R_des, k.p, k.R, k.J, k.xdot, self.K, self.D, self.Nt,
