@@ -12,8 +12,8 @@ the figure of a variant is its median over the rounds, and the speed-up is the m
 rounds' before / after ratios (a round's variants share its load).
 
 Workloads: Gaussian image + barycentre (``GaussianImager.features``) on frames of a point
-contact and of an edge (a 12 mm segment) circling the pad, below the WTS's 0.02 N threshold read
-as 0 as the sensor reports them, and on the same frames unthresholded (every taxel pressed, the
+contact and of an edge (a 40 mm segment at 0.25 N, as edge-servo's rod presses: about 34 cells
+lit) circling the pad, below the WTS's 0.02 N threshold read as 0 as the sensor reports them, and on the same frames unthresholded (every taxel pressed, the
 worst case); the impedance torque (``CartesianImpedance.torque``) at a servoing posture, a mean
 over a whole number of ``slow_every`` periods, so it carries its share of the 50 Hz refresh of
 damping and projector, and that refresh and the kinematics (``kinematics``) on their own.
@@ -76,10 +76,11 @@ def contact_frames(count: int = 32, threshold: float | None = THRESHOLD_N) -> tu
         a = 2 * np.pi * k / count
         d = P - span * [np.cos(a), np.sin(a)]
         point[k] = (1.74 * np.exp(-(d**2).sum(1) / (2 * 2.5**2))).reshape(lay.shape)
-        u = np.array([np.cos(0.3 + a / 4), np.sin(0.3 + a / 4)])
-        t = np.clip(d @ u, -6.0, 6.0)
+        u = np.array([np.cos(0.3 * np.sin(a)), np.sin(0.3 * np.sin(a))])  # along {s}x, +-0.3 rad
+        d = P - 0.3 * span * [np.cos(a), np.sin(a)]  # the edge's centre on a smaller circle
+        t = np.clip(d @ u, -20.0, 20.0)
         e = d - t[:, None] * u
-        edge[k] = (1.2 * np.exp(-(e**2).sum(1) / (2 * 2.0**2))).reshape(lay.shape)
+        edge[k] = (0.25 * np.exp(-(e**2).sum(1) / (2 * 2.0**2))).reshape(lay.shape)
     if threshold is not None:
         point[point < threshold] = 0.0
         edge[edge < threshold] = 0.0

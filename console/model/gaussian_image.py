@@ -117,7 +117,10 @@ class GaussianImager:
         self._dy2 = np.ascontiguousarray(-0.5 * (self.ys[None, :] - pos[:, 1:2]) ** 2)  # (n, ny): -(y - y_i)^2 / 2
         self._pix_scale = (a / REFERENCE_PIXEL_MM) ** 2
         lo_v, hi_v = lay.value_range
-        self._grey_lo, self._grey_hi, self._grey_scale = float(lo_v), float(hi_v), 255.0 / (hi_v - lo_v)
+        # step 1 as (r - ref) * gain: (r - lo) 255 / (hi - lo), or for an inverted sensor
+        # (r - hi) (-255 / (hi - lo)), bit for bit (hi - r) 255 / (hi - lo)
+        scale = 255.0 / (hi_v - lo_v)
+        self._grey_ref, self._grey_gain = (float(hi_v), -scale) if lay.inverted else (float(lo_v), scale)
         # per-frame buffers
         self.grey = np.zeros(n)
         self.sigma = np.zeros(n)
@@ -136,14 +139,16 @@ class GaussianImager:
         """Readings (the layout's shape or flat, in its unit) -> the image (ny, nx), grey levels
         0..255, row r at y = ``ys[r]`` (increasing y), column c at x = ``xs[c]``. The returned
         array is this imager's buffer, overwritten by the next call."""
+        self.n_pressed = gaussian_image_kernel(*self._image_args(readings))
+        return self.img
+
+    def _image_args(self, readings: np.ndarray) -> tuple:
         r = np.asarray(readings, dtype=float)
         if r.size != self.n:
             raise ValueError(f"layout {self.layout.name}: {r.size} readings, expected {self.n}")
-        self.n_pressed = gaussian_image_kernel(
-            r.reshape(-1), self._grey_lo, self._grey_hi, self._grey_scale, self.layout.inverted, self.sigma0,
-            self._nb_start, self._nb_idx, self._nb_w, self._dx2, self._dy2, self.grey, self.sigma,
-            self.pressed, self._args, self._ex, self._ey, self._bits, self.img)
-        return self.img
+        return (r.reshape(-1), self._grey_ref, self._grey_gain, self.sigma0, self._nb_start, self._nb_idx,
+                self._nb_w, self._dx2, self._dy2, self.grey, self.sigma, self.pressed, self._args, self._ex,
+                self._ey, self._bits, self.img)
 
     def image_ref(self, readings: np.ndarray) -> np.ndarray:
         """The plain formula (one Gaussian per taxel summed on the pixel grid, neighbours by a
@@ -187,9 +192,12 @@ class GaussianImager:
         return np.array([0.0, 0.0, total * self._pix_scale])
 
     def features(self, readings: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Readings -> (S_x, S_y, S_m) (docs/method.md §7), into ``out`` (3,) if given."""
-        self.image(readings)
-        return self.barycentre(self.img, out)
+        """Readings -> (S_x, S_y, S_m) (docs/method.md §7), into ``out`` (3,) if given; the image
+        is left in ``img`` (``image`` then ``barycentre``, in one compiled call)."""
+        out = np.zeros(3) if out is None else out
+        self.n_pressed = gaussian_features_kernel(*self._image_args(readings), self.xs, self.ys, self._pix_scale,
+                                                  self._col, self._row, out)
+        return out
 
     def features_of(self, readings: np.ndarray) -> GaussianFeatures:
         sx, sy, sm = self.features(readings)
@@ -197,23 +205,25 @@ class GaussianImager:
 
 
 @njit(cache=True)
-def gaussian_image_kernel(r, lo, hi, scale, inverted, sigma0, nb_start, nb_idx, nb_w, dx2, dy2,
-                          grey, sigma, pressed, args, ex, ey, bits, img):
+def gaussian_image_kernel(r, ref, gain, sigma0, nb_start, nb_idx, nb_w, dx2, dy2, grey, sigma, pressed,
+                          args, ex, ey, bits, img):
     """Steps 1-3 compiled, in place, no allocation; returns how many taxels are pressed.
 
-    grey[i] = v_i (step 1); sigma[i] = sigma0[i] + sum over the neighbour list of i (``nb_start``,
+    grey[i] = v_i = (r_i - ref) gain clipped to [0, 255] (step 1); sigma[i] = sigma0[i] + sum over the neighbour list of i (``nb_start``,
     ``nb_idx``, ``nb_w``: W_ij = w_ij d(i, j) / 255) of W_ij v_j (step 2); ``pressed`` lists the
     taxels with v_i != 0 and, for the p-th of them, ex[p] = exp(dx2[i] / sigma_i^2),
     ey[p] = v_i exp(dy2[i] / sigma_i^2) (``dx2``, ``dy2``: -(x - x_i)^2 / 2, -(y - y_i)^2 / 2 at
     the pixel columns and rows; ``args``: their exponents, flat, work space); then
     img = min(255, sum_p ey[p] ex[p]^T) (step 3). A taxel with v_i = 0 adds exactly 0 to every
     pixel, so leaving it out changes nothing; a NaN reading counts as pressed and makes the
-    image NaN, as the formula does. (19 arguments, not 20: CPython 3.11 files a freed 20-tuple
-    on a free list it never takes from, so a 20-argument call keeps 200 bytes per call, up to
-    2000 calls, until a full collection.)"""
+    image NaN, as the formula does.
+
+    Not 20 arguments, here or in any kernel called per frame or tick: CPython 3.11 files a freed
+    20-tuple on a free list it never takes from, so a 20-argument call keeps 200 bytes per call
+    (up to 2000 calls) until a full collection."""
     n = r.shape[0]
     for i in range(n):
-        v = (hi - r[i]) * scale if inverted else (r[i] - lo) * scale
+        v = (r[i] - ref) * gain
         if v < 0.0:  # comparisons: a NaN stays NaN (as np.clip)
             v = 0.0
         elif v > 255.0:
@@ -294,6 +304,17 @@ def barycentre_kernel(img, xs, ys, pix_scale, col, row, out):
     else:
         out[0] = out[1] = 0.0
     out[2] = total * pix_scale
+
+
+@njit(cache=True)
+def gaussian_features_kernel(r, ref, gain, sigma0, nb_start, nb_idx, nb_w, dx2, dy2, grey, sigma, pressed,
+                             args, ex, ey, bits, img, xs, ys, pix_scale, col, row, out):
+    """``gaussian_image_kernel`` then ``barycentre_kernel`` in one call (steps 1-4); returns
+    how many taxels are pressed."""
+    m = gaussian_image_kernel(r, ref, gain, sigma0, nb_start, nb_idx, nb_w, dx2, dy2, grey, sigma, pressed,
+                              args, ex, ey, bits, img)
+    barycentre_kernel(img, xs, ys, pix_scale, col, row, out)
+    return m
 
 
 def warm_up() -> None:

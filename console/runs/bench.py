@@ -6,7 +6,8 @@ Stages are timed on the states of a real edge-servo run (pad pressing the rod), 
 many repetitions, then the whole task runs headless and its real-time factor is printed.
 The backend's own stages (a physics step, the simulated sensor) come from its
 ``stage_costs(n)`` if it has one. Targets: features <= 50 us per frame, a whole 1 kHz tick
-(plant, sensor, impedance) <= 100 us, edge-servo headless >= 10x real time.
+(plant, sensor, impedance) <= 100 us, edge-servo headless >= 10x real time; issue 22's per-stage
+targets are printed beside their rows (``STAGE_TARGETS_US``).
 """
 from __future__ import annotations
 
@@ -18,6 +19,10 @@ import numpy as np
 from console.runtime.backend import BackendFactory
 from console.model.gaussian_image import GaussianImageParams, GaussianImager
 from console.runs.runner import run_task
+
+
+# issue 22: the stages with a target of their own, microseconds per call
+STAGE_TARGETS_US = {"impedance torque (per tick)": 4.0, "gaussian image 0.5 mm (per frame)": 30.0}
 
 
 def cost_us(fn: Callable[[], object], n: int) -> float:
@@ -61,7 +66,9 @@ def main(backend_factory: BackendFactory, duration_s: float = 10.0) -> int:
     print("per-stage cost, microseconds per call (edge-servo state, pad on the rod)")
     costs = stage_costs(backend_factory)
     for name, us in costs.items():
-        print(f"  {name:34s} {us:8.1f}")
+        target = STAGE_TARGETS_US.get(name)
+        mark = "" if target is None else f"   target <= {target:g} us: {'met' if us <= target else 'NOT met'}"
+        print(f"  {name:34s} {us:8.1f}{mark}")
     tick = costs["whole tick (mean)"]
     per_tick = {k: v for k, v in costs.items() if "per tick" in k}
     per_frame = {k: v / 10.0 for k, v in costs.items() if "per frame" in k}
