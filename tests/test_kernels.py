@@ -363,3 +363,27 @@ def test_warm_ups_run():
 
     for mod in (fastexp, symeig, chain, gaussian_image, impedance, so3):
         mod.warm_up()
+
+
+def test_impedance_tick_allocates_no_python_objects():
+    """console/law/impedance.py: 400 ticks of kinematics and torque (20 refreshes of damping and
+    projector among them) leave no Python allocation behind and peak below one M^-1 copy or two."""
+    import tracemalloc
+
+    from console.model import robot
+
+    imp = impedance.CartesianImpedance(robot.controller_model(), robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN,
+                                       robot.Q_MAX, robot.Q_HOME)
+    q, qd = robot.Q_HOME + 0.02, np.full(7, 0.01)
+    k = imp.kinematics(q, qd)
+    p, R = k.p.copy(), k.R.copy()
+    for _ in range(40):
+        imp.kinematics(q, qd)
+        imp.torque(q, qd, p, R)
+    tracemalloc.start()
+    for _ in range(400):
+        imp.kinematics(q, qd)
+        imp.torque(q, qd, p, R)
+    size, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert size < 1000 and peak < 4000  # computeMinverse returns a 7 x 7 copy (392 bytes) per refresh
