@@ -209,8 +209,9 @@ def gaussian_image_kernel(r, ref, gain, sigma0, nb_start, nb_idx, nb_w, dx2, dy2
                           args, ex, ey, bits, img):
     """Steps 1-3 compiled, in place, no allocation; returns how many taxels are pressed.
 
-    grey[i] = v_i = (r_i - ref) gain clipped to [0, 255] (step 1); sigma[i] = sigma0[i] + sum over the neighbour list of i (``nb_start``,
-    ``nb_idx``, ``nb_w``: W_ij = w_ij d(i, j) / 255) of W_ij v_j (step 2); ``pressed`` lists the
+    grey[i] = v_i = (r_i - ref) gain clipped to [0, 255] (step 1); sigma[i] = sigma0[i] + sum
+    over the neighbour list of i (``nb_start``, ``nb_idx``, ``nb_w``: W_ij = w_ij d(i, j) / 255)
+    of W_ij v_j (step 2); ``pressed`` lists the
     taxels with v_i != 0 and, for the p-th of them, ex[p] = exp(dx2[i] / sigma_i^2),
     ey[p] = v_i exp(dy2[i] / sigma_i^2) (``dx2``, ``dy2``: -(x - x_i)^2 / 2, -(y - y_i)^2 / 2 at
     the pixel columns and rows; ``args``: their exponents, flat, work space); then
@@ -221,6 +222,20 @@ def gaussian_image_kernel(r, ref, gain, sigma0, nb_start, nb_idx, nb_w, dx2, dy2
     Not 20 arguments, here or in any kernel called per frame or tick: CPython 3.11 files a freed
     20-tuple on a free list it never takes from, so a 20-argument call keeps 200 bytes per call
     (up to 2000 calls) until a full collection."""
+    m = image_products(r, ref, gain, sigma0, nb_start, nb_idx, nb_w, dx2, dy2, grey, sigma, pressed,
+                       args, ex, ey, bits, img)
+    ny, nx = img.shape
+    for y in range(ny):
+        for x in range(nx):
+            if img[y, x] > 255.0:
+                img[y, x] = 255.0
+    return m
+
+
+@njit(cache=True)
+def image_products(r, ref, gain, sigma0, nb_start, nb_idx, nb_w, dx2, dy2, grey, sigma, pressed,
+                   args, ex, ey, bits, img):
+    """Steps 1-3 of ``gaussian_image_kernel`` but the clipping at 255."""
     n = r.shape[0]
     for i in range(n):
         v = (r[i] - ref) * gain
@@ -257,21 +272,21 @@ def gaussian_image_kernel(r, ref, gain, sigma0, nb_start, nb_idx, nb_w, dx2, dy2
         img[:, :] = 0.0
     else:
         np.dot(ey[:m].T, ex[:m], img)  # sum_p ey[p] ex[p]^T: one BLAS product, into img
-    for y in range(ny):
-        for x in range(nx):
-            if img[y, x] > 255.0:
-                img[y, x] = 255.0
     return m
 
 
 @njit(cache=True)
-def barycentre_kernel(img, xs, ys, pix_scale, col, row, out):
-    """Step 4 compiled: column sums into ``col``, row sums into ``row``, and
-    out = (sum col x / total, sum row y / total, total pix_scale) ((0, 0) for an empty image)."""
+def sum_rows_cols(img, col, row, clip):
+    """Column sums of ``img`` into ``col``, row sums into ``row``; with ``clip`` each pixel is
+    first clipped at 255 in place (step 3's min, in the same pass)."""
     ny, nx = img.shape
     for x in range(nx):
         col[x] = 0.0
     for y in range(ny):
+        if clip:
+            for x in range(nx):
+                if img[y, x] > 255.0:
+                    img[y, x] = 255.0
         s0 = s1 = s2 = s3 = 0.0  # four partial sums: no chain of dependent adds
         x = 0
         while x + 4 <= nx:
@@ -290,13 +305,18 @@ def barycentre_kernel(img, xs, ys, pix_scale, col, row, out):
             s0 += img[y, x]
             x += 1
         row[y] = (s0 + s1) + (s2 + s3)
+
+
+@njit(cache=True)
+def barycentre_of_sums(col, row, xs, ys, pix_scale, out):
+    """out = (sum col x / total, sum row y / total, total pix_scale), (0, 0) for an empty image."""
     total = 0.0
     sx = 0.0
-    for x in range(nx):
+    for x in range(col.shape[0]):
         total += col[x]
         sx += col[x] * xs[x]
     sy = 0.0
-    for y in range(ny):
+    for y in range(row.shape[0]):
         sy += row[y] * ys[y]
     if total > 0.0:
         out[0] = sx / total
@@ -307,13 +327,22 @@ def barycentre_kernel(img, xs, ys, pix_scale, col, row, out):
 
 
 @njit(cache=True)
+def barycentre_kernel(img, xs, ys, pix_scale, col, row, out):
+    """Step 4 compiled: column sums into ``col``, row sums into ``row``, and
+    out = (sum col x / total, sum row y / total, total pix_scale) ((0, 0) for an empty image)."""
+    sum_rows_cols(img, col, row, False)
+    barycentre_of_sums(col, row, xs, ys, pix_scale, out)
+
+
+@njit(cache=True)
 def gaussian_features_kernel(r, ref, gain, sigma0, nb_start, nb_idx, nb_w, dx2, dy2, grey, sigma, pressed,
                              args, ex, ey, bits, img, xs, ys, pix_scale, col, row, out):
-    """``gaussian_image_kernel`` then ``barycentre_kernel`` in one call (steps 1-4); returns
-    how many taxels are pressed."""
-    m = gaussian_image_kernel(r, ref, gain, sigma0, nb_start, nb_idx, nb_w, dx2, dy2, grey, sigma, pressed,
-                              args, ex, ey, bits, img)
-    barycentre_kernel(img, xs, ys, pix_scale, col, row, out)
+    """Steps 1-4 in one call: ``gaussian_image_kernel`` with the clipping and the sums of
+    ``barycentre_kernel`` in one pass over the image; returns how many taxels are pressed."""
+    m = image_products(r, ref, gain, sigma0, nb_start, nb_idx, nb_w, dx2, dy2, grey, sigma, pressed,
+                       args, ex, ey, bits, img)
+    sum_rows_cols(img, col, row, True)
+    barycentre_of_sums(col, row, xs, ys, pix_scale, out)
     return m
 
 
