@@ -178,3 +178,212 @@ def test_damping_and_projector_pseudo_inverse_matches_numpy_pinv():
         np.testing.assert_allclose(Lam, Lam_ref, atol=1e-9 * np.abs(Lam_ref).max())
         np.testing.assert_allclose(Nt, np.eye(7) - J.T @ Lam_ref @ J @ Minv, atol=1e-9)
         assert np.isfinite(D).all() and np.allclose(D, D.T, atol=1e-9)
+
+
+def test_fast_exp_within_one_ulp_of_math_exp():
+    """console/model/fastexp.py: the vectorised exp against the C library's, over its domain, at
+    its edges (0 below -708, NaN stays NaN) and in chunks shorter than the array."""
+    import math
+
+    from console.model import fastexp
+
+    rng = np.random.default_rng(12)
+    x = np.concatenate([-rng.uniform(0, 708, 5000), rng.uniform(-1, 1, 2000), rng.uniform(0, 709, 500),
+                        -np.logspace(-300, 2, 200), [0.0, -0.0, -708.0, 709.0, -708.5, -1e4, -np.inf, np.nan]])
+    out, bits = np.zeros(x.size), np.zeros(333, dtype=np.int64)
+    fastexp.exp_into(x, out, bits)
+    want = np.array([math.exp(v) if v >= -708.0 else 0.0 for v in x[:-1]] + [np.nan])
+    ok = np.isfinite(want) & (want > 0)
+    assert (np.abs(out[ok] - want[ok]) <= np.spacing(want[ok])).all()  # within one ulp
+    assert (out[x < -708.0] == 0.0).all() and np.isnan(out[-1])
+    np.testing.assert_allclose(fastexp.exp_ref(x[:-1]), want[:-1], rtol=4e-16, atol=0)
+
+
+def _layout_inputs(lay, rng):
+    """Readings of ``lay`` for the kernel tests: random sparse and dense, every taxel saturated,
+    nothing, one taxel, one row, a smooth blob (in the layout's unit, inversion applied)."""
+    lo, hi = lay.value_range
+    n = lay.n_taxels
+    P = lay.positions_mm
+    grey = [rng.uniform(0, 1, n) * (rng.random(n) < 0.3), rng.uniform(0, 1, n), np.ones(n), np.zeros(n),
+            np.eye(n)[n // 2] * 0.7, (np.abs(P[:, 1] - P[:, 1].min()) < 1e-9) * 0.5,
+            0.9 * np.exp(-((P - P.mean(axis=0) - 1.3) ** 2).sum(axis=1) / (2 * 3.0**2)),
+            rng.uniform(-0.2, 1.2, n)]  # out of range too: clipped
+    for g in grey:
+        r = g * (hi - lo)
+        yield ((hi - r) if lay.inverted else (lo + r)).reshape(lay.shape)
+
+
+@pytest.mark.parametrize("pixel", [2.5, 1.0, 0.5])
+def test_gaussian_image_kernel_matches_reference_on_every_layout(pixel):
+    """console/model/gaussian_image.py: the compiled image (pressed taxels only, vectorised exp,
+    one BLAS product) and barycentre equal the plain numpy formulas to round-off, on every
+    shipped layout (static/layouts/), for random and structured readings."""
+    from console.model.gaussian_image import GaussianImageParams, GaussianImager
+    from console.model.layout import layout_names, load_layout
+
+    rng = np.random.default_rng(13)
+    names = layout_names()
+    assert len(names) >= 3
+    out = np.zeros(3)
+    for name in names:
+        lay = load_layout(name)
+        im = GaussianImager(lay, GaussianImageParams(pixel_mm=pixel))
+        d = np.linalg.norm(lay.positions_mm[:, None] - lay.positions_mm[None], axis=-1)
+        for r in _layout_inputs(lay, rng):
+            img = im.image(r)
+            want = im.image_ref(r)
+            np.testing.assert_allclose(img, want, rtol=1e-12, atol=1e-11, err_msg=name)
+            grey = lay.grey(r)
+            assert im.n_pressed == np.count_nonzero(grey)
+            np.testing.assert_array_equal(im.grey, grey)
+            np.testing.assert_allclose(im.sigma, im.sigma0 + (im.neighbour_weights * d / 255.0) @ grey,
+                                       rtol=1e-13, atol=0)
+            np.testing.assert_allclose(im.barycentre(img, out), im.barycentre_ref(img), rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(im.features(r, out), im.barycentre_ref(want), rtol=1e-10, atol=1e-10)
+
+
+def test_gravity_kernel_matches_pinocchio():
+    """console/model/chain.py: g(q) from the chain's transforms equals Pinocchio's
+    computeGeneralizedGravity over the joint ranges."""
+    from console.model import chain, robot
+
+    m = robot.controller_model()
+    d = m.createData()
+    ch = chain.SerialChain.from_model(m, m.getFrameId(robot.SENSOR_FRAME))
+    T, p, R, J, g = np.zeros((7, 4, 4)), np.zeros(3), np.zeros((3, 3)), np.zeros((6, 7)), np.zeros(7)
+    rng = np.random.default_rng(14)
+    for _ in range(300):
+        q = rng.uniform(robot.Q_MIN, robot.Q_MAX)
+        chain.fk_jacobian(q, ch.M, ch.M_s, T, p, R, J)
+        chain.gravity_torque(T, ch.mass_com, ch.gravity, g)
+        np.testing.assert_allclose(g, chain.gravity_torque_ref(m, d, q), rtol=0, atol=1e-11)
+
+
+def test_jacobi_eigh_matches_numpy():
+    """console/model/symeig.py: eigenvalues equal LAPACK's to round-off of the largest, the
+    vectors are orthonormal and rebuild the matrix; well and ill conditioned, singular,
+    repeated and indefinite spectra, 6 x 6 and 7 x 7."""
+    from console.model import symeig
+
+    rng = np.random.default_rng(15)
+    for k in range(500):
+        n = 7 if k % 4 == 0 else 6
+        Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+        lam = [rng.uniform(0.1, 10, n), 10.0 ** rng.uniform(-12, 3, n), np.r_[0.0, 0.0, rng.uniform(1, 2, n - 2)],
+               np.r_[np.ones(3), rng.uniform(1, 2, n - 3)], rng.normal(size=n)][k % 5]
+        A = (Q * lam) @ Q.T
+        A = 0.5 * (A + A.T)
+        w, V = np.zeros(n), np.zeros((n, n))
+        symeig.jacobi_eigh(A.copy(), w, V)
+        w0, _ = symeig.jacobi_eigh_ref(A)
+        scale = np.abs(w0).max()
+        np.testing.assert_allclose(w, w0, rtol=0, atol=1e-14 * scale)
+        np.testing.assert_allclose(V.T @ V, np.eye(n), rtol=0, atol=1e-14)
+        np.testing.assert_allclose((V * w) @ V.T, A, rtol=0, atol=1e-14 * scale)
+    w, V = np.zeros(3), np.zeros((3, 3))
+    symeig.jacobi_eigh(np.diag([3.0, 1.0, 2.0]), w, V)  # already diagonal: sorted, no rotation
+    np.testing.assert_array_equal(w, [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(np.abs(V), [[0, 0, 1], [1, 0, 0], [0, 1, 0]])
+
+
+def test_damping_and_projector_kernel_matches_numpy():
+    """console/law/impedance.py: the compiled D, N^T and Lambda (Jacobi, upper triangle of M^-1)
+    equal the numpy ones, at random postures and at the singular stretched-out one."""
+    from console.model import robot
+
+    m = robot.controller_model()
+    d = m.createData()
+    imp = impedance.CartesianImpedance(m, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN, robot.Q_MAX, robot.Q_HOME)
+    rng = np.random.default_rng(16)
+    lower = np.tril_indices(7, -1)
+    D, Nt, Lam = np.zeros((6, 6)), np.zeros((7, 7)), np.zeros((6, 6))
+    work = (np.zeros((6, 7)), np.zeros((6, 7)), np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6), np.zeros(6))
+    for k in range(60):
+        q = np.zeros(7) if k == 0 else rng.uniform(robot.Q_MIN, robot.Q_MAX)
+        K = np.r_[np.full(3, rng.uniform(50, 5000)), np.full(3, rng.uniform(2, 300))]
+        J = imp.kinematics(q, np.zeros(7)).J
+        Minv = pin.computeMinverse(m, d, q)
+        impedance.damping_and_projector_kernel(J, Minv, K, 0.7, D, Nt, Lam, *work)  # upper triangle only
+        Minv[lower] = Minv.T[lower]
+        D0, Nt0, Lam0 = impedance.damping_and_projector(J, Minv, K, 0.7)
+        # round-off grows with the conditioning of J M^-1 J^T (both sides are equally exposed);
+        # the singular posture: pseudo-inverse, as the existing pinv test's tolerance
+        w = np.linalg.eigvalsh(J @ Minv @ J.T)
+        tol = 1e-9 if k == 0 else 100 * np.finfo(float).eps * w[-1] / w[0]
+        np.testing.assert_allclose(Lam, Lam0, rtol=0, atol=tol * np.abs(Lam0).max())
+        np.testing.assert_allclose(D, D0, rtol=0, atol=tol * np.abs(D0).max())
+        np.testing.assert_allclose(Nt, Nt0, rtol=0, atol=max(tol, 1e-12) * np.abs(Nt0).max())
+
+
+def test_impedance_tick_matches_reference():
+    """console/law/impedance.py: one compiled tick (packed buffers, gravity from the chain)
+    equals the numpy reference of eq. 1 with Pinocchio's kinematics and gravity, with and
+    without gravity, near the limits, saturated, and after the posture is changed."""
+    from console.model import chain, robot
+
+    m = robot.controller_model()
+    d = m.createData()
+    fid = m.getFrameId(robot.SENSOR_FRAME)
+    rng = np.random.default_rng(17)
+    for gravity in (True, False):
+        imp = impedance.CartesianImpedance(m, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN, robot.Q_MAX,
+                                           robot.Q_HOME, impedance.ImpedanceParams(gravity=gravity))
+        pin_path = impedance.CartesianImpedance(m, robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN, robot.Q_MAX,
+                                                robot.Q_HOME, impedance.ImpedanceParams(gravity=gravity))
+        pin_path._chain = None  # the same law through Pinocchio
+        for k in range(200):
+            q = rng.uniform(robot.Q_MIN, robot.Q_MAX)
+            if k % 5 == 0:
+                q = robot.Q_MIN + rng.uniform(0.0, 0.2, 7)  # inside the limit springs' margin
+            qd = rng.normal(size=7)
+            if k == 100:
+                imp.q_posture = pin_path.q_posture = rng.uniform(robot.Q_MIN, robot.Q_MAX)
+            if k == 150:
+                imp.tau_max = pin_path.tau_max = np.full(7, 2.0)  # saturated from here on
+            kin = imp.kinematics(q, qd)
+            p_des = kin.p + rng.normal(size=3) * 0.01
+            R_des = pin.exp3(rng.normal(size=3) * 0.1) @ kin.R
+            tau = imp.torque(q, qd, p_des, R_des).copy()
+            pin_path.kinematics(q, qd)
+            np.testing.assert_allclose(tau, pin_path.torque(q, qd, p_des, R_des), rtol=0, atol=1e-9)
+            p, R, J = chain.fk_jacobian_ref(m, d, fid, q)
+            g = chain.gravity_torque_ref(m, d, q) if gravity else np.zeros(7)
+            want = impedance.impedance_torque_ref(p_des, R_des, p, R, J, J @ qd, imp.K, imp.D, imp.Nt, imp.q_posture,
+                                                  imp.params.k_null, imp.params.d_null, q, qd, g, imp.q_min + 0.15,
+                                                  imp.q_max - 0.15, imp.params.k_limit, imp.tau_max)
+            np.testing.assert_allclose(tau, want, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(kin.xdot, J @ qd, rtol=0, atol=1e-12)
+        assert np.abs(tau).max() <= 2.0
+
+
+def test_warm_ups_run():
+    """Every module's warm_up (called before a paced loop starts) runs its kernels without error."""
+    from console.model import chain, fastexp, gaussian_image, symeig
+
+    for mod in (fastexp, symeig, chain, gaussian_image, impedance, so3):
+        mod.warm_up()
+
+
+def test_impedance_tick_allocates_no_python_objects():
+    """console/law/impedance.py: 400 ticks of kinematics and torque (20 refreshes of damping and
+    projector among them) leave no Python allocation behind and peak below one M^-1 copy or two."""
+    import tracemalloc
+
+    from console.model import robot
+
+    imp = impedance.CartesianImpedance(robot.controller_model(), robot.SENSOR_FRAME, robot.TAU_MAX, robot.Q_MIN,
+                                       robot.Q_MAX, robot.Q_HOME)
+    q, qd = robot.Q_HOME + 0.02, np.full(7, 0.01)
+    k = imp.kinematics(q, qd)
+    p, R = k.p.copy(), k.R.copy()
+    for _ in range(40):
+        imp.kinematics(q, qd)
+        imp.torque(q, qd, p, R)
+    tracemalloc.start()
+    for _ in range(400):
+        imp.kinematics(q, qd)
+        imp.torque(q, qd, p, R)
+    size, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert size < 1000 and peak < 4000  # computeMinverse returns a 7 x 7 copy (392 bytes) per refresh

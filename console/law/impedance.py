@@ -23,18 +23,30 @@ default) to keep the 1 kHz tick cheap. The rubber cover's compliance (d = C f) a
 with K and needs no term here: with x_des = x the commanded wrench is zero whatever the cover's
 deflection.
 
-Compiled kernel ``impedance_torque`` (numba) beside its numpy reference ``impedance_torque_ref``;
-the damping and projector are numpy (``damping_and_projector``), run at the slow rate.
+Compiled kernels beside their numpy references, no allocation per tick:
+
+- ``impedance_torque`` (eq. 1) beside ``impedance_torque_ref``;
+- ``impedance_tick``: one call per tick, g(q) from the chain's own transforms
+  (``console/model/chain.py`` ``gravity_torque``, no Pinocchio call) and eq. 1, every array in
+  one record (``state_dtype``; a numba call costs some 50-100 ns per array argument);
+- ``kinematics_tick``: pose, Jacobian and twist of {s} in one call;
+- ``damping_and_projector_kernel`` beside ``damping_and_projector`` (numpy): D, N^T and Lambda at
+  the slow rate, with the compiled Jacobi eigen-decomposition (``console/model/symeig.py``)
+  instead of two LAPACK calls (``refresh_tick``: it and the limit springs' band in one call).
+
+For a model that is not a chain of revolute-z joints the same eq. 1 runs with Pinocchio's
+kinematics and gravity.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from console.model import chain, so3
+from console.model import chain, so3, symeig
 
 
 @dataclass
@@ -60,12 +72,33 @@ class ImpedanceParams:
 
 @dataclass
 class Kinematics:
-    """The controller's view of the arm at one tick (filled in place)."""
+    """The controller's view of the arm at one tick (filled in place); ``T``: the chain's joint
+    transforms (n x 4 x 4) where the compiled kinematics run."""
 
     p: np.ndarray = field(default_factory=lambda: np.zeros(3))
     R: np.ndarray = field(default_factory=lambda: np.eye(3))
     J: np.ndarray = field(default_factory=lambda: np.zeros((6, 7)))
     xdot: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    T: np.ndarray | None = None
+
+
+@functools.lru_cache(maxsize=None)
+def state_dtype(n: int) -> np.dtype:
+    """Everything the compiled tick of a controller of ``n`` joints reads or writes, as the
+    fields of one record (a numba call costs some 50-100 ns per array argument; the tick takes
+    this one, and a record's fields are views at no cost in compiled code):
+
+    - kinematics: p (3), R (3 x 3), J (6 x n), xdot (6), T (n x 4 x 4, the joint transforms);
+    - the chain (``chain.SerialChain``): M (n x 4 x 4), M_s (4 x 4), mass_com (n x 4), gravity (3);
+    - the law: K (6), D (6 x 6), Nt (n x n, N^T), joint (4 x n: q_posture, q_lo, q_hi, tau_max),
+      tau (n); the tick's work: err, wrench (6), tau0, g (n), Re (3 x 3);
+    - the refresh: Lam (6 x 6, Lambda), its work JM, LJM (6 x n), A, V (6 x 6), w, sK (6)."""
+    fields = (("p", 3), ("R", (3, 3)), ("J", (6, n)), ("xdot", 6), ("T", (n, 4, 4)),
+              ("M", (n, 4, 4)), ("M_s", (4, 4)), ("mass_com", (n, 4)), ("gravity", 3),
+              ("K", 6), ("D", (6, 6)), ("Nt", (n, n)), ("joint", (4, n)), ("tau", n),
+              ("err", 6), ("wrench", 6), ("tau0", n), ("g", n), ("Re", (3, 3)),
+              ("Lam", (6, 6)), ("JM", (6, n)), ("LJM", (6, n)), ("A", (6, 6)), ("V", (6, 6)), ("w", 6), ("sK", 6))
+    return np.dtype([(name, np.float64, shape) for name, shape in fields])
 
 
 # -- the slow part: damping and null-space projector (numpy, 50 Hz) -------------------------------
@@ -87,6 +120,63 @@ def damping_and_projector(J: np.ndarray, Minv: np.ndarray, K: np.ndarray, zeta: 
     D = 2.0 * zeta * (s[:, None] * root * s[None, :])
     Nt = np.eye(J.shape[1]) - J.T @ Lam @ JM
     return D, Nt, Lam
+
+
+@njit(cache=True)
+def damping_and_projector_kernel(J, Minv, K, zeta, D, Nt, Lam, JM, LJM, A, V, w, sk):
+    """``damping_and_projector`` compiled, into D (6 x 6), Nt (n x n), Lam (6 x 6); ``Minv``:
+    M^-1, only its upper triangle read (as ``computeMinverse`` fills it); JM, LJM (6 x n), A, V
+    (6 x 6), w and sk (6) are work space. Lambda's pseudo-inverse keeps the eigenvalues above
+    1e-15 of the largest, numpy's rule."""
+    m, n = J.shape
+    for i in range(m):  # JM = J M^-1
+        for k in range(n):
+            t = 0.0
+            for j in range(n):
+                t += J[i, j] * (Minv[j, k] if j <= k else Minv[k, j])
+            JM[i, k] = t
+    for i in range(m):  # A = JM J^T
+        for k in range(m):
+            t = 0.0
+            for j in range(n):
+                t += JM[i, j] * J[k, j]
+            A[i, k] = t
+    symeig.jacobi_eigh(A, w, V)
+    top = max(w[m - 1], 0.0)
+    for j in range(m):  # the pseudo-inverse's 1 / w (0 for the dropped ones)
+        w[j] = 1.0 / w[j] if w[j] > 1e-15 * top else 0.0
+    for i in range(m):  # Lam = V diag(1 / w) V^T
+        for k in range(m):
+            t = 0.0
+            for j in range(m):
+                t += V[i, j] * w[j] * V[k, j]
+            Lam[i, k] = t
+    for i in range(m):
+        sk[i] = np.sqrt(K[i])
+    for i in range(m):  # Lam / (s s^T), s = sqrt(K), then its square root
+        for k in range(m):
+            A[i, k] = Lam[i, k] / (sk[i] * sk[k])
+    symeig.jacobi_eigh(A, w, V)
+    for j in range(m):
+        w[j] = np.sqrt(max(w[j], 0.0))
+    for i in range(m):  # D = 2 zeta s_i (V diag(sqrt mu) V^T)_ik s_k
+        for k in range(m):
+            t = 0.0
+            for j in range(m):
+                t += V[i, j] * w[j] * V[k, j]
+            D[i, k] = 2.0 * zeta * (sk[i] * t * sk[k])
+    for i in range(m):  # LJM = Lam J M^-1
+        for b in range(n):
+            t = 0.0
+            for k in range(m):
+                t += Lam[i, k] * JM[k, b]
+            LJM[i, b] = t
+    for a in range(n):  # Nt = I - J^T LJM
+        for b in range(n):
+            t = 0.0
+            for i in range(m):
+                t += J[i, a] * LJM[i, b]
+            Nt[a, b] = (1.0 if a == b else 0.0) - t
 
 
 # -- the 1 kHz part: eq. 1 ------------------------------------------------------------------------
@@ -133,14 +223,66 @@ def impedance_torque(p_des, R_des, p, R, J, xdot, K, D, Nt, q_post, k_null, d_nu
         tau[j] = min(max(t, -tau_max[j]), tau_max[j])
 
 
+@njit(cache=True)
+def impedance_tick(p_des, R_des, q, qd, state, k_null, d_null, k_limit, near_limits, use_gravity):
+    """One tick of eq. 1 for a revolute-z chain in one call, on a controller's ``state`` (one
+    record of ``state_dtype``; tau, wrench and g filled): g(q) from the joint transforms that
+    ``kinematics_tick`` left there (``chain.gravity_torque``; 0 without ``use_gravity``), then
+    ``impedance_torque``."""
+    s = state[0]
+    if use_gravity:
+        chain.gravity_torque(s.T, s.mass_com, s.gravity, s.g)
+    else:
+        s.g[:] = 0.0
+    joint = s.joint
+    impedance_torque(p_des, R_des, s.p, s.R, s.J, s.xdot, s.K, s.D, s.Nt, joint[0], k_null, d_null, q, qd, s.g,
+                     near_limits, joint[1], joint[2], k_limit, joint[3], s.err, s.wrench, s.tau0, s.tau, s.Re)
+
+
+@njit(cache=True)
+def kinematics_tick(q, qd, state):
+    """``chain.fk_jacobian`` of the state's chain into its p, R, J (and T), then xdot = J qd."""
+    s = state[0]
+    chain.fk_jacobian(q, s.M, s.M_s, s.T, s.p, s.R, s.J)
+    J, xdot = s.J, s.xdot
+    for i in range(6):
+        t = 0.0
+        for j in range(q.shape[0]):
+            t += J[i, j] * qd[j]
+        xdot[i] = t
+
+
+@njit(cache=True)
+def refresh_tick(Minv, q, q_min, q_max, state, zeta, margin, reach):
+    """The slow refresh in one call: ``damping_and_projector_kernel`` into the state's D, N^T
+    and Lambda, and the limit springs' band q_lo = q_min + margin, q_hi = q_max - margin.
+    Returns True if some joint is within ``reach`` of that band's edge or beyond it."""
+    s = state[0]
+    damping_and_projector_kernel(s.J, Minv, s.K, zeta, s.D, s.Nt, s.Lam, s.JM, s.LJM, s.A, s.V, s.w, s.sK)
+    joint = s.joint
+    near = False
+    for j in range(q.shape[0]):
+        joint[1, j] = q_min[j] + margin
+        joint[2, j] = q_max[j] - margin
+        if q[j] < joint[1, j] + reach or q[j] > joint[2, j] - reach:
+            near = True
+    return near
+
+
 def warm_up() -> None:
     """Load the compiled kernels before a paced loop starts (not as a late tick mid-run)."""
     so3.warm_up()
     chain.warm_up()
+    symeig.warm_up()
     z3, z6, z7, I3 = np.zeros(3), np.zeros(6), np.zeros(7), np.eye(3)
     impedance_torque(z3, I3, z3, I3, np.zeros((6, 7)), z6, z6, np.zeros((6, 6)), np.zeros((7, 7)), z7,
                      0.0, 0.0, z7, z7, z7, False, z7, z7, 0.0, np.ones(7), np.zeros(6), np.zeros(6),
                      np.zeros(7), np.zeros(7), np.zeros((3, 3)))
+    st = np.zeros(1, state_dtype(7))
+    st["K"], st["J"] = 1.0, np.eye(6, 7)  # a valid state: K > 0, J of full rank
+    kinematics_tick(z7, z7, st)
+    impedance_tick(z3, I3, z7, z7, st, 0.0, 0.0, 0.0, False, True)
+    refresh_tick(np.eye(7), z7, z7, z7, st, 0.7, 0.0, 0.05)
 
 
 class CartesianImpedance:
@@ -156,35 +298,55 @@ class CartesianImpedance:
         self.fid = model.getFrameId(frame)
         try:
             self._chain: chain.SerialChain | None = chain.SerialChain.from_model(model, self.fid)
-            self._chain_T = np.zeros((model.njoints - 1, 4, 4))
         except ValueError:
             self._chain = None
         self.params = params or ImpedanceParams()
         self.params.validate()
         nv = model.nv
-        self.tau_max = np.asarray(tau_max, float)
         self.q_min = np.asarray(q_min, float)
         self.q_max = np.asarray(q_max, float)
-        self.q_posture = np.asarray(q_posture, float).copy()
+        self._state = np.zeros(1, state_dtype(nv))  # everything the compiled tick touches
+        f = {name: self._state[name][0] for name in self._state.dtype.names}  # views of its fields
+        self.kin = Kinematics(p=f["p"], R=f["R"], J=f["J"], xdot=f["xdot"], T=f["T"])
+        self.kin.R[:] = np.eye(3)
+        if self._chain is not None:
+            for name in ("M", "M_s", "mass_com", "gravity"):
+                f[name][:] = getattr(self._chain, name)
+        self.K, self.D, self.Nt, self._joint, self.tau = f["K"], f["D"], f["Nt"], f["joint"], f["tau"]
+        self.Nt[:] = np.eye(nv)  # N^T, the dynamically consistent null-space projector
+        self._err, self.wrench, self._tau0, self._Re = f["err"], f["wrench"], f["tau0"], f["Re"]
+        # wrench: the commanded Cartesian wrench (before gravity), for monitoring
+        self.Lambda = f["Lam"]
+        self.Lambda[:] = np.eye(6)
+        self.q_posture = q_posture
+        self.tau_max = tau_max
+        self._q_lo, self._q_hi = self._joint[1], self._joint[2]  # the limit springs' band
+        self._q_lo[:] = self.q_min + self.params.limit_margin
+        self._q_hi[:] = self.q_max - self.params.limit_margin
         self._near_limits = True
-        self._q_lo = self.q_min + self.params.limit_margin
-        self._q_hi = self.q_max - self.params.limit_margin
-        self.kin = Kinematics()
-        self.K = np.zeros(6)
-        self.D = np.zeros((6, 6))
-        self.Nt = np.eye(nv)  # N^T, the dynamically consistent null-space projector
-        self.Lambda = np.eye(6)
-        self.tau = np.zeros(nv)
-        self.wrench = np.zeros(6)  # commanded Cartesian wrench (before gravity), for monitoring
-        self._err = np.zeros(6)
-        self._Re = np.zeros((3, 3))
-        self._lower = np.tril_indices(nv, -1)
-        self._tau0 = np.zeros(nv)
         self._zero_g = np.zeros(nv)
         self._tick = 0
         self.defer_slow = False  # refresh D and N^T in after_command (one tick later), not in torque
         self._slow_due = False
         self.set_stiffness(self.params.k_trans, self.params.k_rot)
+
+    @property
+    def q_posture(self) -> np.ndarray:
+        """The posture the null-space spring pulls towards (rad)."""
+        return self._joint[0]
+
+    @q_posture.setter
+    def q_posture(self, q: np.ndarray) -> None:
+        self._joint[0] = np.asarray(q, float)
+
+    @property
+    def tau_max(self) -> np.ndarray:
+        """The joint torque limits tau is saturated at (Nm)."""
+        return self._joint[3]
+
+    @tau_max.setter
+    def tau_max(self, t: np.ndarray) -> None:
+        self._joint[3] = np.asarray(t, float)
 
     def set_stiffness(self, k_trans: float, k_rot: float, zeta: float | None = None) -> None:
         p = self.params
@@ -202,23 +364,19 @@ class CartesianImpedance:
         chain of revolute-z joints, as the LWR 4+ is; through Pinocchio otherwise."""
         k = self.kin
         if self._chain is not None:
-            chain.fk_jacobian(q, self._chain.M, self._chain.M_s, self._chain_T, k.p, k.R, k.J)
+            kinematics_tick(q, qd, self._state)
         else:
             k.p[:], k.R[:], k.J[:] = chain.fk_jacobian_ref(self.model, self.data, self.fid, q)
-        np.dot(k.J, qd, out=k.xdot)
+            np.dot(k.J, qd, out=k.xdot)
         return k
 
     def _refresh_slow(self, q: np.ndarray) -> None:
         """Damping, null-space projector and limit-spring activity (every ``slow_every`` ticks)."""
-        Minv = pin.computeMinverse(self.model, self.data, q)  # the upper triangle only:
-        Minv[self._lower] = Minv.T[self._lower]  # mirror it
-        self.D[:], self.Nt[:], self.Lambda[:] = damping_and_projector(self.kin.J, Minv, self.K, self.params.zeta)
-        prm = self.params
+        Minv = pin.computeMinverse(self.model, self.data, q)  # the upper triangle only: the kernel reads that
         # Joints cannot travel 0.05 rad within one refresh period: evaluate the limit springs
         # at 1 kHz only while some joint is that close to its margin.
-        self._q_lo = self.q_min + prm.limit_margin
-        self._q_hi = self.q_max - prm.limit_margin
-        self._near_limits = bool(((q < self._q_lo + 0.05) | (q > self._q_hi - 0.05)).any())
+        self._near_limits = refresh_tick(Minv, q, self.q_min, self.q_max, self._state, self.params.zeta,
+                                         self.params.limit_margin, 0.05)
 
     def torque(self, q: np.ndarray, qd: np.ndarray, p_des: np.ndarray, R_des: np.ndarray) -> np.ndarray:
         """Eq. 1 for the setpoint (p_des, R_des) of {s}, using the kinematics of this tick.
@@ -233,6 +391,10 @@ class CartesianImpedance:
             else:
                 self._refresh_slow(q)
         self._tick += 1
+        if self._chain is not None:  # one compiled call, gravity included
+            impedance_tick(p_des, R_des, q, qd, self._state, prm.k_null, prm.d_null, prm.k_limit,
+                           self._near_limits, prm.gravity)
+            return self.tau
         g = pin.computeGeneralizedGravity(self.model, self.data, q) if prm.gravity else self._zero_g
         impedance_torque(p_des, R_des, k.p, k.R, k.J, k.xdot, self.K, self.D, self.Nt,
                          self.q_posture, prm.k_null, prm.d_null, q, qd, g,
