@@ -12,8 +12,9 @@ page's own handlers while it is edited and:
 - refuses a text that is not a number (``abc``, ``1.2.3``, an empty box) with a note naming
   it, and puts the last committed value back; nothing is sent.
 
-Arrow keys that step a box's value are held back while its text is pending (they would step
-the old value). A slider's track is not affected: a drag reaches the console through
+The editing keys reach the box (the text changes as typed) but not the page's handlers, so
+the arrow keys move the caret and no longer step a box's value on each press (a step per
+key press is a value per keystroke); Escape, the EMERGENCY STOP key, and Tab pass. A slider's track is not affected: a drag reaches the console through
 ``panels.common.Bound``, which sends once the slider is quiet (released or held still).
 
 The script is given to the page as the error handler of an image that cannot load (viser's
@@ -55,6 +56,7 @@ SCRIPT = r"""
   const gated = (el) => el instanceof HTMLInputElement && el.closest(".mantine-NumberInput-root") !== null;
   const committed = new WeakMap();  // box -> the text the page's handlers last saw
   let passing = false;  // our own change event: let it through
+  window.__tactilePass = (fn) => { passing = true; try { fn(); } finally { passing = false; } };  // tests
   window.addEventListener("focusin", (e) => {
     const el = e.target;
     if (gated(el) && !el.hasAttribute(PENDING)) committed.set(el, el.value);
@@ -83,16 +85,36 @@ SCRIPT = r"""
         ": nothing sent, the value stays " + old, true);
       return;
     }
-    committed.set(el, el.value);
+    const typed = el.value;
+    committed.set(el, typed);
     hide();
+    // As the formatter would have seen "select all, type the new text": the old text selected
+    // and a key pressed (it records the caret), then the new text, the caret at its end.
+    const set = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set;
     passing = true;
-    try { el.dispatchEvent(new Event("input", { bubbles: true })); } finally { passing = false; }
+    try {
+      set.call(el, old);
+      el.setSelectionRange(0, old.length);
+      el.dispatchEvent(new KeyboardEvent("keydown", { key: "Unidentified", bubbles: true }));
+      set.call(el, typed);
+      el.setSelectionRange(typed.length, typed.length);
+      el.dispatchEvent(new Event("input", { bubbles: true }));
+    } finally { passing = false; }
   };
+  // Editing keys reach the browser (the text changes as typed) but not the page's handlers: the
+  // number box's formatter remembers the caret of every key it sees and, at the commit, reads
+  // the whole new text against that stale caret (a "3" retyped as "2.5" was dropped). Escape
+  // (the EMERGENCY STOP key) and Tab pass.
+  const EDIT_KEYS = new Set(["Backspace", "Delete", "ArrowUp", "ArrowDown", "ArrowLeft", "ArrowRight", "Home", "End"]);
   window.addEventListener("keydown", (e) => {
     const el = e.target;
-    if (!gated(el)) return;
-    if (e.key === "Enter") commit(el);
-    else if ((e.key === "ArrowUp" || e.key === "ArrowDown") && el.hasAttribute(PENDING)) e.stopImmediatePropagation();
+    if (passing || !gated(el)) return;
+    if (e.key === "Enter") {
+      commit(el);
+      e.stopImmediatePropagation();
+    } else if (e.key.length === 1 || EDIT_KEYS.has(e.key)) {
+      e.stopImmediatePropagation();
+    }
   }, true);
   window.addEventListener("blur", (e) => { if (gated(e.target)) commit(e.target); }, true);
 })();

@@ -4,7 +4,7 @@ headless Chromium.
 Typed key by key, slower than the console's settle time (0.35 s): "1", "2" into the ``f [N]``
 box leave the loop's f_des at 5 N (the status line "f = ... N (f_des ... N)" is what the loop
 publishes), the box shows the text as pending; Enter commits 12. "abc" is refused with a note
-and nothing is sent; leaving the box (Tab) commits what it holds. A gains box: "0" then ".9"
+and nothing is sent; leaving the box (Tab) commits what it holds; "7" retyped as "2.5" commits 2.5. A gains box: "0" then ".9"
 into the damping ratio would be refused by the loop if "0" were sent on its own; nothing is
 answered before Enter, then the loop accepts 0.9. The page logs no error meanwhile.
 """
@@ -102,6 +102,12 @@ def test_number_boxes_commit_on_enter_or_blur(console):
         f_des_stays(page, 12.0, sim_s=0.5)
         box.press("Tab")
         until(page, lambda: f_des_is(page, 7.0), WAIT_S, "leaving the box did not commit f_des = 7 N")
+
+        # one digit retyped as a decimal (the box's formatter once dropped "7" -> "2.5")
+        focus_and_clear(box)
+        box.press_sequentially("2.5", delay=100)
+        box.press("Enter")
+        until(page, lambda: f_des_is(page, 2.5), WAIT_S, "Enter did not commit f_des = 2.5 N")
 
         # a gains box: "0" alone is out of the damping ratio's range; it must never be sent
         click(page.get_by_text("Gains", exact=True).first)
