@@ -7,7 +7,10 @@ Prints (and with --json writes):
   ticks (the control process's timing ring, dumped by the console at exit: TACTILE_TIMING_OUT);
   with ``--floor`` beside it that of a trivial SCHED_FIFO loop (``bench/floor_loop.py``);
 - the control process's compute time per tick (``loop.compute_mean_us``: everything it does in
-  a period) and of it the control tick's own (``loop.tick_mean_us``, ``ControlLoop.tick``);
+  a period) and of it the control tick's own (``loop.tick_mean_us``, ``ControlLoop.tick``),
+  against the headless edge-servo tick measured just before the console starts (``headless``:
+  the run's mean, back to back and paced at 1 kHz, ``console.runs.bench.headless_ticks``;
+  ``compute_to_headless_tick`` is issue 22's ratio; ``--no-headless`` skips it);
 - heatmap frames the browser received per second (a MutationObserver counts every new
   ``src`` of the heatmap <img> in the page);
 - latency from a state change to the browser: the Status table shows the epoch time at which
@@ -280,12 +283,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--floor", action="store_true",
                     help="run a trivial SCHED_FIFO 1 kHz loop beside the console while measuring (bench/floor_loop.py): "
                          "the machine's floor for ticks over 1 ms late")
+    ap.add_argument("--no-headless", action="store_true",
+                    help="skip the headless edge-servo tick measured before the console starts (issue 22's ratio)")
     ap.add_argument("--fold-plots", action="store_true",
                     help="measure with the Feature plots folder folded (default: the layout of a first load, charts open)")
     a = ap.parse_args(argv)
 
     from playwright.sync_api import sync_playwright  # lazy: Playwright is a test/bench extra, loaded only to drive the browser
 
+    headless = None
+    if not a.no_headless:  # the same machine, the minute before: issue 22's ratio is taken in one run
+        from console.cli import backend_factory
+        from console.runs.bench import headless_ticks
+        headless = headless_ticks(backend_factory("sim"))
     timing_path = Path(tempfile.mkdtemp()) / "timing.json"
     os.environ["TACTILE_TIMING_OUT"] = str(timing_path)
     os.environ["TACTILE_TIMING_TICKS"] = str(int(a.duration * 1000))
@@ -367,6 +377,11 @@ def main(argv: list[str] | None = None) -> int:
         res["loop"] = json.loads(timing_path.read_text())
     res["console_exit_code"] = code
     lp = res.get("loop", {})
+    if headless is not None:
+        res["headless"] = headless
+        comp = lp.get("compute_mean_us", float("nan"))
+        res["compute_to_headless_tick"] = comp / headless["run_tick_mean_us"]
+        res["compute_to_paced_headless_tick"] = comp / headless["paced_tick_mean_us"]
     lines = [
         f"console streaming to headless Chromium for {a.duration:.0f} s ({'plots folded' if a.fold_plots else 'first-load layout, charts open'})",
         f"1 kHz lateness p99            {lp.get('late_p99_ms', float('nan')):.3f} ms   (target <= 0.2 ms)",
@@ -378,6 +393,12 @@ def main(argv: list[str] | None = None) -> int:
         f" {lp.get('compute_mean_us', float('nan')) - lp.get('tick_mean_us', float('nan')):.0f} us)",
         f"heatmap frames in the browser {res.get('heatmap_fps_in_browser', float('nan')):.1f} /s  (target >= 30)",
     ]
+    if headless is not None:
+        lines.insert(4, f"  against the headless edge-servo tick measured just before: "
+                        f"{res['compute_to_headless_tick']:.2f}x its {headless['run_tick_mean_us']:.0f} us (target <= 2.5x; "
+                        f"back to back {headless['tick_mean_us']:.0f} us), "
+                        f"{res['compute_to_paced_headless_tick']:.2f}x the same tick paced at 1 kHz "
+                        f"({headless['paced_tick_mean_us']:.0f} us)")
     fl = res.get("floor_loop")
     if fl:
         lines.insert(3, f"  the machine's floor: a trivial SCHED_FIFO loop beside it {100 * fl['over_1ms_share']:.3f} % "

@@ -29,7 +29,8 @@ from console.model.gaussian_image import GaussianImageParams, GaussianImager
 from console.runs.runner import run_task
 from console.runtime.timing import cost_us, paced_cost_us  # runtime's: a backend's stage_costs use them too
 
-__all__ = ["ISSUE_ROWS", "STAGE_TARGETS_US", "console_rows", "cost_us", "headless_rows", "main", "stage_costs"]
+__all__ = ["ISSUE_ROWS", "STAGE_TARGETS_US", "console_rows", "cost_us", "headless_rows", "headless_ticks", "main",
+           "stage_costs"]
 
 # issue 22: the stages with a target of their own, microseconds per call
 STAGE_TARGETS_US = {"impedance torque (per tick)": 4.0, "gaussian image 0.5 mm (per frame)": 30.0,
@@ -77,6 +78,17 @@ def stage_costs(backend_factory: BackendFactory, n: int = 3000) -> dict[str, flo
     # the same tick once a 1 ms period, as the console's control process runs it (a sleep between)
     costs[PACED_TICK] = paced_cost_us(loop.tick, n, loop.dt)
     return costs
+
+
+def headless_ticks(backend_factory: BackendFactory, duration_s: float = 6.0, n: int = 2000) -> dict[str, float]:
+    """The headless edge-servo tick, as issue 22's console row compares with: a ``duration_s``
+    run's mean compute per tick (``run_tick_mean_us``, the figure ``tactile-console bench`` takes),
+    then on its last state the tick back to back (``tick_mean_us``) and once a 1 ms period
+    (``paced_tick_mean_us``). ``bench.console_bench`` measures it just before the console."""
+    r = run_task("edge-servo", duration_s, backend_factory, seed=0)
+    loop = r.loop
+    return {"run_tick_mean_us": float(r.metrics()["timing"]["compute_mean_us"]),
+            "tick_mean_us": cost_us(loop.tick, n), "paced_tick_mean_us": paced_cost_us(loop.tick, n, loop.dt)}
 
 
 def _row(key: str, value: str, met: bool | None) -> str:
@@ -127,7 +139,8 @@ def run_console_bench(duration_s: float, floor: bool) -> dict | None:
     """``python -m bench.console_bench`` as a subprocess; its JSON result (None if it failed)."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "console.json"
-        cmd = [sys.executable, "-m", "bench.console_bench", "--duration", str(duration_s), "--json", str(out)]
+        cmd = [sys.executable, "-m", "bench.console_bench", "--duration", str(duration_s), "--json", str(out),
+               "--no-headless"]  # the headless tick: measured by the caller just before
         if floor:
             cmd.append("--floor")
         print(f"console bench: {' '.join(cmd[1:])}", flush=True)
