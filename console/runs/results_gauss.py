@@ -30,22 +30,29 @@ def _verdict(rs):
     return ok, "; ".join(parts) + f" ({BIOTAC_NOTE})"
 
 
-def _plot(rs, path):
+def _barycentre_plot(rs, labels, path, title, s_m_lw=1.0, s_m_ylim=None, legend_size=None):
+    """S_y and S_m's error over the servo phase of each run in ``rs`` (one line per label)."""
     plt = pyplot()
     fig, ax = plt.subplots(2, 1, figsize=(6, 4.5), sharex=True)
-    for r in rs:
+    for r, lab in zip(rs, labels):
         s = r.loop.history.series()
         sel = s["contact"] & (s["step"] == 1)
-        lab = r.loop.backend.layout.name
         ax[0].plot(s["t"][sel], s["s_hat"][sel, 1], lw=1, label=lab)
-        ax[1].plot(s["t"][sel], 100 * (s["s_hat"][sel, 2] / s["s_des"][sel, 2] - 1.0), lw=1, label=lab)
+        ax[1].plot(s["t"][sel], 100 * (s["s_hat"][sel, 2] / s["s_des"][sel, 2] - 1.0), lw=s_m_lw, label=lab)
     ax[0].axhline(0.0, color="k", ls="--", lw=1)
     ax[1].axhline(0.0, color="k", ls="--", lw=1)
     ax[0].set_ylabel("S_y (mm)")
     ax[1].set_ylabel("S_m / S*_m - 1 (%)")
+    if s_m_ylim is not None:
+        ax[1].set_ylim(*s_m_ylim)
     ax[1].set_xlabel("time (s)")
-    ax[0].legend(loc="lower right")
-    save_figure(fig, path, "Barycentre servo on the Gaussian image: WTS-0614, Tekscan 4 x 4, BioTac (same law, same gains)")
+    ax[0].legend(loc="lower right", fontsize=legend_size)
+    save_figure(fig, path, title)
+
+
+def _plot(rs, path):
+    _barycentre_plot(rs, [r.loop.backend.layout.name for r in rs], path,
+                     "Barycentre servo on the Gaussian image: WTS-0614, Tekscan 4 x 4, BioTac (same law, same gains)")
 
 
 # -- a step of the taught magnitude ------------------------------------------------------------------
@@ -197,21 +204,9 @@ def _phalanx_verdict(rs):
 
 
 def _phalanx_plot(rs, path):
-    plt = pyplot()
-    fig, ax = plt.subplots(2, 1, figsize=(6, 4.5), sharex=True)
-    for r, lab in zip(rs, PHALANX_LABELS):
-        s = r.loop.history.series()
-        sel = s["contact"] & (s["step"] == 1)
-        ax[0].plot(s["t"][sel], s["s_hat"][sel, 1], lw=1, label=lab)
-        ax[1].plot(s["t"][sel], 100 * (s["s_hat"][sel, 2] / s["s_des"][sel, 2] - 1.0), lw=0.6, label=lab)
-    ax[0].axhline(0.0, color="k", ls="--", lw=1)
-    ax[1].axhline(0.0, color="k", ls="--", lw=1)
-    ax[0].set_ylabel("S_y (mm)")
-    ax[1].set_ylabel("S_m / S*_m - 1 (%)")
-    ax[1].set_ylim(-60.0, 60.0)  # the preset's gains ring by +-30 % and spike past the rod
-    ax[1].set_xlabel("time (s)")
-    ax[0].legend(loc="lower right", fontsize=7)
-    save_figure(fig, path, "BioTac: flat pad vs Shadow-like phalanx (r 7 mm, 25 mm)")
+    # the preset's gains ring by +-30 % and spike past the rod: S_m's axis is clipped to +-60 %
+    _barycentre_plot(rs, PHALANX_LABELS, path, "BioTac: flat pad vs Shadow-like phalanx (r 7 mm, 25 mm)",
+                     s_m_lw=0.6, s_m_ylim=(-60.0, 60.0), legend_size=7)
 
 
 ENTRIES = [
