@@ -14,18 +14,23 @@ across it 0.85 mm at 4.2 N.
 
 The cover's compliance is lumped into MuJoCo's contact points: a line contact presses each tile
 it lies on at the two ends of its segment on the tile (a flat face at the tile's corners), each
-with the full per-contact law. Over the line that is a trapezoid rule with the tile as its step,
-which weights the ends of the line more than a continuous rubber layer (the simulated sensor's
-pressure field) does. So under a moment the contacts' centre of pressure lies further out than
-the rubber's: along the pad (4 tiles of 11.9 mm) by 8-9 % (the image's CoP is 8-9 % short of the
-contacts'); across it (a line along {s}y held by one tile at its two ends, 20.4 mm apart) the
-contacts' moment about {s}x is three times the rubber's. Finer tiles shrink the first (7 tiles:
-1-2 %) but change the plant every task was validated on (with 5, 7 or 8 tiles the
-step-coc-force block sticks on a CoP_x step, and with 7 or 8 tiles at the quarter-pad law per
-contact scaled to the tile, rod-explore loses the rod or misreads its stiffness); tiles split
-along {s}y would fix the second, but MuJoCo's box-capsule contacts on a rod that crosses a seam
-between rows at 0.2 rad (the edge-servo's rod) are then off by up to 1.5 mm. docs/sim-sensor.md
-has the figures.
+with the full per-contact law. Over a line along the pad that is a quadrature with the seams as
+its nodes, weights 1, 2, 2, 2, 1. With even seams (4 tiles of 11.9 mm) it is the trapezoid rule,
+whose second moment is 12.5 % more than the continuous rubber's (the simulated sensor's pressure
+field): under a tilt the contacts' centre of pressure lay 8-11 % further out than the image's.
+The inner seams at +-L / sqrt(24) = +-9.72 mm (``COVER_SEAMS_X``) make that second moment the
+rubber's, L^2 / 12, with the same 8 contacts and so the same stiffness under an even press: the
+image's CoP along the pad is now within 1-4 % of the contacts' under a held tilt of 1-4 mrad
+(tests/test_sensor_no_truth.py, tests/test_sim_fidelity.py). More tiles would also shrink the
+error (7 even tiles: 1-2 %) but add contacts and change the plant every task was validated on
+(with 5, 7 or 8 tiles the step-coc-force block sticks on a CoP_x step, and with 7 or 8 tiles at
+the quarter-pad law per contact scaled to the tile, rod-explore loses the rod or misreads its
+stiffness). Across the pad (a line along {s}y held by one tile at its two ends, 20.4 mm apart)
+the contacts' moment about {s}x is three times the rubber's. No seam placement fixes that with
+tiles split along {s}y: weights 1, 2, 2, 2, 1 need 4 tiles across (seams at 0 and +-4.16 mm),
+and a rod along the pad over a seam then touches two rows of tiles, doubling its contacts and
+its stiffness; MuJoCo's box-capsule contacts on a rod that crosses a seam between rows at
+0.2 rad (the edge-servo's rod) were also off by up to 1.5 mm. docs/sim-sensor.md has the figures.
 """
 from __future__ import annotations
 
@@ -37,6 +42,12 @@ from console.model.rig import RobotDescription
 from console.model.robot import MJCF_PATH, SCENE_DIR
 
 COVER_TILES = (4, 1)  # along {s}x, {s}y
+# The seams between the tiles along {s}x, in {s} (m), from one end of the active area to the
+# other. Not evenly spaced: each tile presses a line at its two ends, so a line along the pad
+# is held at the seams with weights 1, 2, 2, 2, 1; with the inner seams at +-L / sqrt(24) that
+# rule's second moment is the continuous rubber's, L^2 / 12 (docs/method.md §11, the cover), and
+# the contacts' moment under a tilt is the rubber's. Even seams (11.9 mm) gave it 12.5 % more.
+COVER_SEAMS_X = (-0.0238, -0.00972, 0.0, 0.00972, 0.0238)  # 9.72 mm = 47.6 mm / sqrt(24)
 COVER_GEOMS = tuple(f"wts_cover_{a}_{b}" for a in range(COVER_TILES[0]) for b in range(COVER_TILES[1]))
 COVER_SOLREF = (0.02, 1.0)  # time constant 20 ms, critically damped
 COVER_SOLIMP = (0.02, 0.99, 0.004, 0.5, 2.0)  # soft at first touch, stiffening over 4 mm

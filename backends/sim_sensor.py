@@ -32,11 +32,11 @@ cell forces (the image before the sensor's own effects):
      cell; the part that falls beyond the active area is folded back (each sample's shares
      are renormalised), so the cells sum to the sample total.
   5. Scale: the cells are scaled to sum to F. Their moments are the field's own: no step reads
-     the contacts' CoP into the image. Along the pad they are 8-9 % short of the contact
-     forces' under a held tilt (tests/test_sensor_no_truth.py holds them within 10 %): the
-     plant, not the image, is off there, its tiles press a line at their ends (a trapezoid rule
-     over 11.9 mm steps), which puts the contacts' CoP further out than a continuous rubber's;
-     across the pad (a line along {s}y tilted about {s}x) one tile holds the line at its two
+     the contacts' CoP into the image. Along the pad they are within 1-4 % of the contact
+     forces' under a held tilt (tests/test_sensor_no_truth.py holds them within 10 %); the
+     plant's tiles press a line at their ends, a quadrature whose seams are placed so that its
+     second moment is the continuous rubber's (``backends/sim_model.py``; with even seams the
+     contacts' CoP lay 8-11 % further out); across the pad (a line along {s}y tilted about {s}x) one tile holds the line at its two
      ends and the contacts' moment is three times the rubber's (``backends/sim_model.py``).
      Diagnostic, off by default (``match_moments=True``): tilt the cells by exp(a . (x, y)),
      the least change (in relative entropy) that puts the image's CoP on c_e, the contacts'

@@ -56,10 +56,10 @@
                       <inertial pos="0 0 0.0045" mass="0.2" diaginertia="1.095e-05 4.47e-05 5.295e-05"/>
                       <geom name="wts_housing" type="box" size="0.0255 0.012 0.004" pos="0 0 0.004" contype="0" conaffinity="0" group="1" material="irb_dark"/>
                       <site name="sensor" pos="0 0 0.009" size="0.002" rgba="0 0.6 1 1"/>
-                      <geom name="wts_cover_0_0" class="cover" pos="-0.01785 0 0.0085"/>
-                      <geom name="wts_cover_1_0" class="cover" pos="-0.00595 0 0.0085"/>
-                      <geom name="wts_cover_2_0" class="cover" pos="0.00595 0 0.0085"/>
-                      <geom name="wts_cover_3_0" class="cover" pos="0.01785 0 0.0085"/>
+                      <geom name="wts_cover_0_0" class="cover" pos="-0.01676 0 0.0085" size="0.00704 0.0102 0.0005"/>
+                      <geom name="wts_cover_1_0" class="cover" pos="-0.00486 0 0.0085" size="0.00486 0.0102 0.0005"/>
+                      <geom name="wts_cover_2_0" class="cover" pos="0.00486 0 0.0085" size="0.00486 0.0102 0.0005"/>
+                      <geom name="wts_cover_3_0" class="cover" pos="0.01676 0 0.0085" size="0.00704 0.0102 0.0005"/>
                     </body>
                   </body>
                 </body>

@@ -275,11 +275,14 @@ def pad_mjcf(ind, yaw, dark="lwr_dark", gravcomp=None):
     L.append(f'{ind}<geom name="wts_housing" type="box" size="{fv([x/2 for x in HOUSING])}" '
              f'pos="0 0 {f(HOUSING[2]/2)}" contype="0" conaffinity="0" group="1" material="{dark}"/>')
     L.append(f'{ind}<site name="sensor" pos="0 0 {f(SENSOR_Z)}" size="0.002" rgba="0 0.6 1 1"/>')
-    tx, ty = COVER[0] / COVER_TILES[0], COVER[1] / COVER_TILES[1]
+    ty = COVER[1] / COVER_TILES[1]
+    seams = S.COVER_SEAMS_X
     for a in range(COVER_TILES[0]):
+        x, hx = (seams[a] + seams[a + 1]) / 2, (seams[a + 1] - seams[a]) / 2
         for b in range(COVER_TILES[1]):
-            x, y = (a + 0.5) * tx - COVER[0] / 2, (b + 0.5) * ty - COVER[1] / 2
-            L.append(f'{ind}<geom name="wts_cover_{a}_{b}" class="cover" pos="{f(x)} {f(y)} {f(SENSOR_Z - COVER[2] / 2)}"/>')
+            y = (b + 0.5) * ty - COVER[1] / 2
+            L.append(f'{ind}<geom name="wts_cover_{a}_{b}" class="cover" pos="{f(x)} {f(y)} {f(SENSOR_Z - COVER[2] / 2)}" '
+                     f'size="{f(hx)} {f(ty / 2)} {f(COVER[2] / 2)}"/>')
     return L
 
 

@@ -101,7 +101,7 @@ def test_edge_servo_settles_with_a_heavier_or_lighter_arm(mismatch):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("axis", [pytest.param(1, marks=pytest.mark.xfail(strict=False, reason="issue 21 item 1: with the moment matching off, the image's CoP is 10.3 % short under a tilt about axis 1 (bound 10 %): the 4-tile cover's trapezoid contact sum")), 0])
+@pytest.mark.parametrize("axis", [1, 0])
 def test_image_cop_follows_the_contact_cop_under_a_tilt(axis):
     """Edge-servo settled, then the held rotation of the setpoint tilted by 1, 2, 4 mrad about
     {s}y (along the rod) or {s}x: over the last second the frames' CoP is the contact forces'
