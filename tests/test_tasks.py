@@ -167,8 +167,9 @@ def test_roll_ellipse_reconstructs_both_axes_within_2_percent(roll_ellipse_seed4
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="the WTS-0614 is 47.6 mm long: with the pad level (the paper's P) the "
-                   "CoP sits s + int w (>= half the pad's travel) off centre, so 24 mm each way needs it 28 mm "
-                   "off centre; the pad's edge allows about 19 mm of travel in all (docs/method.md §6, task C)")
+                   "CoP sits s + int w (>= half the pad's travel) off centre, so 24 mm each way without slip needs "
+                   "it 29.5 mm off centre (the same pad in the paper: about half its travel was sliding); the "
+                   "pad's edge allows about 19 mm of travel in all (docs/method.md §6, task C)")
 def test_roll_ellipse_travels_as_the_paper(roll_ellipse_seed4):
     """The paper's pad travels about 24 + 24 mm (issue 21: roll_travel_mm >= 40)."""
     assert roll_ellipse_seed4["roll_travel_mm"] >= 40.0
