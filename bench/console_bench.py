@@ -293,8 +293,8 @@ def main(argv: list[str] | None = None) -> int:
 
     headless = None
     if not a.no_headless:  # the same machine, the minute before: issue 22's ratio is taken in one run
-        from console.cli import backend_factory
-        from console.runs.bench import headless_ticks
+        from console.cli import backend_factory  # lazy: the plant and its numba kernels, only with the headless tick
+        from console.runs.bench import headless_ticks  # lazy: likewise
         headless = headless_ticks(backend_factory("sim"))
     timing_path = Path(tempfile.mkdtemp()) / "timing.json"
     os.environ["TACTILE_TIMING_OUT"] = str(timing_path)
