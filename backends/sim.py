@@ -298,10 +298,8 @@ class SimBackend(Backend, Truth):
         self._pending = TactileFrame(float(self.data.time), self._seq, p)
 
     # -- benchmark -------------------------------------------------------------------------
-    def stage_costs(self, n: int = 3000) -> dict[str, float]:
-        """Microseconds per call of the plant's own stages, on copies of the current state
-        (``tactile-console bench``): one ``mj_step`` (back to back, and once a 1 ms period as the
-        console's control process steps) and one simulated tactile frame."""
+    def _step_on_a_copy(self):
+        """``mj_step`` on a copy of the current state (the live plant does not move)."""
         d = mujoco.MjData(self.model)
         d.qpos[:], d.qvel[:], d.ctrl[:] = self.data.qpos, self.data.qvel, self.data.ctrl
         mujoco.mj_forward(self.model, d)
@@ -311,10 +309,19 @@ class SimBackend(Backend, Truth):
             d.qpos[:] = live.qpos
             d.qvel[:] = live.qvel
             mujoco.mj_step(self.model, d)
+        return mj_step
 
-        return {"mj_step (per tick)": cost_us(mj_step, n),
-                "mj_step, paced at 1 kHz": paced_cost_us(mj_step, n // 3),
-                "sensor sample (per frame)": cost_us(lambda: self.sensor.sample(live, 1.0), n // 3)}
+    def stage_costs(self, n: int = 3000) -> dict[str, float]:
+        """Microseconds per call of the plant's own stages, back to back, on copies of the current
+        state (``tactile-console bench``): one ``mj_step`` and one simulated tactile frame."""
+        return {"mj_step (per tick)": cost_us(self._step_on_a_copy(), n),
+                "sensor sample (per frame)": cost_us(lambda: self.sensor.sample(self.data, 1.0), n // 3)}
+
+    def paced_stage_costs(self, n: int = 1000) -> dict[str, float]:
+        """One ``mj_step`` once a 1 ms period, as the console's control process steps. Taken after
+        the back-to-back figures: after a paced loop those read up to 1.7x high for a while
+        (docs/performance.md, "A tick after a period's gap")."""
+        return {"mj_step, paced at 1 kHz": paced_cost_us(self._step_on_a_copy(), n)}
 
     # -- Truth -----------------------------------------------------------------------------
     def ground_truth(self, what: str, **query):

@@ -6,7 +6,9 @@
 Stages are timed on the states of a real edge-servo run (pad pressing the rod), each over
 many repetitions, then the whole task runs headless and its real-time factor is printed.
 The backend's own stages (a physics step, the simulated sensor) come from its
-``stage_costs(n)`` if it has one. Issue 22's rows (``ISSUE_ROWS``): the whole tick against
+``stage_costs(n)`` if it has one. The paced figures (the tick, and the backend's
+``paced_stage_costs``, once a 1 ms period) are taken last: after a paced loop the back-to-back
+figures and the real-time factor read high for a while (docs/performance.md). Issue 22's rows (``ISSUE_ROWS``): the whole tick against
 ``mj_step`` in contact, the real-time factor, the impedance torque, the Gaussian image and
 the sensor sample; ``--console`` then runs ``python -m bench.console_bench`` (the console with
 a software-rendered headless Chromium; Playwright and Chromium needed) and prints its rows:
@@ -16,6 +18,7 @@ trivial SCHED_FIFO loop, the machine's floor). No test asserts a time.
 """
 from __future__ import annotations
 
+import copy
 import json
 import subprocess
 import sys
@@ -25,12 +28,13 @@ from pathlib import Path
 import numpy as np
 
 from console.runtime.backend import BackendFactory
+from console.runtime.loop import ControlLoop
 from console.model.gaussian_image import GaussianImageParams, GaussianImager
 from console.runs.runner import run_task
 from console.runtime.timing import cost_us, paced_cost_us  # runtime's: a backend's stage_costs use them too
 
 __all__ = ["ISSUE_ROWS", "STAGE_TARGETS_US", "console_rows", "cost_us", "headless_rows", "headless_ticks", "main",
-           "stage_costs"]
+           "paced_costs", "stage_costs"]
 
 # issue 22: the stages with a target of their own, microseconds per call
 STAGE_TARGETS_US = {"impedance torque (per tick)": 4.0, "gaussian image 0.5 mm (per frame)": 30.0,
@@ -50,8 +54,10 @@ ROOT = Path(__file__).resolve().parents[2]
 PACED_TICK = "whole tick, paced at 1 kHz (mean)"
 
 
-def stage_costs(backend_factory: BackendFactory, n: int = 3000) -> dict[str, float]:
-    """Microseconds per call of each stage, on a state of a servoing run."""
+def stage_costs(backend_factory: BackendFactory, n: int = 3000) -> tuple[dict[str, float], ControlLoop]:
+    """Microseconds per call of each stage, back to back, on a state of a servoing run; and the
+    run's loop, for ``paced_costs`` (taken after the real-time run: a paced loop slows what
+    follows it for a while)."""
     r = run_task("edge-servo", 6.0, backend_factory, seed=0)
     loop = r.loop
     b = loop.backend
@@ -61,22 +67,33 @@ def stage_costs(backend_factory: BackendFactory, n: int = 3000) -> dict[str, flo
     kin = loop.impedance.kinematics(q, qd)
     p, R = kin.p.copy(), kin.R.copy()
     imp = loop.impedance
-    costs = {
-        "features (per frame)": cost_us(lambda: loop.extractor.extract(frame), n),
-        "servo law (per frame)": cost_us(lambda: loop.servo.update(loop.s_hat, loop.s_des, loop.P, p, R), n),
+    # a whole tick in steady servoing, on the live loop (plant, sensor at 100 Hz, control): first,
+    # before anything below runs, and back to back (a paced loop before it reads high for a while)
+    costs = {"whole tick (mean)": cost_us(loop.tick, n)}
+    # the stateful stages on copies: n servo updates with one error would wind the live servo's
+    # integral up and move its setpoint, and the ticks measured after would follow that transient
+    extractor, servo, safety = (copy.deepcopy(x) for x in (loop.extractor, loop.servo, loop.safety))
+    costs.update({
+        "features (per frame)": cost_us(lambda: extractor.extract(frame), n),
+        "servo law (per frame)": cost_us(lambda: servo.update(loop.s_hat, loop.s_des, loop.P, p, R), n),
         "kinematics (per tick)": cost_us(lambda: imp.kinematics(q, qd), n),
         "impedance torque (per tick)": cost_us(lambda: imp.torque(q, qd, p, R), n),
-        "safety check (per tick)": cost_us(lambda: loop.safety.violation(q, p, 5.0), n),
-    }
+        "safety check (per tick)": cost_us(lambda: safety.violation(q, p, 5.0), n),
+    })
 
     gim, g3 = GaussianImager(b.layout, GaussianImageParams(pixel_mm=0.5)), np.zeros(3)
     costs["gaussian image 0.5 mm (per frame)"] = cost_us(lambda: gim.features(frame, g3), n)
     if hasattr(b, "stage_costs"):
         costs.update(b.stage_costs(n))
-    # a whole tick in steady servoing, on the live loop (plant, sensor at 100 Hz, control)
-    costs["whole tick (mean)"] = cost_us(loop.tick, n)
-    # the same tick once a 1 ms period, as the console's control process runs it (a sleep between)
-    costs[PACED_TICK] = paced_cost_us(loop.tick, n, loop.dt)
+    return costs, loop
+
+
+def paced_costs(loop: ControlLoop, n: int = 3000) -> dict[str, float]:
+    """The tick once a 1 ms period, as the console's control process runs it (a sleep between),
+    and the backend's paced stages (``paced_stage_costs``), microseconds per call."""
+    costs = {PACED_TICK: paced_cost_us(loop.tick, n, loop.dt)}
+    if hasattr(loop.backend, "paced_stage_costs"):
+        costs.update(loop.backend.paced_stage_costs(n // 3))
     return costs
 
 
@@ -89,6 +106,13 @@ def headless_ticks(backend_factory: BackendFactory, duration_s: float = 6.0, n: 
     loop = r.loop
     return {"run_tick_mean_us": float(r.metrics()["timing"]["compute_mean_us"]),
             "tick_mean_us": cost_us(loop.tick, n), "paced_tick_mean_us": paced_cost_us(loop.tick, n, loop.dt)}
+
+
+def _print_costs(costs: dict[str, float]) -> None:
+    for name, us in costs.items():
+        target = STAGE_TARGETS_US.get(name)
+        mark = "" if target is None else f"   target <= {target:g} us: {'met' if us <= target else 'NOT met'}"
+        print(f"  {name:34s} {us:8.1f}{mark}")
 
 
 def _row(key: str, value: str, met: bool | None) -> str:
@@ -154,13 +178,10 @@ def run_console_bench(duration_s: float, floor: bool) -> dict | None:
 def main(backend_factory: BackendFactory, duration_s: float = 10.0, console: bool = False,
          console_duration_s: float = 40.0, floor: bool = False) -> int:
     print("per-stage cost, microseconds per call (edge-servo state, pad on the rod)")
-    costs = stage_costs(backend_factory)
-    for name, us in costs.items():
-        target = STAGE_TARGETS_US.get(name)
-        mark = "" if target is None else f"   target <= {target:g} us: {'met' if us <= target else 'NOT met'}"
-        print(f"  {name:34s} {us:8.1f}{mark}")
+    costs, loop = stage_costs(backend_factory)
+    _print_costs(costs)
     tick = costs["whole tick (mean)"]
-    per_tick = {k: v for k, v in costs.items() if "per tick" in k}  # the paced figures are apart
+    per_tick = {k: v for k, v in costs.items() if "per tick" in k}
     per_frame = {k: v / 10.0 for k, v in costs.items() if "per frame" in k}
     print("share of a tick: " + ", ".join(f"{k.split(' (')[0]} {100 * v / tick:.0f}%"
                                            for k, v in {**per_tick, **per_frame}.items()))
@@ -169,6 +190,10 @@ def main(backend_factory: BackendFactory, duration_s: float = 10.0, console: boo
     print(f"edge-servo headless: {m['sim_time_s']:.1f} s simulated in {m['wall_time_s']:.2f} s "
           f"= {m['realtime_factor']:.1f}x real time (tick mean {m['timing']['compute_mean_us']:.0f} us, "
           f"p99 {m['timing']['compute_p99_us']:.0f} us)")
+    paced = paced_costs(loop)
+    print("paced at 1 kHz, as the console's control process runs (after the figures above):")
+    _print_costs(paced)
+    costs.update(paced)
     print(f"targets: features <= 50 us: {costs['features (per frame)']:.0f} us; "
           f"tick <= 100 us: {tick:.0f} us; >= 10x real time: {m['realtime_factor']:.1f}x")
     rows, headless_tick = headless_rows(costs, m)
