@@ -35,3 +35,21 @@ def test_console_rows_give_the_paced_ratio_beside_the_issues():
     assert "3.8x 40 us" in text and "NOT met" in text  # the issue's own ratio, judged as it says
     assert "1.25x the headless tick paced at 1 kHz, 120 us" in text
     assert "paced" not in "\n".join(console_rows(res, 40.0))  # without a paced figure: not printed
+
+
+def test_the_stage_timings_leave_the_servoing_loop_as_it_was():
+    """``tactile-console bench`` times the servo law, the features and the safety check on copies:
+    3000 servo updates with one error on the live loop wound its integral up and moved its
+    setpoint 11.9 mm, and the whole tick was then timed on an arm heading there."""
+    from console.cli import backend_factory
+    from console.runs.bench import stage_costs
+
+    costs, loop = stage_costs(backend_factory("sim"), n=3000)
+    assert {"whole tick (mean)", "servo law (per frame)", "mj_step (per tick)", "sensor sample (per frame)"} <= set(costs)
+    st = loop.backend.read_state()
+    kin = loop.impedance.kinematics(st.q, st.qd)
+    offset = kin.R.T @ (loop.servo.ref.p - kin.p)  # the setpoint from the pad, in {s}
+    assert np.linalg.norm(offset[:2]) < 2e-3  # beside the pad: no lateral wind-up
+    assert 2e-3 < offset[2] < 8e-3  # into the rod by the spring's press for 5 N (1000 N/m), not lifted
+    loop.run(0.3)
+    assert loop.features.in_contact and abs(loop.features.force - 5.0) < 1.0  # still servoing at 5 N
