@@ -168,7 +168,7 @@ def test_roll_ellipse_reconstructs_both_axes_within_2_percent(roll_ellipse_seed4
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="the WTS-0614 is 47.6 mm long: with the pad level (the paper's P) the "
                    "CoP sits s + int w (>= half the pad's travel) off centre, so 24 mm each way without slip needs "
-                   "it 29.5 mm off centre, and slip only shortens a roll's travel (docs/method.md §6); the "
+                   "it 29.5 mm off centre, and slip adds travel only by turning the section less (docs/method.md §6); the "
                    "pad's edge allows about 19 mm of travel in all (docs/method.md §6, task C)")
 def test_roll_ellipse_travels_as_the_paper(roll_ellipse_seed4):
     """The paper's pad travels about 24 + 24 mm (issue 21: roll_travel_mm >= 40)."""
