@@ -8,9 +8,9 @@ many repetitions, then the whole task runs headless and its real-time factor is 
 The backend's own stages (a physics step, the simulated sensor) come from its
 ``stage_costs(n)`` if it has one. The paced figures (the tick, and the backend's
 ``paced_stage_costs``, once a 1 ms period) are taken last: after a paced loop the back-to-back
-figures and the real-time factor read high for a while (docs/performance.md). Issue 22's rows (``ISSUE_ROWS``): the whole tick against
-``mj_step`` in contact, the real-time factor, the impedance torque, the Gaussian image and
-the sensor sample; ``--console`` then runs ``python -m bench.console_bench`` (the console with
+figures and the real-time factor read high for a while (docs/performance.md). Issue 22's rows
+(``ISSUE_ROWS``): the whole tick against ``mj_step`` in contact, the real-time factor, the
+impedance torque, the Gaussian image and the sensor sample; ``--console`` then runs ``python -m bench.console_bench`` (the console with
 a software-rendered headless Chromium; Playwright and Chromium needed) and prints its rows:
 the control process's compute per tick against the headless tick measured just before, the
 state -> browser latency (and its stages), the ticks over 1 ms late (``--floor``: beside a
