@@ -41,13 +41,13 @@ import numpy as np
 from console.model.rig import RobotDescription
 from console.model.robot import MJCF_PATH, SCENE_DIR
 
-COVER_TILES = (4, 1)  # along {s}x, {s}y
 # The seams between the tiles along {s}x, in {s} (m), from one end of the active area to the
 # other. Not evenly spaced: each tile presses a line at its two ends, so a line along the pad
 # is held at the seams with weights 1, 2, 2, 2, 1; with the inner seams at +-L / sqrt(24) that
 # rule's second moment is the continuous rubber's, L^2 / 12 (docs/method.md §11, the cover), and
 # the contacts' moment under a tilt is the rubber's. Even seams (11.9 mm) gave it 12.5 % more.
 COVER_SEAMS_X = (-0.0238, -0.00972, 0.0, 0.00972, 0.0238)  # 9.72 mm = 47.6 mm / sqrt(24)
+COVER_TILES = (len(COVER_SEAMS_X) - 1, 1)  # along {s}x (between the seams), {s}y
 COVER_GEOMS = tuple(f"wts_cover_{a}_{b}" for a in range(COVER_TILES[0]) for b in range(COVER_TILES[1]))
 COVER_SOLREF = (0.02, 1.0)  # time constant 20 ms, critically damped
 COVER_SOLIMP = (0.02, 0.99, 0.004, 0.5, 2.0)  # soft at first touch, stiffening over 4 mm

@@ -36,8 +36,9 @@ cell forces (the image before the sensor's own effects):
      forces' under a held tilt (tests/test_sensor_no_truth.py holds them within 10 %); the
      plant's tiles press a line at their ends, a quadrature whose seams are placed so that its
      second moment is the continuous rubber's (``backends/sim_model.py``; with even seams the
-     contacts' CoP lay 8-11 % further out); across the pad (a line along {s}y tilted about {s}x) one tile holds the line at its two
-     ends and the contacts' moment is three times the rubber's (``backends/sim_model.py``).
+     contacts' CoP lay 8-11 % further out); across the pad (a line along {s}y tilted about
+     {s}x) one tile holds the line at its two ends and the contacts' moment is three times
+     the rubber's.
      Diagnostic, off by default (``match_moments=True``): tilt the cells by exp(a . (x, y)),
      the least change (in relative entropy) that puts the image's CoP on c_e, the contacts'
      elastic CoP read from the solver: an answer no real sensor has, kept only to compare.

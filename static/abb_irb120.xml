@@ -8,7 +8,7 @@
     </default>
     <default class="irb_joint"><joint damping="0.5" limited="true"/></default>
     <default class="cover">
-      <geom type="box" size="0.00595 0.0102 0.0005" material="pad_grey" group="2"
+      <geom type="box" material="pad_grey" group="2"
             contype="1" conaffinity="1" condim="3" priority="1" friction="0.3 0.005 0.0001"
             solref="0.02 1" solimp="0.02 0.99 0.004 0.5 2"/>
     </default>

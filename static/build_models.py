@@ -259,7 +259,7 @@ def mjcf_text():
 def cover_default():
     """The ``cover`` default class of the pad's colliding tiles (inside ``<default>``)."""
     return ['    <default class="cover">',
-            f'      <geom type="box" size="{f(COVER[0] / COVER_TILES[0] / 2)} {f(COVER[1] / COVER_TILES[1] / 2)} {f(COVER[2] / 2)}" material="pad_grey" group="2"',
+            '      <geom type="box" material="pad_grey" group="2"',  # each tile's size: pad_mjcf (COVER_SEAMS_X)
             f'            contype="1" conaffinity="1" condim="3" priority="1" friction="{fv(COVER_FRICTION)}"',
             f'            solref="{fv(COVER_SOLREF)}" solimp="{fv(COVER_SOLIMP)}"/>',
             '    </default>']
