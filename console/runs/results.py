@@ -65,6 +65,10 @@ def assemble(out_dir: Path = Path("docs")) -> Path:
           "(a static probe for the rod's stiffness, the scene's own dimensions), never from the estimators' "
           "formulas. `tactile-console results --tasks NAME` re-runs one entry and rewrites this page from the "
           "stored entries.", "",
+          "The plant changed after a result was seen: on 2026-12-21 the pad cover's inner tile seams moved from "
+          "+-11.9 mm to +-9.72 mm, after the image's CoP under a held tilt had failed its 10 % check (10.3 % short). "
+          "The new place comes from the contacts' quadrature (docs/sim-sensor.md, \"The cover's seams\"), not "
+          "from a fit; every entry below was re-run on it (roll-terrain went from 4 to 3 of 5 seeds).", "",
           "| task | paper | ours (median [min, max] over the seeds) | verdict |", "|---|---|---|---|", *rows, "", *sections]
     if missing:
         md.append(f"Not run yet: {', '.join(missing)}.\n")
