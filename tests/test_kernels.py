@@ -101,6 +101,51 @@ def test_servo_kernel_matches_reference_without_limits():
     np.testing.assert_allclose(i1, i2, atol=1e-15)
 
 
+def test_feature_error_kernel_matches_reference():
+    """The servo's error on P's columns: the alpha_z column modulo pi (an edge at 1.50 rad is
+    3.05 - pi = -0.092 rad from one measured at -1.55 rad, docs/method.md §3), unused columns 0 even when NaN,
+    and a used column that is not finite flagged."""
+    rng = np.random.default_rng(11)
+    d = np.zeros(6)
+    for _ in range(300):
+        s_hat, s_des = rng.normal(size=6) * 3.0, rng.normal(size=6) * 3.0
+        used = rng.random(6) < 0.5
+        s_des[~used & (rng.random(6) < 0.5)] = np.nan  # a setpoint P does not read may be NaN
+        assert servo.feature_error_kernel(s_hat, s_des, used, d)
+        np.testing.assert_allclose(d, servo.feature_error_ref(s_hat, s_des, used), atol=1e-12)
+    s_hat, s_des, used = np.zeros(6), np.zeros(6), np.zeros(6, dtype=bool)
+    used[5], s_des[5], s_hat[5] = True, 1.50, -1.55
+    assert servo.feature_error_kernel(s_hat, s_des, used, d)
+    assert d[5] == pytest.approx(3.05 - np.pi, abs=1e-12) and not d[:5].any()
+    for bad in (np.nan, np.inf):
+        s_des[5] = bad
+        assert not servo.feature_error_kernel(s_hat, s_des, used, d)
+
+
+def test_history_row_writer_matches_numpy():
+    """``History.add``'s compiled row: every column as numpy writes it, the CoP in {g} as
+    p + R (CoP_x, CoP_y, 0) mm, NaN without contact."""
+    from console.runtime.history import History
+
+    rng = np.random.default_rng(12)
+    h = History(8)
+    rows = []
+    for k in range(8):
+        R = pin.exp3(rng.normal(size=3))
+        row = (0.01 * k, rng.normal(size=6), rng.normal(size=6), rng.random(6) < 0.5, k % 4, k % 3, k % 2 == 0,
+               rng.normal(size=3), R, rng.normal(size=6), float(rng.normal()))
+        h.add(*row)
+        rows.append(row)
+    for i, (t, s_hat, s_des, active, phase, step, contact, p, R, s, f_imp) in enumerate(rows):
+        assert h.t[i] == t and h.phase[i] == phase and h.step[i] == step and h.contact[i] == contact
+        for col, want in ((h.s_hat, s_hat), (h.s_des, s_des), (h.active, active), (h.p, p), (h.R, R), (h.s, s)):
+            np.testing.assert_array_equal(col[i], want)
+        assert h.f_imp[i] == f_imp
+        cop = p + R @ np.array([s[0], s[1], 0.0]) * 1e-3 if contact else np.full(3, np.nan)
+        np.testing.assert_allclose(h.cop_g[i], cop, atol=1e-15)
+    assert h.n == 8
+
+
 def test_chain_kinematics_match_pinocchio():
     """console/model/chain.py: pose and LOCAL_WORLD_ALIGNED Jacobian of {s} equal Pinocchio's, over the
     joint ranges; the loop's kinematics use it."""
@@ -361,7 +406,9 @@ def test_warm_ups_run():
     """Every module's warm_up (called before a paced loop starts) runs its kernels without error."""
     from console.model import chain, fastexp, gaussian_image, symeig
 
-    for mod in (fastexp, symeig, chain, gaussian_image, impedance, so3):
+    from console.runtime import history
+
+    for mod in (fastexp, symeig, chain, gaussian_image, impedance, so3, servo, history):
         mod.warm_up()
 
 

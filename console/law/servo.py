@@ -43,7 +43,7 @@ import numpy as np
 from numba import njit
 
 from console.model import so3
-from console.model.jacobian import ALLOWED_ENTRIES, ALPHA, SHAT_NAMES, TWIST_NAMES, Projection, wrap_angle_error
+from console.model.jacobian import ALLOWED_ENTRIES, ALPHA, SHAT_NAMES, TWIST_NAMES, Projection, feature_difference
 
 ENTRY_SIGN: dict[tuple[str, str], float] = {
     ("CoP_x", "x"): -1.0, ("ZMP_x", "x"): 1.0,
@@ -66,7 +66,31 @@ MAX_STEP = {"max_step_mm": 5.0, "max_step_rad": 0.1}
 
 
 
-# -- one servo tick: the numpy reference and the compiled kernel ---------------------------------
+# -- the feature error and one servo tick: the numpy references and the compiled kernels --------
+def feature_error_ref(s_hat, s_des, used):
+    """Numpy reference of ``feature_error_kernel``: s_des - s_hat on the ``used`` columns (alpha_z
+    wrapped modulo pi, ``wrap_angle_error``), 0 elsewhere."""
+    return np.where(used, feature_difference(s_des, s_hat), 0.0)
+
+
+@njit(cache=True)
+def feature_error_kernel(s_hat, s_des, used, d):
+    """d = s_des - s_hat on the columns P reads (``used``), 0 elsewhere, the edge angle's column
+    taken modulo pi into [-pi/2, pi/2) (docs/method.md §3, §5); False if a used column is not finite."""
+    ok = True
+    for i in range(6):
+        if not used[i]:
+            d[i] = 0.0
+            continue
+        v = s_des[i] - s_hat[i]
+        if i == ALPHA:
+            v = (v + 0.5 * math.pi) % math.pi - 0.5 * math.pi
+        if not math.isfinite(v):
+            ok = False
+        d[i] = v
+    return ok
+
+
 def servo_step_ref(d, Pm, Sg, active, kp, ki, dt, to_si, p, R, ref_p, ref_R, integral):
     """Numpy reference of ``servo_step`` without the limits and the bumpless start:
     returns (e_s, u_s, p_des, R_des) and advances ``integral`` in place (eq. 2, 6, 7, 8)."""
@@ -221,7 +245,7 @@ class _PCache:
     version: int
     signed: np.ndarray  # P o G, 6 x 6
     active: np.ndarray  # bool (6,) twist rows driven by a feature
-    used: list[int]  # s_hat columns P reads
+    used: np.ndarray  # bool (6,) s_hat columns P reads
 
 
 class TactileServo:
@@ -238,6 +262,7 @@ class TactileServo:
         self.e_s = np.zeros(6)  # last e_s = P (s_des - s_hat), per twist row
         self.u_s = np.zeros(6)  # last offset in {s} (m, rad)
         self._active = np.zeros(6, dtype=bool)
+        self._active_of: _PCache | None = None  # the P whose rows ``_active`` holds
         self.accumulate = np.zeros(6, dtype=bool)  # twist rows whose setpoint integrates u (sliding)
         self._err = np.zeros(6)
         self._to_si = np.array([1e-3, 1e-3, 1e-3, 1.0, 1.0, 1.0])  # mm -> m on translation rows
@@ -260,13 +285,14 @@ class TactileServo:
         self.e_s[:] = 0.0
         self.u_s[:] = 0.0
         self._active[:] = False
+        self._active_of = None
         self._bumpless = bumpless
 
     def _derived(self, P: Projection) -> _PCache:
         c = self._cache
         if c is None or self._cache_of is not P or c.version != P.version:
             m = P.matrix
-            c = _PCache(P.version, m * SIGN_MATRIX, m.any(axis=1), [int(i) for i in np.nonzero(m.any(axis=0))[0]])
+            c = _PCache(P.version, m * SIGN_MATRIX, m.any(axis=1), m.any(axis=0))
             self._cache, self._cache_of = c, P
         return c
 
@@ -274,17 +300,10 @@ class TactileServo:
         """s_des - s_hat on the columns P reads (others 0); raises ``ValueError`` if an active
         feature has no finite setpoint or measurement (unused setpoints may be NaN)."""
         used = self._derived(P).used
-        d = self._err
-        d.fill(0.0)
-        for i in used:
-            v = float(s_des[i]) - float(s_hat[i])
-            if i == ALPHA:  # an edge has no direction: its angle error is taken modulo pi
-                v = wrap_angle_error(v)
-            if not math.isfinite(v):
-                bad = [SHAT_NAMES[j] for j in used if not math.isfinite(float(s_des[j]) - float(s_hat[j]))]
-                raise ValueError(f"active feature(s) {', '.join(bad)} have no finite setpoint or measurement")
-            d[i] = v
-        return d
+        if not feature_error_kernel(s_hat, s_des, used, self._err):
+            bad = [SHAT_NAMES[j] for j in np.flatnonzero(used) if not math.isfinite(float(s_des[j]) - float(s_hat[j]))]
+            raise ValueError(f"active feature(s) {', '.join(bad)} have no finite setpoint or measurement")
+        return self._err
 
     def update(self, s_hat: np.ndarray, s_des: np.ndarray, P: Projection,
                p: np.ndarray, R: np.ndarray) -> Pose:
@@ -292,9 +311,10 @@ class TactileServo:
         g, c = self.gains, self._derived(P)
         d = self.feature_error(s_hat, s_des, P)
         active = c.active
-        if (active != self._active).any():  # a row that became (in)active starts from zero
+        if c is not self._active_of:  # a new P: a row that became (in)active starts from zero
             self.integral[active != self._active] = 0.0
             self._active[:] = active
+            self._active_of = c
         servo_step(d, P.matrix, c.signed, active, self.accumulate, g.kp, g.ki, self.dt, self._to_si,
                            p, R, self.ref.p, self.ref.R, self.integral, self._bumpless,
                            g.max_step_mm * 1e-3, g.max_step_rad, g.max_offset_mm * 1e-3,
@@ -307,6 +327,7 @@ def warm_up() -> None:
     """Load the compiled kernels before a paced loop starts."""
     so3.warm_up()
     z3, z6 = np.zeros(3), np.zeros(6)
+    feature_error_kernel(z6, z6, np.ones(6, dtype=bool), np.zeros(6))
     servo_step(z6, np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6, dtype=bool), np.zeros(6, dtype=bool), z6, z6,
                0.01, np.ones(6),
                z3, np.eye(3), np.zeros(3), np.eye(3), np.zeros(6), False, 1e-3, 1e-2, 1e-2, 0.1, 10.0,

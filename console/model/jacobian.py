@@ -33,7 +33,7 @@ def wrap_angle_error(e):
     """An edge-angle difference taken modulo pi, into [-pi/2, pi/2) (docs/method.md §3, §5).
 
     An edge has no direction: alpha and alpha + pi are the same edge, so with alpha_des = 1.50
-    rad and a measured -1.55 rad the error is +0.09 rad, not 3.05. Floats or arrays."""
+    rad and a measured -1.55 rad the error is 3.05 - pi = -0.09 rad, not 3.05. Floats or arrays."""
     return (np.asarray(e, dtype=float) + 0.5 * np.pi) % np.pi - 0.5 * np.pi
 
 
@@ -109,6 +109,7 @@ class Projection:
         if not np.isin(m, (0.0, 1.0)).all():
             raise ValueError("P must be binary (0 or 1 entries)")
         self.matrix = np.zeros((6, 6))
+        self._columns, self._columns_of = np.zeros(6, dtype=bool), -1
         for r, c in zip(*np.nonzero(m)):
             self.set(SHAT_NAMES[c], TWIST_NAMES[r], True)
 
@@ -158,6 +159,14 @@ class Projection:
         """The twist rows ``feature`` drives."""
         c = SHAT_NAMES.index(feature)
         return [TWIST_NAMES[r] for r in np.nonzero(self.matrix[:, c])[0]]
+
+    def used_columns(self) -> np.ndarray:
+        """Boolean (6,) mask of the s_hat columns P reads; derived once per ``version`` (the
+        loop records it every frame). The mask is P's own buffer: read it, do not keep it."""
+        if self._columns_of != self.version:
+            np.any(self.matrix, axis=0, out=self._columns)
+            self._columns_of = self.version
+        return self._columns
 
     def active_rows(self) -> np.ndarray:
         """Boolean (6,) mask of twist rows driven by a feature."""

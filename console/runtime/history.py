@@ -6,6 +6,35 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def write_row(i, t, s_hat, s_des, active, phase, step, contact, p, R, s, f_imp,
+              T, S_HAT, S_DES, ACTIVE, PHASE, STEP, CONTACT, P, RR, COP_G, S, F_IMP):
+    """Row ``i`` of the history's columns (upper case) from one frame's values, in one compiled
+    call; the CoP in {g} is p + R (CoP_x, CoP_y, 0) mm with contact, NaN without."""
+    T[i] = t
+    for k in range(6):
+        S_HAT[i, k] = s_hat[k]
+        S_DES[i, k] = s_des[k]
+        ACTIVE[i, k] = active[k]
+        S[i, k] = s[k]
+    PHASE[i] = phase
+    STEP[i] = step
+    CONTACT[i] = contact
+    for k in range(3):
+        P[i, k] = p[k]
+        for j in range(3):
+            RR[i, k, j] = R[k, j]
+        COP_G[i, k] = p[k] + 1e-3 * (R[k, 0] * s[0] + R[k, 1] * s[1]) if contact else np.nan
+    F_IMP[i] = f_imp
+
+
+def warm_up() -> None:
+    """Load the compiled row writer before a paced loop starts (the loop's types)."""
+    h, z6 = History(1), np.zeros(6)
+    h.add(0.0, z6, z6, np.zeros(6, dtype=bool), 0, 0, True, np.zeros(3), np.eye(3), z6, 0.0)
 
 
 @dataclass
@@ -43,6 +72,7 @@ class History:
         self.f_imp = np.zeros(c)
 
     def _arrays(self) -> tuple[np.ndarray, ...]:
+        """The columns, in ``write_row``'s order."""
         return (self.t, self.s_hat, self.s_des, self.active, self.phase, self.step, self.contact,
                 self.p, self.R, self.cop_g, self.s, self.f_imp)
 
@@ -54,23 +84,7 @@ class History:
             for a in self._arrays():
                 a[:h] = a[self.n - h:self.n]
             self.n = h
-        i = self.n
-        self.t[i] = t
-        self.s_hat[i] = s_hat
-        self.s_des[i] = s_des
-        self.active[i] = active
-        self.phase[i] = phase
-        self.step[i] = step
-        self.contact[i] = contact
-        self.p[i] = p
-        self.R[i] = R
-        self.s[i] = s
-        self.f_imp[i] = f_imp
-        if contact:  # CoP in {g}: p + R (CoP_x, CoP_y, 0) mm
-            for k in range(3):
-                self.cop_g[i, k] = p[k] + 1e-3 * (R[k, 0] * s[0] + R[k, 1] * s[1])
-        else:
-            self.cop_g[i] = np.nan
+        write_row(self.n, t, s_hat, s_des, active, phase, step, contact, p, R, s, f_imp, *self._arrays())
         self.n += 1
 
     def series(self) -> dict[str, np.ndarray]:

@@ -63,13 +63,14 @@ from console.law.hybrid import HybridExplorer
 from console.law.impedance import CartesianImpedance, ImpedanceParams
 from console.law.safety import SafetyLimits, SafetyMonitor
 from console.law.servo import SIGN_MATRIX, Pose, ServoGains, TactileServo
-from console.law.states import ESTOP, FORMATION_MODES, HOLD, OK, PHASES
+from console.law.states import ESTOP, FORMATION_MODES, HOLD, OK, PHASE_CODE
 from console.model import features as features_mod
 from console.model import gaussian_image as gaussian_image_mod
 from console.model.features import FeatureExtractor, FeatureParams, TactileFeatures
 from console.model.gaussian_image import GaussianImager
 from console.model.jacobian import SHAT_NAMES, TWIST_NAMES
 from console.runtime import driver
+from console.runtime import history as history_mod
 from console.runtime.backend import Backend, BackendError
 from console.runtime.control_interface import ControlInterface, make_interface
 from console.runtime.history import History
@@ -97,7 +98,7 @@ class ControlLoop:
                  gains: ServoGains | None = None, impedance: ImpedanceParams | None = None,
                  features: FeatureParams | None = None, safety: SafetyLimits | None = None,
                  history_s: float = 600.0, ramp: RampLimits | None = None, creep: bool | None = None):
-        for kernels in (features_mod, impedance_mod, servo_mod, gaussian_image_mod, safety_mod):
+        for kernels in (features_mod, impedance_mod, servo_mod, gaussian_image_mod, safety_mod, history_mod):
             kernels.warm_up()  # load the compiled kernels now, not as a late tick mid-run
         self.backend = backend
         self.truth = truth_of(backend)  # the plant's ground truth (a simulation), else None: metrics only
@@ -563,8 +564,8 @@ class ControlLoop:
         feats = self.features
         if not self.holding:
             self._advance(t, feats, self._edge, p, R)
-        phase_code = PHASES.index("hold" if self.safety.state != OK else ("paused" if self.paused else self.phase))
-        self.history.add(t, self.s_hat, self.s_des, self.P.matrix.any(axis=0), phase_code, self.phase_index,
+        phase_code = PHASE_CODE["hold" if self.safety.state != OK else ("paused" if self.paused else self.phase)]
+        self.history.add(t, self.s_hat, self.s_des, self.P.used_columns(), phase_code, self.phase_index,
                          feats.in_contact, p, R, self._s, self._spring_force(R))
 
     def _advance(self, t: float, feats: TactileFeatures, edge: bool, p: np.ndarray, R: np.ndarray) -> None:
