@@ -60,6 +60,15 @@ class SafetyLimits:
     tactile_timeout_s: float = 0.05
     max_bad_frames: int = 5
 
+    def __setattr__(self, name: str, value) -> None:
+        """The limits the compiled check reads are kept as float arrays and floats, so the
+        per-tick check passes them as they are (an operator's list or int is converted here)."""
+        if name in ("workspace_min", "workspace_max"):
+            value = np.array(value, dtype=float).reshape(3)
+        elif name in ("max_force_n", "joint_margin_rad"):
+            value = float(value)
+        object.__setattr__(self, name, value)
+
 
 @dataclass
 class SafetyMonitor:
@@ -113,9 +122,8 @@ class SafetyMonitor:
         """The first limit violated by this state, or '' (every tick: one compiled check, and
         the description only when it fails)."""
         lim = self.limits
-        if within_limits(q, p, float(force), q if qd is None else qd, qd is not None,
-                         np.asarray(lim.workspace_min, float), np.asarray(lim.workspace_max, float),
-                         self._q_lo, self._q_hi, float(lim.joint_margin_rad), self._qd_max, float(lim.max_force_n)):
+        if within_limits(q, p, float(force), q if qd is None else qd, qd is not None, lim.workspace_min,
+                         lim.workspace_max, self._q_lo, self._q_hi, lim.joint_margin_rad, self._qd_max, lim.max_force_n):
             return ""
         return self._describe(q, p, force, qd)
 
