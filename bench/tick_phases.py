@@ -11,7 +11,7 @@ own and put in its class. Printed: each class's median, its excess over a plain 
 tick and ``mj_step`` on a copy of the state, so a change to one stage shows as a ratio in the
 same run. The mean is what ``tactile-console bench``'s "whole tick" and real-time factor see.
 
-``--bursts``: the same loop paced at 1 kHz in bursts of N ticks every N ms (N = 1, 2, 5, 10),
+``--bursts``: the same loop paced at 1 kHz in bursts of N ticks every N ms (N = 1, 2, 4, 5, 10),
 the mean compute per tick and that of each burst's first tick: whether running a simulation's
 ticks in bursts would bring the console's paced tick near the back-to-back one
 (docs/performance.md, "The tactile frame's tick in compiled calls"). No test asserts a time.
@@ -53,7 +53,7 @@ def tick_classes(loop, n: int) -> dict[str, float]:
             "tick (mean)": float(us.mean())}
 
 
-def bursts(loop, n: int = 3000, sizes: tuple[int, ...] = (1, 2, 5, 10)) -> dict[int, tuple[float, float]]:
+def bursts(loop, n: int = 3000, sizes: tuple[int, ...] = (1, 2, 4, 5, 10)) -> dict[int, tuple[float, float]]:
     """Per burst size N: (mean us per tick, mean us of a burst's first tick), N ticks every N ms."""
     clock, out = time.perf_counter, {}
     for N in sizes:

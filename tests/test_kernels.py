@@ -6,6 +6,7 @@ import pytest
 from console.model import features, so3
 
 from console.law import impedance, servo
+from console.model import jacobian
 from console.model.jacobian import Projection
 from console.law.servo import SIGN_MATRIX
 
@@ -120,6 +121,8 @@ def test_feature_error_kernel_matches_reference():
     for bad in (np.nan, np.inf):
         s_des[5] = bad
         assert not servo.feature_error_kernel(s_hat, s_des, used, d)
+    e = np.random.default_rng(13).uniform(-10.0, 10.0, 500)
+    np.testing.assert_allclose([jacobian.wrap_angle(v) for v in e], jacobian.wrap_angle_error(e), atol=1e-12)
 
 
 def test_history_row_writer_matches_numpy():

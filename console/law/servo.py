@@ -43,7 +43,8 @@ import numpy as np
 from numba import njit
 
 from console.model import so3
-from console.model.jacobian import ALLOWED_ENTRIES, ALPHA, SHAT_NAMES, TWIST_NAMES, Projection, feature_difference
+from console.model.jacobian import (ALLOWED_ENTRIES, ALPHA, SHAT_NAMES, TWIST_NAMES, Projection, feature_difference,
+                                    wrap_angle)
 
 ENTRY_SIGN: dict[tuple[str, str], float] = {
     ("CoP_x", "x"): -1.0, ("ZMP_x", "x"): 1.0,
@@ -84,7 +85,7 @@ def feature_error_kernel(s_hat, s_des, used, d):
             continue
         v = s_des[i] - s_hat[i]
         if i == ALPHA:
-            v = (v + 0.5 * math.pi) % math.pi - 0.5 * math.pi
+            v = wrap_angle(v)
         if not math.isfinite(v):
             ok = False
         d[i] = v
@@ -245,7 +246,6 @@ class _PCache:
     version: int
     signed: np.ndarray  # P o G, 6 x 6
     active: np.ndarray  # bool (6,) twist rows driven by a feature
-    used: np.ndarray  # bool (6,) s_hat columns P reads
 
 
 class TactileServo:
@@ -261,8 +261,7 @@ class TactileServo:
         self.ref = Pose()  # latest setpoint (holds inactive rows)
         self.e_s = np.zeros(6)  # last e_s = P (s_des - s_hat), per twist row
         self.u_s = np.zeros(6)  # last offset in {s} (m, rad)
-        self._active = np.zeros(6, dtype=bool)
-        self._active_of: _PCache | None = None  # the P whose rows ``_active`` holds
+        self._active_of: _PCache | None = None  # the P whose rows are active (None: no row, after a reset)
         self.accumulate = np.zeros(6, dtype=bool)  # twist rows whose setpoint integrates u (sliding)
         self._err = np.zeros(6)
         self._to_si = np.array([1e-3, 1e-3, 1e-3, 1.0, 1.0, 1.0])  # mm -> m on translation rows
@@ -284,7 +283,6 @@ class TactileServo:
         self.ref.assign(p, R)
         self.e_s[:] = 0.0
         self.u_s[:] = 0.0
-        self._active[:] = False
         self._active_of = None
         self._bumpless = bumpless
 
@@ -292,14 +290,14 @@ class TactileServo:
         c = self._cache
         if c is None or self._cache_of is not P or c.version != P.version:
             m = P.matrix
-            c = _PCache(P.version, m * SIGN_MATRIX, m.any(axis=1), m.any(axis=0))
+            c = _PCache(P.version, m * SIGN_MATRIX, m.any(axis=1))
             self._cache, self._cache_of = c, P
         return c
 
     def feature_error(self, s_hat: np.ndarray, s_des: np.ndarray, P: Projection) -> np.ndarray:
         """s_des - s_hat on the columns P reads (others 0); raises ``ValueError`` if an active
         feature has no finite setpoint or measurement (unused setpoints may be NaN)."""
-        used = self._derived(P).used
+        used = P.used_columns()
         if not feature_error_kernel(s_hat, s_des, used, self._err):
             bad = [SHAT_NAMES[j] for j in np.flatnonzero(used) if not math.isfinite(float(s_des[j]) - float(s_hat[j]))]
             raise ValueError(f"active feature(s) {', '.join(bad)} have no finite setpoint or measurement")
@@ -312,8 +310,8 @@ class TactileServo:
         d = self.feature_error(s_hat, s_des, P)
         active = c.active
         if c is not self._active_of:  # a new P: a row that became (in)active starts from zero
-            self.integral[active != self._active] = 0.0
-            self._active[:] = active
+            was = self._active_of.active if self._active_of is not None else np.zeros(6, dtype=bool)
+            self.integral[active != was] = 0.0
             self._active_of = c
         servo_step(d, P.matrix, c.signed, active, self.accumulate, g.kp, g.ki, self.dt, self._to_si,
                            p, R, self.ref.p, self.ref.R, self.integral, self._bumpless,

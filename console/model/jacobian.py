@@ -21,7 +21,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Iterable, Mapping
 
+import math
+
 import numpy as np
+from numba import njit
 
 SHAT_NAMES = ("CoP_x", "CoP_y", "f", "ZMP_x", "ZMP_y", "alpha_z")
 TWIST_NAMES = ("x", "y", "z", "w_x", "w_y", "w_z")
@@ -35,6 +38,12 @@ def wrap_angle_error(e):
     An edge has no direction: alpha and alpha + pi are the same edge, so with alpha_des = 1.50
     rad and a measured -1.55 rad the error is 3.05 - pi = -0.09 rad, not 3.05. Floats or arrays."""
     return (np.asarray(e, dtype=float) + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+
+
+@njit(cache=True)
+def wrap_angle(e):
+    """``wrap_angle_error`` of one float, compiled (the servo's feature error, per frame)."""
+    return (e + 0.5 * math.pi) % math.pi - 0.5 * math.pi
 
 
 def feature_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
