@@ -76,6 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bursts", action="store_true", help="also the paced loop in bursts of N ticks")
     ap.add_argument("--json", help="write the figures here")
     a = ap.parse_args(argv)
+    if a.ticks < 200:
+        ap.error(f"--ticks must be at least 200 (20 frame periods), got {a.ticks}")
     r = run_task("edge-servo", 3.0, backend_factory("sim"), seed=0)
     loop = r.loop
     res: dict = {"classes_us": tick_classes(loop, a.ticks)}

@@ -132,3 +132,20 @@ def test_monitor_trips_on_speed_and_non_finite_state():
     assert "non-finite" in mon.violation(q, p_nan, 1.0)
     assert "non-finite" in mon.violation(q, p, float("nan"))
     assert mon.check(q, p, 1.0, fast) == "estop"
+
+
+def test_limits_are_kept_as_floats_and_a_bad_workspace_is_refused():
+    """The compiled check reads the limits as they are stored: a list or an int set by an
+    operator or a parameter file becomes a float array or float; a workspace corner that is
+    not 3 numbers is refused by name, and the limits stay as they were."""
+    from console.law.safety import SafetyLimits, SafetyMonitor
+
+    lim = SafetyLimits(max_force_n=12, workspace_min=[0, -1, 0])
+    assert isinstance(lim.max_force_n, float) and lim.workspace_min.dtype == np.float64
+    mon = SafetyMonitor(limits=lim)
+    assert mon.violation(np.zeros(7), np.array([0.5, 0.0, 0.3]), 5.0) == ""
+    assert "force 13.0 N above the limit 12.0 N" in mon.violation(np.zeros(7), np.array([0.5, 0.0, 0.3]), 13.0)
+    before = lim.workspace_max.copy()
+    with pytest.raises(ValueError, match="workspace_max must be 3 numbers"):
+        lim.workspace_max = [0.9, 0.5]
+    np.testing.assert_array_equal(lim.workspace_max, before)

@@ -64,7 +64,10 @@ class SafetyLimits:
         """The limits the compiled check reads are kept as float arrays and floats, so the
         per-tick check passes them as they are (an operator's list or int is converted here)."""
         if name in ("workspace_min", "workspace_max"):
-            value = np.array(value, dtype=float).reshape(3)
+            v = np.array(value, dtype=float)
+            if v.shape != (3,):
+                raise ValueError(f"{name} must be 3 numbers (x, y, z in m), got {value!r}")
+            value = v
         elif name in ("max_force_n", "joint_margin_rad"):
             value = float(value)
         object.__setattr__(self, name, value)
